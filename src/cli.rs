@@ -1,0 +1,154 @@
+//! Command-line arguments (clap derive), one subcommand per verb.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "mmcgan",
+    version,
+    about = "MMC-GAN target-area likelihood for the Toyota HSR"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Generate, inspect and calibrate the synthetic carry-and-place data set.
+    #[command(subcommand)]
+    Dataset(DatasetCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum DatasetCommand {
+    /// Generate a data set directory (manifest.json, samples.jsonl, depth/*.png).
+    Synth(SynthArgs),
+    /// Print the paper's data set tables for a data set and write a contact sheet.
+    Stats(StatsArgs),
+    /// Compare depth statistics of real reference frames and synthetic frames.
+    SensorStats(SensorStatsArgs),
+    /// Write a text corpus from the instruction grammar (for the paragraph vectors).
+    Corpus(CorpusArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Output directory; must not exist or be empty (see --force).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// paper (1,282 samples, the paper's furniture) or large (20,000 samples).
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// Number of samples (default: the preset's).
+    #[arg(long)]
+    pub samples: Option<usize>,
+    /// Replace an existing non-empty output directory.
+    #[arg(long)]
+    pub force: bool,
+    /// Do not show a progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct StatsArgs {
+    /// The data set directory.
+    pub dir: PathBuf,
+    /// Where to write the contact sheet PNG (default: DIR/contact_sheet.png).
+    #[arg(long)]
+    pub sheet: Option<PathBuf>,
+    /// Number of samples on the contact sheet.
+    #[arg(long, default_value_t = 16)]
+    pub sheet_samples: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct SensorStatsArgs {
+    /// Directory of the real reference frames.
+    #[arg(long, default_value = "../shared/data/depth-reference")]
+    pub real: PathBuf,
+    /// A generated data set to take synthetic frames from (default: render new ones).
+    #[arg(long)]
+    pub synthetic: Option<PathBuf>,
+    /// Number of synthetic frames.
+    #[arg(long, default_value_t = 40)]
+    pub samples: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct CorpusArgs {
+    /// Output text file, one sentence per line.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 1_000_000)]
+    pub sentences: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn synth_arguments_parse_with_defaults() {
+        let cli = Cli::try_parse_from(["mmcgan", "dataset", "synth", "--out", "d"]).expect("parse");
+        let Command::Dataset(DatasetCommand::Synth(a)) = cli.command else {
+            panic!("wrong subcommand")
+        };
+        assert_eq!(
+            (a.seed, a.preset.as_str(), a.samples, a.force),
+            (1, "paper", None, false)
+        );
+        let cli = Cli::try_parse_from([
+            "mmcgan",
+            "dataset",
+            "synth",
+            "--out",
+            "d",
+            "--seed",
+            "7",
+            "--preset",
+            "large",
+            "--samples",
+            "50",
+            "--force",
+        ])
+        .expect("parse");
+        let Command::Dataset(DatasetCommand::Synth(a)) = cli.command else {
+            panic!("wrong subcommand")
+        };
+        assert_eq!(
+            (a.seed, a.preset.as_str(), a.samples, a.force),
+            (7, "large", Some(50), true)
+        );
+    }
+
+    #[test]
+    fn bad_arguments_are_rejected() {
+        assert!(
+            Cli::try_parse_from(["mmcgan", "dataset", "synth"]).is_err(),
+            "--out is required"
+        );
+        assert!(
+            Cli::try_parse_from([
+                "mmcgan",
+                "dataset",
+                "synth",
+                "--out",
+                "d",
+                "--samples",
+                "-3"
+            ])
+            .is_err()
+        );
+        assert!(Cli::try_parse_from(["mmcgan", "dataset", "stats"]).is_err());
+    }
+}

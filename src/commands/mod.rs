@@ -1,0 +1,11 @@
+//! One module per verb; each exposes `run(args)`.
+
+pub mod dataset;
+
+use crate::cli::{Cli, Command};
+
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Dataset(cmd) => dataset::run(cmd),
+    }
+}

@@ -1,0 +1,539 @@
+//! Ray casting of a scene through the Xtion's pinhole camera.
+//!
+//! The scene is a handful of primitives (yawed boxes, vertical cylinders, the floor
+//! and the back wall). Each primitive's screen-space bounds are computed once, so a
+//! pixel only tests the few primitives that can cover it; that is what lets 307,200
+//! rays (and as many projector-shadow rays) per image run in a few milliseconds.
+
+use super::catalog::{Body, Catalog, Material, Shape};
+use super::scene::Scene;
+use crate::geometry::{CameraPose, Intrinsics, Vec3};
+
+#[derive(Debug, Clone, Copy)]
+enum Solid {
+    /// A box of half extents `half` around `centre`, turned by `yaw` about Z.
+    Box { centre: Vec3, half: Vec3, yaw: f64 },
+    /// A vertical cylinder.
+    Cylinder {
+        x: f64,
+        y: f64,
+        r: f64,
+        z0: f64,
+        z1: f64,
+    },
+    /// The plane Z = 0, seen from above.
+    Floor,
+    /// The plane X = x, seen from the robot's side.
+    Wall { x: f64 },
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Prim {
+    solid: Solid,
+    material: Material,
+    /// Screen bounds (u0, u1, v0, v1), conservative.
+    screen: [f64; 4],
+}
+
+/// What a ray hit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// Ray parameter along the depth-normalised direction: the depth z of the point.
+    pub z: f64,
+    pub point: Vec3,
+    /// Unit normal facing the ray.
+    pub normal: Vec3,
+    pub material: Material,
+    /// Index of the primitive, to tell objects apart at edges.
+    pub prim: u16,
+}
+
+/// A scene prepared for casting from one camera.
+pub struct Renderer {
+    prims: Vec<Prim>,
+    pub camera: CameraPose,
+    pub k: Intrinsics,
+    /// The structured-light projector's centre (the camera's right, 75 mm).
+    pub projector: Vec3,
+}
+
+/// Horizontal margin (px) by which primitives are widened for projector-shadow rays:
+/// an occluder at 0.3 m shifts by f * b / z = 143 px between projector and camera.
+const SHADOW_MARGIN_PX: f64 = 150.0;
+
+impl Renderer {
+    pub fn new(cat: &Catalog, scene: &Scene, k: Intrinsics, baseline: f64) -> Self {
+        let camera = scene.camera();
+        let mut prims = Vec::new();
+        let mut add = |solid: Solid, material: Material| {
+            prims.push(Prim {
+                solid,
+                material,
+                screen: [
+                    f64::NEG_INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::INFINITY,
+                ],
+            })
+        };
+        add(Solid::Floor, Material::Matte);
+        add(Solid::Wall { x: scene.wall_x }, Material::Matte);
+        let area = &cat.areas[scene.area];
+        let inst = &cat.instances[area.instance];
+        let yaw = scene.robot.furniture_yaw;
+        let (w, d) = (inst.width, inst.depth);
+        let m = inst.material;
+        // A box given by its instance-frame extents.
+        let mut boxed = |x0: f64, x1: f64, y0: f64, y1: f64, z0: f64, z1: f64, mat| {
+            let c = scene.to_world(cat, 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (z0 + z1));
+            add(
+                Solid::Box {
+                    centre: c,
+                    half: Vec3::new(0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.5 * (z1 - z0)),
+                    yaw,
+                },
+                mat,
+            );
+        };
+        match inst.body {
+            Body::Legs { leg } => {
+                let h = area.height;
+                boxed(0.0, d, -w / 2.0, w / 2.0, h - 0.03, h, m);
+                for (x, y) in [
+                    (0.0, -w / 2.0),
+                    (d - leg, -w / 2.0),
+                    (0.0, w / 2.0 - leg),
+                    (d - leg, w / 2.0 - leg),
+                ] {
+                    boxed(x, x + leg, y, y + leg, 0.0, h - 0.03, m);
+                }
+            }
+            Body::Panels { panel } => {
+                let h = area.height;
+                boxed(0.0, d, -w / 2.0, w / 2.0, h - 0.03, h, m);
+                boxed(0.03, d, -w / 2.0, -w / 2.0 + panel, 0.0, h - 0.03, m);
+                boxed(0.03, d, w / 2.0 - panel, w / 2.0, 0.0, h - 0.03, m);
+                boxed(d - 0.03, d - 0.01, -w / 2.0, w / 2.0, 0.25, h - 0.03, m);
+            }
+            Body::OpenDrawer {
+                wall_height,
+                pulled_out,
+                cabinet_height,
+            } => {
+                let f = area.height;
+                let t = 0.015;
+                boxed(
+                    pulled_out,
+                    pulled_out + d,
+                    -w / 2.0 - 0.02,
+                    w / 2.0 + 0.02,
+                    0.0,
+                    cabinet_height,
+                    m,
+                );
+                boxed(0.0, pulled_out, -w / 2.0, w / 2.0, f - t, f, m); // drawer floor
+                boxed(
+                    -0.02,
+                    0.0,
+                    -w / 2.0 - 0.015,
+                    w / 2.0 + 0.015,
+                    f - 0.04,
+                    f + wall_height + 0.02,
+                    m,
+                ); // face
+                boxed(
+                    0.0,
+                    pulled_out,
+                    -w / 2.0,
+                    -w / 2.0 + t,
+                    f,
+                    f + wall_height,
+                    m,
+                );
+                boxed(0.0, pulled_out, w / 2.0 - t, w / 2.0, f, f + wall_height, m);
+            }
+            Body::Boards {
+                levels,
+                n_levels,
+                top,
+                board,
+            } => {
+                let side = 0.02;
+                boxed(0.0, d, -w / 2.0, -w / 2.0 + side, 0.0, top + board, m);
+                boxed(0.0, d, w / 2.0 - side, w / 2.0, 0.0, top + board, m);
+                boxed(d - 0.015, d, -w / 2.0, w / 2.0, 0.0, top + board, m);
+                boxed(0.0, d, -w / 2.0, w / 2.0, top, top + board, m);
+                for &lv in &levels[..n_levels] {
+                    boxed(
+                        0.0,
+                        d - 0.015,
+                        -w / 2.0 + side,
+                        w / 2.0 - side,
+                        lv - board,
+                        lv,
+                        m,
+                    );
+                }
+            }
+        }
+        for o in &scene.obstacles {
+            let c = scene.to_world(cat, o.x, o.y, o.z + 0.5 * o.size[2]);
+            match o.shape() {
+                Shape::Box => add(
+                    Solid::Box {
+                        centre: c,
+                        half: Vec3::new(0.5 * o.size[0], 0.5 * o.size[1], 0.5 * o.size[2]),
+                        yaw: yaw + o.yaw,
+                    },
+                    o.material,
+                ),
+                Shape::Cylinder => add(
+                    Solid::Cylinder {
+                        x: c.x,
+                        y: c.y,
+                        r: 0.5 * o.size[0],
+                        z0: o.z,
+                        z1: o.z + o.size[2],
+                    },
+                    o.material,
+                ),
+            }
+        }
+        for p in prims.iter_mut() {
+            p.screen = screen_bounds(&p.solid, &camera, &k);
+        }
+        let projector = camera.position + camera.right * baseline;
+        Self {
+            prims,
+            camera,
+            k,
+            projector,
+        }
+    }
+
+    /// Casts the ray through (sub)pixel (u, v); `skip` ignores one primitive (to see
+    /// through a transparent object).
+    pub fn cast(&self, u: f64, v: f64, skip: Option<u16>) -> Option<Hit> {
+        let dir = self.camera.pixel_ray(&self.k, u, v);
+        let o = self.camera.position;
+        let mut best: Option<(f64, Vec3, usize)> = None;
+        for (i, p) in self.prims.iter().enumerate() {
+            let s = &p.screen;
+            if u < s[0] || u > s[1] || v < s[2] || v > s[3] || skip == Some(i as u16) {
+                continue;
+            }
+            if let Some((t, n)) = intersect(&p.solid, &o, &dir)
+                && t > 1e-4
+                && best.is_none_or(|b| t < b.0)
+            {
+                best = Some((t, n, i));
+            }
+        }
+        best.map(|(t, n, i)| {
+            let n = if n.dot(&dir) > 0.0 { -n } else { n };
+            Hit {
+                z: t,
+                point: o + dir * t,
+                normal: n,
+                material: self.prims[i].material,
+                prim: i as u16,
+            }
+        })
+    }
+
+    /// Whether `point` (seen at pixel u, v) is hidden from the projector, i.e. in the
+    /// shadow of something nearer: structured light then has no pattern to match.
+    pub fn in_projector_shadow(&self, point: &Vec3, u: f64, v: f64, own: u16) -> bool {
+        let dir = point - self.projector;
+        for (i, p) in self.prims.iter().enumerate() {
+            let s = &p.screen;
+            if i as u16 == own
+                || v < s[2]
+                || v > s[3]
+                || u < s[0] - SHADOW_MARGIN_PX
+                || u > s[1] + SHADOW_MARGIN_PX
+            {
+                continue;
+            }
+            if let Some((t, _)) = intersect(&p.solid, &self.projector, &dir)
+                && t > 1e-6
+                && t < 1.0 - 1e-3
+            {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// Depth of the scene without any sensor effects, m (0 for no surface).
+    pub fn ideal_depth(&self) -> Vec<f32> {
+        let k = self.k;
+        let mut out = vec![0.0f32; k.pixels()];
+        for v in 0..k.height {
+            for u in 0..k.width {
+                if let Some(h) = self.cast(f64::from(u), f64::from(v), None) {
+                    out[(v * k.width + u) as usize] = h.z as f32;
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Conservative pixel bounds of a solid; unbounded when any corner is behind the camera.
+fn screen_bounds(s: &Solid, cam: &CameraPose, k: &Intrinsics) -> [f64; 4] {
+    let all = [
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+    ];
+    let corners: Vec<Vec3> = match *s {
+        Solid::Box { centre, half, yaw } => {
+            let (sn, cs) = yaw.sin_cos();
+            let mut v = Vec::with_capacity(8);
+            for sx in [-1.0, 1.0] {
+                for sy in [-1.0, 1.0] {
+                    for sz in [-1.0, 1.0] {
+                        let (lx, ly) = (sx * half.x, sy * half.y);
+                        v.push(
+                            centre + Vec3::new(cs * lx - sn * ly, sn * lx + cs * ly, sz * half.z),
+                        );
+                    }
+                }
+            }
+            v
+        }
+        Solid::Cylinder { x, y, r, z0, z1 } => {
+            let mut v = Vec::with_capacity(8);
+            for sx in [-1.0, 1.0] {
+                for sy in [-1.0, 1.0] {
+                    for z in [z0, z1] {
+                        v.push(Vec3::new(x + sx * r, y + sy * r, z));
+                    }
+                }
+            }
+            v
+        }
+        Solid::Floor | Solid::Wall { .. } => return all,
+    };
+    let mut b = [
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for c in &corners {
+        let d = c - cam.position;
+        if d.dot(&cam.forward) < 0.02 {
+            return all;
+        }
+        let Some((u, v, _)) = cam.project(k, c) else {
+            return all;
+        };
+        b = [b[0].min(u), b[1].max(u), b[2].min(v), b[3].max(v)];
+    }
+    // Sub-pixel jitter of the rays must not fall outside the bounds.
+    [b[0] - 3.0, b[1] + 3.0, b[2] - 3.0, b[3] + 3.0]
+}
+
+/// Ray `o + t d` against a solid: the smallest t > 0 and the outward normal there.
+fn intersect(s: &Solid, o: &Vec3, d: &Vec3) -> Option<(f64, Vec3)> {
+    match *s {
+        Solid::Floor => {
+            if d.z >= -1e-12 || o.z <= 0.0 {
+                return None;
+            }
+            Some((-o.z / d.z, Vec3::new(0.0, 0.0, 1.0)))
+        }
+        Solid::Wall { x } => {
+            if d.x <= 1e-12 || o.x >= x {
+                return None;
+            }
+            Some(((x - o.x) / d.x, Vec3::new(-1.0, 0.0, 0.0)))
+        }
+        Solid::Box { centre, half, yaw } => {
+            // Into the box frame: rotate by -yaw about Z.
+            let (sn, cs) = yaw.sin_cos();
+            let p = o - centre;
+            let lo = Vec3::new(cs * p.x + sn * p.y, -sn * p.x + cs * p.y, p.z);
+            let ld = Vec3::new(cs * d.x + sn * d.y, -sn * d.x + cs * d.y, d.z);
+            let (mut tmin, mut tmax) = (f64::NEG_INFINITY, f64::INFINITY);
+            let mut axis = 0usize;
+            let mut sign = 1.0;
+            for a in 0..3 {
+                if ld[a].abs() < 1e-12 {
+                    if lo[a].abs() > half[a] {
+                        return None;
+                    }
+                    continue;
+                }
+                let inv = 1.0 / ld[a];
+                let mut t0 = (-half[a] - lo[a]) * inv;
+                let mut t1 = (half[a] - lo[a]) * inv;
+                let mut sg = -1.0;
+                if t0 > t1 {
+                    std::mem::swap(&mut t0, &mut t1);
+                    sg = 1.0;
+                }
+                if t0 > tmin {
+                    tmin = t0;
+                    axis = a;
+                    sign = sg;
+                }
+                tmax = tmax.min(t1);
+                if tmin > tmax {
+                    return None;
+                }
+            }
+            if tmin <= 0.0 {
+                return None; // camera inside the box: nothing sensible to see
+            }
+            let mut ln = Vec3::zeros();
+            ln[axis] = sign;
+            let n = Vec3::new(cs * ln.x - sn * ln.y, sn * ln.x + cs * ln.y, ln.z);
+            Some((tmin, n))
+        }
+        Solid::Cylinder { x, y, r, z0, z1 } => {
+            let mut best: Option<(f64, Vec3)> = None;
+            let (px, py) = (o.x - x, o.y - y);
+            let a = d.x * d.x + d.y * d.y;
+            if a > 1e-12 {
+                let b = 2.0 * (px * d.x + py * d.y);
+                let c = px * px + py * py - r * r;
+                let disc = b * b - 4.0 * a * c;
+                if disc >= 0.0 {
+                    let t = (-b - disc.sqrt()) / (2.0 * a);
+                    let z = o.z + t * d.z;
+                    if t > 0.0 && z >= z0 && z <= z1 {
+                        let hp = Vec3::new(px + t * d.x, py + t * d.y, 0.0) / r;
+                        best = Some((t, hp));
+                    }
+                }
+            }
+            for (zc, nz) in [(z1, 1.0), (z0, -1.0)] {
+                if d.z.abs() > 1e-12 {
+                    let t = (zc - o.z) / d.z;
+                    let (hx, hy) = (px + t * d.x, py + t * d.y);
+                    if t > 0.0 && hx * hx + hy * hy <= r * r && best.is_none_or(|b| t < b.0) {
+                        best = Some((t, Vec3::new(0.0, 0.0, nz)));
+                    }
+                }
+            }
+            best
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::scene::{Layout, Placed, RobotPose};
+
+    fn desk_scene(obstacles: Vec<Placed>) -> (Catalog, Scene) {
+        let cat = Catalog::paper();
+        let area = cat
+            .areas
+            .iter()
+            .position(|a| a.id == "desk-1/left")
+            .expect("area");
+        let robot = RobotPose {
+            standoff: 0.45,
+            lateral: 0.0,
+            furniture_yaw: 0.0,
+            arm_lift: 0.1,
+            head_pan: 0.0,
+            head_tilt: -0.7,
+            camera_height: crate::geometry::hsr::camera_height(0.1, -0.7),
+        };
+        let scene = Scene {
+            area,
+            obstacles,
+            layout: Layout::Scattered,
+            robot,
+            wall_x: 2.5,
+        };
+        (cat, scene)
+    }
+
+    #[test]
+    fn desk_top_is_rendered_at_its_height() {
+        let (cat, scene) = desk_scene(vec![]);
+        let r = Renderer::new(&cat, &scene, Intrinsics::XTION, 0.075);
+        let a = &cat.areas[scene.area];
+        let (cx, cy) = a.centre();
+        let p = scene.to_world(&cat, cx, cy, a.height);
+        let (u, v, z) = r.camera.project(&r.k, &p).expect("visible");
+        let hit = r.cast(u, v, None).expect("hits the desk");
+        assert!((hit.z - z).abs() < 1e-6, "{} vs {z}", hit.z);
+        assert!((hit.point.z - a.height).abs() < 1e-6);
+        assert!(hit.normal.z > 0.99, "the top faces up");
+    }
+
+    #[test]
+    fn an_obstacle_rises_above_the_surface_and_casts_a_projector_shadow() {
+        let (cat, scene0) = desk_scene(vec![]);
+        let a = cat.areas[scene0.area].clone();
+        let (cx, cy) = a.centre();
+        let box_ = Placed {
+            kind: 0,
+            x: cx,
+            y: cy,
+            z: a.height,
+            yaw: 0.0,
+            size: [0.1, 0.1, 0.25],
+            material: Material::Matte,
+            on_area: true,
+        };
+        let (_, scene) = desk_scene(vec![box_]);
+        let r = Renderer::new(&cat, &scene, Intrinsics::XTION, 0.075);
+        let top = scene.to_world(&cat, cx, cy, a.height + 0.25);
+        let (u, v, _) = r.camera.project(&r.k, &top).expect("visible");
+        let hit = r.cast(u, v + 2.0, None).expect("hits");
+        assert!(
+            (hit.point.z - (a.height + 0.25)).abs() < 0.02,
+            "{:?}",
+            hit.point
+        );
+        // Left of the box on the desk: shadowed for a projector on the right.
+        let mut shadowed = 0;
+        for du in 1..40 {
+            let uu = u - 0.05 * 570.3 / hit.z - f64::from(du);
+            if let Some(h) = r.cast(uu, v + 30.0, None)
+                && r.in_projector_shadow(&h.point, uu, v + 30.0, h.prim)
+            {
+                shadowed += 1;
+            }
+        }
+        assert!(
+            shadowed > 3,
+            "some pixels left of the box are in shadow: {shadowed}"
+        );
+        let ideal = r.ideal_depth();
+        assert!(ideal.iter().all(|z| z.is_finite() && *z >= 0.0));
+    }
+
+    #[test]
+    fn cylinder_and_box_intersections() {
+        let o = Vec3::new(0.0, 0.0, 0.5);
+        let d = Vec3::new(1.0, 0.0, 0.0);
+        let cyl = Solid::Cylinder {
+            x: 2.0,
+            y: 0.0,
+            r: 0.1,
+            z0: 0.0,
+            z1: 1.0,
+        };
+        let (t, n) = intersect(&cyl, &o, &d).expect("hit");
+        assert!((t - 1.9).abs() < 1e-9 && (n.x + 1.0).abs() < 1e-9);
+        let bx = Solid::Box {
+            centre: Vec3::new(2.0, 0.0, 0.5),
+            half: Vec3::new(0.1, 0.1, 0.1),
+            yaw: std::f64::consts::FRAC_PI_4,
+        };
+        let (t, _) = intersect(&bx, &o, &d).expect("hit");
+        assert!((t - (2.0 - 0.1 * 2f64.sqrt())).abs() < 1e-9, "{t}");
+        assert!(intersect(&bx, &o, &(-d)).is_none());
+    }
+}

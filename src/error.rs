@@ -1,0 +1,77 @@
+//! Library error types. Binaries wrap these in `anyhow` with the path or sample at hand.
+
+use std::path::PathBuf;
+
+/// Errors of the depth image code (decoding, encoding, validation).
+#[derive(Debug, thiserror::Error)]
+pub enum DepthError {
+    #[error("{path}: cannot read image: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: image::ImageError,
+    },
+    #[error("{path}: expected a single-channel 16-bit image (16UC1 in mm), found {found}")]
+    WrongPixelFormat { path: PathBuf, found: String },
+    #[error("{path}: expected {expected_w}x{expected_h} pixels, found {w}x{h}")]
+    WrongSize {
+        path: PathBuf,
+        expected_w: u32,
+        expected_h: u32,
+        w: u32,
+        h: u32,
+    },
+    #[error("{path}: cannot write image: {source}")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: image::ImageError,
+    },
+    #[error("depth buffer holds {got} pixels, {width}x{height} needs {expected}")]
+    BufferSize {
+        width: u32,
+        height: u32,
+        expected: usize,
+        got: usize,
+    },
+}
+
+/// Errors of the data set generator and of reading a data set back.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    #[error("unknown preset '{0}' (expected 'paper' or 'large')")]
+    UnknownPreset(String),
+    #[error("the number of samples must be at least {min}, got {got}")]
+    TooFewSamples { min: usize, got: usize },
+    #[error("the number of samples must be at most {max}, got {got}")]
+    TooManySamples { max: usize, got: usize },
+    #[error("{0} exists and is not empty; choose another --out or pass --force to replace it")]
+    OutputExists(PathBuf),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: line {line}: {message}")]
+    BadRecord {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+    #[error("{path}: {message}")]
+    BadManifest { path: PathBuf, message: String },
+    #[error("sample {id}: {message}")]
+    BadSample { id: String, message: String },
+    #[error(transparent)]
+    Depth(#[from] DepthError),
+}
+
+impl DatasetError {
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}

@@ -1,0 +1,151 @@
+//! Camera model and HSR head kinematics shared by the data set renderer and the node.
+//!
+//! Frames: the world is X forward (from the robot), Y left, Z up, with the floor at
+//! Z = 0 and the robot's base at the origin. The camera optical frame is the ROS one:
+//! x right, y down, z forward; depth images store z (not the ray length).
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+pub type Vec3 = Vector3<f64>;
+
+/// Pinhole intrinsics of a depth camera.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+impl Intrinsics {
+    /// The Asus Xtion Pro Live depth camera on the HSR head, at VGA resolution
+    /// (../shared/FIELD-NOTES.md: f = 570.34 px, cx/cy = 314.5/235.5).
+    pub const XTION: Intrinsics = Intrinsics {
+        width: 640,
+        height: 480,
+        fx: 570.3,
+        fy: 570.3,
+        cx: 314.5,
+        cy: 235.5,
+    };
+
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// HSR-B joint ranges (../shared/FIELD-NOTES.md).
+pub mod hsr {
+    pub const ARM_LIFT_MIN: f64 = 0.0;
+    pub const ARM_LIFT_MAX: f64 = 0.69;
+    pub const HEAD_TILT_MIN: f64 = -1.57;
+    pub const HEAD_TILT_MAX: f64 = 0.52;
+    pub const HEAD_PAN_MIN: f64 = -3.84;
+    pub const HEAD_PAN_MAX: f64 = 1.75;
+
+    /// Height of the head RGB-D sensor above the floor (m) from the arm lift joint
+    /// (the torso mimics it at half the rate) and the head tilt, following the head v3
+    /// URDF: the tilt axis sits 0.752 m + 0.5 lift above the floor and the optical
+    /// centre is 0.248 m above and 0.079 m in front of it.
+    pub fn camera_height(arm_lift: f64, head_tilt: f64) -> f64 {
+        0.752 + 0.5 * arm_lift + 0.248 * head_tilt.cos() - 0.079 * head_tilt.sin()
+    }
+
+    /// Horizontal offset (m) of the optical centre in front of the tilt axis.
+    pub fn camera_forward_offset(head_tilt: f64) -> f64 {
+        0.079 * head_tilt.cos() + 0.248 * head_tilt.sin()
+    }
+}
+
+/// Where the camera is and where it looks, in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraPose {
+    pub position: Vec3,
+    /// Optical axis (unit).
+    pub forward: Vec3,
+    /// Image x axis (unit).
+    pub right: Vec3,
+    /// Image y axis (unit).
+    pub down: Vec3,
+}
+
+impl CameraPose {
+    /// A camera at `position`, turned by `pan` about Z (positive = left) and tilted by
+    /// `tilt` (negative = looking down), as the HSR head joints do.
+    pub fn from_pan_tilt(position: Vec3, pan: f64, tilt: f64) -> Self {
+        let (sp, cp) = pan.sin_cos();
+        let (st, ct) = tilt.sin_cos();
+        let forward = Vec3::new(ct * cp, ct * sp, st);
+        let right = Vec3::new(sp, -cp, 0.0);
+        let down = forward.cross(&right);
+        Self {
+            position,
+            forward,
+            right,
+            down,
+        }
+    }
+
+    /// Direction through pixel (u, v), scaled so that its component along the optical
+    /// axis is 1: a point `position + z * dir` has depth z.
+    pub fn pixel_ray(&self, k: &Intrinsics, u: f64, v: f64) -> Vec3 {
+        self.forward + self.right * ((u - k.cx) / k.fx) + self.down * ((v - k.cy) / k.fy)
+    }
+
+    /// Projects a world point to (u, v, depth); None behind the camera.
+    pub fn project(&self, k: &Intrinsics, p: &Vec3) -> Option<(f64, f64, f64)> {
+        let d = p - self.position;
+        let z = d.dot(&self.forward);
+        if z <= 1e-9 {
+            return None;
+        }
+        let u = k.cx + k.fx * d.dot(&self.right) / z;
+        let v = k.cy + k.fy * d.dot(&self.down) / z;
+        Some((u, v, z))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn camera_height_matches_field_notes_range() {
+        // Field notes: about 1.0-1.35 m at tilt 0 over the arm lift range.
+        let low = hsr::camera_height(0.0, 0.0);
+        let high = hsr::camera_height(hsr::ARM_LIFT_MAX, 0.0);
+        assert!((low - 1.0).abs() < 0.01, "{low}");
+        assert!((high - 1.345).abs() < 0.01, "{high}");
+    }
+
+    #[test]
+    fn pixel_ray_round_trips_through_projection() {
+        let k = Intrinsics::XTION;
+        let pose = CameraPose::from_pan_tilt(Vec3::new(0.1, 0.0, 1.1), 0.2, -0.6);
+        for &(u, v, z) in &[(10.0, 20.0, 0.7), (314.5, 235.5, 1.5), (600.0, 470.0, 3.0)] {
+            let p = pose.position + pose.pixel_ray(&k, u, v) * z;
+            let (u2, v2, z2) = pose.project(&k, &p).expect("in front");
+            assert!((u - u2).abs() < 1e-9 && (v - v2).abs() < 1e-9 && (z - z2).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn looking_down_puts_the_floor_low_in_the_image() {
+        let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, 1.0), 0.0, -0.5);
+        let k = Intrinsics::XTION;
+        let (_, v, _) = pose
+            .project(&k, &Vec3::new(1.0, 0.0, 0.0))
+            .expect("visible");
+        assert!(v > k.cy);
+        let (u, _, _) = pose
+            .project(&k, &Vec3::new(1.5, -0.3, 0.5))
+            .expect("visible");
+        assert!(
+            u > k.cx,
+            "a point to the robot's right appears right of centre"
+        );
+    }
+}

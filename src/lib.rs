@@ -1,0 +1,8 @@
+//! MMC-GAN target-area likelihood for a Toyota HSR (Magassouba, Sugiura, Kawai): the
+//! data set generator, and in time the models, the training and the ROS 2 node.
+
+pub mod dataset;
+pub mod depth;
+pub mod error;
+pub mod geometry;
+pub mod rng;
