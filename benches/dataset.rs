@@ -7,13 +7,14 @@ use mmcgan::dataset::generate::{self, GenOptions, Preset};
 fn bench(c: &mut Criterion) {
     let mut opts = GenOptions::new(Preset::Paper, 1);
     opts.samples = 64;
-    let (cat, planned, _, _) = generate::plan(&opts).expect("plan");
+    let plan = generate::plan(&opts).expect("plan");
+    let (cat, planned) = (&plan.catalog, &plan.samples);
     let mut g = c.benchmark_group("dataset");
     g.sample_size(20);
     g.bench_function("render_one_frame", |b| {
         let mut i = 0;
         b.iter(|| {
-            let img = generate::render(&cat, &planned[i % planned.len()], &opts);
+            let img = generate::render(cat, &planned[i % planned.len()], &opts);
             i += 1;
             img
         })
@@ -21,7 +22,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("render_and_encode_png", |b| {
         let mut i = 0;
         b.iter(|| {
-            let img = generate::render(&cat, &planned[i % planned.len()], &opts);
+            let img = generate::render(cat, &planned[i % planned.len()], &opts);
             i += 1;
             let mut buf = Vec::with_capacity(700_000);
             img.encode_png(&mut buf).expect("encode");
@@ -29,7 +30,7 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.bench_function("plan_64_samples", |b| {
-        b.iter(|| generate::plan(&opts).expect("plan").1.len())
+        b.iter(|| generate::plan(&opts).expect("plan").samples.len())
     });
     g.finish();
 }

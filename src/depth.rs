@@ -50,9 +50,9 @@ impl DepthImage {
 
     /// Reads a single-channel 16-bit PNG (or any 16-bit grey format `image` decodes).
     pub fn read_png(path: &Path) -> Result<Self, DepthError> {
-        let read_err = |source| DepthError::Read {
+        let read_err = |error| DepthError::Read {
             path: path.to_path_buf(),
-            source,
+            error,
         };
         let decoder = ImageReader::open(path)
             .map_err(|e| read_err(image::ImageError::IoError(e)))?
@@ -74,9 +74,9 @@ impl DepthImage {
 
     /// Reads only the PNG header: (width, height, colour type), for cheap validation.
     pub fn probe_png(path: &Path) -> Result<(u32, u32, ColorType), DepthError> {
-        let read_err = |source| DepthError::Read {
+        let read_err = |error| DepthError::Read {
             path: path.to_path_buf(),
-            source,
+            error,
         };
         let decoder = ImageReader::open(path)
             .map_err(|e| read_err(image::ImageError::IoError(e)))?
@@ -118,9 +118,9 @@ impl DepthImage {
     }
 
     pub fn write_png(&self, path: &Path) -> Result<(), DepthError> {
-        let write_err = |source| DepthError::Write {
+        let write_err = |error| DepthError::Write {
             path: path.to_path_buf(),
-            source,
+            error,
         };
         let file =
             std::fs::File::create(path).map_err(|e| write_err(image::ImageError::IoError(e)))?;

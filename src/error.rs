@@ -1,15 +1,17 @@
 //! Library error types. Binaries wrap these in `anyhow` with the path or sample at hand.
+//!
+//! Variants that wrap an I/O or image error print it in their own message and do not
+//! also expose it as `source()`, so `anyhow`'s chain does not print it twice.
 
 use std::path::PathBuf;
 
 /// Errors of the depth image code (decoding, encoding, validation).
 #[derive(Debug, thiserror::Error)]
 pub enum DepthError {
-    #[error("{path}: cannot read image: {source}")]
+    #[error("{path}: cannot read image: {error}")]
     Read {
         path: PathBuf,
-        #[source]
-        source: image::ImageError,
+        error: image::ImageError,
     },
     #[error("{path}: expected a single-channel 16-bit image (16UC1 in mm), found {found}")]
     WrongPixelFormat { path: PathBuf, found: String },
@@ -21,11 +23,10 @@ pub enum DepthError {
         w: u32,
         h: u32,
     },
-    #[error("{path}: cannot write image: {source}")]
+    #[error("{path}: cannot write image: {error}")]
     Write {
         path: PathBuf,
-        #[source]
-        source: image::ImageError,
+        error: image::ImageError,
     },
     #[error("depth buffer holds {got} pixels, {width}x{height} needs {expected}")]
     BufferSize {
@@ -47,11 +48,10 @@ pub enum DatasetError {
     TooManySamples { max: usize, got: usize },
     #[error("{0} exists and is not empty; choose another --out or pass --force to replace it")]
     OutputExists(PathBuf),
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}: line {line}: {message}")]
     BadRecord {
@@ -68,10 +68,10 @@ pub enum DatasetError {
 }
 
 impl DatasetError {
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, error: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),
-            source,
+            error,
         }
     }
 }

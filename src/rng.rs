@@ -99,17 +99,22 @@ impl Rng {
         self.uniform() < p
     }
 
-    /// Standard normal by the Box-Muller transform (keeps the second value).
+    /// Standard normal by Marsaglia's polar method (keeps the second value); no
+    /// trigonometry, which matters at several normals per pixel.
     pub fn normal(&mut self) -> f64 {
         if let Some(v) = self.spare_normal.take() {
             return v;
         }
-        let u1 = 1.0 - self.uniform(); // (0, 1], so ln is finite
-        let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
-        self.spare_normal = Some(r * s);
-        r * c
+        loop {
+            let x = 2.0 * self.uniform() - 1.0;
+            let y = 2.0 * self.uniform() - 1.0;
+            let s = x * x + y * y;
+            if s > 0.0 && s < 1.0 {
+                let f = (-2.0 * s.ln() / s).sqrt();
+                self.spare_normal = Some(y * f);
+                return x * f;
+            }
+        }
     }
 
     pub fn pick<'a, T>(&mut self, items: &'a [T]) -> &'a T {

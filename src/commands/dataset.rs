@@ -98,11 +98,12 @@ fn sensor_stats(a: SensorStatsArgs) -> anyhow::Result<()> {
 pub fn synthetic_stats(n: usize, seed: u64) -> anyhow::Result<Vec<FrameStats>> {
     let mut opts = GenOptions::new(Preset::Paper, seed);
     opts.samples = n.max(generate::MIN_SAMPLES);
-    let (cat, planned, _, _) = generate::plan(&opts)?;
-    Ok(planned
+    let plan = generate::plan(&opts)?;
+    Ok(plan
+        .samples
         .par_iter()
         .take(n)
-        .map(|p| calibration::frame_stats(&generate::render(&cat, p, &opts)))
+        .map(|p| calibration::frame_stats(&generate::render(&plan.catalog, p, &opts)))
         .collect())
 }
 

@@ -115,7 +115,7 @@ pub fn frame_stats(img: &DepthImage) -> FrameStats {
         present[v as usize] = true;
     }
     let mut ratios = Vec::new();
-    let mut lo = 500usize;
+    let mut lo = 1000usize;
     while lo < 4000 {
         let hi = lo + 250;
         let vals: Vec<usize> = (lo..hi).filter(|v| present[*v]).collect();

@@ -501,7 +501,7 @@ impl Catalog {
     ) {
         let names_y = ["left", "centre", "right"];
         let names_x = ["near", "far"];
-        for ix in 0..nx {
+        for (ix, x_name) in names_x.iter().enumerate().take(nx) {
             for iy in 0..ny {
                 let y_name = if ny == 2 {
                     ["left", "right"][iy]
@@ -511,7 +511,7 @@ impl Catalog {
                 let name = if nx == 1 {
                     y_name.to_string()
                 } else {
-                    format!("{}-{}", names_x[ix], y_name)
+                    format!("{x_name}-{y_name}")
                 };
                 // y grows to the robot's left, so the "left" area has the largest y.
                 let y1 = w / 2.0 - w * iy as f64 / ny as f64;

@@ -283,10 +283,18 @@ fn plan_one(
     }
 }
 
+/// A planned data set: everything but the depth frames.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    pub catalog: Catalog,
+    pub samples: Vec<Planned>,
+    /// Area ids held out for validation and test in the unseen-areas split.
+    pub unseen_valid_areas: Vec<String>,
+    pub unseen_test_areas: Vec<String>,
+}
+
 /// Plans the whole data set: areas and classes per slot, scenes, labels and splits.
-pub fn plan(
-    opts: &GenOptions,
-) -> Result<(Catalog, Vec<Planned>, Vec<String>, Vec<String>), DatasetError> {
+pub fn plan(opts: &GenOptions) -> Result<Plan, DatasetError> {
     opts.validate()?;
     let cat = opts.preset.catalog(opts.seed);
     let n = opts.samples;
@@ -372,7 +380,7 @@ pub fn plan(
         let mut areas: Vec<usize> = cat.areas_of(kind).map(|(i, _)| i).collect();
         rng.shuffle(&mut areas);
         let k = ((areas.len() as f64 * 0.085).round() as usize).max(1);
-        if areas.len() >= 2 * k + 1 {
+        if areas.len() > 2 * k {
             valid_areas.extend_from_slice(&areas[..k]);
             test_areas.extend_from_slice(&areas[k..2 * k]);
         }
@@ -391,8 +399,13 @@ pub fn plan(
         v.sort();
         v
     };
-    let (va, ta) = (ids(&valid_areas), ids(&test_areas));
-    Ok((cat, planned, va, ta))
+    let (unseen_valid_areas, unseen_test_areas) = (ids(&valid_areas), ids(&test_areas));
+    Ok(Plan {
+        catalog: cat,
+        samples: planned,
+        unseen_valid_areas,
+        unseen_test_areas,
+    })
 }
 
 pub fn sample_id(index: usize) -> String {
@@ -522,7 +535,12 @@ pub fn generate(out: &Path, opts: &GenOptions, force: bool) -> Result<GenReport,
 }
 
 fn write_into(dir: &Path, opts: &GenOptions) -> Result<Manifest, DatasetError> {
-    let (cat, planned, valid_areas, test_areas) = plan(opts)?;
+    let Plan {
+        catalog: cat,
+        samples: planned,
+        unseen_valid_areas: valid_areas,
+        unseen_test_areas: test_areas,
+    } = plan(opts)?;
     let bar = if opts.progress {
         let b = ProgressBar::new(planned.len() as u64);
         b.set_style(
@@ -622,7 +640,12 @@ mod tests {
     #[test]
     fn paper_plan_meets_the_papers_tables() {
         let opts = GenOptions::new(Preset::Paper, 1);
-        let (cat, planned, va, ta) = plan(&opts).expect("plan");
+        let Plan {
+            catalog: cat,
+            samples: planned,
+            unseen_valid_areas: va,
+            unseen_test_areas: ta,
+        } = plan(&opts).expect("plan");
         assert_eq!(planned.len(), 1282);
         let mut per_kind = [0usize; 4];
         let mut per_split = [[0usize; 4]; 3];

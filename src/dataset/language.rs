@@ -179,14 +179,18 @@ pub fn furniture_names(kind: FurnitureKind) -> &'static [&'static str] {
     }
 }
 
+fn pick(rng: &mut Rng, words: &[&'static str]) -> &'static str {
+    words[rng.below(words.len())]
+}
+
 /// A preposition that fits the furniture ("on" a table, "in" a drawer).
 fn prep(kind: FurnitureKind, name: &str, rng: &mut Rng) -> &'static str {
     match kind {
-        FurnitureKind::Drawer => *rng.pick(&["in", "in", "into", "inside", "inside of"]),
+        FurnitureKind::Drawer => pick(rng, &["in", "in", "into", "inside", "inside of"]),
         FurnitureKind::Shelf if name == "bookcase" || name == "cupboard shelf" => {
-            *rng.pick(&["in", "on", "into"])
+            pick(rng, &["in", "on", "into"])
         }
-        _ => *rng.pick(&["on", "on", "on", "onto", "on top of", "over on"]),
+        _ => pick(rng, &["on", "on", "on", "onto", "on top of", "over on"]),
     }
 }
 
@@ -199,7 +203,7 @@ fn at_prep(kind: FurnitureKind) -> &'static str {
 }
 
 fn object_name(spec: &LanguageSpec, rng: &mut Rng) -> &'static str {
-    *rng.pick(CARRIED[spec.object].names)
+    pick(rng, CARRIED[spec.object].names)
 }
 
 /// Capitalises, sometimes leaves it lower case and unpunctuated as people type.

@@ -11,8 +11,14 @@ use crate::geometry::{CameraPose, Intrinsics, Vec3};
 
 #[derive(Debug, Clone, Copy)]
 enum Solid {
-    /// A box of half extents `half` around `centre`, turned by `yaw` about Z.
-    Box { centre: Vec3, half: Vec3, yaw: f64 },
+    /// A box of half extents `half` around `centre`, turned about Z by the angle
+    /// whose sine and cosine are given (precomputed: this is tested per ray).
+    Box {
+        centre: Vec3,
+        half: Vec3,
+        sin: f64,
+        cos: f64,
+    },
     /// A vertical cylinder.
     Cylinder {
         x: f64,
@@ -33,6 +39,9 @@ struct Prim {
     material: Material,
     /// Screen bounds (u0, u1, v0, v1), conservative.
     screen: [f64; 4],
+    /// Smallest camera depth of its bounding corners (0 when unbounded): a primitive
+    /// can only shadow points farther than this.
+    z_near: f64,
 }
 
 /// What a ray hit.
@@ -46,6 +55,21 @@ pub struct Hit {
     pub material: Material,
     /// Index of the primitive, to tell objects apart at edges.
     pub prim: u16,
+}
+
+/// Candidate primitives of one image row.
+pub struct Row {
+    camera: Vec<u16>,
+    shadow: Vec<u16>,
+}
+
+impl Row {
+    pub fn camera(&self) -> &[u16] {
+        &self.camera
+    }
+    pub fn shadow(&self) -> &[u16] {
+        &self.shadow
+    }
 }
 
 /// A scene prepared for casting from one camera.
@@ -75,6 +99,7 @@ impl Renderer {
                     f64::NEG_INFINITY,
                     f64::INFINITY,
                 ],
+                z_near: 0.0,
             })
         };
         add(Solid::Floor, Material::Matte);
@@ -91,7 +116,8 @@ impl Renderer {
                 Solid::Box {
                     centre: c,
                     half: Vec3::new(0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.5 * (z1 - z0)),
-                    yaw,
+                    sin: yaw.sin(),
+                    cos: yaw.cos(),
                 },
                 mat,
             );
@@ -184,7 +210,8 @@ impl Renderer {
                     Solid::Box {
                         centre: c,
                         half: Vec3::new(0.5 * o.size[0], 0.5 * o.size[1], 0.5 * o.size[2]),
-                        yaw: yaw + o.yaw,
+                        sin: (yaw + o.yaw).sin(),
+                        cos: (yaw + o.yaw).cos(),
                     },
                     o.material,
                 ),
@@ -201,7 +228,7 @@ impl Renderer {
             }
         }
         for p in prims.iter_mut() {
-            p.screen = screen_bounds(&p.solid, &camera, &k);
+            (p.screen, p.z_near) = screen_bounds(&p.solid, &camera, &k);
         }
         let projector = camera.position + camera.right * baseline;
         Self {
@@ -212,13 +239,48 @@ impl Renderer {
         }
     }
 
+    /// The primitives that may be hit near image row `v` (within the bounds' margin),
+    /// for camera rays and for projector rays: a row's pixels then test only these.
+    pub fn row(&self, v: f64) -> Row {
+        let pick = |extra: f64| {
+            (0..self.prims.len() as u16)
+                .filter(|&i| {
+                    let s = &self.prims[i as usize].screen;
+                    v + extra >= s[2] && v - extra <= s[3]
+                })
+                .collect()
+        };
+        Row {
+            camera: pick(1.0),
+            // The floor and the wall bound the scene from below and behind: they never
+            // stand between the projector and a visible point.
+            shadow: pick(1.0)
+                .into_iter()
+                .filter(|&i| {
+                    !matches!(
+                        self.prims[i as usize].solid,
+                        Solid::Floor | Solid::Wall { .. }
+                    )
+                })
+                .collect(),
+        }
+    }
+
     /// Casts the ray through (sub)pixel (u, v); `skip` ignores one primitive (to see
     /// through a transparent object).
     pub fn cast(&self, u: f64, v: f64, skip: Option<u16>) -> Option<Hit> {
+        let all: Vec<u16> = (0..self.prims.len() as u16).collect();
+        self.cast_among(&all, u, v, skip)
+    }
+
+    /// [`Renderer::cast`] restricted to the primitives of a [`Row`].
+    pub fn cast_among(&self, cands: &[u16], u: f64, v: f64, skip: Option<u16>) -> Option<Hit> {
         let dir = self.camera.pixel_ray(&self.k, u, v);
         let o = self.camera.position;
         let mut best: Option<(f64, Vec3, usize)> = None;
-        for (i, p) in self.prims.iter().enumerate() {
+        for &ci in cands {
+            let i = ci as usize;
+            let p = &self.prims[i];
             let s = &p.screen;
             if u < s[0] || u > s[1] || v < s[2] || v > s[3] || skip == Some(i as u16) {
                 continue;
@@ -244,15 +306,27 @@ impl Renderer {
 
     /// Whether `point` (seen at pixel u, v) is hidden from the projector, i.e. in the
     /// shadow of something nearer: structured light then has no pattern to match.
-    pub fn in_projector_shadow(&self, point: &Vec3, u: f64, v: f64, own: u16) -> bool {
+    pub fn in_projector_shadow(
+        &self,
+        cands: &[u16],
+        point: &Vec3,
+        u: f64,
+        v: f64,
+        own: u16,
+    ) -> bool {
         let dir = point - self.projector;
-        for (i, p) in self.prims.iter().enumerate() {
+        let z = (point - self.camera.position).dot(&self.camera.forward);
+        for &i in cands {
+            let p = &self.prims[i as usize];
             let s = &p.screen;
-            if i as u16 == own
+            // An occluder lies between the point and the projector, which is on the
+            // camera's right: nearer than the point, and at or right of it in the image.
+            if i == own
+                || p.z_near >= z
                 || v < s[2]
                 || v > s[3]
+                || u > s[1] + 3.0
                 || u < s[0] - SHADOW_MARGIN_PX
-                || u > s[1] + SHADOW_MARGIN_PX
             {
                 continue;
             }
@@ -271,8 +345,9 @@ impl Renderer {
         let k = self.k;
         let mut out = vec![0.0f32; k.pixels()];
         for v in 0..k.height {
+            let row = self.row(f64::from(v));
             for u in 0..k.width {
-                if let Some(h) = self.cast(f64::from(u), f64::from(v), None) {
+                if let Some(h) = self.cast_among(row.camera(), f64::from(u), f64::from(v), None) {
                     out[(v * k.width + u) as usize] = h.z as f32;
                 }
             }
@@ -281,17 +356,25 @@ impl Renderer {
     }
 }
 
-/// Conservative pixel bounds of a solid; unbounded when any corner is behind the camera.
-fn screen_bounds(s: &Solid, cam: &CameraPose, k: &Intrinsics) -> [f64; 4] {
-    let all = [
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-    ];
+/// Conservative pixel bounds of a solid and its nearest corner depth; unbounded when
+/// any corner is behind the camera.
+fn screen_bounds(s: &Solid, cam: &CameraPose, k: &Intrinsics) -> ([f64; 4], f64) {
+    let all = (
+        [
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+        ],
+        0.0,
+    );
     let corners: Vec<Vec3> = match *s {
-        Solid::Box { centre, half, yaw } => {
-            let (sn, cs) = yaw.sin_cos();
+        Solid::Box {
+            centre,
+            half,
+            sin: sn,
+            cos: cs,
+        } => {
             let mut v = Vec::with_capacity(8);
             for sx in [-1.0, 1.0] {
                 for sy in [-1.0, 1.0] {
@@ -324,18 +407,20 @@ fn screen_bounds(s: &Solid, cam: &CameraPose, k: &Intrinsics) -> [f64; 4] {
         f64::INFINITY,
         f64::NEG_INFINITY,
     ];
+    let mut z_near = f64::INFINITY;
     for c in &corners {
         let d = c - cam.position;
         if d.dot(&cam.forward) < 0.02 {
             return all;
         }
-        let Some((u, v, _)) = cam.project(k, c) else {
+        let Some((u, v, z)) = cam.project(k, c) else {
             return all;
         };
         b = [b[0].min(u), b[1].max(u), b[2].min(v), b[3].max(v)];
+        z_near = z_near.min(z);
     }
     // Sub-pixel jitter of the rays must not fall outside the bounds.
-    [b[0] - 3.0, b[1] + 3.0, b[2] - 3.0, b[3] + 3.0]
+    ([b[0] - 3.0, b[1] + 3.0, b[2] - 3.0, b[3] + 3.0], z_near)
 }
 
 /// Ray `o + t d` against a solid: the smallest t > 0 and the outward normal there.
@@ -353,9 +438,13 @@ fn intersect(s: &Solid, o: &Vec3, d: &Vec3) -> Option<(f64, Vec3)> {
             }
             Some(((x - o.x) / d.x, Vec3::new(-1.0, 0.0, 0.0)))
         }
-        Solid::Box { centre, half, yaw } => {
+        Solid::Box {
+            centre,
+            half,
+            sin: sn,
+            cos: cs,
+        } => {
             // Into the box frame: rotate by -yaw about Z.
-            let (sn, cs) = yaw.sin_cos();
             let p = o - centre;
             let lo = Vec3::new(cs * p.x + sn * p.y, -sn * p.x + cs * p.y, p.z);
             let ld = Vec3::new(cs * d.x + sn * d.y, -sn * d.x + cs * d.y, d.z);
@@ -501,7 +590,7 @@ mod tests {
         for du in 1..40 {
             let uu = u - 0.05 * 570.3 / hit.z - f64::from(du);
             if let Some(h) = r.cast(uu, v + 30.0, None)
-                && r.in_projector_shadow(&h.point, uu, v + 30.0, h.prim)
+                && r.in_projector_shadow(r.row(v + 30.0).shadow(), &h.point, uu, v + 30.0, h.prim)
             {
                 shadowed += 1;
             }
@@ -530,7 +619,8 @@ mod tests {
         let bx = Solid::Box {
             centre: Vec3::new(2.0, 0.0, 0.5),
             half: Vec3::new(0.1, 0.1, 0.1),
-            yaw: std::f64::consts::FRAC_PI_4,
+            sin: std::f64::consts::FRAC_PI_4.sin(),
+            cos: std::f64::consts::FRAC_PI_4.cos(),
         };
         let (t, _) = intersect(&bx, &o, &d).expect("hit");
         assert!((t - (2.0 - 0.1 * 2f64.sqrt())).abs() < 1e-9, "{t}");

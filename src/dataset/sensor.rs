@@ -25,7 +25,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::catalog::{Catalog, Material};
-use super::render::Renderer;
+use super::render::{Renderer, Row};
 use super::scene::Scene;
 use crate::depth::DepthImage;
 use crate::geometry::Intrinsics;
@@ -66,6 +66,8 @@ pub struct XtionModel {
     pub edge_band_px: u32,
     /// Typical blob diameter, px.
     pub blob_scale_px: f64,
+    /// Size of the patches in which materials and grazing surfaces drop out, px.
+    pub patch_scale_px: f64,
 }
 
 impl XtionModel {
@@ -73,7 +75,7 @@ impl XtionModel {
     pub const CALIBRATED: XtionModel = XtionModel {
         intrinsics: Intrinsics::XTION,
         baseline_m: 0.075,
-        disparity_step_px: 0.12,
+        disparity_step_px: 0.125,
         z_min_m: 0.45,
         z_max_m: 6.0,
         axial_a_m: 0.0012,
@@ -89,10 +91,11 @@ impl XtionModel {
         specular_dropout_oblique: 0.25,
         transparent_dropout: 0.45,
         transparent_see_through: 0.35,
-        blob_fraction: 0.03,
-        edge_blob_fraction: 0.30,
-        edge_band_px: 3,
-        blob_scale_px: 14.0,
+        blob_fraction: 0.006,
+        edge_blob_fraction: 0.45,
+        edge_band_px: 4,
+        blob_scale_px: 20.0,
+        patch_scale_px: 10.0,
     };
 
     /// Axial standard deviation (m) at depth z and incidence theta (rad).
@@ -122,20 +125,65 @@ impl XtionModel {
     }
 }
 
+/// The noise lattice value at (i, j): one multiply-xorshift finaliser, because this
+/// runs several times for every pixel and must cost nanoseconds.
+fn lattice(seed: u64, i: i64, j: i64) -> f64 {
+    let mut h = seed
+        ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (j as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    h = (h ^ (h >> 31)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    h = (h ^ (h >> 29)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    h ^= h >> 32;
+    (h >> 11) as f64 / (1u64 << 53) as f64
+}
+
+fn smoothstep(t: f64) -> f64 {
+    t * t * (3.0 - 2.0 * t)
+}
+
 /// Smooth value noise in [0, 1]: a hashed lattice with smoothstep interpolation.
 pub fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
     let (xf, yf) = (x.floor(), y.floor());
     let (ix, iy) = (xf as i64, yf as i64);
-    let (fx, fy) = (x - xf, y - yf);
-    let lattice = |i: i64, j: i64| {
-        let h = derive_seed(seed, &[i as u64, j as u64]);
-        (h >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let s = |t: f64| t * t * (3.0 - 2.0 * t);
-    let (sx, sy) = (s(fx), s(fy));
-    let a = lattice(ix, iy) + sx * (lattice(ix + 1, iy) - lattice(ix, iy));
-    let b = lattice(ix, iy + 1) + sx * (lattice(ix + 1, iy + 1) - lattice(ix, iy + 1));
+    let (sx, sy) = (smoothstep(x - xf), smoothstep(y - yf));
+    let l = |i, j| lattice(seed, i, j);
+    let a = l(ix, iy) + sx * (l(ix + 1, iy) - l(ix, iy));
+    let b = l(ix, iy + 1) + sx * (l(ix + 1, iy + 1) - l(ix, iy + 1));
     a + sy * (b - a)
+}
+
+/// [`value_noise`] over one image at a fixed scale, with the lattice tabulated once:
+/// the same values, without hashing per pixel.
+struct NoiseGrid {
+    scale: f64,
+    cols: usize,
+    vals: Vec<f64>,
+}
+
+impl NoiseGrid {
+    fn new(seed: u64, scale: f64, width: usize, height: usize) -> Self {
+        let cols = (width as f64 / scale).ceil() as usize + 2;
+        let rows = (height as f64 / scale).ceil() as usize + 2;
+        let mut vals = Vec::with_capacity(cols * rows);
+        for j in 0..rows {
+            for i in 0..cols {
+                vals.push(lattice(seed, i as i64, j as i64));
+            }
+        }
+        Self { scale, cols, vals }
+    }
+
+    /// Noise at pixel (x, y), both non-negative and inside the image.
+    fn at(&self, x: f64, y: f64) -> f64 {
+        let (x, y) = (x / self.scale, y / self.scale);
+        let (xf, yf) = (x.floor(), y.floor());
+        let (i, j) = (xf as usize, yf as usize);
+        let (sx, sy) = (smoothstep(x - xf), smoothstep(y - yf));
+        let l = |i: usize, j: usize| self.vals[j * self.cols + i];
+        let a = l(i, j) + sx * (l(i + 1, j) - l(i, j));
+        let b = l(i, j + 1) + sx * (l(i + 1, j + 1) - l(i, j + 1));
+        a + sy * (b - a)
+    }
 }
 
 /// Two octaves of value noise: irregular, smooth blobs where it is high.
@@ -153,7 +201,7 @@ fn blob_threshold(p: f64) -> f64 {
         let mut v: Vec<f64> = (0..40_000)
             .map(|i| {
                 blob_field(
-                    0x0B10_B5,
+                    0x000B_10B5,
                     f64::from(i % 200) * 3.7,
                     f64::from(i / 200) * 3.7,
                     1.0,
@@ -172,8 +220,8 @@ fn blob_threshold(p: f64) -> f64 {
 
 /// Per-pixel facts of the ideal render, before the noise of the depth values.
 struct Ideal {
-    z: f64,
-    theta: f64,
+    z: f32,
+    theta: f32,
     prim: u16,
 }
 
@@ -186,6 +234,9 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
     let (w, h) = (k.width as usize, k.height as usize);
     let blob_seed = derive_seed(seed, &[0xB10B]);
     let corr_seed = derive_seed(seed, &[0xC022]);
+    let blob1 = NoiseGrid::new(blob_seed, model.blob_scale_px, w, h);
+    let blob2 = NoiseGrid::new(blob_seed ^ 0x5EED, model.blob_scale_px / 2.3, w, h);
+    let corr_grid = NoiseGrid::new(corr_seed, 5.0, w, h);
     let mat_seed = derive_seed(seed, &[0x3A7]);
 
     // Pass 1: geometry through jittered rays, range, shadow, incidence and materials.
@@ -194,8 +245,9 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
         .flat_map_iter(|v| {
             let mut rng = Rng::for_stream(seed, &[1, v as u64]);
             let r = &r;
+            let row = r.row(v as f64);
             (0..w)
-                .map(move |u| pixel(r, model, u as f64, v as f64, &mut rng, mat_seed))
+                .map(move |u| pixel(r, &row, model, u as f64, v as f64, &mut rng, mat_seed))
                 .collect::<Vec<_>>()
         })
         .collect();
@@ -234,12 +286,13 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
             let mut rng = Rng::for_stream(seed, &[2, v as u64]);
             let ideal = &ideal;
             let near_edge = &near_edge;
+            let (blob1, blob2, corr_grid) = (&blob1, &blob2, &corr_grid);
             (0..w)
                 .map(move |u| {
                     let i = v * w + u;
                     let p = ideal[i].as_ref()?;
                     let (x, y) = (u as f64, v as f64);
-                    let blob = blob_field(blob_seed, x, y, model.blob_scale_px);
+                    let blob = 0.7 * blob1.at(x, y) + 0.3 * blob2.at(x, y);
                     let threshold = if near_edge[i] {
                         edge_threshold
                     } else {
@@ -248,12 +301,13 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
                     if blob > threshold {
                         return None;
                     }
-                    let sigma = model.axial_sigma(p.z, p.theta);
+                    let (pz, theta) = (f64::from(p.z), f64::from(p.theta));
+                    let sigma = model.axial_sigma(pz, theta);
                     let c = model.axial_correlated_share;
-                    let corr = 2.0 * value_noise(corr_seed, x / 5.0, y / 5.0) - 1.0;
+                    let corr = 2.0 * corr_grid.at(x, y) - 1.0;
                     // A uniform on [-1, 1] has variance 1/3; scale it to unit variance.
                     let n = (1.0 - c).sqrt() * rng.normal() + c.sqrt() * corr * 3f64.sqrt();
-                    let z = model.quantize(p.z + sigma * n);
+                    let z = model.quantize(pz + sigma * n);
                     if !(model.z_min_m..=model.z_max_m).contains(&z) {
                         return None;
                     }
@@ -273,26 +327,32 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
 /// One pixel's ray with the geometric and material effects; None = no data.
 fn pixel(
     r: &Renderer,
+    row: &Row,
     m: &XtionModel,
     u: f64,
     v: f64,
     rng: &mut Rng,
     mat_seed: u64,
 ) -> Option<Ideal> {
-    // The lateral sigma depends on the incidence, known only after a first cast; the
-    // centre ray gives it.
-    let centre = r.cast(u, v, None)?;
-    let dir = r.camera.pixel_ray(&r.k, u, v).normalize();
-    let theta0 = (-dir.dot(&centre.normal)).clamp(-1.0, 1.0).acos();
-    let sl = m.lateral_sigma_px(theta0) * 0.5; // half: the rest is the edge blobs' doing
-    let (ju, jv) = (u + sl * rng.normal(), v + sl * rng.normal());
-    let mut hit = r.cast(ju, jv, None)?;
+    // Nguyen's lateral sigma grows with incidence, but the incidence is only known
+    // after the cast; the constant term is used for the ray and the rest of the edge
+    // raggedness comes from the edge blobs.
+    // A triangular variate (sum of two uniforms) with the same variance stands in for
+    // the normal: the shape of a sub-pixel jitter does not show, its cost per pixel does.
+    let sl = 0.5 * m.lateral_c_px * 6f64.sqrt();
+    let ju = u + sl * (rng.uniform() + rng.uniform() - 1.0);
+    let jv = v + sl * (rng.uniform() + rng.uniform() - 1.0);
+    let mut hit = r.cast_among(row.camera(), ju, jv, None)?;
     let ray = r.camera.pixel_ray(&r.k, ju, jv).normalize();
-    let mut theta = (-ray.dot(&hit.normal)).clamp(-1.0, 1.0).acos();
+    let mut theta = fast_acos(-ray.dot(&hit.normal));
     if !(m.z_min_m..=m.z_max_m).contains(&hit.z) {
         return None;
     }
-    let patch = value_noise(mat_seed ^ u64::from(hit.prim), u / 6.0, v / 6.0);
+    let patch = value_noise(
+        mat_seed ^ u64::from(hit.prim),
+        u / m.patch_scale_px,
+        v / m.patch_scale_px,
+    );
     match hit.material {
         Material::Matte => {}
         Material::Dark => {
@@ -315,26 +375,45 @@ fn pixel(
                 return None;
             }
             if patch < m.transparent_dropout + m.transparent_see_through {
-                hit = r.cast(ju, jv, Some(hit.prim))?;
-                theta = (-ray.dot(&hit.normal)).clamp(-1.0, 1.0).acos();
+                hit = r.cast_among(row.camera(), ju, jv, Some(hit.prim))?;
+                theta = fast_acos(-ray.dot(&hit.normal));
             }
         }
     }
     let deg = theta.to_degrees();
     if deg > m.grazing_start_deg {
         let p = ((deg - m.grazing_start_deg) / (m.grazing_end_deg - m.grazing_start_deg)).min(1.0);
-        if rng.chance(p) {
+        if value_noise(
+            mat_seed ^ 0x6A2E,
+            u / m.patch_scale_px,
+            v / m.patch_scale_px,
+        ) < p
+        {
             return None;
         }
     }
-    if r.in_projector_shadow(&hit.point, ju, jv, hit.prim) {
+    if r.in_projector_shadow(row.shadow(), &hit.point, ju, jv, hit.prim) {
         return None;
     }
     Some(Ideal {
-        z: hit.z,
-        theta,
+        z: hit.z as f32,
+        theta: theta as f32,
         prim: hit.prim,
     })
+}
+
+/// acos by Abramowitz & Stegun 4.4.45 (error below 7e-5 rad): the incidence angle is
+/// needed per pixel and libm's acos was a tenth of the render time.
+fn fast_acos(x: f64) -> f64 {
+    let x = x.clamp(-1.0, 1.0);
+    let a = x.abs();
+    let r =
+        (1.0 - a).sqrt() * (1.570_728_8 + a * (-0.212_114_4 + a * (0.074_261 - 0.018_729_3 * a)));
+    if x >= 0.0 {
+        r
+    } else {
+        std::f64::consts::PI - r
+    }
 }
 
 /// Marks every pixel within `radius` (Chebyshev) of a marked one.
@@ -399,6 +478,14 @@ mod tests {
             }
             let share = f64::from(n) / 40_000.0;
             assert!((share - p).abs() < 0.6 * p, "asked {p}, got {share}");
+        }
+    }
+
+    #[test]
+    fn fast_acos_is_close() {
+        for i in 0..=200 {
+            let x = -1.0 + f64::from(i) / 100.0;
+            assert!((fast_acos(x) - x.acos()).abs() < 1e-4, "{x}");
         }
     }
 

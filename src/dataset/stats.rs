@@ -326,7 +326,7 @@ pub fn contact_sheet(ds: &Dataset, path: &Path, n: usize) -> Result<usize, Datas
     img.save(path).map_err(|e| {
         DatasetError::Depth(crate::error::DepthError::Write {
             path: path.to_path_buf(),
-            source: e,
+            error: e,
         })
     })?;
     Ok(picked.len())

@@ -1,0 +1,62 @@
+//! The synthetic Xtion frames against real Kinect/Xtion-class frames of
+//! ../shared/data/depth-reference (present on the developers' machines and in CI).
+
+use std::path::PathBuf;
+
+use mmcgan::dataset::calibration::{self, FrameStats, comparison_table, frame_stats, summary};
+use mmcgan::dataset::generate::{self, GenOptions, Preset};
+
+fn reference_dir() -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/depth-reference");
+    p.is_dir().then_some(p)
+}
+
+#[test]
+fn synthetic_frames_match_the_real_sensor_statistics() {
+    let Some(dir) = reference_dir() else {
+        // Without the reference data there is nothing to compare against; the rest of
+        // the suite still runs. Say so loudly rather than pass silently.
+        eprintln!("SKIPPED: ../shared/data/depth-reference not found");
+        return;
+    };
+    let real = calibration::load_reference(&dir).expect("reference frames");
+    assert!(real.len() >= 5, "found {} reference frames", real.len());
+    let real_stats: Vec<FrameStats> = real
+        .iter()
+        .map(|f| {
+            let mut s = frame_stats(&f.image);
+            if !f.raw_values {
+                s.quant_mm_per_m2 = f64::NAN;
+            }
+            s
+        })
+        .collect();
+    let mut opts = GenOptions::new(Preset::Paper, 11);
+    opts.samples = 24;
+    let plan = generate::plan(&opts).expect("plan");
+    let synth: Vec<FrameStats> = plan
+        .samples
+        .iter()
+        .map(|p| frame_stats(&generate::render(&plan.catalog, p, &opts)))
+        .collect();
+    println!("{}", comparison_table(&real_stats, &synth));
+
+    let med = |s: &[FrameStats], f: fn(&FrameStats) -> f64| summary(s, f).0;
+    let ratio = |f: fn(&FrameStats) -> f64| med(&synth, f) / med(&real_stats, f);
+    // Disparity quantization is a property of the sensor: it must agree closely.
+    let q = ratio(|s| s.quant_mm_per_m2);
+    assert!((0.9..1.1).contains(&q), "quantization ratio {q}");
+    // Noise on flat surfaces, near and far.
+    let near = ratio(|s| s.plane_rms_near_mm);
+    let far = ratio(|s| s.plane_rms_far_mm);
+    assert!((0.67..1.5).contains(&near), "near noise ratio {near}");
+    assert!((0.67..1.5).contains(&far), "far noise ratio {far}");
+    // Holes: a similar share of the frame, mostly blobs at depth edges. The real
+    // frames are whole rooms, ours close-ups of furniture, so the bands are wider.
+    let inv = ratio(|s| s.invalid_fraction);
+    assert!((0.4..2.0).contains(&inv), "invalid fraction ratio {inv}");
+    assert!(med(&synth, |s| s.blob_share) > 0.85);
+    assert!(med(&synth, |s| s.edge_hole_share) > 0.8);
+    let regions = ratio(|s| s.holes_per_mpx);
+    assert!((0.33..3.0).contains(&regions), "hole regions ratio {regions}");
+}
