@@ -32,6 +32,35 @@ pub enum DatasetCommand {
     SensorStats(SensorStatsArgs),
     /// Write a text corpus from the instruction grammar (for the paragraph vectors).
     Corpus(CorpusArgs),
+    /// Fit the sensor model's hole parameters to the real reference frames.
+    Calibrate(CalibrateArgs),
+    /// Measure how the instruction grammar covers real human commands (ALFRED goals).
+    LanguageStats(LanguageStatsArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Directory of the real reference frames.
+    #[arg(long, default_value = "../shared/data/depth-reference")]
+    pub real: PathBuf,
+    /// Synthetic frames rendered per candidate parameter set.
+    #[arg(long, default_value_t = 16)]
+    pub samples: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Coordinate-descent rounds over the parameters.
+    #[arg(long, default_value_t = 2)]
+    pub rounds: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct LanguageStatsArgs {
+    /// ALFRED goal table (tab-separated, with task_type, parent_target, task_desc).
+    #[arg(
+        long,
+        default_value = "../shared/data/instructions/alfred/alfred_goals.tsv"
+    )]
+    pub alfred: PathBuf,
 }
 
 #[derive(Debug, Args)]

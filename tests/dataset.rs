@@ -5,17 +5,24 @@ mod common;
 
 use std::path::Path;
 
-use common::{copy_dataset, run, small_dataset, text, walk, SMALL};
+use common::{SMALL, copy_dataset, run, small_dataset, text, walk};
 use mmcgan::dataset::catalog::CARRIED;
 use mmcgan::dataset::format::{Dataset, SAMPLES};
-use mmcgan::dataset::label::{rule, Facts};
-use mmcgan::dataset::language::{mentioned_furniture, InstructionType, LanguageSpec};
+use mmcgan::dataset::label::{Facts, rule};
+use mmcgan::dataset::language::{InstructionType, LanguageSpec, mentioned_furniture};
 
 fn synth(out: &Path, seed: &str, extra: &[&str], threads: Option<&str>) -> std::process::Output {
     let mut cmd = common::bin();
-    cmd.args(["dataset", "synth", "--out", out.to_str().expect("utf-8"), "--seed", seed])
-        .args(["--samples", &SMALL.to_string(), "--quiet"])
-        .args(extra);
+    cmd.args([
+        "dataset",
+        "synth",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--seed",
+        seed,
+    ])
+    .args(["--samples", &SMALL.to_string(), "--quiet"])
+    .args(extra);
     if let Some(t) = threads {
         cmd.env("RAYON_NUM_THREADS", t);
     }
@@ -32,11 +39,19 @@ fn same_seed_gives_the_same_bytes_on_any_thread_count() {
     assert!(synth(&b, "3", &[], Some("2")).status.success());
     assert!(synth(&c, "4", &[], None).status.success());
     let (fa, fb) = (walk(&a), walk(&b));
-    assert_eq!(fa.len(), SMALL + 2, "manifest, samples and one PNG per sample");
+    assert_eq!(
+        fa.len(),
+        SMALL + 2,
+        "manifest, samples and one PNG per sample"
+    );
     assert_eq!(fa.len(), fb.len());
     for (x, y) in fa.iter().zip(&fb) {
         assert_eq!(x.strip_prefix(&a).ok(), y.strip_prefix(&b).ok());
-        assert!(std::fs::read(x).ok() == std::fs::read(y).ok(), "{} differs", x.display());
+        assert!(
+            std::fs::read(x).ok() == std::fs::read(y).ok(),
+            "{} differs",
+            x.display()
+        );
     }
     // And the shared small data set (seed 3, default threads) is the same again.
     let shared = small_dataset();
@@ -71,8 +86,16 @@ fn format_round_trips() {
         let img = ds.load_depth(rec).expect("depth");
         assert_eq!((img.width, img.height), (640, 480));
         let valid = img.data.iter().filter(|d| **d > 0).count();
-        assert!(valid > 640 * 480 / 2, "{}: only {valid} valid pixels", rec.id);
-        assert!(img.data.iter().all(|d| *d == 0 || (450..=6000).contains(d)), "{}", rec.id);
+        assert!(
+            valid > 640 * 480 / 2,
+            "{}: only {valid} valid pixels",
+            rec.id
+        );
+        assert!(
+            img.data.iter().all(|d| *d == 0 || (450..=6000).contains(d)),
+            "{}",
+            rec.id
+        );
         assert!(["train", "valid", "test"].contains(&rec.split.name()));
     }
 }
@@ -82,7 +105,10 @@ fn labels_follow_the_rule_from_the_recorded_facts() {
     let ds = Dataset::open(small_dataset()).expect("open");
     for rec in &ds.samples {
         let f = &rec.facts;
-        let object = CARRIED.iter().position(|c| c.key == f.object).expect("known object");
+        let object = CARRIED
+            .iter()
+            .position(|c| c.key == f.object)
+            .expect("known object");
         let facts = Facts {
             furniture: rec.furniture,
             target_height_m: rec.target_height_m,
@@ -100,9 +126,22 @@ fn labels_follow_the_rule_from_the_recorded_facts() {
         };
         assert_eq!(rule(&facts).class, rec.label_clean, "{}", rec.id);
         // The sentences say what the facts say.
-        assert_eq!(mentioned_furniture(&rec.instruction), f.instruction_furniture, "{}", rec.instruction);
-        assert_eq!(mentioned_furniture(&rec.context), f.context_furniture, "{}", rec.context);
-        assert_eq!(f.instruction_type == InstructionType::Named, f.instruction_furniture.is_some());
+        assert_eq!(
+            mentioned_furniture(&rec.instruction),
+            f.instruction_furniture,
+            "{}",
+            rec.instruction
+        );
+        assert_eq!(
+            mentioned_furniture(&rec.context),
+            f.context_furniture,
+            "{}",
+            rec.context
+        );
+        assert_eq!(
+            f.instruction_type == InstructionType::Named,
+            f.instruction_furniture.is_some()
+        );
         if rec.label != rec.label_clean {
             assert_ne!(format!("{:?}", rec.label_noise), "None", "{}", rec.id);
         }
@@ -122,10 +161,18 @@ fn stats_prints_the_tables_and_writes_a_contact_sheet() {
     ]);
     let out = text(&o);
     assert!(o.status.success(), "{out}");
-    assert!(out.contains("Data collection statistics (tab:data_coll)"), "{out}");
-    assert!(out.contains("Statistics of the data set (tab:data_table)"), "{out}");
+    assert!(
+        out.contains("Data collection statistics (tab:data_coll)"),
+        "{out}"
+    );
+    assert!(
+        out.contains("Statistics of the data set (tab:data_table)"),
+        "{out}"
+    );
     assert!(out.contains("unseen-areas"), "{out}");
-    let sum_line = out.lines().find(|l| l.starts_with("Sum ") && l.trim_end().ends_with(&SMALL.to_string()));
+    let sum_line = out
+        .lines()
+        .find(|l| l.starts_with("Sum ") && l.trim_end().ends_with(&SMALL.to_string()));
     assert!(sum_line.is_some(), "{out}");
     let img = image::open(&sheet).expect("sheet is an image");
     assert!(img.width() >= 1300 && img.height() >= 300);
@@ -144,7 +191,10 @@ fn damaged(setup: impl FnOnce(&Path)) -> String {
 #[test]
 fn stats_names_the_damage() {
     let out = damaged(|d| std::fs::remove_file(d.join("depth/s000005.png")).expect("rm"));
-    assert!(out.contains("sample s000005") && out.contains("missing"), "{out}");
+    assert!(
+        out.contains("sample s000005") && out.contains("missing"),
+        "{out}"
+    );
 
     let out = damaged(|d| {
         let p = d.join(SAMPLES);
@@ -158,12 +208,20 @@ fn stats_names_the_damage() {
         let img = mmcgan::depth::DepthImage::new(320, 240, vec![1000; 320 * 240]).expect("img");
         img.write_png(&d.join("depth/s000007.png")).expect("write");
     });
-    assert!(out.contains("sample s000007") && out.contains("320x240"), "{out}");
+    assert!(
+        out.contains("sample s000007") && out.contains("320x240"),
+        "{out}"
+    );
 
     let out = damaged(|d| {
-        image::RgbImage::new(640, 480).save(d.join("depth/s000001.png")).expect("save");
+        image::RgbImage::new(640, 480)
+            .save(d.join("depth/s000001.png"))
+            .expect("save");
     });
-    assert!(out.contains("sample s000001") && out.contains("16-bit"), "{out}");
+    assert!(
+        out.contains("sample s000001") && out.contains("16-bit"),
+        "{out}"
+    );
 
     let out = damaged(|d| {
         let p = d.join(SAMPLES);
@@ -185,7 +243,14 @@ fn bad_arguments_fail_clearly_and_leave_nothing_behind() {
     assert!(!o.status.success());
     assert!(text(&o).contains("unknown preset 'huge'"), "{}", text(&o));
 
-    let o = common::run(&["dataset", "synth", "--out", out.to_str().expect("utf-8"), "--samples", "0"]);
+    let o = common::run(&[
+        "dataset",
+        "synth",
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--samples",
+        "0",
+    ]);
     assert!(!o.status.success());
     assert!(text(&o).contains("at least"), "{}", text(&o));
     assert!(!out.exists(), "no directory is created for a refused run");
@@ -196,7 +261,12 @@ fn bad_arguments_fail_clearly_and_leave_nothing_behind() {
     let o = synth(&out, "1", &[], None);
     assert!(!o.status.success());
     assert!(text(&o).contains("--force"), "{}", text(&o));
-    assert_eq!(std::fs::read_to_string(out.join("keep.txt")).ok().as_deref(), Some("mine"));
+    assert_eq!(
+        std::fs::read_to_string(out.join("keep.txt"))
+            .ok()
+            .as_deref(),
+        Some("mine")
+    );
     let o = synth(&out, "1", &["--force"], None);
     assert!(o.status.success(), "{}", text(&o));
     assert!(!out.join("keep.txt").exists() && out.join("manifest.json").exists());
@@ -225,7 +295,11 @@ fn large_preset_uses_more_furniture_with_the_same_generator() {
     assert!(o.status.success(), "{}", text(&o));
     let ds = Dataset::open(&out).expect("open");
     assert_eq!(ds.manifest.preset, "large");
-    assert!(ds.manifest.areas.len() > 41, "{} areas", ds.manifest.areas.len());
+    assert!(
+        ds.manifest.areas.len() > 41,
+        "{} areas",
+        ds.manifest.areas.len()
+    );
     let paper = mmcgan::dataset::generate::Preset::Large.default_samples();
     assert!(paper >= 20_000);
 }
@@ -234,11 +308,22 @@ fn large_preset_uses_more_furniture_with_the_same_generator() {
 fn corpus_writes_the_requested_sentences() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let path = tmp.path().join("corpus.txt");
-    let o = run(&["dataset", "corpus", "--out", path.to_str().expect("utf-8"), "--sentences", "20000"]);
+    let o = run(&[
+        "dataset",
+        "corpus",
+        "--out",
+        path.to_str().expect("utf-8"),
+        "--sentences",
+        "20000",
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     let text = std::fs::read_to_string(&path).expect("read");
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 20_000);
     let distinct: std::collections::HashSet<&&str> = lines.iter().collect();
-    assert!(distinct.len() > 8_000, "{} distinct sentences", distinct.len());
+    assert!(
+        distinct.len() > 8_000,
+        "{} distinct sentences",
+        distinct.len()
+    );
 }

@@ -58,5 +58,8 @@ fn synthetic_frames_match_the_real_sensor_statistics() {
     assert!(med(&synth, |s| s.blob_share) > 0.85);
     assert!(med(&synth, |s| s.edge_hole_share) > 0.8);
     let regions = ratio(|s| s.holes_per_mpx);
-    assert!((0.33..3.0).contains(&regions), "hole regions ratio {regions}");
+    assert!(
+        (0.33..3.0).contains(&regions),
+        "hole regions ratio {regions}"
+    );
 }

@@ -5,10 +5,14 @@ use std::io::{BufWriter, Write};
 use anyhow::{Context, bail};
 use rayon::prelude::*;
 
-use crate::cli::{CorpusArgs, DatasetCommand, SensorStatsArgs, StatsArgs, SynthArgs};
+use crate::cli::{
+    CalibrateArgs, CorpusArgs, DatasetCommand, LanguageStatsArgs, SensorStatsArgs, StatsArgs,
+    SynthArgs,
+};
 use mmcgan::dataset::calibration::{self, FrameStats};
 use mmcgan::dataset::format::Dataset;
 use mmcgan::dataset::generate::{self, GenOptions, Preset};
+use mmcgan::dataset::sensor::XtionModel;
 use mmcgan::dataset::{language, stats};
 
 pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
@@ -17,6 +21,8 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
         DatasetCommand::Stats(a) => stats_cmd(a),
         DatasetCommand::SensorStats(a) => sensor_stats(a),
         DatasetCommand::Corpus(a) => corpus(a),
+        DatasetCommand::LanguageStats(a) => language_stats(a),
+        DatasetCommand::Calibrate(a) => calibrate(a),
     }
 }
 
@@ -55,16 +61,28 @@ fn stats_cmd(a: StatsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn sensor_stats(a: SensorStatsArgs) -> anyhow::Result<()> {
-    let real = calibration::load_reference(&a.real)
-        .with_context(|| format!("reading the reference frames in {}", a.real.display()))?;
+/// The reference frames and their statistics; resampled frames say nothing of
+/// quantization, so theirs is left out.
+fn real_stats(dir: &std::path::Path) -> anyhow::Result<Vec<(String, FrameStats)>> {
+    let real = calibration::load_reference(dir)
+        .with_context(|| format!("reading the reference frames in {}", dir.display()))?;
     if real.is_empty() {
-        bail!("no reference frames found in {}", a.real.display());
+        bail!("no reference frames found in {}", dir.display());
     }
-    let real_stats: Vec<(String, FrameStats)> = real
+    Ok(real
         .par_iter()
-        .map(|f| (f.name.clone(), calibration::frame_stats(&f.image)))
-        .collect();
+        .map(|f| {
+            let mut s = calibration::frame_stats(&f.image);
+            if !f.raw_values {
+                s.quant_mm_per_m2 = f64::NAN;
+            }
+            (f.name.clone(), s)
+        })
+        .collect())
+}
+
+fn sensor_stats(a: SensorStatsArgs) -> anyhow::Result<()> {
+    let real = real_stats(&a.real)?;
     let synth: Vec<FrameStats> = match &a.synthetic {
         Some(dir) => {
             let ds = Dataset::open(dir).with_context(|| format!("reading {}", dir.display()))?;
@@ -74,29 +92,60 @@ fn sensor_stats(a: SensorStatsArgs) -> anyhow::Result<()> {
                 .map(|r| ds.load_depth(r).map(|img| calibration::frame_stats(&img)))
                 .collect::<Result<_, _>>()?
         }
-        None => synthetic_stats(a.samples, a.seed)?,
+        None => synthetic_stats(a.samples, a.seed, &XtionModel::CALIBRATED)?,
     };
     println!("Real reference frames ({}):", a.real.display());
-    println!("{}", calibration::frames_table(&real_stats));
-    let raw: Vec<FrameStats> = real
-        .iter()
-        .zip(&real_stats)
-        .map(|(f, s)| {
-            let mut s = s.1;
-            if !f.raw_values {
-                s.quant_mm_per_m2 = f64::NAN; // resampled values say nothing of quantization
-            }
-            s
-        })
-        .collect();
+    println!("{}", calibration::frames_table(&real));
+    let real: Vec<FrameStats> = real.into_iter().map(|r| r.1).collect();
     println!("Real against synthetic (median [min, max] over frames):");
-    println!("{}", calibration::comparison_table(&raw, &synth));
+    println!("{}", calibration::comparison_table(&real, &synth));
+    Ok(())
+}
+
+fn calibrate(a: CalibrateArgs) -> anyhow::Result<()> {
+    let real: Vec<FrameStats> = real_stats(&a.real)?.into_iter().map(|r| r.1).collect();
+    let mut opts = GenOptions::new(Preset::Paper, a.seed);
+    opts.samples = a.samples.max(generate::MIN_SAMPLES);
+    let plan = generate::plan(&opts)?;
+    let render = |m: &XtionModel| -> Vec<FrameStats> {
+        let o = GenOptions {
+            sensor: *m,
+            ..opts.clone()
+        };
+        plan.samples
+            .par_iter()
+            .take(a.samples)
+            .map(|p| calibration::frame_stats(&generate::render(&plan.catalog, p, &o)))
+            .collect()
+    };
+    let (best, loss, log) = calibration::fit_holes(&real, XtionModel::CALIBRATED, a.rounds, render);
+    for step in &log {
+        println!(
+            "{:<20} {:>8.3}  loss {:.4}",
+            step.parameter, step.value, step.loss
+        );
+    }
+    println!("best loss {loss:.4} with:");
+    println!(
+        "  blob_fraction {}, edge_blob_fraction {}, blob_scale_px {}, edge_band_px {}, edge_speckle {}",
+        best.blob_fraction,
+        best.edge_blob_fraction,
+        best.blob_scale_px,
+        best.edge_band_px,
+        best.edge_speckle
+    );
+    println!("{}", calibration::comparison_table(&real, &render(&best)));
     Ok(())
 }
 
 /// Statistics of freshly rendered frames of the paper preset.
-pub fn synthetic_stats(n: usize, seed: u64) -> anyhow::Result<Vec<FrameStats>> {
+pub fn synthetic_stats(
+    n: usize,
+    seed: u64,
+    sensor: &XtionModel,
+) -> anyhow::Result<Vec<FrameStats>> {
     let mut opts = GenOptions::new(Preset::Paper, seed);
+    opts.sensor = *sensor;
     opts.samples = n.max(generate::MIN_SAMPLES);
     let plan = generate::plan(&opts)?;
     Ok(plan
@@ -115,5 +164,46 @@ fn corpus(a: CorpusArgs) -> anyhow::Result<()> {
         .and_then(|_| w.flush())
         .with_context(|| format!("writing {}", a.out.display()))?;
     eprintln!("wrote {} sentences to {}", a.sentences, a.out.display());
+    Ok(())
+}
+
+fn language_stats(a: LanguageStatsArgs) -> anyhow::Result<()> {
+    let tsv = std::fs::read_to_string(&a.alfred)
+        .with_context(|| format!("reading {}", a.alfred.display()))?;
+    let real = language::read_alfred_goals(&tsv);
+    if real.is_empty() {
+        bail!(
+            "{}: no pick-and-place goals found (is it alfred_goals.tsv?)",
+            a.alfred.display()
+        );
+    }
+    let c = language::coverage(&real);
+    println!(
+        "Grammar against {} real pick-and-place goals ({}):",
+        c.sentences,
+        a.alfred.display()
+    );
+    println!(
+        "  leading verb used by the grammar:        {:.1} %",
+        100.0 * c.leading_verb
+    );
+    println!(
+        "  target furniture named in our words:     {:.1} % of {} goals whose receptacle is a table, desk, drawer or shelf",
+        100.0 * c.furniture_found,
+        c.furniture_sentences
+    );
+    println!(
+        "  words also in the grammar's vocabulary:  {:.1} %",
+        100.0 * c.word_coverage
+    );
+    let missing: Vec<String> = c
+        .missing_verbs
+        .iter()
+        .map(|(w, n)| format!("{w} ({n})"))
+        .collect();
+    println!(
+        "  most frequent leading words it lacks:    {}",
+        missing.join(", ")
+    );
     Ok(())
 }

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
+use super::sensor::XtionModel;
 use crate::depth::DepthImage;
 use crate::error::DepthError;
 
@@ -419,6 +420,108 @@ pub fn frames_table(frames: &[(String, FrameStats)]) -> String {
         );
     }
     s
+}
+
+/// The hole statistics the blob and edge parameters are fitted to, with weights. The
+/// invalid fraction weighs less: the real frames are whole rooms with far walls and
+/// windows, ours close-ups of furniture, so part of the difference is the scene.
+const HOLE_TERMS: [(Getter, f64); 6] = [
+    (|s| s.invalid_fraction, 0.5),
+    (|s| s.holes_per_mpx, 1.0),
+    (|s| s.hole_median_px, 1.0),
+    (|s| s.hole_p90_px, 1.0),
+    (|s| 1.0 - s.blob_share, 0.5),
+    (|s| 1.0 - s.edge_hole_share, 0.5),
+];
+
+/// Weighted sum of squared log ratios of synthetic to real medians.
+pub fn hole_loss(real: &[FrameStats], synth: &[FrameStats]) -> f64 {
+    HOLE_TERMS
+        .iter()
+        .map(|(f, w)| {
+            let (r, s) = (summary(real, f).0.max(1e-4), summary(synth, f).0.max(1e-4));
+            w * (s / r).ln().powi(2)
+        })
+        .sum()
+}
+
+/// One step of the fit: the parameters tried and the loss they gave.
+#[derive(Debug, Clone, Serialize)]
+pub struct FitStep {
+    pub parameter: &'static str,
+    pub value: f64,
+    pub loss: f64,
+}
+
+type Knob = (&'static str, fn(&mut XtionModel, f64), &'static [f64]);
+
+/// The parameters of the hole model and the values the fit tries.
+const KNOBS: [Knob; 5] = [
+    (
+        "blob_fraction",
+        |m, v| m.blob_fraction = v,
+        &[0.001, 0.002, 0.004, 0.008, 0.016],
+    ),
+    (
+        "edge_blob_fraction",
+        |m, v| m.edge_blob_fraction = v,
+        &[0.25, 0.4, 0.55, 0.7, 0.85],
+    ),
+    (
+        "blob_scale_px",
+        |m, v| m.blob_scale_px = v,
+        &[8.0, 12.0, 16.0, 20.0, 28.0],
+    ),
+    (
+        "edge_band_px",
+        |m, v| m.edge_band_px = v as u32,
+        &[2.0, 3.0, 4.0, 6.0, 8.0],
+    ),
+    (
+        "edge_speckle",
+        |m, v| m.edge_speckle = v,
+        &[0.0, 0.02, 0.05, 0.1, 0.2],
+    ),
+];
+
+/// Fits the hole parameters of `start` to the real statistics by coordinate descent
+/// over a small grid per parameter; `render` gives the statistics of synthetic frames
+/// for a model. Deterministic for a deterministic `render`.
+pub fn fit_holes(
+    real: &[FrameStats],
+    start: XtionModel,
+    rounds: usize,
+    render: impl Fn(&XtionModel) -> Vec<FrameStats>,
+) -> (XtionModel, f64, Vec<FitStep>) {
+    let mut best = start;
+    let mut best_loss = hole_loss(real, &render(&best));
+    let mut log = vec![FitStep {
+        parameter: "start",
+        value: f64::NAN,
+        loss: best_loss,
+    }];
+    for _ in 0..rounds {
+        for (name, set, values) in KNOBS {
+            for &v in values {
+                let mut m = best;
+                set(&mut m, v);
+                if m == best {
+                    continue;
+                }
+                let loss = hole_loss(real, &render(&m));
+                log.push(FitStep {
+                    parameter: name,
+                    value: v,
+                    loss,
+                });
+                if loss < best_loss {
+                    best = m;
+                    best_loss = loss;
+                }
+            }
+        }
+    }
+    (best, best_loss, log)
 }
 
 #[cfg(test)]

@@ -252,16 +252,24 @@ pub fn instruction(spec: &LanguageSpec, rng: &mut Rng) -> String {
             let fthe = if rng.chance(0.1) { article(f) } else { "the" };
             match rng.below(11) {
                 0 | 1 => format!("{polite}{} {the} {obj} {p} {fthe} {f}", rng.pick(PUT)),
-                2 => format!("{polite}{} {the} {obj} to {fthe} {f}", rng.pick(MOVE)),
+                2 if question || rng.chance(0.85) => {
+                    format!("{polite}{} {the} {obj} to {fthe} {f}", rng.pick(MOVE))
+                }
+                // The goal-statement style people also write ("To put the ... in ...").
+                2 => format!("to {} {the} {obj} {p} {fthe} {f}", rng.pick(PUT)),
                 3 => format!(
                     "{polite}{} {the} {obj} to the {room} and {} {p} {fthe} {f}",
                     rng.pick(MOVE),
                     rng.pick(PUT_DOWN)
                 ),
                 4 if !question => format!("{p} {fthe} {f}, {polite}{} {the} {obj}", rng.pick(PUT)),
-                5 => format!(
+                5 if rng.chance(0.5) => format!(
                     "{polite}{} {the} {obj} {p} {fthe} {f} in the {room}",
                     rng.pick(PUT)
+                ),
+                5 => format!(
+                    "{polite}{} {the} {obj} from the {room} to {fthe} {f}",
+                    rng.pick(MOVE)
                 ),
                 6 => format!(
                     "{polite}{} {the} {obj} over to {fthe} {f} and {}",
@@ -450,11 +458,117 @@ pub fn mentioned_furniture(text: &str) -> Option<FurnitureKind> {
         Some(FurnitureKind::Shelf)
     } else if has(&["desk", "desks", "workstation"]) {
         Some(FurnitureKind::Desk)
-    } else if has(&["table", "tables"]) {
+    } else if has(&["table", "tables", "nightstand"]) || lower.contains("night stand") {
         Some(FurnitureKind::Table)
     } else {
         None
     }
+}
+
+/// How well the grammar covers real human phrasings (`mmcgan dataset language-stats`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Coverage {
+    pub sentences: usize,
+    /// Share of sentences whose leading verb the grammar also uses.
+    pub leading_verb: f64,
+    /// Sentences whose target furniture is one of our kinds...
+    pub furniture_sentences: usize,
+    /// ...and the share of them in which our furniture words find that kind.
+    pub furniture_found: f64,
+    /// Share of all words of the sentences that the grammar's vocabulary has.
+    pub word_coverage: f64,
+    /// The most frequent leading verbs the grammar lacks, with counts.
+    pub missing_verbs: Vec<(String, usize)>,
+}
+
+fn words(text: &str) -> Vec<String> {
+    text.to_ascii_lowercase()
+        .split(|c: char| !c.is_ascii_alphabetic() && c != '\'')
+        .filter(|w| !w.is_empty())
+        .map(|w| w.to_string())
+        .collect()
+}
+
+/// The vocabulary of the grammar, read off a large sample of its output.
+pub fn grammar_vocabulary(seed: u64, sentences: usize) -> std::collections::HashSet<String> {
+    let mut rng = Rng::for_stream(seed, &[0x70CA]);
+    let mut vocab = std::collections::HashSet::new();
+    for _ in 0..sentences {
+        let spec = random_spec(&mut rng);
+        vocab.extend(words(&instruction(&spec, &mut rng)));
+        vocab.extend(words(&context(&spec, &mut rng)));
+    }
+    vocab
+}
+
+/// Measures the grammar against real sentences, each with the furniture kind it
+/// targets where known.
+pub fn coverage(real: &[(String, Option<FurnitureKind>)]) -> Coverage {
+    let vocab = grammar_vocabulary(1, 200_000);
+    let skip = ["please", "to", "you", "then", "and", "go", "now"];
+    let (mut lead, mut total_words, mut known_words) = (0usize, 0usize, 0usize);
+    let (mut furn, mut found) = (0usize, 0usize);
+    let mut missing: std::collections::HashMap<String, usize> = Default::default();
+    for (text, target) in real {
+        let w = words(text);
+        total_words += w.len();
+        known_words += w.iter().filter(|x| vocab.contains(*x)).count();
+        if let Some(first) = w.iter().find(|x| !skip.contains(&x.as_str())) {
+            if vocab.contains(first) {
+                lead += 1;
+            } else {
+                *missing.entry(first.clone()).or_default() += 1;
+            }
+        }
+        if let Some(kind) = target {
+            furn += 1;
+            if mentioned_furniture(text) == Some(*kind) {
+                found += 1;
+            }
+        }
+    }
+    let mut missing_verbs: Vec<(String, usize)> = missing.into_iter().collect();
+    missing_verbs.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(&b.0)));
+    missing_verbs.truncate(10);
+    let n = real.len().max(1) as f64;
+    Coverage {
+        sentences: real.len(),
+        leading_verb: lead as f64 / n,
+        furniture_sentences: furn,
+        furniture_found: found as f64 / furn.max(1) as f64,
+        word_coverage: known_words as f64 / total_words.max(1) as f64,
+        missing_verbs,
+    }
+}
+
+/// Reads the ALFRED goal table (`alfred_goals.tsv`): the pick-and-place goals, with
+/// the receptacle mapped to our furniture kinds where it is one.
+pub fn read_alfred_goals(tsv: &str) -> Vec<(String, Option<FurnitureKind>)> {
+    let mut lines = tsv.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split('\t').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name);
+    let (Some(tt), Some(pt), Some(desc)) =
+        (col("task_type"), col("parent_target"), col("task_desc"))
+    else {
+        return Vec::new();
+    };
+    lines
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split('\t').collect();
+            let task = *f.get(tt)?;
+            if !task.starts_with("pick_and_place") && !task.starts_with("pick_two_obj") {
+                return None;
+            }
+            let kind = match *f.get(pt)? {
+                "DiningTable" | "SideTable" | "CoffeeTable" => Some(FurnitureKind::Table),
+                "Desk" => Some(FurnitureKind::Desk),
+                "Drawer" => Some(FurnitureKind::Drawer),
+                "Shelf" => Some(FurnitureKind::Shelf),
+                _ => None,
+            };
+            Some((f.get(desc)?.to_string(), kind))
+        })
+        .collect()
 }
 
 #[cfg(test)]

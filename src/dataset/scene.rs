@@ -212,7 +212,7 @@ pub fn sample_robot(cat: &Catalog, area: &Area, rng: &mut Rng) -> RobotPose {
     let inst = &cat.instances[area.instance];
     let standoff = match inst.kind {
         FurnitureKind::Table | FurnitureKind::Desk => rng.range(0.32, 0.55),
-        FurnitureKind::Drawer => rng.range(0.30, 0.50),
+        FurnitureKind::Drawer => rng.range(0.38, 0.58),
         FurnitureKind::Shelf => rng.range(0.45, 0.75),
     };
     let lateral = 0.06 * rng.normal();

@@ -12,7 +12,7 @@
 //! 5. materials: dark surfaces absorb, specular ones saturate near normal incidence and
 //!    are patchy, transparent ones drop out or show what lies behind;
 //! 6. blob holes: smooth random blobs of missing data, denser near depth edges (the
-//!    black blobs the paper describes);
+//!    black blobs the paper describes), and single lost pixels along edges;
 //! 7. axial noise (Nguyen et al. 2012: sigma_z = 1.2 mm + 1.9 mm (z - 0.4)^2 plus an
 //!    incidence term), part per pixel and part spatially correlated;
 //! 8. disparity quantization: the sensor measures disparity in 1/8 px steps, so depth
@@ -68,10 +68,16 @@ pub struct XtionModel {
     pub blob_scale_px: f64,
     /// Size of the patches in which materials and grazing surfaces drop out, px.
     pub patch_scale_px: f64,
+    /// Probability that a single pixel within `edge_band_px` of an edge is lost.
+    pub edge_speckle: f64,
 }
 
 impl XtionModel {
-    /// Calibrated defaults (`mmcgan dataset sensor-stats` prints the comparison).
+    /// Calibrated defaults. The optics, noise and quantization are the literature's
+    /// and the sensor's (quantization checked against the real frames); the hole
+    /// parameters (`blob_fraction` to `edge_speckle`) are the fit of
+    /// `mmcgan dataset calibrate --samples 16 --rounds 2` to the real reference frames.
+    /// `mmcgan dataset sensor-stats` prints the comparison.
     pub const CALIBRATED: XtionModel = XtionModel {
         intrinsics: Intrinsics::XTION,
         baseline_m: 0.075,
@@ -91,11 +97,12 @@ impl XtionModel {
         specular_dropout_oblique: 0.25,
         transparent_dropout: 0.45,
         transparent_see_through: 0.35,
-        blob_fraction: 0.006,
-        edge_blob_fraction: 0.45,
-        edge_band_px: 4,
-        blob_scale_px: 20.0,
+        blob_fraction: 0.001,
+        edge_blob_fraction: 0.85,
+        edge_band_px: 3,
+        blob_scale_px: 12.0,
         patch_scale_px: 10.0,
+        edge_speckle: 0.02,
     };
 
     /// Axial standard deviation (m) at depth z and incidence theta (rad).
@@ -222,7 +229,6 @@ fn blob_threshold(p: f64) -> f64 {
 struct Ideal {
     z: f32,
     theta: f32,
-    prim: u16,
 }
 
 /// Renders a scene and passes it through the sensor model: the frame the Xtion would
@@ -252,7 +258,9 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
         })
         .collect();
 
-    // Depth edges: a jump of more than 4 % to a neighbour, or a neighbour without data.
+    // Depth edges: a jump of more than 3 % to a neighbour, or a neighbour without data.
+    // Creases (floor meets wall, box stands on table) are continuous in depth and give
+    // the sensor no trouble, so they are no edges.
     let edge: Vec<bool> = (0..w * h)
         .into_par_iter()
         .map(|i| {
@@ -266,10 +274,7 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
                 }
                 match &ideal[vv as usize * w + uu as usize] {
                     None => e = true,
-                    Some(q) => {
-                        e |= (q.z - p.z).abs() > 0.04 * p.z
-                            || q.prim != p.prim && (q.z - p.z).abs() > 0.01
-                    }
+                    Some(q) => e |= (q.z - p.z).abs() > 0.03 * p.z,
                 }
             }
             e
@@ -299,6 +304,10 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
                         plain_threshold
                     };
                     if blob > threshold {
+                        return None;
+                    }
+                    // Single lost pixels along edges, where the pattern is ambiguous.
+                    if near_edge[i] && rng.chance(model.edge_speckle) {
                         return None;
                     }
                     let (pz, theta) = (f64::from(p.z), f64::from(p.theta));
@@ -398,7 +407,6 @@ fn pixel(
     Some(Ideal {
         z: hit.z as f32,
         theta: theta as f32,
-        prim: hit.prim,
     })
 }
 
