@@ -47,16 +47,20 @@ pub mod hsr {
     pub const HEAD_PAN_MAX: f64 = 1.75;
 
     /// Height of the head RGB-D sensor above the floor (m) from the arm lift joint
-    /// (the torso mimics it at half the rate) and the head tilt, following the head v3
-    /// URDF: the tilt axis sits 0.752 m + 0.5 lift above the floor and the optical
-    /// centre is 0.248 m above and 0.079 m in front of it.
+    /// (the torso mimics it at half the rate) and the head tilt: the approximation of
+    /// the head v3 URDF in ../shared/FIELD-NOTES.md,
+    /// `0.752 + 0.5 lift + 0.248 cos(tilt) - 0.079 sin(tilt)`. As a rotation about the
+    /// tilt axis (0.752 m + 0.5 lift above the floor) it places the optical centre
+    /// 0.248 m above and 0.079 m behind the axis at tilt 0. A TF lookup on the robot is
+    /// authoritative.
     pub fn camera_height(arm_lift: f64, head_tilt: f64) -> f64 {
         0.752 + 0.5 * arm_lift + 0.248 * head_tilt.cos() - 0.079 * head_tilt.sin()
     }
 
-    /// Horizontal offset (m) of the optical centre in front of the tilt axis.
+    /// Horizontal offset (m) of the optical centre ahead of the tilt axis, from the same
+    /// rotation as [`camera_height`]: looking down swings the camera forward.
     pub fn camera_forward_offset(head_tilt: f64) -> f64 {
-        0.079 * head_tilt.cos() + 0.248 * head_tilt.sin()
+        -0.079 * head_tilt.cos() - 0.248 * head_tilt.sin()
     }
 }
 
@@ -119,6 +123,21 @@ mod tests {
         let high = hsr::camera_height(hsr::ARM_LIFT_MAX, 0.0);
         assert!((low - 1.0).abs() < 0.01, "{low}");
         assert!((high - 1.345).abs() < 0.01, "{high}");
+    }
+
+    #[test]
+    fn camera_offsets_are_one_rigid_rotation() {
+        // The optical centre stays at a fixed distance from the tilt axis.
+        let r = (0.248f64.powi(2) + 0.079f64.powi(2)).sqrt();
+        for t in [-1.5, -0.8, -0.3, 0.0, 0.4] {
+            let up = hsr::camera_height(0.0, t) - 0.752;
+            let fwd = hsr::camera_forward_offset(t);
+            assert!(((up * up + fwd * fwd).sqrt() - r).abs() < 1e-12);
+        }
+        assert!(
+            hsr::camera_forward_offset(-0.8) > 0.1,
+            "looking down moves it forward"
+        );
     }
 
     #[test]

@@ -53,6 +53,8 @@ pub struct SampleFacts {
     pub space_needed_m: f64,
     pub space_ratio: f64,
     pub occupied_fraction: f64,
+    /// Share of the area (surface or what stands on it) that the camera sees.
+    pub area_visible_fraction: f64,
     /// Free height above the area; null when nothing is above it.
     pub clearance_m: Option<f64>,
     pub reach_depth_m: f64,

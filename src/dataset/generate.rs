@@ -22,6 +22,7 @@ use super::format::{
 };
 use super::label::{Class, Facts, NoiseKind, NoiseModel, Verdict, noisy_label, rule};
 use super::language::{self, ContextType, InstructionType, LanguageSpec};
+use super::render::{Renderer, area_visible_fraction};
 use super::scene::{Layout, Scene, sample_obstacles, sample_robot};
 use super::sensor::{XtionModel, capture};
 use crate::error::DatasetError;
@@ -127,6 +128,8 @@ pub struct Planned {
     pub noise: NoiseKind,
     pub split: Split,
     pub split_unseen: Split,
+    /// See [`super::render::area_visible_fraction`].
+    pub visible_fraction: f64,
 }
 
 /// Splits `total` in proportion to `weights` with largest-remainder rounding.
@@ -268,7 +271,10 @@ fn plan_one(
     let mut text_rng = Rng::for_stream(opts.seed, &[0x7E87, index as u64]);
     let instruction = language::instruction(&spec, &mut text_rng);
     let context = language::context(&spec, &mut text_rng);
+    let renderer = Renderer::new(cat, &scene, opts.sensor.intrinsics, opts.sensor.baseline_m);
+    let visible_fraction = area_visible_fraction(cat, &scene, &renderer);
     Planned {
+        visible_fraction,
         index,
         scene,
         spec,
@@ -444,6 +450,7 @@ pub fn record(cat: &Catalog, p: &Planned) -> SampleRecord {
             space_needed_m: round6(p.verdict.space_needed_m),
             space_ratio: round6(p.verdict.space_ratio),
             occupied_fraction: round6(p.scene.occupied_fraction(cat)),
+            area_visible_fraction: round6(p.visible_fraction),
             clearance_m: a.clearance.is_finite().then(|| round6(a.clearance)),
             reach_depth_m: round6(p.facts.reach_depth_m),
             standoff_m: round6(r.standoff),

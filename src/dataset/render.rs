@@ -356,6 +356,47 @@ impl Renderer {
     }
 }
 
+/// Share of the target area whose content the camera sees: for cells of 2 cm, the
+/// top of whatever stands there (the surface or an obstacle on it) must be inside the
+/// image and the first thing its ray meets. Shelf levels seen from above, drawers
+/// seen from the side and areas behind tall clutter score low; the label rule does
+/// not use it, it is recorded so that learning can tell what the image can show.
+pub fn area_visible_fraction(cat: &Catalog, scene: &Scene, r: &Renderer) -> f64 {
+    let a = &cat.areas[scene.area];
+    let step = 0.02;
+    let (nx, ny) = (
+        ((a.x1 - a.x0) / step) as usize,
+        ((a.y1 - a.y0) / step) as usize,
+    );
+    let (mut seen, mut total) = (0usize, 0usize);
+    for i in 0..nx {
+        for j in 0..ny {
+            let x = a.x0 + (i as f64 + 0.5) * step;
+            let y = a.y0 + (j as f64 + 0.5) * step;
+            let top = scene
+                .obstacles
+                .iter()
+                .filter(|o| o.on_area && o.covers(x, y))
+                .map(|o| o.z + o.size[2])
+                .fold(a.height, f64::max);
+            total += 1;
+            let p = scene.to_world(cat, x, y, top);
+            let Some((u, v, z)) = r.camera.project(&r.k, &p) else {
+                continue;
+            };
+            if u < 0.0 || v < 0.0 || u >= f64::from(r.k.width) || v >= f64::from(r.k.height) {
+                continue;
+            }
+            if let Some(hit) = r.cast(u, v, None)
+                && hit.z >= z - 0.01
+            {
+                seen += 1;
+            }
+        }
+    }
+    seen as f64 / total.max(1) as f64
+}
+
 /// Conservative pixel bounds of a solid and its nearest corner depth; unbounded when
 /// any corner is behind the camera.
 fn screen_bounds(s: &Solid, cam: &CameraPose, k: &Intrinsics) -> ([f64; 4], f64) {
@@ -601,6 +642,17 @@ mod tests {
         );
         let ideal = r.ideal_depth();
         assert!(ideal.iter().all(|z| z.is_finite() && *z >= 0.0));
+        let seen = area_visible_fraction(&cat, &scene, &r);
+        assert!(
+            (0.5..=1.0).contains(&seen),
+            "most of a desk top is in view: {seen}"
+        );
+        let (_, empty) = desk_scene(vec![]);
+        let r0 = Renderer::new(&cat, &empty, Intrinsics::XTION, 0.075);
+        assert!(
+            area_visible_fraction(&cat, &empty, &r0) >= seen,
+            "the box hides some"
+        );
     }
 
     #[test]

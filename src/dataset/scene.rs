@@ -212,13 +212,17 @@ pub fn sample_robot(cat: &Catalog, area: &Area, rng: &mut Rng) -> RobotPose {
     let inst = &cat.instances[area.instance];
     let standoff = match inst.kind {
         FurnitureKind::Table | FurnitureKind::Desk => rng.range(0.32, 0.55),
-        FurnitureKind::Drawer => rng.range(0.38, 0.58),
+        // To see into an open drawer the robot stands close and looks down from high up.
+        FurnitureKind::Drawer => rng.range(0.30, 0.42),
         FurnitureKind::Shelf => rng.range(0.45, 0.75),
     };
     let lateral = 0.06 * rng.normal();
     let furniture_yaw = 0.05 * rng.normal();
-    let arm_lift = (0.69 * (area.height - 0.35) / 1.1 + 0.08 * rng.normal())
-        .clamp(hsr::ARM_LIFT_MIN, hsr::ARM_LIFT_MAX);
+    let arm_lift = match inst.kind {
+        FurnitureKind::Drawer => rng.range(0.45, hsr::ARM_LIFT_MAX),
+        _ => 0.69 * (area.height - 0.35) / 1.1 + 0.08 * rng.normal(),
+    }
+    .clamp(hsr::ARM_LIFT_MIN, hsr::ARM_LIFT_MAX);
     let (_, _) = area.centre();
     let ahead = standoff + 0.5 * (area.x1 - area.x0);
     // Aim: the camera height depends on the tilt, so iterate to a fixed point.
