@@ -32,7 +32,7 @@ pub enum DatasetCommand {
     SensorStats(SensorStatsArgs),
     /// Write a text corpus from the instruction grammar (for the paragraph vectors).
     Corpus(CorpusArgs),
-    /// Fit the sensor model's hole parameters to the real reference frames.
+    /// Fit the sensor model's hole and noise parameters to the real reference frames.
     Calibrate(CalibrateArgs),
     /// Measure how the instruction grammar covers real human commands (ALFRED goals).
     LanguageStats(LanguageStatsArgs),
@@ -44,7 +44,7 @@ pub struct CalibrateArgs {
     #[arg(long, default_value = "../shared/data/depth-reference")]
     pub real: PathBuf,
     /// Synthetic frames rendered per candidate parameter set.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 32)]
     pub samples: usize,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

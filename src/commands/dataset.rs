@@ -118,21 +118,25 @@ fn calibrate(a: CalibrateArgs) -> anyhow::Result<()> {
             .map(|p| calibration::frame_stats(&generate::render(&plan.catalog, p, &o)))
             .collect()
     };
-    let (best, loss, log) = calibration::fit_holes(&real, XtionModel::CALIBRATED, a.rounds, render);
+    let (best, loss, log) =
+        calibration::fit_sensor(&real, XtionModel::CALIBRATED, a.rounds, render);
     for step in &log {
         println!(
-            "{:<20} {:>8.3}  loss {:.4}",
+            "{:<20} {:>10.5}  loss {:.4}",
             step.parameter, step.value, step.loss
         );
     }
     println!("best loss {loss:.4} with:");
     println!(
-        "  blob_fraction {}, edge_blob_fraction {}, blob_scale_px {}, edge_band_px {}, edge_speckle {}",
+        "  blob_fraction {}, edge_blob_fraction {}, blob_scale_px {}, edge_band_px {}, \
+         edge_speckle {}, axial_a_m {}, axial_b_per_m {}",
         best.blob_fraction,
         best.edge_blob_fraction,
         best.blob_scale_px,
         best.edge_band_px,
-        best.edge_speckle
+        best.edge_speckle,
+        best.axial_a_m,
+        best.axial_b_per_m
     );
     println!("{}", calibration::comparison_table(&real, &render(&best)));
     Ok(())

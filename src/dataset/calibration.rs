@@ -422,21 +422,25 @@ pub fn frames_table(frames: &[(String, FrameStats)]) -> String {
     s
 }
 
-/// The hole statistics the blob and edge parameters are fitted to, with weights. The
+/// The statistics the hole and noise parameters are fitted to, with weights. The
 /// invalid fraction weighs less: the real frames are whole rooms with far walls and
 /// windows, ours close-ups of furniture, so part of the difference is the scene.
-const HOLE_TERMS: [(Getter, f64); 6] = [
+/// Quantization is not fitted: it is the sensor's 1/8 px disparity step, which the
+/// real frames confirm.
+const FIT_TERMS: [(Getter, f64); 8] = [
     (|s| s.invalid_fraction, 0.5),
     (|s| s.holes_per_mpx, 1.0),
     (|s| s.hole_median_px, 1.0),
     (|s| s.hole_p90_px, 1.0),
     (|s| 1.0 - s.blob_share, 0.5),
     (|s| 1.0 - s.edge_hole_share, 0.5),
+    (|s| s.plane_rms_near_mm, 1.0),
+    (|s| s.plane_rms_far_mm, 1.0),
 ];
 
 /// Weighted sum of squared log ratios of synthetic to real medians.
-pub fn hole_loss(real: &[FrameStats], synth: &[FrameStats]) -> f64 {
-    HOLE_TERMS
+pub fn fit_loss(real: &[FrameStats], synth: &[FrameStats]) -> f64 {
+    FIT_TERMS
         .iter()
         .map(|(f, w)| {
             let (r, s) = (summary(real, f).0.max(1e-4), summary(synth, f).0.max(1e-4));
@@ -455,17 +459,17 @@ pub struct FitStep {
 
 type Knob = (&'static str, fn(&mut XtionModel, f64), &'static [f64]);
 
-/// The parameters of the hole model and the values the fit tries.
-const KNOBS: [Knob; 5] = [
+/// The parameters of the hole and noise model and the values the fit tries.
+const KNOBS: [Knob; 7] = [
     (
         "blob_fraction",
         |m, v| m.blob_fraction = v,
-        &[0.001, 0.002, 0.004, 0.008, 0.016],
+        &[0.0, 0.0005, 0.001, 0.002, 0.004, 0.008, 0.016],
     ),
     (
         "edge_blob_fraction",
         |m, v| m.edge_blob_fraction = v,
-        &[0.25, 0.4, 0.55, 0.7, 0.85],
+        &[0.25, 0.4, 0.55, 0.7, 0.85, 0.95],
     ),
     (
         "blob_scale_px",
@@ -482,19 +486,29 @@ const KNOBS: [Knob; 5] = [
         |m, v| m.edge_speckle = v,
         &[0.0, 0.02, 0.05, 0.1, 0.2],
     ),
+    (
+        "axial_a_m",
+        |m, v| m.axial_a_m = v,
+        &[0.0008, 0.0012, 0.0016, 0.002],
+    ),
+    (
+        "axial_b_per_m",
+        |m, v| m.axial_b_per_m = v,
+        &[0.0015, 0.0019, 0.0024, 0.003, 0.0036],
+    ),
 ];
 
-/// Fits the hole parameters of `start` to the real statistics by coordinate descent
+/// Fits the hole and noise parameters of `start` to the real statistics by coordinate descent
 /// over a small grid per parameter; `render` gives the statistics of synthetic frames
 /// for a model. Deterministic for a deterministic `render`.
-pub fn fit_holes(
+pub fn fit_sensor(
     real: &[FrameStats],
     start: XtionModel,
     rounds: usize,
     render: impl Fn(&XtionModel) -> Vec<FrameStats>,
 ) -> (XtionModel, f64, Vec<FitStep>) {
     let mut best = start;
-    let mut best_loss = hole_loss(real, &render(&best));
+    let mut best_loss = fit_loss(real, &render(&best));
     let mut log = vec![FitStep {
         parameter: "start",
         value: f64::NAN,
@@ -508,7 +522,7 @@ pub fn fit_holes(
                 if m == best {
                     continue;
                 }
-                let loss = hole_loss(real, &render(&m));
+                let loss = fit_loss(real, &render(&m));
                 log.push(FitStep {
                     parameter: name,
                     value: v,

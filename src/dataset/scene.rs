@@ -211,9 +211,10 @@ impl Scene {
 pub fn sample_robot(cat: &Catalog, area: &Area, rng: &mut Rng) -> RobotPose {
     let inst = &cat.instances[area.instance];
     let standoff = match inst.kind {
-        FurnitureKind::Table | FurnitureKind::Desk => rng.range(0.32, 0.55),
-        // To see into an open drawer the robot stands close and looks down from high up.
-        FurnitureKind::Drawer => rng.range(0.30, 0.42),
+        FurnitureKind::Table | FurnitureKind::Desk => rng.range(0.40, 0.60),
+        // To see into an open drawer the robot looks down from high up, close, but not
+        // so close to a high drawer that its face falls inside the 0.45 m minimum range.
+        FurnitureKind::Drawer => 0.26 + 0.3 * (area.height - 0.2).max(0.0) + rng.range(0.0, 0.1),
         FurnitureKind::Shelf => rng.range(0.45, 0.75),
     };
     let lateral = 0.06 * rng.normal();

@@ -13,8 +13,9 @@
 //!    are patchy, transparent ones drop out or show what lies behind;
 //! 6. blob holes: smooth random blobs of missing data, denser near depth edges (the
 //!    black blobs the paper describes), and single lost pixels along edges;
-//! 7. axial noise (Nguyen et al. 2012: sigma_z = 1.2 mm + 1.9 mm (z - 0.4)^2 plus an
-//!    incidence term), part per pixel and part spatially correlated;
+//! 7. axial noise in Nguyen et al.'s form (2012: sigma_z = a + b (z - 0.4)^2 plus an
+//!    incidence term; they report a = 1.2 mm, b = 1.9 mm/m^2, the fit to the real
+//!    frames gives 1.2 mm and 3.0 mm/m^2), part per pixel and part spatially correlated;
 //! 8. disparity quantization: the sensor measures disparity in 1/8 px steps, so depth
 //!    comes in steps of z^2 q / (f b), about 2.8 mm at 1 m and 11 mm at 2 m.
 //!
@@ -73,11 +74,13 @@ pub struct XtionModel {
 }
 
 impl XtionModel {
-    /// Calibrated defaults. The optics, noise and quantization are the literature's
-    /// and the sensor's (quantization checked against the real frames); the hole
-    /// parameters (`blob_fraction` to `edge_speckle`) are the fit of
-    /// `mmcgan dataset calibrate --samples 16 --rounds 2` to the real reference frames.
-    /// `mmcgan dataset sensor-stats` prints the comparison.
+    /// Calibrated defaults. Optics, baseline and the 1/8 px disparity step are the
+    /// sensor's (the real frames confirm the step); the noise follows Nguyen et al.'s
+    /// form with its two coefficients, and the hole parameters (`blob_fraction` to
+    /// `edge_speckle`), fitted by `mmcgan dataset calibrate --samples 32 --rounds 2` to
+    /// the real reference frames (the fit keeps Nguyen's 1.2 mm and raises the growth
+    /// from 1.9 to 3.0 mm/m^2: those frames are noisier at range). `mmcgan dataset sensor-stats` prints the
+    /// comparison.
     pub const CALIBRATED: XtionModel = XtionModel {
         intrinsics: Intrinsics::XTION,
         baseline_m: 0.075,
@@ -85,7 +88,7 @@ impl XtionModel {
         z_min_m: 0.45,
         z_max_m: 6.0,
         axial_a_m: 0.0012,
-        axial_b_per_m: 0.0019,
+        axial_b_per_m: 0.003,
         axial_z0_m: 0.4,
         axial_correlated_share: 0.5,
         lateral_c_px: 0.8,
@@ -97,10 +100,10 @@ impl XtionModel {
         specular_dropout_oblique: 0.25,
         transparent_dropout: 0.45,
         transparent_see_through: 0.35,
-        blob_fraction: 0.001,
+        blob_fraction: 0.0005,
         edge_blob_fraction: 0.85,
         edge_band_px: 3,
-        blob_scale_px: 12.0,
+        blob_scale_px: 8.0,
         patch_scale_px: 10.0,
         edge_speckle: 0.02,
     };
@@ -467,8 +470,15 @@ mod tests {
     #[test]
     fn axial_noise_follows_nguyen() {
         let m = XtionModel::CALIBRATED;
-        assert!((m.axial_sigma(0.4, 0.0) - 0.0012).abs() < 1e-12);
-        assert!((m.axial_sigma(2.4, 0.0) - (0.0012 + 0.0019 * 4.0)).abs() < 1e-12);
+        assert!((m.axial_sigma(0.4, 0.0) - m.axial_a_m).abs() < 1e-12);
+        assert!((m.axial_sigma(2.4, 0.0) - (m.axial_a_m + m.axial_b_per_m * 4.0)).abs() < 1e-12);
+        // Nguyen et al.'s published coefficients, for reference: 1.2 mm at 0.4 m.
+        let nguyen = XtionModel {
+            axial_a_m: 0.0012,
+            axial_b_per_m: 0.0019,
+            ..m
+        };
+        assert!((nguyen.axial_sigma(1.4, 0.0) - 0.0031).abs() < 1e-12);
         assert!(m.axial_sigma(1.0, 1.2) > m.axial_sigma(1.0, 0.1));
         assert!(m.lateral_sigma_px(1.2) > m.lateral_sigma_px(0.0));
     }
