@@ -53,6 +53,14 @@ pub mod hsr {
     /// tilt axis (0.752 m + 0.5 lift above the floor) it places the optical centre
     /// 0.248 m above and 0.079 m behind the axis at tilt 0. A TF lookup on the robot is
     /// authoritative.
+    ///
+    /// ```
+    /// use mmcgan::geometry::hsr::camera_height;
+    /// // Arm down, head level: the camera is 1.0 m above the floor.
+    /// assert!((camera_height(0.0, 0.0) - 1.0).abs() < 1e-9);
+    /// // Lifting the arm by 0.4 m raises the torso, and so the head, by 0.2 m.
+    /// assert!((camera_height(0.4, 0.0) - 1.2).abs() < 1e-9);
+    /// ```
     pub fn camera_height(arm_lift: f64, head_tilt: f64) -> f64 {
         0.752 + 0.5 * arm_lift + 0.248 * head_tilt.cos() - 0.079 * head_tilt.sin()
     }
