@@ -15,7 +15,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use sha2::{Digest, Sha256};
 
-use super::catalog::{CARRIED, Catalog, FurnitureKind, OBSTACLES};
+use super::catalog::{Body, CARRIED, Catalog, FurnitureKind, OBSTACLES};
 use super::format::{
     AreaInfo, ClassCounts, DEPTH_DIR, FORMAT_VERSION, MANIFEST, Manifest, SAMPLES, SampleFacts,
     SampleRecord, Split, count_by_split,
@@ -241,12 +241,19 @@ fn plan_one(
         ]);
         let robot = sample_robot(cat, a, &mut rng);
         let obstacles = sample_obstacles(cat, a, count, layout, &mut rng);
+        let inst = &cat.instances[a.instance];
+        // The wall stands behind the whole body (an open drawer's cabinet reaches
+        // beyond the drawer) with a gap of a few centimetres to a metre.
+        let extent = match inst.body {
+            Body::OpenDrawer { pulled_out, .. } => pulled_out + inst.depth + 0.02,
+            _ => inst.depth,
+        };
         let scene = Scene {
             area,
             obstacles,
             layout,
             robot,
-            wall_x: robot.standoff + cat.instances[a.instance].depth + rng.range(0.05, 1.2),
+            wall_x: robot.standoff + extent + rng.range(0.05, 1.2),
         };
         let carried = &CARRIED[spec.object];
         let facts = Facts {

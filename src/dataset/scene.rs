@@ -139,7 +139,7 @@ impl Scene {
         let (_, acy) = a.centre();
         let (s, c) = self.robot.furniture_yaw.sin_cos();
         // The area's front-centre point (x0, acy) sits at (standoff + x0, lateral).
-        let (dx, dy) = (x - 0.0, y - acy);
+        let (dx, dy) = (x, y - acy);
         Vec3::new(
             self.robot.standoff + c * dx - s * dy,
             self.robot.lateral + s * dx + c * dy,
@@ -224,7 +224,6 @@ pub fn sample_robot(cat: &Catalog, area: &Area, rng: &mut Rng) -> RobotPose {
         _ => 0.69 * (area.height - 0.35) / 1.1 + 0.08 * rng.normal(),
     }
     .clamp(hsr::ARM_LIFT_MIN, hsr::ARM_LIFT_MAX);
-    let (_, _) = area.centre();
     let ahead = standoff + 0.5 * (area.x1 - area.x0);
     // Aim: the camera height depends on the tilt, so iterate to a fixed point.
     let mut tilt = -0.6;
@@ -257,7 +256,7 @@ pub fn sample_obstacles(
 ) -> Vec<Placed> {
     let inst = &cat.instances[area.instance];
     let mut placed: Vec<Placed> = Vec::new();
-    let (ax, ay) = area.centre();
+    let (_, ay) = area.centre();
     let (sx, sy) = area.size();
     let cluster = (rng.range(area.x0, area.x1), rng.range(area.y0, area.y1));
     let row_n = 1 + rng.below(3);
@@ -328,7 +327,6 @@ pub fn sample_obstacles(
             break;
         }
     }
-    let _ = ax;
     // Clutter elsewhere on the same top (tables, desks) or on other shelf levels.
     let extra = rng.below(4);
     for _ in 0..extra {

@@ -8,7 +8,7 @@ use std::path::Path;
 use image::{Rgb, RgbImage};
 
 use super::catalog::FurnitureKind;
-use super::format::{Dataset, SampleRecord, Split, count_by_split};
+use super::format::{Dataset, SampleRecord, count_by_split};
 use super::label::Class;
 use crate::depth::DepthImage;
 use crate::error::DatasetError;
@@ -330,9 +330,4 @@ pub fn contact_sheet(ds: &Dataset, path: &Path, n: usize) -> Result<usize, Datas
         })
     })?;
     Ok(picked.len())
-}
-
-/// Samples of one split.
-pub fn in_split(samples: &[SampleRecord], split: Split) -> impl Iterator<Item = &SampleRecord> {
-    samples.iter().filter(move |r| r.split == split)
 }
