@@ -227,8 +227,29 @@ impl Renderer {
                 ),
             }
         }
+        // Rays through the image corners (and the jitter margin) bound every ray's
+        // direction: a plane's nearest depth in view is reached along one of them.
+        let corner_rays: Vec<Vec3> = [(-3.0, -3.0), (-3.0, 1.0), (1.0, -3.0), (1.0, 1.0)]
+            .iter()
+            .map(|&(a, b)| {
+                let u = if a < 0.0 { a } else { f64::from(k.width) + 2.0 };
+                let v = if b < 0.0 {
+                    b
+                } else {
+                    f64::from(k.height) + 2.0
+                };
+                camera.pixel_ray(&k, u, v)
+            })
+            .collect();
         for p in prims.iter_mut() {
             (p.screen, p.z_near) = screen_bounds(&p.solid, &camera, &k);
+            p.z_near = match p.solid {
+                Solid::Floor => plane_near(camera.position.z, corner_rays.iter().map(|d| -d.z)),
+                Solid::Wall { x } => {
+                    plane_near(x - camera.position.x, corner_rays.iter().map(|d| d.x))
+                }
+                _ => p.z_near,
+            };
         }
         let projector = camera.position + camera.right * baseline;
         Self {
@@ -242,7 +263,7 @@ impl Renderer {
     /// The primitives that may be hit near image row `v` (within the bounds' margin),
     /// for camera rays and for projector rays: a row's pixels then test only these.
     pub fn row(&self, v: f64) -> Row {
-        let pick = |extra: f64| {
+        let pick = |extra: f64| -> Vec<u16> {
             (0..self.prims.len() as u16)
                 .filter(|&i| {
                     let s = &self.prims[i as usize].screen;
@@ -250,8 +271,17 @@ impl Renderer {
                 })
                 .collect()
         };
+        // Nearest first, so that a ray can stop once the next primitive cannot be
+        // nearer than what it already hit.
+        let mut camera = pick(1.0);
+        camera.sort_by(|a, b| {
+            self.prims[*a as usize]
+                .z_near
+                .total_cmp(&self.prims[*b as usize].z_near)
+                .then(a.cmp(b))
+        });
         Row {
-            camera: pick(1.0),
+            camera,
             // The floor and the wall bound the scene from below and behind: they never
             // stand between the projector and a visible point.
             shadow: pick(1.0)
@@ -269,11 +299,18 @@ impl Renderer {
     /// Casts the ray through (sub)pixel (u, v); `skip` ignores one primitive (to see
     /// through a transparent object).
     pub fn cast(&self, u: f64, v: f64, skip: Option<u16>) -> Option<Hit> {
-        let all: Vec<u16> = (0..self.prims.len() as u16).collect();
+        let mut all: Vec<u16> = (0..self.prims.len() as u16).collect();
+        all.sort_by(|a, b| {
+            self.prims[*a as usize]
+                .z_near
+                .total_cmp(&self.prims[*b as usize].z_near)
+                .then(a.cmp(b))
+        });
         self.cast_among(&all, u, v, skip)
     }
 
-    /// [`Renderer::cast`] restricted to the primitives of a [`Row`].
+    /// [`Renderer::cast`] restricted to the primitives of a [`Row`] (in its order,
+    /// nearest first: the search stops at the first that cannot be nearer).
     pub fn cast_among(&self, cands: &[u16], u: f64, v: f64, skip: Option<u16>) -> Option<Hit> {
         let dir = self.camera.pixel_ray(&self.k, u, v);
         let o = self.camera.position;
@@ -281,6 +318,9 @@ impl Renderer {
         for &ci in cands {
             let i = ci as usize;
             let p = &self.prims[i];
+            if best.is_some_and(|b| p.z_near > b.0) {
+                break;
+            }
             let s = &p.screen;
             if u < s[0] || u > s[1] || v < s[2] || v > s[3] || skip == Some(i as u16) {
                 continue;
@@ -462,6 +502,19 @@ fn screen_bounds(s: &Solid, cam: &CameraPose, k: &Intrinsics) -> ([f64; 4], f64)
     }
     // Sub-pixel jitter of the rays must not fall outside the bounds.
     ([b[0] - 3.0, b[1] + 3.0, b[2] - 3.0, b[3] + 3.0], z_near)
+}
+
+/// Nearest depth at which rays whose component towards a plane lies in `towards`
+/// (one per corner ray) can meet a plane `gap` away; infinite when none reaches it.
+fn plane_near(gap: f64, towards: impl Iterator<Item = f64>) -> f64 {
+    let best = towards.fold(0.0f64, f64::max);
+    if gap <= 0.0 {
+        0.0
+    } else if best <= 1e-12 {
+        f64::INFINITY
+    } else {
+        gap / best
+    }
 }
 
 /// Ray `o + t d` against a solid: the smallest t > 0 and the outward normal there.

@@ -165,9 +165,12 @@ pub fn value_noise(seed: u64, x: f64, y: f64) -> f64 {
 /// [`value_noise`] over one image at a fixed scale, with the lattice tabulated once:
 /// the same values, without hashing per pixel.
 struct NoiseGrid {
-    scale: f64,
     cols: usize,
     vals: Vec<f64>,
+    /// Lattice cell and smoothstep weight of every pixel column and row: they depend
+    /// on one coordinate each, so they are computed once, not per pixel.
+    col_w: Vec<(usize, f64)>,
+    row_w: Vec<(usize, f64)>,
 }
 
 impl NoiseGrid {
@@ -180,15 +183,27 @@ impl NoiseGrid {
                 vals.push(lattice(seed, i as i64, j as i64));
             }
         }
-        Self { scale, cols, vals }
+        let weights = |n: usize| -> Vec<(usize, f64)> {
+            (0..n)
+                .map(|p| {
+                    let x = p as f64 / scale;
+                    let xf = x.floor();
+                    (xf as usize, smoothstep(x - xf))
+                })
+                .collect()
+        };
+        Self {
+            cols,
+            vals,
+            col_w: weights(width),
+            row_w: weights(height),
+        }
     }
 
-    /// Noise at pixel (x, y), both non-negative and inside the image.
-    fn at(&self, x: f64, y: f64) -> f64 {
-        let (x, y) = (x / self.scale, y / self.scale);
-        let (xf, yf) = (x.floor(), y.floor());
-        let (i, j) = (xf as usize, yf as usize);
-        let (sx, sy) = (smoothstep(x - xf), smoothstep(y - yf));
+    /// Noise at integer pixel (u, v) inside the image: `value_noise(seed, u / scale,
+    /// v / scale)` from tables.
+    fn at_px(&self, u: usize, v: usize) -> f64 {
+        let ((i, sx), (j, sy)) = (self.col_w[u], self.row_w[v]);
         let l = |i: usize, j: usize| self.vals[j * self.cols + i];
         let a = l(i, j) + sx * (l(i + 1, j) - l(i, j));
         let b = l(i, j + 1) + sx * (l(i + 1, j + 1) - l(i, j + 1));
@@ -299,8 +314,7 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
                 .map(move |u| {
                     let i = v * w + u;
                     let p = ideal[i].as_ref()?;
-                    let (x, y) = (u as f64, v as f64);
-                    let blob = 0.7 * blob1.at(x, y) + 0.3 * blob2.at(x, y);
+                    let blob = 0.7 * blob1.at_px(u, v) + 0.3 * blob2.at_px(u, v);
                     let threshold = if near_edge[i] {
                         edge_threshold
                     } else {
@@ -316,7 +330,7 @@ pub fn capture(cat: &Catalog, scene: &Scene, model: &XtionModel, seed: u64) -> D
                     let (pz, theta) = (f64::from(p.z), f64::from(p.theta));
                     let sigma = model.axial_sigma(pz, theta);
                     let c = model.axial_correlated_share;
-                    let corr = 2.0 * corr_grid.at(x, y) - 1.0;
+                    let corr = 2.0 * corr_grid.at_px(u, v) - 1.0;
                     // A uniform on [-1, 1] has variance 1/3; scale it to unit variance.
                     let n = (1.0 - c).sqrt() * rng.normal() + c.sqrt() * corr * 3f64.sqrt();
                     let z = model.quantize(pz + sigma * n);
@@ -496,6 +510,15 @@ mod tests {
             }
             let share = f64::from(n) / 40_000.0;
             assert!((share - p).abs() < 0.6 * p, "asked {p}, got {share}");
+        }
+    }
+
+    #[test]
+    fn noise_grid_equals_value_noise() {
+        let g = NoiseGrid::new(77, 8.0, 640, 480);
+        for (u, v) in [(0, 0), (7, 9), (333, 41), (639, 479), (128, 256)] {
+            let direct = value_noise(77, u as f64 / 8.0, v as f64 / 8.0);
+            assert!((g.at_px(u, v) - direct).abs() < 1e-12, "{u} {v}");
         }
     }
 
