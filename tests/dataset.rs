@@ -116,6 +116,7 @@ fn labels_follow_the_rule_from_the_recorded_facts() {
             free_square_m: f.free_square_m,
             object_size_m: f.object_size_m,
             clearance_m: f.clearance_m.unwrap_or(f64::INFINITY),
+            visible_fraction: f.area_visible_fraction,
             language: LanguageSpec {
                 object,
                 instruction: f.instruction_type,

@@ -128,8 +128,6 @@ pub struct Planned {
     pub noise: NoiseKind,
     pub split: Split,
     pub split_unseen: Split,
-    /// See [`super::render::area_visible_fraction`].
-    pub visible_fraction: f64,
 }
 
 /// Splits `total` in proportion to `weights` with largest-remainder rounding.
@@ -256,6 +254,7 @@ fn plan_one(
             wall_x: robot.standoff + extent + rng.range(0.05, 1.2),
         };
         let carried = &CARRIED[spec.object];
+        let renderer = Renderer::new(cat, &scene, opts.sensor.intrinsics, opts.sensor.baseline_m);
         let facts = Facts {
             furniture: a.kind,
             target_height_m: a.height,
@@ -263,6 +262,7 @@ fn plan_one(
             free_square_m: scene.largest_free_square(cat),
             object_size_m: carried.size,
             clearance_m: a.clearance,
+            visible_fraction: area_visible_fraction(cat, &scene, &renderer),
             language: spec,
         };
         let verdict = rule(&facts);
@@ -278,10 +278,7 @@ fn plan_one(
     let mut text_rng = Rng::for_stream(opts.seed, &[0x7E87, index as u64]);
     let instruction = language::instruction(&spec, &mut text_rng);
     let context = language::context(&spec, &mut text_rng);
-    let renderer = Renderer::new(cat, &scene, opts.sensor.intrinsics, opts.sensor.baseline_m);
-    let visible_fraction = area_visible_fraction(cat, &scene, &renderer);
     Planned {
-        visible_fraction,
         index,
         scene,
         spec,
@@ -457,7 +454,7 @@ pub fn record(cat: &Catalog, p: &Planned) -> SampleRecord {
             space_needed_m: round6(p.verdict.space_needed_m),
             space_ratio: round6(p.verdict.space_ratio),
             occupied_fraction: round6(p.scene.occupied_fraction(cat)),
-            area_visible_fraction: round6(p.visible_fraction),
+            area_visible_fraction: round6(p.facts.visible_fraction),
             clearance_m: a.clearance.is_finite().then(|| round6(a.clearance)),
             reach_depth_m: round6(p.facts.reach_depth_m),
             standoff_m: round6(r.standoff),

@@ -6,6 +6,7 @@
 //! | factor | A1 | A2 | A3 | A4 |
 //! |---|---|---|---|---|
 //! | free space: side of the largest free square / space needed | >= 1.6 | >= 1.25 | >= 1.0 | < 1.0 |
+//! | ...unless less than a quarter of the area is in view: space unknown | | | always | |
 //! | head room (shelves): clearance - object height | | | | < 0.05 m |
 //! | reach: target height | 0.6-0.8 m | 0.3-0.6 or 0.8-1.25 m | below 0.3 or above 1.25 m | |
 //! | reach: area centre beyond the front edge | <= 0.45 m | > 0.45 m | | |
@@ -13,8 +14,8 @@
 //! | context: the object already lies on this kind | | | | source, not target |
 //!
 //! The space needed is the carried object's larger footprint side plus the gripper's
-//! clearance on both sides. The depth image shows the free space, the head room and
-//! the furniture kind; the metadata gives the target height; the instruction names
+//! clearance on both sides. The depth image shows the free space (where it is in
+//! view: hence the visibility row), the head room and the furniture kind; the metadata gives the target height; the instruction names
 //! the object (and so its size) and any furniture; the context says where the object
 //! is. So a perfect model is possible up to the label noise.
 //!
@@ -59,6 +60,8 @@ impl Class {
 pub const GRIPPER_CLEARANCE: f64 = 0.04;
 /// Head room the hand needs above the object to release it, m.
 pub const HEAD_ROOM: f64 = 0.05;
+/// Below this share of the area in view, its free space is not judged (see `rule`).
+pub const MIN_VISIBLE: f64 = 0.25;
 
 /// The physical and linguistic facts a label is computed from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -73,6 +76,8 @@ pub struct Facts {
     pub object_size_m: [f64; 3],
     /// Free height above the surface, m (infinite when open above).
     pub clearance_m: f64,
+    /// Share of the area (or of what stands on it) in the camera's view.
+    pub visible_fraction: f64,
     pub language: LanguageSpec,
 }
 
@@ -81,6 +86,7 @@ pub struct Facts {
 #[serde(rename_all = "snake_case")]
 pub enum Reason {
     Space,
+    Unseen,
     HeadRoom,
     Height,
     Depth,
@@ -118,7 +124,13 @@ pub fn rule(f: &Facts) -> Verdict {
     } else {
         Class::A4
     };
-    limits.push((space, Reason::Space));
+    // Free space the camera cannot see cannot be judged from the inputs: a surface
+    // out of view is at best unlikely, whatever lies on it.
+    if f.visible_fraction < MIN_VISIBLE {
+        limits.push((Class::A3, Reason::Unseen));
+    } else {
+        limits.push((space, Reason::Space));
+    }
     if f.clearance_m - f.object_size_m[2] < HEAD_ROOM {
         limits.push((Class::A4, Reason::HeadRoom));
     }
@@ -236,6 +248,7 @@ mod tests {
             free_square_m: 0.5,
             object_size_m: [0.07, 0.07, 0.2],
             clearance_m: f64::INFINITY,
+            visible_fraction: 0.9,
             language: LanguageSpec {
                 object: 0,
                 instruction: InstructionType::Unnamed,
@@ -294,6 +307,34 @@ mod tests {
         };
         assert_eq!(rule(&f).class, Class::A2);
         assert_eq!(rule(&f).reasons, vec![Reason::Depth]);
+    }
+
+    #[test]
+    fn unseen_space_is_not_judged() {
+        let f = Facts {
+            visible_fraction: 0.1,
+            ..facts()
+        };
+        let v = rule(&f);
+        assert_eq!(
+            (v.class, v.reasons.clone()),
+            (Class::A3, vec![Reason::Unseen])
+        );
+        let crowded = Facts {
+            free_square_m: 0.05,
+            visible_fraction: 0.1,
+            ..facts()
+        };
+        assert_eq!(
+            rule(&crowded).class,
+            Class::A3,
+            "hidden clutter does not count"
+        );
+        let seen = Facts {
+            free_square_m: 0.05,
+            ..facts()
+        };
+        assert_eq!(rule(&seen).class, Class::A4);
     }
 
     #[test]

@@ -399,8 +399,8 @@ impl Renderer {
 /// Share of the target area whose content the camera sees: for cells of 2 cm, the
 /// top of whatever stands there (the surface or an obstacle on it) must be inside the
 /// image and the first thing its ray meets. Shelf levels seen from above, drawers
-/// seen from the side and areas behind tall clutter score low; the label rule does
-/// not use it, it is recorded so that learning can tell what the image can show.
+/// seen from the side and areas behind tall clutter score low. The label rule does not
+/// judge the free space of an area mostly out of view (`label::MIN_VISIBLE`).
 pub fn area_visible_fraction(cat: &Catalog, scene: &Scene, r: &Renderer) -> f64 {
     let a = &cat.areas[scene.area];
     let step = 0.02;
