@@ -48,18 +48,23 @@ impl DepthImage {
         self.data.iter().filter(|d| **d == 0).count() as f64 / self.data.len() as f64
     }
 
-    /// Reads a single-channel 16-bit PNG (or any 16-bit grey format `image` decodes).
-    pub fn read_png(path: &Path) -> Result<Self, DepthError> {
+    /// Opens an image file and its decoder, with errors naming the path.
+    fn decoder(path: &Path) -> Result<impl ImageDecoder, DepthError> {
         let read_err = |error| DepthError::Read {
             path: path.to_path_buf(),
             error,
         };
-        let decoder = ImageReader::open(path)
+        ImageReader::open(path)
             .map_err(|e| read_err(image::ImageError::IoError(e)))?
             .with_guessed_format()
             .map_err(|e| read_err(image::ImageError::IoError(e)))?
             .into_decoder()
-            .map_err(read_err)?;
+            .map_err(read_err)
+    }
+
+    /// Reads a single-channel 16-bit PNG (or any 16-bit grey format `image` decodes).
+    pub fn read_png(path: &Path) -> Result<Self, DepthError> {
+        let decoder = Self::decoder(path)?;
         if decoder.color_type() != ColorType::L16 {
             return Err(DepthError::WrongPixelFormat {
                 path: path.to_path_buf(),
@@ -67,23 +72,16 @@ impl DepthImage {
             });
         }
         let (w, h) = decoder.dimensions();
-        let img = image::DynamicImage::from_decoder(decoder).map_err(read_err)?;
-        let data = img.into_luma16().into_raw();
-        Self::new(w, h, data)
+        let img = image::DynamicImage::from_decoder(decoder).map_err(|error| DepthError::Read {
+            path: path.to_path_buf(),
+            error,
+        })?;
+        Self::new(w, h, img.into_luma16().into_raw())
     }
 
     /// Reads only the PNG header: (width, height, colour type), for cheap validation.
     pub fn probe_png(path: &Path) -> Result<(u32, u32, ColorType), DepthError> {
-        let read_err = |error| DepthError::Read {
-            path: path.to_path_buf(),
-            error,
-        };
-        let decoder = ImageReader::open(path)
-            .map_err(|e| read_err(image::ImageError::IoError(e)))?
-            .with_guessed_format()
-            .map_err(|e| read_err(image::ImageError::IoError(e)))?
-            .into_decoder()
-            .map_err(read_err)?;
+        let decoder = Self::decoder(path)?;
         let (w, h) = decoder.dimensions();
         Ok((w, h, decoder.color_type()))
     }

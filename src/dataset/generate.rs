@@ -20,7 +20,7 @@ use super::format::{
     AreaInfo, ClassCounts, DEPTH_DIR, FORMAT_VERSION, MANIFEST, Manifest, SAMPLES, SampleFacts,
     SampleRecord, Split, count_by_split,
 };
-use super::label::{Class, Facts, NoiseKind, NoiseModel, Verdict, noisy_label, rule};
+use super::label::{Class, Facts, NoiseKind, NoiseModel, Verdict, noisy_label, reach_limits, rule};
 use super::language::{self, ContextType, InstructionType, LanguageSpec};
 use super::render::{Renderer, area_visible_fraction};
 use super::scene::{Layout, Scene, sample_obstacles, sample_robot};
@@ -151,20 +151,8 @@ pub fn apportion(total: usize, weights: &[f64]) -> Vec<usize> {
 /// The best class an area can take at all, from its height and depth alone.
 fn area_floor(cat: &Catalog, area: usize) -> Class {
     let a = &cat.areas[area];
-    let (cx, _) = a.centre();
-    let h = a.height;
-    let height = if (0.6..=0.8).contains(&h) {
-        Class::A1
-    } else if (0.3..=1.25).contains(&h) {
-        Class::A2
-    } else {
-        Class::A3
-    };
-    if cx > 0.45 {
-        height.max(Class::A2)
-    } else {
-        height
-    }
+    let (height, depth) = reach_limits(a.height, a.centre().0);
+    height.max(depth)
 }
 
 /// Draws a language spec leaning towards the desired class (the rule decides).

@@ -110,6 +110,24 @@ pub fn space_needed(object_size: [f64; 3]) -> f64 {
     object_size[0].max(object_size[1]) + 2.0 * GRIPPER_CLEARANCE
 }
 
+/// The reach factors: the best class the target height allows (HSR's natural reach
+/// is 0.6-0.8 m) and the best the area's depth beyond the front edge allows.
+pub fn reach_limits(target_height: f64, reach_depth: f64) -> (Class, Class) {
+    let height = if (0.6..=0.8).contains(&target_height) {
+        Class::A1
+    } else if (0.3..=1.25).contains(&target_height) {
+        Class::A2
+    } else {
+        Class::A3
+    };
+    let depth = if reach_depth > 0.45 {
+        Class::A2
+    } else {
+        Class::A1
+    };
+    (height, depth)
+}
+
 /// The noise-free rule.
 pub fn rule(f: &Facts) -> Verdict {
     let need = space_needed(f.object_size_m);
@@ -134,17 +152,10 @@ pub fn rule(f: &Facts) -> Verdict {
     if f.clearance_m - f.object_size_m[2] < HEAD_ROOM {
         limits.push((Class::A4, Reason::HeadRoom));
     }
-    let h = f.target_height_m;
-    let height = if (0.6..=0.8).contains(&h) {
-        Class::A1
-    } else if (0.3..=1.25).contains(&h) {
-        Class::A2
-    } else {
-        Class::A3
-    };
+    let (height, depth) = reach_limits(f.target_height_m, f.reach_depth_m);
     limits.push((height, Reason::Height));
-    if f.reach_depth_m > 0.45 {
-        limits.push((Class::A2, Reason::Depth));
+    if depth > Class::A1 {
+        limits.push((depth, Reason::Depth));
     }
     let lang = &f.language;
     let mut mismatch_soft = false;
