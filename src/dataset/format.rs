@@ -95,6 +95,8 @@ pub struct SampleRecord {
 
 /// Counts of one split by class (A1..A4).
 pub type ClassCounts = [usize; 4];
+/// Counts by split (ordered train, valid, test) and class.
+pub type SplitCounts = std::collections::BTreeMap<Split, ClassCounts>;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AreaInfo {
@@ -114,9 +116,9 @@ pub struct Manifest {
     pub seed: u64,
     pub preset: String,
     pub samples: usize,
-    /// Samples per split and class.
-    pub counts: Vec<(Split, ClassCounts)>,
-    pub counts_unseen_areas: Vec<(Split, ClassCounts)>,
+    /// Samples per split and class: `{"train": [A1, A2, A3, A4], "valid": ..., "test": ...}`.
+    pub counts: SplitCounts,
+    pub counts_unseen_areas: SplitCounts,
     /// Areas held out for validation and test in the unseen-areas split.
     pub unseen_valid_areas: Vec<String>,
     pub unseen_test_areas: Vec<String>,
@@ -251,23 +253,18 @@ impl Dataset {
     }
 }
 
-/// Counts by split and class, in the order train, valid, test.
-pub fn count_by_split(samples: &[SampleRecord], unseen: bool) -> Vec<(Split, ClassCounts)> {
-    Split::ALL
-        .iter()
-        .map(|&s| {
-            let mut c = [0usize; 4];
-            for r in samples {
-                let split = if unseen {
-                    r.split_unseen_areas
-                } else {
-                    r.split
-                };
-                if split == s {
-                    c[r.label.index()] += 1;
-                }
-            }
-            (s, c)
-        })
-        .collect()
+/// Counts by split and class, of the random split or of the unseen-areas split.
+pub fn count_by_split(samples: &[SampleRecord], unseen: bool) -> SplitCounts {
+    let mut counts: SplitCounts = Split::ALL.iter().map(|s| (*s, [0; 4])).collect();
+    for r in samples {
+        let split = if unseen {
+            r.split_unseen_areas
+        } else {
+            r.split
+        };
+        if let Some(c) = counts.get_mut(&split) {
+            c[r.label.index()] += 1;
+        }
+    }
+    counts
 }

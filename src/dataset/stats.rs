@@ -64,7 +64,7 @@ pub fn split_table(samples: &[SampleRecord], unseen: bool) -> String {
         "#", "Train", "Valid", "Test", "Sum"
     );
     for c in Class::ALL {
-        let v: Vec<usize> = counts.iter().map(|(_, k)| k[c.index()]).collect();
+        let v: Vec<usize> = counts.values().map(|k| k[c.index()]).collect();
         let sum: usize = v.iter().sum();
         let _ = writeln!(
             s,
@@ -76,7 +76,7 @@ pub fn split_table(samples: &[SampleRecord], unseen: bool) -> String {
             sum
         );
     }
-    let t: Vec<usize> = counts.iter().map(|(_, k)| k.iter().sum()).collect();
+    let t: Vec<usize> = counts.values().map(|k| k.iter().sum()).collect();
     let pct = |x: usize| format!("{x} ({:.1} %)", 100.0 * x as f64 / total as f64);
     let _ = writeln!(
         s,
