@@ -279,6 +279,25 @@ fn bad_arguments_fail_clearly_and_leave_nothing_behind() {
     assert!(!o.status.success());
     assert!(text(&o).contains("file"), "{}", text(&o));
 
+    // `--out .` in an empty directory writes the data set there.
+    let here = tmp.path().join("here");
+    std::fs::create_dir_all(&here).expect("mkdir");
+    let o = common::bin()
+        .current_dir(&here)
+        .args([
+            "dataset",
+            "synth",
+            "--out",
+            ".",
+            "--samples",
+            "12",
+            "--quiet",
+        ])
+        .output()
+        .expect("run");
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(here.join("manifest.json").is_file());
+
     // No temporary directories are left next to the outputs.
     let leftovers: Vec<_> = std::fs::read_dir(tmp.path())
         .expect("read_dir")

@@ -43,7 +43,8 @@ fn synth(a: SynthArgs) -> anyhow::Result<()> {
         report.seconds,
         m.samples as f64 / report.seconds
     );
-    let ds = Dataset::open(&a.out).with_context(|| format!("reading back {}", a.out.display()))?;
+    let ds = Dataset::open(&report.dir)
+        .with_context(|| format!("reading back {}", report.dir.display()))?;
     println!("{}", stats::report(&ds));
     Ok(())
 }

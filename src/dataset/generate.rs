@@ -9,7 +9,7 @@
 //! choose which of the drawn scenes are kept.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -479,6 +479,8 @@ pub fn render(cat: &Catalog, p: &Planned, opts: &GenOptions) -> crate::depth::De
 /// What `generate` did.
 #[derive(Debug, Clone)]
 pub struct GenReport {
+    /// Where the data set now is (absolute).
+    pub dir: std::path::PathBuf,
     pub manifest: Manifest,
     pub seconds: f64,
 }
@@ -490,47 +492,73 @@ pub struct GenReport {
 pub fn generate(out: &Path, opts: &GenOptions, force: bool) -> Result<GenReport, DatasetError> {
     let start = std::time::Instant::now();
     opts.validate()?;
-    let existing_nonempty = match std::fs::read_dir(out) {
+    // Absolute and without `.` components, so that `--out .` names a directory with a
+    // parent to build beside.
+    let out = std::path::absolute(out).map_err(|e| DatasetError::io(out, e))?;
+    let (Some(parent), Some(name)) = (out.parent(), out.file_name()) else {
+        return Err(DatasetError::io(
+            &out,
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "the output must name a directory",
+            ),
+        ));
+    };
+    let name = name.to_string_lossy().into_owned();
+    let existing_nonempty = match std::fs::read_dir(&out) {
         Ok(mut it) => it.next().is_some(),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => false,
-        Err(e) => return Err(DatasetError::io(out, e)),
+        Err(e) => return Err(DatasetError::io(&out, e)),
     };
     if existing_nonempty && !force {
-        return Err(DatasetError::OutputExists(out.to_path_buf()));
+        return Err(DatasetError::OutputExists(out));
     }
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = out
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "dataset".into());
     let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(|e| DatasetError::io(&tmp, e))?;
     }
     std::fs::create_dir_all(tmp.join(DEPTH_DIR)).map_err(|e| DatasetError::io(&tmp, e))?;
-    let result = write_into(&tmp, opts);
-    let manifest = match result {
-        Ok(m) => m,
+    let old = parent.join(format!(".{name}.old-{}", std::process::id()));
+    let result = write_into(&tmp, opts).and_then(|m| install(&tmp, &out, &old).map(|()| m));
+    match result {
+        Ok(manifest) => Ok(GenReport {
+            dir: out,
+            manifest,
+            seconds: start.elapsed().as_secs_f64(),
+        }),
         Err(e) => {
+            // Nothing half-written stays behind; an old data set is left in place.
             let _ = std::fs::remove_dir_all(&tmp);
-            return Err(e);
+            Err(e)
         }
-    };
-    if out.exists() {
-        let old = parent.join(format!(".{name}.old-{}", std::process::id()));
-        std::fs::rename(out, &old).map_err(|e| DatasetError::io(out, e))?;
-        std::fs::rename(&tmp, out).map_err(|e| DatasetError::io(out, e))?;
-        std::fs::remove_dir_all(&old).map_err(|e| DatasetError::io(&old, e))?;
-    } else {
-        std::fs::rename(&tmp, out).map_err(|e| DatasetError::io(out, e))?;
     }
-    Ok(GenReport {
-        manifest,
-        seconds: start.elapsed().as_secs_f64(),
-    })
+}
+
+/// Moves the finished data set `tmp` to `out`. An empty `out` is kept (it may be
+/// someone's working directory) and filled, the manifest last, so that it looks like a
+/// data set only when it is one; a non-empty one (with `--force`) is replaced, kept at
+/// `old` until the new one is in place and put back if that fails.
+fn install(tmp: &Path, out: &Path, old: &Path) -> Result<(), DatasetError> {
+    if !out.exists() {
+        return std::fs::rename(tmp, out).map_err(|e| DatasetError::io(out, e));
+    }
+    let empty = std::fs::read_dir(out)
+        .map_err(|e| DatasetError::io(out, e))?
+        .next()
+        .is_none();
+    if empty {
+        for entry in [DEPTH_DIR, SAMPLES, MANIFEST] {
+            std::fs::rename(tmp.join(entry), out.join(entry))
+                .map_err(|e| DatasetError::io(out.join(entry), e))?;
+        }
+        return std::fs::remove_dir(tmp).map_err(|e| DatasetError::io(tmp, e));
+    }
+    std::fs::rename(out, old).map_err(|e| DatasetError::io(out, e))?;
+    if let Err(e) = std::fs::rename(tmp, out) {
+        let _ = std::fs::rename(old, out);
+        return Err(DatasetError::io(out, e));
+    }
+    std::fs::remove_dir_all(old).map_err(|e| DatasetError::io(old, e))
 }
 
 fn write_into(dir: &Path, opts: &GenOptions) -> Result<Manifest, DatasetError> {
