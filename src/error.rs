@@ -75,3 +75,17 @@ impl DatasetError {
         }
     }
 }
+
+/// Errors of the paragraph-vector model: training and its files.
+#[derive(Debug, thiserror::Error)]
+pub enum TextError {
+    #[error("the corpus has no word seen at least {min_count} times: nothing to train on")]
+    EmptyCorpus { min_count: u64 },
+    #[error("{path}: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{path}: not a valid PV-DM model: {message}")]
+    BadModel { path: PathBuf, message: String },
+}

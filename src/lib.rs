@@ -6,3 +6,4 @@ pub mod depth;
 pub mod error;
 pub mod geometry;
 pub mod rng;
+pub mod text;
