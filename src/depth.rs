@@ -1,6 +1,7 @@
 //! Depth images as the Xtion publishes them (16UC1, millimetres, 0 = no data) and their
-//! PNG storage. Preprocessing for the networks will live here too, so that training and
-//! the node share one function.
+//! PNG storage; decoding of the ROS encodings the node receives (16UC1 in mm on the
+//! robot, 32FC1 in m in simulation); and the one preprocessing function that training
+//! and the node share.
 
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -129,9 +130,293 @@ impl DepthImage {
     }
 }
 
+/// The largest side accepted from a message: far beyond any depth camera, small enough
+/// that a corrupt header cannot make us allocate gigabytes.
+pub const MAX_SIDE: u32 = 8192;
+
+/// Depth encodings of sensor_msgs/Image, each with its rule for "no data"
+/// (depth_image_proc's depth traits: 0 for integers, non-finite for floats).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Encoding {
+    /// 16UC1 (or mono16): millimetres, 0 = no data.
+    Millimetres16,
+    /// 32FC1: metres, NaN or infinite = no data (Gazebo uses -inf/+inf out of range).
+    Metres32,
+}
+
+impl Encoding {
+    pub fn parse(encoding: &str) -> Result<Self, DepthError> {
+        match encoding {
+            "16UC1" | "mono16" => Ok(Self::Millimetres16),
+            "32FC1" => Ok(Self::Metres32),
+            other => Err(DepthError::UnsupportedEncoding {
+                encoding: other.to_string(),
+            }),
+        }
+    }
+
+    pub fn bytes_per_pixel(self) -> u32 {
+        match self {
+            Self::Millimetres16 => 2,
+            Self::Metres32 => 4,
+        }
+    }
+}
+
+/// A depth frame in metres, row-major; NaN = no data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metres {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<f32>,
+}
+
+impl Metres {
+    /// Decodes the fields of a sensor_msgs/Image, checking every size first.
+    pub fn from_image_msg(
+        encoding: &str,
+        width: u32,
+        height: u32,
+        step: u32,
+        big_endian: bool,
+        data: &[u8],
+    ) -> Result<Self, DepthError> {
+        let enc = Encoding::parse(encoding)?;
+        if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
+            return Err(DepthError::AbsurdSize {
+                width,
+                height,
+                max: MAX_SIDE,
+            });
+        }
+        let bpp = enc.bytes_per_pixel();
+        if u64::from(step) < u64::from(width) * u64::from(bpp) {
+            return Err(DepthError::BadStep {
+                step,
+                width,
+                bytes_per_pixel: bpp,
+            });
+        }
+        let expected = step as usize * height as usize;
+        if data.len() != expected {
+            return Err(DepthError::DataSize {
+                got: data.len(),
+                expected,
+                height,
+                step,
+            });
+        }
+        let mut out = Vec::with_capacity(width as usize * height as usize);
+        for row in data.chunks_exact(step as usize) {
+            let px = &row[..(width * bpp) as usize];
+            match enc {
+                Encoding::Millimetres16 => out.extend(px.chunks_exact(2).map(|b| {
+                    let mm = if big_endian {
+                        u16::from_be_bytes([b[0], b[1]])
+                    } else {
+                        u16::from_le_bytes([b[0], b[1]])
+                    };
+                    if mm == 0 {
+                        f32::NAN
+                    } else {
+                        f32::from(mm) / 1000.0
+                    }
+                })),
+                Encoding::Metres32 => out.extend(px.chunks_exact(4).map(|b| {
+                    let b = [b[0], b[1], b[2], b[3]];
+                    let m = if big_endian {
+                        f32::from_be_bytes(b)
+                    } else {
+                        f32::from_le_bytes(b)
+                    };
+                    if m.is_finite() && m > 0.0 {
+                        m
+                    } else {
+                        f32::NAN
+                    }
+                })),
+            }
+        }
+        let m = Self {
+            width,
+            height,
+            data: out,
+        };
+        if m.data.iter().all(|v| v.is_nan()) {
+            return Err(DepthError::NoValidPixels { width, height });
+        }
+        Ok(m)
+    }
+}
+
+impl DepthImage {
+    /// The frame in metres (NaN = no data).
+    pub fn to_metres(&self) -> Metres {
+        Metres {
+            width: self.width,
+            height: self.height,
+            data: self
+                .data
+                .iter()
+                .map(|&mm| {
+                    if mm == 0 {
+                        f32::NAN
+                    } else {
+                        f32::from(mm) / 1000.0
+                    }
+                })
+                .collect(),
+        }
+    }
+}
+
+/// How a depth frame becomes network input.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Preprocess {
+    /// Side of the square blocks averaged into one input pixel (4: 640x480 -> 160x120).
+    pub pool: u32,
+    /// Depths are mapped linearly from [z_near, z_far] m to [0, 1] and clamped.
+    pub z_near: f32,
+    pub z_far: f32,
+}
+
+impl Preprocess {
+    /// The Xtion's working range, pooled 4x.
+    pub const XTION: Preprocess = Preprocess {
+        pool: 4,
+        z_near: 0.45,
+        z_far: 4.0,
+    };
+
+    /// Output size (width, height) for an input size; partial blocks at the right and
+    /// bottom edges are dropped.
+    pub fn output_size(&self, width: u32, height: u32) -> (u32, u32) {
+        (width / self.pool.max(1), height / self.pool.max(1))
+    }
+
+    /// Two planes of `output_size` pixels, row-major, one after the other: the mean
+    /// normalised depth of the valid pixels of each block (0 where none is valid), and
+    /// the share of valid pixels in the block. Holes are thus told apart from near
+    /// surfaces instead of being read as depth 0. The one function that training and
+    /// the node use.
+    pub fn apply(&self, m: &Metres) -> Vec<f32> {
+        let p = self.pool.max(1) as usize;
+        let (ow, oh) = self.output_size(m.width, m.height);
+        let (ow, oh, w) = (ow as usize, oh as usize, m.width as usize);
+        let span = (self.z_far - self.z_near).max(1e-6);
+        let mut out = vec![0.0f32; 2 * ow * oh];
+        let (depth, valid) = out.split_at_mut(ow * oh);
+        for by in 0..oh {
+            for bx in 0..ow {
+                let (mut sum, mut n) = (0.0f32, 0u32);
+                for y in by * p..(by + 1) * p {
+                    for &z in &m.data[y * w + bx * p..y * w + (bx + 1) * p] {
+                        if !z.is_nan() {
+                            sum += ((z - self.z_near) / span).clamp(0.0, 1.0);
+                            n += 1;
+                        }
+                    }
+                }
+                let i = by * ow + bx;
+                if n > 0 {
+                    depth[i] = sum / n as f32;
+                }
+                valid[i] = n as f32 / (p * p) as f32;
+            }
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn decodes_both_encodings_with_their_invalid_values() {
+        let mm: Vec<u8> = [0u16, 1000, 2500, 0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let m = Metres::from_image_msg("16UC1", 2, 2, 4, false, &mm).expect("decode");
+        assert!(m.data[0].is_nan() && m.data[3].is_nan());
+        assert_eq!((m.data[1], m.data[2]), (1.0, 2.5));
+        let be: Vec<u8> = [0u16, 1000].iter().flat_map(|v| v.to_be_bytes()).collect();
+        let m = Metres::from_image_msg("mono16", 2, 1, 4, true, &be).expect("decode");
+        assert_eq!(m.data[1], 1.0);
+        let f: Vec<u8> = [f32::NEG_INFINITY, 1.5, f32::NAN, f32::INFINITY, -1.0, 0.7]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        // Rows padded to 16 bytes: 3 pixels of 4 bytes plus 4 bytes of padding.
+        let mut padded = f[..12].to_vec();
+        padded.extend([0; 4]);
+        padded.extend(&f[12..]);
+        padded.extend([0; 4]);
+        let m = Metres::from_image_msg("32FC1", 3, 2, 16, false, &padded).expect("decode");
+        let valid: Vec<f32> = m.data.iter().copied().filter(|v| !v.is_nan()).collect();
+        assert_eq!(valid, vec![1.5, 0.7]);
+    }
+
+    #[test]
+    fn bad_messages_are_rejected_specifically() {
+        let ok = vec![0u8, 4];
+        assert!(matches!(
+            Metres::from_image_msg("rgb8", 1, 1, 2, false, &ok),
+            Err(DepthError::UnsupportedEncoding { .. })
+        ));
+        assert!(matches!(
+            Metres::from_image_msg("16UC1", 0, 1, 2, false, &ok),
+            Err(DepthError::AbsurdSize { .. })
+        ));
+        assert!(matches!(
+            Metres::from_image_msg("16UC1", 100_000, 1, 200_000, false, &ok),
+            Err(DepthError::AbsurdSize { .. })
+        ));
+        assert!(matches!(
+            Metres::from_image_msg("16UC1", 2, 1, 2, false, &ok),
+            Err(DepthError::BadStep { .. })
+        ));
+        assert!(matches!(
+            Metres::from_image_msg("16UC1", 1, 2, 2, false, &ok),
+            Err(DepthError::DataSize { .. })
+        ));
+        assert!(matches!(
+            Metres::from_image_msg("16UC1", 1, 1, 2, false, &[0, 0]),
+            Err(DepthError::NoValidPixels { .. })
+        ));
+        let nan = f32::NAN.to_le_bytes();
+        assert!(matches!(
+            Metres::from_image_msg("32FC1", 1, 1, 4, false, &nan),
+            Err(DepthError::NoValidPixels { .. })
+        ));
+    }
+
+    #[test]
+    fn preprocessing_pools_valid_pixels_and_keeps_a_validity_plane() {
+        let p = Preprocess {
+            pool: 2,
+            z_near: 0.5,
+            z_far: 2.5,
+        };
+        // 4x2 frame: left block all 1.5 m; right block has two holes and 0.5 / 2.5 m.
+        let nan = f32::NAN;
+        let m = Metres {
+            width: 4,
+            height: 2,
+            data: vec![1.5, 1.5, nan, 0.5, 1.5, 1.5, 2.5, nan],
+        };
+        let out = p.apply(&m);
+        assert_eq!(p.output_size(4, 2), (2, 1));
+        assert_eq!(out, vec![0.5, 0.5, 1.0, 0.5]);
+        let img =
+            DepthImage::new(4, 2, vec![1500, 1500, 0, 500, 1500, 1500, 2500, 0]).expect("img");
+        assert_eq!(
+            p.apply(&img.to_metres()),
+            out,
+            "PNG frames and messages agree"
+        );
+    }
 
     #[test]
     fn png_round_trip_is_lossless() {

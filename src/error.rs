@@ -35,6 +35,27 @@ pub enum DepthError {
         expected: usize,
         got: usize,
     },
+    #[error(
+        "unsupported depth encoding '{encoding}' (expected 16UC1 or mono16 in mm, or 32FC1 in m)"
+    )]
+    UnsupportedEncoding { encoding: String },
+    #[error("depth image size {width}x{height} is outside 1x1..{max}x{max}")]
+    AbsurdSize { width: u32, height: u32, max: u32 },
+    #[error("row step {step} bytes is less than {width} pixels x {bytes_per_pixel} bytes")]
+    BadStep {
+        step: u32,
+        width: u32,
+        bytes_per_pixel: u32,
+    },
+    #[error("depth data holds {got} bytes, {height} rows of {step} bytes need {expected}")]
+    DataSize {
+        got: usize,
+        expected: usize,
+        height: u32,
+        step: u32,
+    },
+    #[error("no pixel of the {width}x{height} depth image holds a valid depth")]
+    NoValidPixels { width: u32, height: u32 },
 }
 
 /// Errors of the data set generator and of reading a data set back.
