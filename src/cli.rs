@@ -20,6 +20,51 @@ pub enum Command {
     /// Generate, inspect and calibrate the synthetic carry-and-place data set.
     #[command(subcommand)]
     Dataset(DatasetCommand),
+    /// Train, query and check the PV-DM sentence-vector model.
+    #[command(subcommand)]
+    Pvdm(PvdmCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum PvdmCommand {
+    /// Train on a text file (one sentence per line) and write a safetensors model.
+    Train(PvdmTrainArgs),
+    /// Print the vector of a sentence as JSON, with unknown words and cuts reported.
+    Infer(PvdmInferArgs),
+    /// Self-retrieval check: re-infer training sentences and rank their own vectors.
+    Check(PvdmTrainArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PvdmTrainArgs {
+    /// Training text, one sentence per line.
+    #[arg(long)]
+    pub corpus: PathBuf,
+    /// Model file to write (train) or nothing (check).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Use only the first N lines.
+    #[arg(long)]
+    pub lines: Option<usize>,
+    #[arg(long, default_value_t = 200)]
+    pub dim: usize,
+    #[arg(long, default_value_t = 10)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 5)]
+    pub min_count: u64,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Sentences re-inferred by `check`.
+    #[arg(long, default_value_t = 500)]
+    pub probes: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct PvdmInferArgs {
+    #[arg(long)]
+    pub model: PathBuf,
+    /// The sentence.
+    pub text: String,
 }
 
 #[derive(Debug, Subcommand)]
