@@ -218,34 +218,27 @@ fn wrap(text: &str, width: usize) -> Vec<String> {
 
 /// Picks up to `n` samples spread over classes and furniture, in a fixed order.
 pub fn pick_for_sheet(samples: &[SampleRecord], n: usize) -> Vec<&SampleRecord> {
-    let mut out = Vec::new();
-    let mut used = vec![false; samples.len()];
-    'outer: for round in 0.. {
-        let before = out.len();
-        for c in Class::ALL {
-            for kind in FurnitureKind::ALL {
-                if let Some((i, r)) = samples
+    // One queue per (class, furniture) in id order; take from each in turn, so the
+    // sheet shows every class on every kind of furniture before it repeats any.
+    let mut queues: Vec<std::collections::VecDeque<&SampleRecord>> = Class::ALL
+        .iter()
+        .flat_map(|&c| {
+            FurnitureKind::ALL.iter().map(move |&k| {
+                samples
                     .iter()
-                    .enumerate()
-                    .filter(|(i, r)| !used[*i] && r.label == c && r.furniture == kind)
-                    .nth(round % 2)
-                    .or_else(|| {
-                        samples
-                            .iter()
-                            .enumerate()
-                            .find(|(i, r)| !used[*i] && r.label == c && r.furniture == kind)
-                    })
-                {
-                    used[i] = true;
-                    out.push(r);
-                    if out.len() == n {
-                        break 'outer;
-                    }
-                }
+                    .filter(|r| r.label == c && r.furniture == k)
+                    .collect()
+            })
+        })
+        .collect();
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n && queues.iter().any(|q| !q.is_empty()) {
+        for q in queues.iter_mut() {
+            if let Some(r) = q.pop_front()
+                && out.len() < n
+            {
+                out.push(r);
             }
-        }
-        if out.len() == before {
-            break;
         }
     }
     out
