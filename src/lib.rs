@@ -5,5 +5,6 @@ pub mod dataset;
 pub mod depth;
 pub mod error;
 pub mod geometry;
+pub mod model;
 pub mod rng;
 pub mod text;
