@@ -21,15 +21,9 @@ fn synthetic_frames_match_the_real_sensor_statistics() {
     };
     let real = calibration::load_reference(&dir).expect("reference frames");
     assert!(real.len() >= 5, "found {} reference frames", real.len());
-    let real_stats: Vec<FrameStats> = real
-        .iter()
-        .map(|f| {
-            let mut s = frame_stats(&f.image);
-            if !f.raw_values {
-                s.quant_mm_per_m2 = f64::NAN;
-            }
-            s
-        })
+    let real_stats: Vec<FrameStats> = calibration::reference_stats(&real)
+        .into_iter()
+        .map(|(_, s)| s)
         .collect();
     let mut opts = GenOptions::new(Preset::Paper, 11);
     opts.samples = 24;

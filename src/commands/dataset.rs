@@ -62,24 +62,14 @@ fn stats_cmd(a: StatsArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The reference frames and their statistics; resampled frames say nothing of
-/// quantization, so theirs is left out.
+/// The reference frames' statistics, or an error naming the directory.
 fn real_stats(dir: &std::path::Path) -> anyhow::Result<Vec<(String, FrameStats)>> {
     let real = calibration::load_reference(dir)
         .with_context(|| format!("reading the reference frames in {}", dir.display()))?;
     if real.is_empty() {
         bail!("no reference frames found in {}", dir.display());
     }
-    Ok(real
-        .par_iter()
-        .map(|f| {
-            let mut s = calibration::frame_stats(&f.image);
-            if !f.raw_values {
-                s.quant_mm_per_m2 = f64::NAN;
-            }
-            (f.name.clone(), s)
-        })
-        .collect())
+    Ok(calibration::reference_stats(&real))
 }
 
 fn sensor_stats(a: SensorStatsArgs) -> anyhow::Result<()> {

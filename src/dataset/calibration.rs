@@ -338,6 +338,21 @@ pub fn load_reference(dir: &Path) -> Result<Vec<RealFrame>, DepthError> {
     Ok(out)
 }
 
+/// The statistics of the reference frames, by name. Resampled frames say nothing of
+/// quantization, so theirs is NaN (left out of medians).
+pub fn reference_stats(frames: &[RealFrame]) -> Vec<(String, FrameStats)> {
+    frames
+        .iter()
+        .map(|f| {
+            let mut s = frame_stats(&f.image);
+            if !f.raw_values {
+                s.quant_mm_per_m2 = f64::NAN;
+            }
+            (f.name.clone(), s)
+        })
+        .collect()
+}
+
 /// Median of one statistic over frames, with its range.
 pub fn summary(stats: &[FrameStats], f: impl Fn(&FrameStats) -> f64) -> (f64, f64, f64) {
     let mut v: Vec<f64> = stats.iter().map(f).filter(|x| x.is_finite()).collect();

@@ -75,6 +75,8 @@ impl Row {
 /// A scene prepared for casting from one camera.
 pub struct Renderer {
     prims: Vec<Prim>,
+    /// Primitive indices by increasing `z_near`.
+    nearest_first: Vec<u16>,
     pub camera: CameraPose,
     pub k: Intrinsics,
     /// The structured-light projector's centre (the camera's right, 75 mm).
@@ -252,8 +254,18 @@ impl Renderer {
             };
         }
         let projector = camera.position + camera.right * baseline;
+        // Nearest first, so that a ray can stop once the next primitive cannot be
+        // nearer than what it already hit.
+        let mut nearest_first: Vec<u16> = (0..prims.len() as u16).collect();
+        nearest_first.sort_by(|a, b| {
+            prims[*a as usize]
+                .z_near
+                .total_cmp(&prims[*b as usize].z_near)
+                .then(a.cmp(b))
+        });
         Self {
             prims,
+            nearest_first,
             camera,
             k,
             projector,
@@ -263,50 +275,34 @@ impl Renderer {
     /// The primitives that may be hit near image row `v` (within the bounds' margin),
     /// for camera rays and for projector rays: a row's pixels then test only these.
     pub fn row(&self, v: f64) -> Row {
-        let pick = |extra: f64| -> Vec<u16> {
-            (0..self.prims.len() as u16)
-                .filter(|&i| {
-                    let s = &self.prims[i as usize].screen;
-                    v + extra >= s[2] && v - extra <= s[3]
-                })
-                .collect()
-        };
-        // Nearest first, so that a ray can stop once the next primitive cannot be
-        // nearer than what it already hit.
-        let mut camera = pick(1.0);
-        camera.sort_by(|a, b| {
-            self.prims[*a as usize]
-                .z_near
-                .total_cmp(&self.prims[*b as usize].z_near)
-                .then(a.cmp(b))
-        });
-        Row {
-            camera,
-            // The floor and the wall bound the scene from below and behind: they never
-            // stand between the projector and a visible point.
-            shadow: pick(1.0)
-                .into_iter()
-                .filter(|&i| {
-                    !matches!(
-                        self.prims[i as usize].solid,
-                        Solid::Floor | Solid::Wall { .. }
-                    )
-                })
-                .collect(),
-        }
+        let camera: Vec<u16> = self
+            .nearest_first
+            .iter()
+            .copied()
+            .filter(|&i| {
+                let s = &self.prims[i as usize].screen;
+                v + 1.0 >= s[2] && v - 1.0 <= s[3]
+            })
+            .collect();
+        // The floor and the wall bound the scene from below and behind: they never
+        // stand between the projector and a visible point.
+        let shadow = camera
+            .iter()
+            .copied()
+            .filter(|&i| {
+                !matches!(
+                    self.prims[i as usize].solid,
+                    Solid::Floor | Solid::Wall { .. }
+                )
+            })
+            .collect();
+        Row { camera, shadow }
     }
 
     /// Casts the ray through (sub)pixel (u, v); `skip` ignores one primitive (to see
     /// through a transparent object).
     pub fn cast(&self, u: f64, v: f64, skip: Option<u16>) -> Option<Hit> {
-        let mut all: Vec<u16> = (0..self.prims.len() as u16).collect();
-        all.sort_by(|a, b| {
-            self.prims[*a as usize]
-                .z_near
-                .total_cmp(&self.prims[*b as usize].z_near)
-                .then(a.cmp(b))
-        });
-        self.cast_among(&all, u, v, skip)
+        self.cast_among(&self.nearest_first, u, v, skip)
     }
 
     /// [`Renderer::cast`] restricted to the primitives of a [`Row`] (in its order,
@@ -381,6 +377,7 @@ impl Renderer {
     }
 
     /// Depth of the scene without any sensor effects, m (0 for no surface).
+    #[cfg(test)]
     pub fn ideal_depth(&self) -> Vec<f32> {
         let k = self.k;
         let mut out = vec![0.0f32; k.pixels()];
