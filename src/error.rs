@@ -110,3 +110,42 @@ pub enum TextError {
     #[error("{path}: not a valid PV-DM model: {message}")]
     BadModel { path: PathBuf, message: String },
 }
+
+/// Errors of the networks: their files, their inputs and the tensor library.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    #[error("{path}: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// A weights file that is missing a tensor, has one of the wrong shape or dtype,
+    /// an unreadable header or non-finite values.
+    #[error("{path}: not a valid {kind} model: {message}")]
+    BadModel {
+        path: PathBuf,
+        kind: &'static str,
+        message: String,
+    },
+    /// A model directory whose parts do not fit together (dimensions, preprocessing).
+    #[error("{dir}: {message}")]
+    Mismatch { dir: PathBuf, message: String },
+    /// An input the networks cannot take, named so the caller can fix it.
+    #[error("bad input: {0}")]
+    BadInput(String),
+    /// The tensor library's message, kept as text so it is printed once.
+    #[error("tensor computation failed: {0}")]
+    Tensor(String),
+    #[error(transparent)]
+    Depth(#[from] DepthError),
+    #[error(transparent)]
+    Text(#[from] TextError),
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+}
+
+impl From<candle_core::Error> for ModelError {
+    fn from(e: candle_core::Error) -> Self {
+        ModelError::Tensor(e.to_string())
+    }
+}

@@ -3,8 +3,10 @@
 //! small, misplaced for odd sizes), `binary_cross_entropy_with_logit` overflows near
 //! logit 40, and its CPU generator cannot be seeded.
 
-use candle_core::{DType, Device, Result, Tensor};
+use candle_core::{D, DType, Device, Result, Tensor, Var};
 
+use super::params::ParamSet;
+use crate::error::ModelError;
 use crate::rng::Rng;
 
 /// 2x2 max pooling with stride 2; an odd last row or column is dropped, as a 2x2
@@ -58,6 +60,219 @@ pub fn uniform(
     Tensor::from_vec(v, shape, dev)?.to_dtype(dtype)
 }
 
+/// 2x2 max pooling with stride 2 on channels-last tensors, as [`max_pool2x2`].
+///
+/// # Shapes
+/// (n, h, w, c) -> (n, h / 2, w / 2, c)
+pub fn max_pool2x2_nhwc(x: &Tensor) -> Result<Tensor> {
+    let (n, h, w, c) = x.dims4()?;
+    let (h2, w2) = (h / 2, w / 2);
+    let x = x.narrow(1, 0, 2 * h2)?.narrow(2, 0, 2 * w2)?;
+    x.reshape((n, h2, 2, w2, 2, c))?.max(4)?.max(2)
+}
+
+/// A fully connected layer y = x W + b, W stored (in, out).
+#[derive(Debug, Clone)]
+pub struct Linear {
+    pub w: Var,
+    pub b: Var,
+}
+
+impl Linear {
+    /// PyTorch's default initialisation: W and b uniform in +-1/sqrt(in).
+    pub fn new(
+        params: &mut ParamSet,
+        name: &str,
+        inputs: usize,
+        outputs: usize,
+        rng: &mut Rng,
+    ) -> std::result::Result<Self, ModelError> {
+        let bound = 1.0 / (inputs as f64).sqrt();
+        Ok(Self {
+            w: params.uniform(&format!("{name}.weight"), &[inputs, outputs], bound, rng)?,
+            b: params.uniform(&format!("{name}.bias"), &[outputs], bound, rng)?,
+        })
+    }
+
+    /// # Shapes
+    /// (n, in) -> (n, out)
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        x.matmul(self.w.as_tensor())?
+            .broadcast_add(self.b.as_tensor())
+    }
+}
+
+/// A 2x2 convolution, stride 1, no padding, on channels-last tensors: the four
+/// shifted views are laid side by side and multiplied once (W stored (4 c_in,
+/// c_out)), so its gradient is that of narrow, cat and matmul, all exact in candle.
+#[derive(Debug, Clone)]
+pub struct Conv2x2 {
+    pub w: Var,
+    pub b: Var,
+}
+
+impl Conv2x2 {
+    pub fn new(
+        params: &mut ParamSet,
+        name: &str,
+        c_in: usize,
+        c_out: usize,
+        rng: &mut Rng,
+    ) -> std::result::Result<Self, ModelError> {
+        let bound = 1.0 / ((4 * c_in) as f64).sqrt();
+        Ok(Self {
+            w: params.uniform(&format!("{name}.weight"), &[4 * c_in, c_out], bound, rng)?,
+            b: params.uniform(&format!("{name}.bias"), &[c_out], bound, rng)?,
+        })
+    }
+
+    /// # Shapes
+    /// (n, h, w, c_in) -> (n, h - 1, w - 1, c_out)
+    pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let (n, h, w, _) = x.dims4()?;
+        let (ho, wo) = (h - 1, w - 1);
+        let view = |dy: usize, dx: usize| x.narrow(1, dy, ho)?.narrow(2, dx, wo);
+        let cols = Tensor::cat(&[view(0, 0)?, view(0, 1)?, view(1, 0)?, view(1, 1)?], 3)?;
+        let k = cols.dim(3)?;
+        let c_out = self.w.dim(1)?;
+        cols.reshape((n * ho * wo, k))?
+            .matmul(self.w.as_tensor())?
+            .broadcast_add(self.b.as_tensor())?
+            .reshape((n, ho, wo, c_out))
+    }
+}
+
+/// Batch normalisation over the batch axis of (n, features) tensors, with running
+/// statistics (momentum 0.1, unbiased variance, eps 1e-5, as PyTorch).
+#[derive(Debug, Clone)]
+pub struct BatchNorm1d {
+    pub gamma: Var,
+    pub beta: Var,
+    pub running_mean: Var,
+    pub running_var: Var,
+}
+
+impl BatchNorm1d {
+    const EPS: f64 = 1e-5;
+    const MOMENTUM: f64 = 0.1;
+
+    pub fn new(
+        params: &mut ParamSet,
+        name: &str,
+        features: usize,
+    ) -> std::result::Result<Self, ModelError> {
+        Ok(Self {
+            gamma: params.constant(&format!("{name}.weight"), &[features], 1.0)?,
+            beta: params.constant(&format!("{name}.bias"), &[features], 0.0)?,
+            running_mean: params.buffer(&format!("{name}.running_mean"), &[features], 0.0)?,
+            running_var: params.buffer(&format!("{name}.running_var"), &[features], 1.0)?,
+        })
+    }
+
+    /// Training normalises by the batch's statistics and updates the running ones;
+    /// evaluation uses the running ones.
+    pub fn forward(&self, x: &Tensor, train: bool) -> Result<Tensor> {
+        let (mean, var) = if train {
+            let n = x.dim(0)?;
+            let mean = x.mean_keepdim(0)?;
+            let centred = x.broadcast_sub(&mean)?;
+            let var = centred.sqr()?.mean_keepdim(0)?;
+            let unbiased = (var.detach() * (n as f64 / (n.max(2) - 1) as f64))?;
+            let m = Self::MOMENTUM;
+            self.running_mean.set(
+                &((self.running_mean.as_tensor() * (1.0 - m))? + (mean.detach().squeeze(0)? * m)?)?,
+            )?;
+            self.running_var.set(
+                &((self.running_var.as_tensor() * (1.0 - m))? + (unbiased.squeeze(0)? * m)?)?,
+            )?;
+            (mean, var)
+        } else {
+            (
+                self.running_mean.as_tensor().unsqueeze(0)?,
+                self.running_var.as_tensor().unsqueeze(0)?,
+            )
+        };
+        x.broadcast_sub(&mean)?
+            .broadcast_div(&(var + Self::EPS)?.sqrt()?)?
+            .broadcast_mul(self.gamma.as_tensor())?
+            .broadcast_add(self.beta.as_tensor())
+    }
+}
+
+/// Inverted dropout with a mask from our seeded generator: kept values are scaled by
+/// 1 / (1 - p) so evaluation needs no change.
+pub fn dropout(x: &Tensor, p: f64, rng: &mut Rng) -> Result<Tensor> {
+    if p <= 0.0 {
+        return Ok(x.clone());
+    }
+    let keep = (1.0 / (1.0 - p)) as f32;
+    let mask: Vec<f32> = (0..x.elem_count())
+        .map(|_| if rng.uniform() < p { 0.0 } else { keep })
+        .collect();
+    x * Tensor::from_vec(mask, x.dims(), x.device())?
+}
+
+/// Mean cross-entropy of class logits (n, k) against class indices.
+pub fn cross_entropy(logits: &Tensor, targets: &Tensor) -> Result<Tensor> {
+    let logp = candle_nn::ops::log_softmax(logits, D::Minus1)?;
+    let picked = logp.gather(&targets.unsqueeze(1)?, 1)?;
+    picked.neg()?.mean_all()
+}
+
+/// Adam (Kingma & Ba) with its moment estimates kept beside each parameter and the
+/// parameter updated through `Var::set`: candle's AdamW holds many full-size
+/// temporaries per parameter (../shared/FIELD-NOTES.md), this holds two.
+#[derive(Debug)]
+pub struct Adam {
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+    t: i32,
+    state: Vec<(Var, Tensor, Tensor)>,
+}
+
+impl Adam {
+    pub fn new<'a>(
+        vars: impl Iterator<Item = &'a Var>,
+        lr: f64,
+        beta1: f64,
+        beta2: f64,
+    ) -> Result<Self> {
+        let mut state = Vec::new();
+        for v in vars {
+            let z = v.as_tensor().zeros_like()?;
+            state.push((v.clone(), z.clone(), z));
+        }
+        Ok(Self {
+            lr,
+            beta1,
+            beta2,
+            eps: 1e-8,
+            t: 0,
+            state,
+        })
+    }
+
+    /// One update from the gradients of `loss`.
+    pub fn backward_step(&mut self, loss: &Tensor) -> Result<()> {
+        let grads = loss.backward()?;
+        self.t += 1;
+        let (b1, b2) = (self.beta1, self.beta2);
+        let c1 = 1.0 - b1.powi(self.t);
+        let c2 = 1.0 - b2.powi(self.t);
+        let step = self.lr * c2.sqrt() / c1;
+        for (var, m, v) in &mut self.state {
+            let Some(g) = grads.get(var) else { continue };
+            *m = ((&*m * b1)? + (g * (1.0 - b1))?)?;
+            *v = ((&*v * b2)? + (g.sqr()? * (1.0 - b2))?)?;
+            // The eps of the bias-corrected form, moved inside the corrected scale.
+            let denom = (v.sqrt()? + self.eps * c2.sqrt())?;
+            var.set(&(var.as_tensor() - ((&*m / denom)? * step)?)?)?;
+        }
+        Ok(())
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,4 +1,7 @@
-//! The networks of MMC-GAN (the paper's method sections), one per file, on candle.
-//! Only the shared building blocks exist yet.
+//! The networks of MMC-GAN (the paper's method sections) on candle: the extractor
+//! CNN, the generator and the discriminators, their training and the inference API.
 
+pub mod extractor;
+pub mod gan;
 pub mod layers;
+pub mod params;

@@ -1,0 +1,553 @@
+//! The extractor E: the paper's seven-layer CNN from a depth image and its metadata
+//! (camera height, target-area height, camera angle) to the 200-d visual feature x_v,
+//! trained alone with cross-entropy (J_v = J_C) and then frozen.
+//!
+//! The paper fixes seven layers, 2x2 filters for convolution and pooling, three
+//! convolutions first, the metadata joined at the fifth layer, dropout on the first,
+//! batch normalisation on the fifth, ReLU and x_v at the sixth. It leaves channel
+//! counts and widths open; ours are chosen so that 100 epochs train in minutes on two
+//! CPU cores (see [`ExtractorConfig::paper`]).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use candle_core::{D, Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::layers::{BatchNorm1d, Conv2x2, Linear, cross_entropy, dropout, max_pool2x2_nhwc};
+use super::params::{ParamSet, WeightsFile};
+use crate::depth::{Metres, Preprocess};
+use crate::error::ModelError;
+use crate::rng::Rng;
+
+/// Shapes and regularisation of E.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ExtractorConfig {
+    /// How a depth frame becomes the network's input planes (shared with the node).
+    pub preprocess: Preprocess,
+    /// Size of the frame the network was built for (the Xtion's 640 x 480).
+    pub frame_width: u32,
+    pub frame_height: u32,
+    /// Channels of the three convolutions.
+    pub channels: [usize; 3],
+    /// Width of the fourth (fully connected) layer.
+    pub fc4: usize,
+    /// Width of the fifth layer, where the metadata joins.
+    pub fc5: usize,
+    /// Dimension of x_v (the sixth layer).
+    pub feature_dim: usize,
+    pub classes: usize,
+    /// Dropout rate on the first layer's output.
+    pub dropout: f64,
+}
+
+impl ExtractorConfig {
+    /// The frame is averaged 4x4 first (640x480 -> 160x120, with a second plane of
+    /// valid-pixel shares), then conv 2x2 + pool 2x2 three times (16, 32, 64
+    /// channels: 59x79, 29x39, 14x19), a 2x2 pool and FC 256, metadata joined into
+    /// FC 256 + BN, FC 200 = x_v, FC 4. A full-resolution input with a large FC does
+    /// not fit in memory on these machines (FIELD-NOTES); this one is 1.2 M weights
+    /// and about 22 M multiply-adds per image.
+    pub fn paper() -> Self {
+        Self {
+            preprocess: Preprocess::XTION,
+            frame_width: 640,
+            frame_height: 480,
+            channels: [16, 32, 64],
+            fc4: 256,
+            fc5: 256,
+            feature_dim: 200,
+            classes: 4,
+            dropout: 0.2,
+        }
+    }
+
+    /// (height, width) of the input planes.
+    pub fn input_size(&self) -> (usize, usize) {
+        let (w, h) = self
+            .preprocess
+            .output_size(self.frame_width, self.frame_height);
+        (h as usize, w as usize)
+    }
+
+    /// (h, w) after the three conv + pool stages and the last pool.
+    fn trunk_size(&self) -> (usize, usize) {
+        let (mut h, mut w) = self.input_size();
+        for _ in 0..3 {
+            h = (h - 1) / 2;
+            w = (w - 1) / 2;
+        }
+        (h / 2, w / 2)
+    }
+}
+
+/// The metadata v_meta of one observation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Meta {
+    /// Height of the camera's optical centre above the floor, m.
+    pub camera_height_m: f64,
+    /// Height of the target area's surface above the floor, m.
+    pub target_height_m: f64,
+    /// Head tilt, rad (negative looks down).
+    pub camera_angle_rad: f64,
+}
+
+impl Meta {
+    /// Rejects values no HSR observation can have, naming the field.
+    pub fn check(&self) -> Result<(), ModelError> {
+        let fields = [
+            ("camera height", self.camera_height_m, 0.0, 3.0, "m"),
+            ("target height", self.target_height_m, -0.5, 3.0, "m"),
+            (
+                "camera angle",
+                self.camera_angle_rad,
+                -std::f64::consts::PI,
+                std::f64::consts::PI,
+                "rad",
+            ),
+        ];
+        for (name, v, lo, hi, unit) in fields {
+            if !v.is_finite() || v < lo || v > hi {
+                return Err(ModelError::BadInput(format!(
+                    "{name} {v} {unit} is outside [{lo}, {hi}] {unit}"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn to_array(self) -> [f32; 3] {
+        [
+            self.camera_height_m as f32,
+            self.target_height_m as f32,
+            self.camera_angle_rad as f32,
+        ]
+    }
+}
+
+/// One observation turned into network input: channels-last planes (h, w, 2) and
+/// metadata.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VisualInput {
+    pub planes: Vec<f32>,
+    pub meta: [f32; 3],
+}
+
+impl VisualInput {
+    /// Preprocesses a frame for a network built for `config`; the frame must have the
+    /// size the network was built for and at least one valid pixel.
+    pub fn new(config: &ExtractorConfig, frame: &Metres, meta: Meta) -> Result<Self, ModelError> {
+        meta.check()?;
+        if (frame.width, frame.height) != (config.frame_width, config.frame_height) {
+            return Err(ModelError::BadInput(format!(
+                "depth frame is {}x{}, the extractor takes {}x{}",
+                frame.width, frame.height, config.frame_width, config.frame_height
+            )));
+        }
+        if frame.data.iter().all(|z| z.is_nan()) {
+            return Err(ModelError::BadInput(
+                "depth frame has no valid pixel".to_string(),
+            ));
+        }
+        let planar = config.preprocess.apply(frame);
+        let (h, w) = config.input_size();
+        let mut planes = vec![0.0f32; 2 * h * w];
+        for i in 0..h * w {
+            planes[2 * i] = planar[i];
+            planes[2 * i + 1] = planar[h * w + i];
+        }
+        Ok(Self {
+            planes,
+            meta: meta.to_array(),
+        })
+    }
+}
+
+/// E with its weights.
+#[derive(Debug, Clone)]
+pub struct Extractor {
+    pub config: ExtractorConfig,
+    pub params: ParamSet,
+    conv: [Conv2x2; 3],
+    fc4: Linear,
+    fc5: Linear,
+    bn5: BatchNorm1d,
+    fc6: Linear,
+    out: Linear,
+}
+
+pub const EXTRACTOR_KIND: &str = "mmcgan-extractor";
+
+impl Extractor {
+    pub fn new(config: ExtractorConfig, seed: u64) -> Result<Self, ModelError> {
+        let mut rng = Rng::for_stream(seed, &[0xE]);
+        let mut p = ParamSet::new();
+        let [c1, c2, c3] = config.channels;
+        let conv = [
+            Conv2x2::new(&mut p, "conv1", 2, c1, &mut rng)?,
+            Conv2x2::new(&mut p, "conv2", c1, c2, &mut rng)?,
+            Conv2x2::new(&mut p, "conv3", c2, c3, &mut rng)?,
+        ];
+        let (ih, iw) = config.input_size();
+        if ih < 32 || iw < 32 {
+            return Err(ModelError::BadInput(format!(
+                "extractor input {iw}x{ih} is too small for three conv + pool stages (32x32 at least)"
+            )));
+        }
+        let (th, tw) = config.trunk_size();
+        let fc4 = Linear::new(&mut p, "fc4", th * tw * c3, config.fc4, &mut rng)?;
+        let fc5 = Linear::new(&mut p, "fc5", config.fc4 + 3, config.fc5, &mut rng)?;
+        let bn5 = BatchNorm1d::new(&mut p, "bn5", config.fc5)?;
+        let fc6 = Linear::new(&mut p, "fc6", config.fc5, config.feature_dim, &mut rng)?;
+        let out = Linear::new(&mut p, "out", config.feature_dim, config.classes, &mut rng)?;
+        Ok(Self {
+            config,
+            params: p,
+            conv,
+            fc4,
+            fc5,
+            bn5,
+            fc6,
+            out,
+        })
+    }
+
+    /// Class logits and x_v. `dropout_rng` set means training (dropout on, batch
+    /// statistics in BN).
+    ///
+    /// # Shapes
+    /// planes (n, h, w, 2), meta (n, 3) -> logits (n, classes), x_v (n, feature_dim)
+    pub fn forward(
+        &self,
+        planes: &Tensor,
+        meta: &Tensor,
+        dropout_rng: Option<&mut Rng>,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
+        let train = dropout_rng.is_some();
+        let n = planes.dim(0)?;
+        let mut x = max_pool2x2_nhwc(&self.conv[0].forward(planes)?)?.relu()?;
+        if let Some(rng) = dropout_rng {
+            x = dropout(&x, self.config.dropout, rng)?;
+        }
+        x = max_pool2x2_nhwc(&self.conv[1].forward(&x)?)?.relu()?;
+        x = max_pool2x2_nhwc(&self.conv[2].forward(&x)?)?.relu()?;
+        let x = max_pool2x2_nhwc(&x)?.reshape((n, ()))?;
+        let x = self.fc4.forward(&x)?.relu()?;
+        let x = Tensor::cat(&[&x, meta], 1)?;
+        let x = self.bn5.forward(&self.fc5.forward(&x)?, train)?.relu()?;
+        let feature = self.fc6.forward(&x)?.relu()?;
+        let logits = self.out.forward(&feature)?;
+        Ok((logits, feature))
+    }
+
+    /// x_v and class probabilities of observations, in evaluation mode, in batches.
+    pub fn features(&self, inputs: &[&VisualInput]) -> Result<(Vec<f32>, Vec<f32>), ModelError> {
+        let (mut feats, mut probs) = (Vec::new(), Vec::new());
+        for chunk in inputs.chunks(64) {
+            let (planes, meta) = self.batch(chunk)?;
+            let (logits, f) = self.forward(&planes, &meta, None)?;
+            feats.extend(f.flatten_all()?.to_vec1::<f32>()?);
+            probs.extend(
+                candle_nn::ops::softmax(&logits, D::Minus1)?
+                    .flatten_all()?
+                    .to_vec1::<f32>()?,
+            );
+        }
+        Ok((feats, probs))
+    }
+
+    fn batch(&self, inputs: &[&VisualInput]) -> Result<(Tensor, Tensor), ModelError> {
+        let (h, w) = self.config.input_size();
+        let mut planes = Vec::with_capacity(inputs.len() * h * w * 2);
+        let mut meta = Vec::with_capacity(inputs.len() * 3);
+        for v in inputs {
+            if v.planes.len() != h * w * 2 {
+                return Err(ModelError::BadInput(format!(
+                    "visual input has {} values, the extractor takes {}",
+                    v.planes.len(),
+                    h * w * 2
+                )));
+            }
+            planes.extend_from_slice(&v.planes);
+            meta.extend_from_slice(&v.meta);
+        }
+        let n = inputs.len();
+        Ok((
+            Tensor::from_vec(planes, (n, h, w, 2), &Device::Cpu)?,
+            Tensor::from_vec(meta, (n, 3), &Device::Cpu)?,
+        ))
+    }
+
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
+        let mut meta = HashMap::new();
+        meta.insert(
+            "config".to_string(),
+            serde_json::to_string(&self.config).expect("config serialises"),
+        );
+        self.params.save(path, EXTRACTOR_KIND, meta)
+    }
+
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
+        let file = WeightsFile::read(path, EXTRACTOR_KIND)?;
+        let config: ExtractorConfig = file.config("config")?;
+        let e = Self::new(config, 0)?;
+        e.params.load_from(&file)?;
+        Ok(e)
+    }
+}
+
+/// Hyper-parameters of E's training.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ExtractorTraining {
+    pub epochs: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub seed: u64,
+}
+
+impl ExtractorTraining {
+    /// 100 epochs and batch 64 as the paper; the Adam rate of tab:param (5e-5) is the
+    /// GAN's, E's is not given: 5e-4 reaches its best validation accuracy within the
+    /// 100 epochs on our data (1e-3 overshoots early, 5e-5 is still rising at 100).
+    pub fn paper(seed: u64) -> Self {
+        Self {
+            epochs: 100,
+            batch: 64,
+            lr: 5e-4,
+            beta1: 0.9,
+            beta2: 0.999,
+            seed,
+        }
+    }
+}
+
+/// Accuracies and loss per epoch, and where the best validation accuracy was.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExtractorHistory {
+    pub train_loss: Vec<f64>,
+    pub train_acc: Vec<f64>,
+    pub valid_acc: Vec<f64>,
+    pub best_epoch: usize,
+    pub best_valid_acc: f64,
+    pub seconds: f64,
+}
+
+/// Trains E on `train` with cross-entropy, keeping the weights of the epoch with the
+/// best accuracy on `valid` (the first such epoch). `progress` is called after each
+/// epoch with (epoch, train loss, valid accuracy).
+pub fn train_extractor(
+    config: ExtractorConfig,
+    training: ExtractorTraining,
+    train: (&[&VisualInput], &[u32]),
+    valid: (&[&VisualInput], &[u32]),
+    mut progress: impl FnMut(usize, f64, f64),
+) -> Result<(Extractor, ExtractorHistory), ModelError> {
+    let start = std::time::Instant::now();
+    let e = Extractor::new(config, training.seed)?;
+    let mut adam = super::layers::Adam::new(
+        e.params.trainable(),
+        training.lr,
+        training.beta1,
+        training.beta2,
+    )?;
+    let mut rng = Rng::for_stream(training.seed, &[0xE, 1]);
+    let (xs, ys) = train;
+    let mut order: Vec<usize> = (0..xs.len()).collect();
+    let mut history = ExtractorHistory {
+        train_loss: Vec::new(),
+        train_acc: Vec::new(),
+        valid_acc: Vec::new(),
+        best_epoch: 0,
+        best_valid_acc: -1.0,
+        seconds: 0.0,
+    };
+    let mut best = e.params.snapshot()?;
+    for epoch in 0..training.epochs {
+        rng.shuffle(&mut order);
+        let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
+        for chunk in order.chunks(training.batch) {
+            // A batch of one has no batch statistics for BN.
+            if chunk.len() < 2 {
+                continue;
+            }
+            let inputs: Vec<&VisualInput> = chunk.iter().map(|&i| xs[i]).collect();
+            let labels: Vec<u32> = chunk.iter().map(|&i| ys[i]).collect();
+            let (planes, meta) = e.batch(&inputs)?;
+            let (logits, _) = e.forward(&planes, &meta, Some(&mut rng))?;
+            let target = Tensor::new(labels.as_slice(), &Device::Cpu)?;
+            let loss = cross_entropy(&logits, &target)?;
+            adam.backward_step(&loss)?;
+            let l = f64::from(loss.to_scalar::<f32>()?);
+            if !l.is_finite() {
+                return Err(ModelError::BadInput(format!(
+                    "extractor training diverged at epoch {epoch} (loss {l})"
+                )));
+            }
+            loss_sum += l * chunk.len() as f64;
+            let pred: Vec<u32> = logits.argmax(D::Minus1)?.to_vec1()?;
+            correct += pred.iter().zip(&labels).filter(|(a, b)| a == b).count();
+            seen += chunk.len();
+        }
+        let acc = accuracy(&e, valid.0, valid.1)?;
+        let loss = loss_sum / seen.max(1) as f64;
+        history.train_loss.push(loss);
+        history.train_acc.push(correct as f64 / seen.max(1) as f64);
+        history.valid_acc.push(acc);
+        if acc > history.best_valid_acc {
+            history.best_valid_acc = acc;
+            history.best_epoch = epoch;
+            best = e.params.snapshot()?;
+        }
+        progress(epoch, loss, acc);
+    }
+    e.params.restore(&best)?;
+    history.seconds = start.elapsed().as_secs_f64();
+    Ok((e, history))
+}
+
+/// Share of `inputs` whose most likely class is the label.
+pub fn accuracy(e: &Extractor, inputs: &[&VisualInput], labels: &[u32]) -> Result<f64, ModelError> {
+    let (_, probs) = e.features(inputs)?;
+    let k = e.config.classes;
+    let correct = probs
+        .chunks(k)
+        .zip(labels)
+        .filter(|(p, y)| argmax(p) == **y as usize)
+        .count();
+    Ok(correct as f64 / labels.len().max(1) as f64)
+}
+
+pub fn argmax(p: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, v) in p.iter().enumerate() {
+        if *v > p[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> ExtractorConfig {
+        ExtractorConfig {
+            preprocess: Preprocess {
+                pool: 4,
+                z_near: 0.45,
+                z_far: 4.0,
+            },
+            frame_width: 192,
+            frame_height: 128,
+            channels: [4, 4, 4],
+            fc4: 8,
+            fc5: 8,
+            feature_dim: 6,
+            classes: 4,
+            dropout: 0.2,
+        }
+    }
+
+    fn frame(w: u32, h: u32, z: f32) -> Metres {
+        Metres {
+            width: w,
+            height: h,
+            data: (0..w * h).map(|i| z + (i % 7) as f32 * 0.01).collect(),
+        }
+    }
+
+    const META: Meta = Meta {
+        camera_height_m: 1.0,
+        target_height_m: 0.7,
+        camera_angle_rad: -0.5,
+    };
+
+    #[test]
+    fn shapes_and_save_load_round_trip() {
+        let e = Extractor::new(tiny(), 3).expect("new");
+        let v = VisualInput::new(&e.config, &frame(192, 128, 1.2), META).expect("input");
+        let (f, p) = e.features(&[&v, &v]).expect("features");
+        assert_eq!(f.len(), 12);
+        assert_eq!(p.len(), 8);
+        assert!((p[..4].iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("e.safetensors");
+        e.save(&path).expect("save");
+        let back = Extractor::load(&path).expect("load");
+        assert_eq!(back.features(&[&v]).expect("f").0, f[..6].to_vec());
+    }
+
+    #[test]
+    fn bad_inputs_are_named() {
+        let c = tiny();
+        let err = VisualInput::new(&c, &frame(640, 480, 1.0), META).unwrap_err();
+        assert!(err.to_string().contains("640x480"), "{err}");
+        let nan = Metres {
+            width: 192,
+            height: 128,
+            data: vec![f32::NAN; 192 * 128],
+        };
+        let err = VisualInput::new(&c, &nan, META).unwrap_err();
+        assert!(err.to_string().contains("no valid pixel"), "{err}");
+        let bad = Meta {
+            camera_height_m: f64::NAN,
+            ..META
+        };
+        let err = VisualInput::new(&c, &frame(192, 128, 1.0), bad).unwrap_err();
+        assert!(err.to_string().contains("camera height"), "{err}");
+    }
+
+    #[test]
+    fn learns_a_separable_toy_problem() {
+        // Depth near or far decides the class: a few epochs must get it right.
+        let c = tiny();
+        let inputs: Vec<VisualInput> = (0..48)
+            .map(|i| {
+                let z = if i % 2 == 0 { 0.8 } else { 3.0 };
+                VisualInput::new(&c, &frame(192, 128, z), META).expect("input")
+            })
+            .collect();
+        let labels: Vec<u32> = (0..48).map(|i| (i % 2) as u32).collect();
+        let refs: Vec<&VisualInput> = inputs.iter().collect();
+        let training = ExtractorTraining {
+            epochs: 30,
+            batch: 16,
+            lr: 3e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            seed: 5,
+        };
+        let (e, h) = train_extractor(
+            c,
+            training,
+            (&refs, &labels),
+            (&refs, &labels),
+            |_, _, _| {},
+        )
+        .expect("train");
+        assert_eq!(h.valid_acc.len(), 30);
+        assert!(h.best_valid_acc > 0.95, "{h:?}");
+        assert!(accuracy(&e, &refs, &labels).expect("acc") > 0.95);
+        let first = h.train_loss[0];
+        assert!(*h.train_loss.last().expect("loss") < first);
+    }
+
+    #[test]
+    fn corrupt_files_are_reported() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("e.safetensors");
+        Extractor::new(tiny(), 1)
+            .expect("new")
+            .save(&path)
+            .expect("save");
+        let bytes = std::fs::read(&path).expect("read");
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).expect("write");
+        let err = Extractor::load(&path).unwrap_err().to_string();
+        assert!(err.contains("e.safetensors"), "{err}");
+        let err = Extractor::load(&dir.path().join("missing")).unwrap_err();
+        assert!(matches!(err, ModelError::Io { .. }));
+    }
+}
