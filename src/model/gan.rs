@@ -15,6 +15,9 @@ use crate::rng::Rng;
 
 pub const CLASSES: usize = 4;
 
+/// Counts [true class][predicted class].
+pub type Confusion = [[usize; CLASSES]; CLASSES];
+
 /// How D is trained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -90,18 +93,18 @@ impl Inputs {
             .find(|i| i.name().eq_ignore_ascii_case(s))
     }
 
-    /// Column ranges of x_real, given the block size (200).
-    pub fn ranges(self, block: usize) -> Vec<std::ops::Range<usize>> {
+    /// The columns of x_real, given the block size (200); every choice is one run.
+    pub fn range(self, block: usize) -> std::ops::Range<usize> {
         match self {
-            Inputs::I => vec![0..block],
-            Inputs::IC => vec![0..2 * block],
-            Inputs::V => vec![2 * block..3 * block],
-            Inputs::ICV => vec![0..3 * block],
+            Inputs::I => 0..block,
+            Inputs::IC => 0..2 * block,
+            Inputs::V => 2 * block..3 * block,
+            Inputs::ICV => 0..3 * block,
         }
     }
 
     pub fn dim(self, block: usize) -> usize {
-        self.ranges(block).iter().map(|r| r.len()).sum()
+        self.range(block).len()
     }
 }
 
@@ -343,13 +346,10 @@ pub struct FeatureSet {
 impl FeatureSet {
     fn rows(&self, idx: &[usize], inputs: Inputs) -> Result<Tensor, ModelError> {
         let w = 3 * self.block;
-        let ranges = inputs.ranges(self.block);
-        let mut out = Vec::with_capacity(idx.len() * inputs.dim(self.block));
+        let r = inputs.range(self.block);
+        let mut out = Vec::with_capacity(idx.len() * r.len());
         for &i in idx {
-            let row = &self.x[i * w..(i + 1) * w];
-            for r in &ranges {
-                out.extend_from_slice(&row[r.clone()]);
-            }
+            out.extend_from_slice(&self.x[i * w..(i + 1) * w][r.clone()]);
         }
         Ok(Tensor::from_vec(
             out,
@@ -364,12 +364,8 @@ impl FeatureSet {
         let mut m = vec![0.0f32; inputs.dim(self.block)];
         for &i in &self.train {
             let row = &self.x[i * w..(i + 1) * w];
-            let mut k = 0;
-            for r in inputs.ranges(self.block) {
-                for &v in &row[r] {
-                    m[k] = m[k].max(v.abs());
-                    k += 1;
-                }
+            for (k, &v) in row[inputs.range(self.block)].iter().enumerate() {
+                m[k] = m[k].max(v.abs());
             }
         }
         m.iter()
@@ -406,7 +402,7 @@ pub struct TrialResult {
     pub valid_acc: f64,
     pub test_acc: f64,
     /// Test confusion counts at the best epoch, [true][predicted].
-    pub confusion: [[usize; CLASSES]; CLASSES],
+    pub confusion: Confusion,
     /// Why the trial counts as not converged, if it does (see [`judge`]).
     pub failure: Option<String>,
     pub seconds: f64,
@@ -473,7 +469,9 @@ pub fn train_trial(
 
     let mut order: Vec<usize> = (0..train_y.len()).collect();
     let mut epochs = Vec::new();
-    let mut best: Option<(usize, f64, f64, [[usize; CLASSES]; CLASSES], Vec<Tensor>)> = None;
+    // (epoch, valid accuracy, test accuracy, test confusion, weights)
+    type Best = (usize, f64, f64, Confusion, Vec<Tensor>);
+    let mut best: Option<Best> = None;
     let mut failure = None;
     'epochs: for epoch in 0..training.epochs {
         rng.shuffle(&mut order);
@@ -638,11 +636,7 @@ pub fn majority_share(labels: &[u32]) -> f64 {
 }
 
 /// Accuracy and confusion counts of D on unscaled features.
-pub fn evaluate(
-    d: &Discriminator,
-    x: &Tensor,
-    y: &[u32],
-) -> Result<(f64, [[usize; CLASSES]; CLASSES]), ModelError> {
+pub fn evaluate(d: &Discriminator, x: &Tensor, y: &[u32]) -> Result<(f64, Confusion), ModelError> {
     let mut conf = [[0usize; CLASSES]; CLASSES];
     if y.is_empty() {
         return Ok((0.0, conf));
