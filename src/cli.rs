@@ -23,6 +23,111 @@ pub enum Command {
     /// Train, query and check the PV-DM sentence-vector model.
     #[command(subcommand)]
     Pvdm(PvdmCommand),
+    /// Train the pipeline (PV-DM, extractor, G and D) and write a model directory.
+    Train(TrainArgs),
+    /// Run the paper's evaluation protocol and write a report (Markdown, JSON, PNG).
+    Eval(EvalArgs),
+    /// Score one observation for one instruction with a model directory; prints JSON.
+    Predict(PredictArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Data set directory (from `mmcgan dataset synth`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Model directory to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seed of PV-DM, E and the D trials (each part derives its own stream).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Grammar sentences PV-DM is trained on (the paper used 4.72 million).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub corpus_sentences: usize,
+    #[arg(long, default_value_t = 100)]
+    pub extractor_epochs: usize,
+    /// Epochs of G and D.
+    #[arg(long, default_value_t = 100)]
+    pub epochs: usize,
+    /// baseline, gan, cgan or wgan.
+    #[arg(long, default_value = "cgan")]
+    pub method: String,
+    /// D structure, 1 to 5 (tab:config).
+    #[arg(long, default_value_t = 4)]
+    pub structure: usize,
+    /// I, I+C, V or I+C+V.
+    #[arg(long, default_value = "I+C+V")]
+    pub inputs: String,
+    /// Trials of D; the one with the best validation accuracy is kept.
+    #[arg(long, default_value_t = 3)]
+    pub trials: usize,
+    /// standard or unseen-areas.
+    #[arg(long, default_value = "standard")]
+    pub splitting: String,
+    /// Take PV-DM and E from this model directory instead of training them.
+    #[arg(long)]
+    pub reuse: Option<PathBuf>,
+    /// Replace the files of an existing model directory.
+    #[arg(long)]
+    pub force: bool,
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Model directory whose PV-DM and E give x_real (from `mmcgan train`).
+    #[arg(long)]
+    pub models: PathBuf,
+    /// Data set directory.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Report directory to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Random trials per configuration.
+    #[arg(long, default_value_t = 10)]
+    pub trials: usize,
+    #[arg(long, default_value_t = 100)]
+    pub epochs: usize,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Comma-separated parts: results (tab:results), structures (tab:results2), unseen.
+    #[arg(long, default_value = "results,structures,unseen")]
+    pub parts: String,
+    /// Trials run at once (default: one per core).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Epochs of the extractor retrained for the unseen-areas part.
+    #[arg(long, default_value_t = 100)]
+    pub extractor_epochs: usize,
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// Model directory (defaults to the shipped models/).
+    #[arg(long, default_value = "models")]
+    pub models: PathBuf,
+    /// Depth image: 16-bit grey PNG in millimetres (0 = no data).
+    #[arg(long)]
+    pub depth: PathBuf,
+    /// Camera height above the floor, m.
+    #[arg(long, allow_hyphen_values = true)]
+    pub camera_height: f64,
+    /// Target area height above the floor, m.
+    #[arg(long, allow_hyphen_values = true)]
+    pub target_height: f64,
+    /// Head tilt, rad (negative looks down).
+    #[arg(long, allow_hyphen_values = true)]
+    pub camera_angle: f64,
+    #[arg(long)]
+    pub instruction: String,
+    /// Context sentence; when empty, "The robot is holding the object." is used.
+    #[arg(long, default_value = "")]
+    pub context: String,
 }
 
 #[derive(Debug, Subcommand)]

@@ -1,7 +1,10 @@
 //! One module per verb; each exposes `run(args)`.
 
 pub mod dataset;
+pub mod eval;
+pub mod predict;
 pub mod pvdm;
+pub mod train;
 
 use crate::cli::{Cli, Command};
 
@@ -9,5 +12,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Dataset(cmd) => dataset::run(cmd),
         Command::Pvdm(cmd) => pvdm::run(cmd),
+        Command::Train(a) => train::run(a),
+        Command::Eval(a) => eval::run(a),
+        Command::Predict(a) => predict::run(a),
     }
 }

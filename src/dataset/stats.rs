@@ -177,7 +177,8 @@ fn colour(mm: u16) -> Rgb<u8> {
     Rgb([mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2)])
 }
 
-fn draw_text(img: &mut RgbImage, x: u32, y: u32, text: &str, fg: Rgb<u8>) {
+/// Writes ASCII text with the 8x8 bitmap font, clipped to the image.
+pub fn draw_text(img: &mut RgbImage, x: u32, y: u32, text: &str, fg: Rgb<u8>) {
     for (n, ch) in text.chars().enumerate() {
         let code = ch as usize;
         let glyph = if code < 128 {

@@ -43,11 +43,11 @@ pub struct ExtractorConfig {
 
 impl ExtractorConfig {
     /// The frame is averaged 4x4 first (640x480 -> 160x120, with a second plane of
-    /// valid-pixel shares), then conv 2x2 + pool 2x2 three times (16, 32, 64
-    /// channels: 59x79, 29x39, 14x19), a 2x2 pool and FC 256, metadata joined into
-    /// FC 256 + BN, FC 200 = x_v, FC 4. A full-resolution input with a large FC does
-    /// not fit in memory on these machines (FIELD-NOTES); this one is 1.2 M weights
-    /// and about 22 M multiply-adds per image.
+    /// valid-pixel shares), then three 2x2 stride-2 convolutions (16, 32, 64
+    /// channels: 80x60, 40x30, 20x15), a 2x2 pool and FC 256 (layer 4), the metadata
+    /// joined into FC 256 + BN (layer 5), FC 200 = x_v (layer 6), FC 4 (layer 7). A
+    /// full-resolution input with a large FC does not fit in memory on these machines
+    /// (FIELD-NOTES); this one has 1.2 M weights and 3 M multiply-adds per image.
     pub fn paper() -> Self {
         Self {
             preprocess: Preprocess::XTION,
@@ -70,14 +70,10 @@ impl ExtractorConfig {
         (h as usize, w as usize)
     }
 
-    /// (h, w) after the three conv + pool stages and the last pool.
+    /// (h, w) after the three stride-2 convolutions and the pool.
     fn trunk_size(&self) -> (usize, usize) {
-        let (mut h, mut w) = self.input_size();
-        for _ in 0..3 {
-            h = (h - 1) / 2;
-            w = (w - 1) / 2;
-        }
-        (h / 2, w / 2)
+        let (h, w) = self.input_size();
+        (h / 16, w / 16)
     }
 }
 
@@ -189,9 +185,9 @@ impl Extractor {
             Conv2x2::new(&mut p, "conv3", c2, c3, &mut rng)?,
         ];
         let (ih, iw) = config.input_size();
-        if ih < 32 || iw < 32 {
+        if ih < 16 || iw < 16 {
             return Err(ModelError::BadInput(format!(
-                "extractor input {iw}x{ih} is too small for three conv + pool stages (32x32 at least)"
+                "extractor input {iw}x{ih} is too small for three stride-2 convolutions and a pool (16x16 at least)"
             )));
         }
         let (th, tw) = config.trunk_size();
@@ -225,12 +221,12 @@ impl Extractor {
     ) -> candle_core::Result<(Tensor, Tensor)> {
         let train = dropout_rng.is_some();
         let n = planes.dim(0)?;
-        let mut x = max_pool2x2_nhwc(&self.conv[0].forward(planes)?)?.relu()?;
+        let mut x = self.conv[0].forward(planes)?.relu()?;
         if let Some(rng) = dropout_rng {
             x = dropout(&x, self.config.dropout, rng)?;
         }
-        x = max_pool2x2_nhwc(&self.conv[1].forward(&x)?)?.relu()?;
-        x = max_pool2x2_nhwc(&self.conv[2].forward(&x)?)?.relu()?;
+        x = self.conv[1].forward(&x)?.relu()?;
+        x = self.conv[2].forward(&x)?.relu()?;
         let x = max_pool2x2_nhwc(&x)?.reshape((n, ()))?;
         let x = self.fc4.forward(&x)?.relu()?;
         let x = Tensor::cat(&[&x, meta], 1)?;

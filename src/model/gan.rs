@@ -315,11 +315,14 @@ pub struct GanTraining {
 
 impl GanTraining {
     /// tab:param: Adam 5e-5, beta 0.5 / 0.9, lambda 0.2, batch 50. The paper gives no
-    /// epoch count for G and D; 150 is where validation accuracy of every method has
-    /// levelled off on our data (measured in the eval report's learning curves).
+    /// epoch count for G and D. On the paper preset (seed 1) a 150-epoch run of each
+    /// showed the baseline's training accuracy at 100 % by epoch 10 and its validation
+    /// accuracy flat from epoch 30, CGAN's training accuracy at 100 % by epoch 50 and
+    /// its validation accuracy flat (within +-3 points) from epoch 60: 100 epochs
+    /// cover both with room.
     pub fn paper() -> Self {
         Self {
-            epochs: 150,
+            epochs: 100,
             batch: 50,
             lr: 5e-5,
             beta1: 0.5,

@@ -102,9 +102,12 @@ impl Linear {
     }
 }
 
-/// A 2x2 convolution, stride 1, no padding, on channels-last tensors: the four
-/// shifted views are laid side by side and multiplied once (W stored (4 c_in,
-/// c_out)), so its gradient is that of narrow, cat and matmul, all exact in candle.
+/// A 2x2 convolution with stride 2 (each output pixel sees its own 2x2 block), on
+/// channels-last tensors: the blocks are laid out as rows and multiplied once (W stored
+/// (4 c_in, c_out)), so the gradient is that of reshape, transpose and matmul, all
+/// exact in candle. An odd last row or column is dropped. Stride 2 rather than a
+/// stride-1 convolution and a pool: a quarter of the outputs, and candle's CPU
+/// kernels are memory-bound here (a stride-1 first layer took 0.2 s per batch of 64).
 #[derive(Debug, Clone)]
 pub struct Conv2x2 {
     pub w: Var,
@@ -127,18 +130,26 @@ impl Conv2x2 {
     }
 
     /// # Shapes
-    /// (n, h, w, c_in) -> (n, h - 1, w - 1, c_out)
+    /// (n, h, w, c_in) -> (n, h / 2, w / 2, c_out)
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        let (n, h, w, _) = x.dims4()?;
-        let (ho, wo) = (h - 1, w - 1);
-        let view = |dy: usize, dx: usize| x.narrow(1, dy, ho)?.narrow(2, dx, wo);
-        let cols = Tensor::cat(&[view(0, 0)?, view(0, 1)?, view(1, 0)?, view(1, 1)?], 3)?;
-        let k = cols.dim(3)?;
+        let (n, h, w, c) = x.dims4()?;
+        let (h2, w2) = (h / 2, w / 2);
+        let x = if h % 2 == 0 && w % 2 == 0 {
+            x.clone()
+        } else {
+            x.narrow(1, 0, 2 * h2)?.narrow(2, 0, 2 * w2)?
+        };
+        // (n, h2, 2, w2, 2, c) -> (n, h2, w2, 2, 2, c): each block's four pixels
+        // side by side, in (dy, dx, channel) order.
+        let cols = x
+            .reshape((n, h2, 2, w2, 2 * c))?
+            .transpose(2, 3)?
+            .contiguous()?
+            .reshape((n * h2 * w2, 4 * c))?;
         let c_out = self.w.dim(1)?;
-        cols.reshape((n * ho * wo, k))?
-            .matmul(self.w.as_tensor())?
+        cols.matmul(self.w.as_tensor())?
             .broadcast_add(self.b.as_tensor())?
-            .reshape((n, ho, wo, c_out))
+            .reshape((n, h2, w2, c_out))
     }
 }
 
@@ -264,6 +275,11 @@ impl Adam {
         let step = self.lr * c2.sqrt() / c1;
         for (var, m, v) in &mut self.state {
             let Some(g) = grads.get(var) else { continue };
+            // A leaf's gradient still carries the forward graph (candle detaches only
+            // the gradients of inner nodes); kept in m and v it would chain every
+            // step's graph to the next and never be freed.
+            let g = g.detach();
+            let g = &g;
             *m = ((&*m * b1)? + (g * (1.0 - b1))?)?;
             *v = ((&*v * b2)? + (g.sqr()? * (1.0 - b2))?)?;
             // The eps of the bias-corrected form, moved inside the corrected scale.
@@ -345,6 +361,68 @@ mod tests {
     fn max_pool_gradient_matches_finite_differences() {
         // Odd sizes on purpose: candle's own max_pool2d misplaces these gradients.
         check_gradient(max_pool2x2, &[2, 2, 5, 7]);
+    }
+
+    #[test]
+    fn conv_matches_a_naive_loop_and_its_gradient_is_right() {
+        let mut params = ParamSet::new();
+        let conv = Conv2x2::new(&mut params, "c", 3, 2, &mut Rng::new(4)).expect("conv");
+        let w = Tensor::from_vec(
+            conv.w
+                .as_tensor()
+                .to_dtype(DType::F64)
+                .expect("w")
+                .flatten_all()
+                .expect("f")
+                .to_vec1::<f64>()
+                .expect("v"),
+            (12, 2),
+            &Device::Cpu,
+        )
+        .expect("w64");
+        let b = conv.b.as_tensor().to_dtype(DType::F64).expect("b");
+        let f = |x: &Tensor| -> Result<Tensor> {
+            let (n, h, wd, c) = x.dims4()?;
+            let (h2, w2) = (h / 2, wd / 2);
+            let x = x.narrow(1, 0, 2 * h2)?.narrow(2, 0, 2 * w2)?;
+            let cols = x
+                .reshape((n, h2, 2, w2, 2 * c))?
+                .transpose(2, 3)?
+                .contiguous()?
+                .reshape((n * h2 * w2, 4 * c))?;
+            cols.matmul(&w)?.broadcast_add(&b)?.reshape((n, h2, w2, 2))
+        };
+        // Forward against a loop over blocks, on odd sizes.
+        let x = input(&[2, 5, 7, 3], 8);
+        let y: Vec<f64> = f(&x)
+            .expect("f")
+            .flatten_all()
+            .expect("f")
+            .to_vec1()
+            .expect("v");
+        let xv: Vec<f64> = x.flatten_all().expect("f").to_vec1().expect("v");
+        let wv: Vec<f64> = w.flatten_all().expect("f").to_vec1().expect("v");
+        let bv: Vec<f64> = b.to_vec1().expect("v");
+        for n in 0..2 {
+            for i in 0..2 {
+                for j in 0..3 {
+                    for o in 0..2 {
+                        let mut acc = bv[o];
+                        for dy in 0..2 {
+                            for dx in 0..2 {
+                                for c in 0..3 {
+                                    let xi = ((n * 5 + 2 * i + dy) * 7 + 2 * j + dx) * 3 + c;
+                                    acc += xv[xi] * wv[((dy * 2 + dx) * 3 + c) * 2 + o];
+                                }
+                            }
+                        }
+                        let got = y[((n * 2 + i) * 3 + j) * 2 + o];
+                        assert!((got - acc).abs() < 1e-12, "{got} vs {acc}");
+                    }
+                }
+            }
+        }
+        check_gradient(f, &[2, 5, 7, 3]);
     }
 
     #[test]

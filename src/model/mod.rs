@@ -5,3 +5,7 @@ pub mod extractor;
 pub mod gan;
 pub mod layers;
 pub mod params;
+pub mod pipeline;
+pub mod plot;
+pub mod predictor;
+pub mod protocol;

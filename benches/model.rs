@@ -1,0 +1,91 @@
+//! Speed of the networks on the CPU: E forward (one observation, as the node computes
+//! x_v once per area), a training step of E (batch 64), D(4) on 37 cached areas (one
+//! instruction's scoring) and one GAN step (D and G, batch 50). Compare with
+//! benches/reference/networks_torch.py, the same shapes in PyTorch.
+
+use candle_core::{DType, Device, Tensor};
+use criterion::{Criterion, criterion_group, criterion_main};
+use mmcgan::model::extractor::{Extractor, ExtractorConfig};
+use mmcgan::model::gan::{
+    Discriminator, DiscriminatorConfig, FeatureSet, GanTraining, Inputs, Method, TrialSpec,
+    structure_hidden, train_trial,
+};
+use mmcgan::model::layers::{Adam, cross_entropy, uniform};
+use mmcgan::rng::Rng;
+
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+fn bench(c: &mut Criterion) {
+    let dev = Device::Cpu;
+    let mut rng = Rng::new(1);
+    let e = Extractor::new(ExtractorConfig::paper(), 1).expect("E");
+    let (h, w) = e.config.input_size();
+    let one = uniform(&mut rng, &[1, h, w, 2], 1.0, DType::F32, &dev).expect("x");
+    let meta1 = Tensor::ones((1, 3), DType::F32, &dev).expect("meta");
+    let batch = uniform(&mut rng, &[64, h, w, 2], 1.0, DType::F32, &dev).expect("x");
+    let meta64 = Tensor::ones((64, 3), DType::F32, &dev).expect("meta");
+    let y64 = Tensor::new(&[1u32; 64], &dev).expect("y");
+    let mut g = c.benchmark_group("model");
+    g.sample_size(10);
+    g.bench_function("extractor_forward_1", |b| {
+        b.iter(|| e.forward(&one, &meta1, None).expect("fwd"))
+    });
+    let mut adam = Adam::new(e.params.trainable(), 5e-4, 0.9, 0.999).expect("adam");
+    let mut drng = Rng::new(2);
+    g.bench_function("extractor_train_step_64", |b| {
+        b.iter(|| {
+            let (logits, _) = e.forward(&batch, &meta64, Some(&mut drng)).expect("fwd");
+            adam.backward_step(&cross_entropy(&logits, &y64).expect("ce"))
+                .expect("step")
+        })
+    });
+    let d = Discriminator::new(
+        DiscriminatorConfig {
+            inputs: Inputs::ICV,
+            input_dim: 600,
+            structure: 4,
+            hidden: structure_hidden(4).expect("(4)").to_vec(),
+            method: Method::Cgan,
+        },
+        1,
+    )
+    .expect("D");
+    let areas = uniform(&mut rng, &[37, 600], 1.0, DType::F32, &dev).expect("x");
+    g.bench_function("discriminator4_37_areas", |b| {
+        b.iter(|| d.probabilities(&areas).expect("p"))
+    });
+    // One epoch of CGAN training on 1070 random samples = 22 GAN steps of batch 50.
+    let n = 1070;
+    let data = FeatureSet {
+        block: 200,
+        x: (0..n * 600).map(|_| rng.normal() as f32).collect(),
+        y: (0..n).map(|i| (i % 4) as u32).collect(),
+        train: (0..n).collect(),
+        valid: Vec::new(),
+        test: Vec::new(),
+    };
+    let training = GanTraining {
+        epochs: 1,
+        ..GanTraining::paper()
+    };
+    g.bench_function("cgan4_epoch_22_steps", |b| {
+        b.iter(|| {
+            let spec = TrialSpec {
+                method: Method::Cgan,
+                inputs: Inputs::ICV,
+                structure: 4,
+                seed: 1,
+            };
+            train_trial(spec, &training, &data)
+                .expect("trial")
+                .0
+                .epochs
+                .len()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

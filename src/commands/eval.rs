@@ -1,0 +1,524 @@
+//! `mmcgan eval`: the paper's protocol (ten trials per configuration, test accuracy at
+//! the best validation epoch, mean and sample sd, non-converged trials counted) and
+//! its tables on our data, as Markdown, JSON and PNG.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::Write as _;
+
+use anyhow::{Context, bail};
+use rayon::prelude::*;
+
+use super::train::{bar, code_version, front, trial_seed};
+use crate::cli::EvalArgs;
+use mmcgan::dataset::format::Dataset;
+use mmcgan::model::gan::{GanTraining, Inputs, Method, TrialResult, TrialSpec, train_trial};
+use mmcgan::model::pipeline::Splitting;
+use mmcgan::model::plot;
+use mmcgan::model::protocol::{self, CellSummary, cell, summarise, welch_t};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Part {
+    Results,
+    Structures,
+    Unseen,
+}
+
+fn parts(s: &str) -> anyhow::Result<Vec<Part>> {
+    s.split(',')
+        .map(|p| match p.trim() {
+            "results" => Ok(Part::Results),
+            "structures" => Ok(Part::Structures),
+            "unseen" => Ok(Part::Unseen),
+            other => bail!("unknown part {other:?}: results, structures or unseen"),
+        })
+        .collect()
+}
+
+fn specs(parts: &[Part], trials: usize, seed: u64) -> Vec<TrialSpec> {
+    let mut out = Vec::new();
+    let mut add = |method, inputs, structure| {
+        for t in 0..trials {
+            let spec = TrialSpec {
+                method,
+                inputs,
+                structure,
+                seed: trial_seed(seed, method, inputs, structure, t),
+            };
+            if !out.contains(&spec) {
+                out.push(spec);
+            }
+        }
+    };
+    for m in Method::ALL {
+        if parts.contains(&Part::Results) {
+            for i in Inputs::ALL {
+                add(m, i, 4);
+            }
+        }
+        if parts.contains(&Part::Structures) {
+            for s in 1..=4 {
+                add(m, Inputs::ICV, s);
+            }
+        }
+    }
+    out
+}
+
+fn run_trials(
+    specs: &[TrialSpec],
+    training: &GanTraining,
+    features: &mmcgan::model::gan::FeatureSet,
+    jobs: usize,
+    label: &'static str,
+    quiet: bool,
+) -> anyhow::Result<Vec<TrialResult>> {
+    let b = bar(specs.len() as u64, label, quiet);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .context("starting the trial threads")?;
+    let results: Result<Vec<TrialResult>, _> = pool.install(|| {
+        specs
+            .par_iter()
+            .map(|spec| {
+                let r = train_trial(*spec, training, features).map(|(r, _)| r);
+                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if b.is_hidden() && !quiet && (n.is_multiple_of(10) || n == specs.len()) {
+                    eprintln!("{label}: {n}/{} trials", specs.len());
+                }
+                b.inc(1);
+                r
+            })
+            .collect()
+    });
+    b.finish_and_clear();
+    Ok(results?)
+}
+
+type Cells = BTreeMap<(Method, Inputs, usize), Vec<TrialResult>>;
+
+fn group(results: Vec<TrialResult>) -> Cells {
+    let mut cells = Cells::new();
+    for r in results {
+        cells
+            .entry((r.method, r.inputs, r.structure))
+            .or_default()
+            .push(r);
+    }
+    cells
+}
+
+fn summary(cells: &Cells, key: (Method, Inputs, usize), splitting: &str) -> Option<CellSummary> {
+    let trials: Vec<&TrialResult> = cells.get(&key)?.iter().collect();
+    summarise(splitting, &trials)
+}
+
+/// The trial with the best validation accuracy of a configuration (first on ties).
+fn best_by_valid(trials: &[TrialResult]) -> Option<&TrialResult> {
+    trials
+        .iter()
+        .fold(None, |b: Option<&TrialResult>, t| match b {
+            Some(b) if b.valid_acc >= t.valid_acc => Some(b),
+            _ => Some(t),
+        })
+}
+
+fn results_table(cells: &Cells, splitting: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| Method | I valid | I test | I+C valid | I+C test | V valid | V test | I+C+V valid | I+C+V test |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for m in Method::ALL {
+        let _ = write!(s, "| {} |", m.title());
+        for i in Inputs::ALL {
+            match summary(cells, (m, i, 4), splitting) {
+                Some(c) => {
+                    let _ = write!(
+                        s,
+                        " {} | {} |",
+                        cell(c.valid_mean, c.valid_sd, c.not_converged),
+                        cell(c.test_mean, c.test_sd, c.not_converged)
+                    );
+                }
+                None => {
+                    let _ = write!(s, " - | - |");
+                }
+            }
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+fn structures_table(cells: &Cells, splitting: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| Method | (1) max | (2) max | (3) max | (4) max | (1) mean | (2) mean | (3) mean | (4) mean |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for m in Method::ALL {
+        let _ = write!(s, "| {} |", m.title());
+        let sums: Vec<Option<CellSummary>> = (1..=4)
+            .map(|k| summary(cells, (m, Inputs::ICV, k), splitting))
+            .collect();
+        for c in &sums {
+            let _ = match c {
+                Some(c) => write!(s, " {:.1} |", 100.0 * c.test_max),
+                None => write!(s, " - |"),
+            };
+        }
+        for c in &sums {
+            let _ = match c {
+                Some(c) => write!(s, " {} |", cell(c.test_mean, c.test_sd, c.not_converged)),
+                None => write!(s, " - |"),
+            };
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+fn confusion_table(pct: &[[f64; 4]; 4]) -> String {
+    let mut s = String::from("| true \\ predicted | A1 | A2 | A3 | A4 |\n|---|---|---|---|---|\n");
+    for (i, row) in pct.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "| A{} | {:.0} | {:.0} | {:.0} | {:.0} |",
+            i + 1,
+            row[0],
+            row[1],
+            row[2],
+            row[3]
+        );
+    }
+    s
+}
+
+fn comparisons(cells: &Cells, splitting: &str) -> String {
+    let tests = |m, i| -> Vec<f64> {
+        cells
+            .get(&(m, i, 4))
+            .map(|v| {
+                let ok: Vec<f64> = v
+                    .iter()
+                    .filter(|t| t.converged())
+                    .map(|t| t.test_acc)
+                    .collect();
+                if ok.is_empty() {
+                    v.iter().map(|t| t.test_acc).collect()
+                } else {
+                    ok
+                }
+            })
+            .unwrap_or_default()
+    };
+    let mut s = String::new();
+    let mut line = |name: String, a: Vec<f64>, b: Vec<f64>| {
+        if a.is_empty() || b.is_empty() {
+            return;
+        }
+        let (ma, _) = protocol::mean_sd(&a);
+        let (mb, _) = protocol::mean_sd(&b);
+        let _ = writeln!(
+            s,
+            "- {name}: {:+.1} points (Welch t = {:.2}, {} vs {} trials)",
+            100.0 * (ma - mb),
+            welch_t(&a, &b),
+            a.len(),
+            b.len()
+        );
+    };
+    for m in [Method::Gan, Method::Cgan, Method::Wgan] {
+        line(
+            format!("{} against Baseline, I+C+V test ({splitting})", m.title()),
+            tests(m, Inputs::ICV),
+            tests(Method::Baseline, Inputs::ICV),
+        );
+    }
+    for m in Method::ALL {
+        for other in [Inputs::I, Inputs::IC, Inputs::V] {
+            line(
+                format!("{}: I+C+V against {}, test", m.title(), other.name()),
+                tests(m, Inputs::ICV),
+                tests(m, other),
+            );
+        }
+    }
+    s
+}
+
+fn curves(dir: &std::path::Path, name: &str, t: &TrialResult) -> anyhow::Result<()> {
+    let col = |f: &dyn Fn(&mmcgan::model::gan::EpochRecord) -> f64| -> Vec<f64> {
+        t.epochs.iter().map(f).collect()
+    };
+    let title = format!(
+        "{} {} ({}) seed {}: losses",
+        t.method.title(),
+        t.inputs.name(),
+        t.structure,
+        t.seed
+    );
+    let (jd, jg, jc) = (col(&|e| e.j_d), col(&|e| e.j_g), col(&|e| e.j_c));
+    let mut series: Vec<(&str, &[f64])> = vec![("J_D", &jd), ("J_C", &jc)];
+    if t.method.adversarial() {
+        series.push(("J_G", &jg));
+    }
+    plot::line_chart(&dir.join(format!("{name}-losses.png")), &title, &series)?;
+    let (tr, va, te) = (
+        col(&|e| e.train_acc),
+        col(&|e| e.valid_acc),
+        col(&|e| e.test_acc),
+    );
+    let title = format!(
+        "{} {} ({}) seed {}: accuracy",
+        t.method.title(),
+        t.inputs.name(),
+        t.structure,
+        t.seed
+    );
+    plot::line_chart(
+        &dir.join(format!("{name}-accuracy.png")),
+        &title,
+        &[("train", &tr), ("valid", &va), ("test", &te)],
+    )?;
+    Ok(())
+}
+
+pub fn run(a: EvalArgs) -> anyhow::Result<()> {
+    let parts = parts(&a.parts)?;
+    if a.trials == 0 || a.epochs == 0 {
+        bail!("--trials and --epochs must be at least 1");
+    }
+    let jobs = a.jobs.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let ds = Dataset::open(&a.data)
+        .with_context(|| format!("reading the data set {}", a.data.display()))?;
+    ds.check_images()?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let training = GanTraining {
+        epochs: a.epochs,
+        ..GanTraining::paper()
+    };
+    let start = std::time::Instant::now();
+    let mut md = String::new();
+    let mut json = serde_json::Map::new();
+    let mut trials_out = std::io::BufWriter::new(
+        std::fs::File::create(a.out.join("trials.jsonl"))
+            .with_context(|| format!("creating {}", a.out.join("trials.jsonl").display()))?,
+    );
+    let _ = writeln!(
+        md,
+        "# MMC-GAN evaluation report\n\nCommand: `{}`\n\nCode: {}. Data set: preset {}, seed {}, {} samples. Models (PV-DM, E): {}. {} trials per configuration, {} epochs of G and D, Adam lr {} (beta {} / {}), lambda {}, batch {}.\n",
+        std::env::args().collect::<Vec<_>>().join(" "),
+        code_version(),
+        ds.manifest.preset,
+        ds.manifest.seed,
+        ds.manifest.samples,
+        a.models.display(),
+        a.trials,
+        a.epochs,
+        training.lr,
+        training.beta1,
+        training.beta2,
+        training.lambda,
+        training.batch
+    );
+    let _ = writeln!(
+        md,
+        "Each trial reports the test accuracy at its epoch of best validation accuracy. Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not: a non-finite loss, or a best validation accuracy no better than always answering the validation set's most frequent class.\n"
+    );
+
+    let std_specs = specs(&parts, a.trials, a.seed);
+    if !std_specs.is_empty() {
+        let f = front(
+            &ds,
+            Splitting::Standard,
+            a.seed,
+            0,
+            0,
+            Some(&a.models),
+            false,
+            a.quiet,
+        )?;
+        let _ = writeln!(
+            md,
+            "Extractor alone (standard split): valid {:.1} %, test {:.1} % (epoch {}).\n",
+            100.0 * f.extractor_part.valid_acc,
+            100.0 * f.extractor_part.test_acc,
+            f.extractor_part.best_epoch
+        );
+        let results = run_trials(
+            &std_specs,
+            &training,
+            &f.features,
+            jobs,
+            "standard split",
+            a.quiet,
+        )?;
+        for r in &results {
+            writeln!(
+                trials_out,
+                "{}",
+                serde_json::to_string(&serde_json::json!({"splitting": "standard", "trial": r}))?
+            )?;
+        }
+        let cells = group(results);
+        let sums: Vec<CellSummary> = cells
+            .values()
+            .filter_map(|v| summarise("standard", &v.iter().collect::<Vec<_>>()))
+            .collect();
+        json.insert("standard".into(), serde_json::to_value(&sums)?);
+        if parts.contains(&Part::Results) {
+            let _ = writeln!(
+                md,
+                "## tab:results: mean valid / test accuracy [%], D structure (4)\n\n{}",
+                results_table(&cells, "standard")
+            );
+        }
+        if parts.contains(&Part::Structures) {
+            let _ = writeln!(
+                md,
+                "## tab:results2: test accuracy [%] per D structure, I+C+V\n\nMaximum over the trials (the paper's statistic; an optimistic one, since it picks by test), then the protocol's mean.\n\n{}",
+                structures_table(&cells, "standard")
+            );
+        }
+        if let Some(best) = cells
+            .get(&(Method::Cgan, Inputs::ICV, 4))
+            .and_then(|v| best_by_valid(v))
+        {
+            let pct = protocol::row_normalised(&best.confusion);
+            plot::confusion(
+                &a.out.join("confusion.png"),
+                &format!("CGAN I+C+V (4), test, seed {}", best.seed),
+                &pct,
+            )?;
+            curves(&a.out, "cgan", best)?;
+            let _ = writeln!(
+                md,
+                "## tab:conf: confusion matrix of the test set [%], CGAN I+C+V (4)\n\nThe trial with the best validation accuracy (selected on validation, not test): valid {:.1} %, test {:.1} %, at epoch {}.\n\n{}\n![confusion](confusion.png)\n\n## Binarised accuracy (A1+A2 against A3+A4), test\n\n- that model: {:.1} %",
+                100.0 * best.valid_acc,
+                100.0 * best.test_acc,
+                best.best_epoch,
+                confusion_table(&pct),
+                100.0 * protocol::binarised(&best.confusion)
+            );
+            for m in Method::ALL {
+                if let Some(c) = summary(&cells, (m, Inputs::ICV, 4), "standard") {
+                    let _ = writeln!(
+                        md,
+                        "- {} I+C+V (4), mean over trials: {:.1} %",
+                        m.title(),
+                        100.0 * c.test_binarised_mean
+                    );
+                }
+            }
+            let _ = writeln!(
+                md,
+                "\n## Learning curves\n\n![cgan losses](cgan-losses.png)\n![cgan accuracy](cgan-accuracy.png)\n"
+            );
+            if let Some(base) = cells
+                .get(&(Method::Baseline, Inputs::ICV, 4))
+                .and_then(|v| best_by_valid(v))
+            {
+                curves(&a.out, "baseline", base)?;
+                let _ = writeln!(
+                    md,
+                    "![baseline losses](baseline-losses.png)\n![baseline accuracy](baseline-accuracy.png)\n"
+                );
+            }
+        }
+        let _ = writeln!(md, "## Comparisons\n\n{}", comparisons(&cells, "standard"));
+    }
+
+    if parts.contains(&Part::Unseen) {
+        // E is trained again on the unseen-areas training split: the shipped E saw
+        // every area in training, so its x_v would leak the held-out areas.
+        let f = front(
+            &ds,
+            Splitting::UnseenAreas,
+            a.seed,
+            0,
+            a.extractor_epochs,
+            Some(&a.models),
+            true,
+            a.quiet,
+        )?;
+        let specs: Vec<TrialSpec> = Method::ALL
+            .iter()
+            .flat_map(|&m| {
+                (0..a.trials).map(move |t| TrialSpec {
+                    method: m,
+                    inputs: Inputs::ICV,
+                    structure: 4,
+                    seed: trial_seed(a.seed, m, Inputs::ICV, 4, t),
+                })
+            })
+            .collect();
+        let results = run_trials(
+            &specs,
+            &training,
+            &f.features,
+            jobs,
+            "unseen areas",
+            a.quiet,
+        )?;
+        for r in &results {
+            writeln!(
+                trials_out,
+                "{}",
+                serde_json::to_string(
+                    &serde_json::json!({"splitting": "unseen-areas", "trial": r})
+                )?
+            )?;
+        }
+        let cells = group(results);
+        let sums: Vec<CellSummary> = cells
+            .values()
+            .filter_map(|v| summarise("unseen-areas", &v.iter().collect::<Vec<_>>()))
+            .collect();
+        json.insert("unseen-areas".into(), serde_json::to_value(&sums)?);
+        let mut t = String::from(
+            "| Method | valid | test | test max | binarised test |\n|---|---|---|---|---|\n",
+        );
+        for s in &sums {
+            let _ = writeln!(
+                t,
+                "| {} | {} | {} | {:.1} | {:.1} |",
+                s.method.title(),
+                cell(s.valid_mean, s.valid_sd, s.not_converged),
+                cell(s.test_mean, s.test_sd, s.not_converged),
+                100.0 * s.test_max,
+                100.0 * s.test_binarised_mean
+            );
+        }
+        let _ = writeln!(
+            md,
+            "## Unseen areas: I+C+V, D structure (4)\n\nValidation and test areas never occur in training; E retrained on this split's training set (valid {:.1} %, test {:.1} %).\n\n{t}\n{}",
+            100.0 * f.extractor_part.valid_acc,
+            100.0 * f.extractor_part.test_acc,
+            comparisons(&cells, "unseen-areas")
+                .lines()
+                .filter(|l| l.contains("against Baseline"))
+                .collect::<Vec<_>>()
+                .join("\n")
+        );
+    }
+    trials_out.flush()?;
+    let _ = writeln!(md, "\nWall time: {:.0} s.", start.elapsed().as_secs_f64());
+    std::fs::write(a.out.join("report.md"), &md)?;
+    std::fs::write(
+        a.out.join("report.json"),
+        serde_json::to_string_pretty(&serde_json::Value::Object(json))? + "\n",
+    )?;
+    println!("{md}");
+    eprintln!("wrote {}", a.out.join("report.md").display());
+    Ok(())
+}

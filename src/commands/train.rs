@@ -1,0 +1,364 @@
+//! `mmcgan train`: PV-DM on the grammar corpus, E on the training split, x_real, then
+//! D (and G) trials; writes a model directory with its manifest.
+
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::cli::TrainArgs;
+use mmcgan::dataset::format::Dataset;
+use mmcgan::model::extractor::{
+    self, Extractor, ExtractorConfig, ExtractorTraining, VisualInput, train_extractor,
+};
+use mmcgan::model::gan::{
+    self, FeatureSet, GanTraining, Inputs, Method, TrialResult, TrialSpec, train_trial,
+};
+use mmcgan::model::pipeline::{self, Splitting};
+use mmcgan::model::predictor::{
+    DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, ExtractorPart, MANIFEST,
+    MANIFEST_VERSION, ModelManifest, PVDM_FILE, PvdmPart, TrainingRecord, sha256_file,
+};
+use mmcgan::rng::derive_seed;
+use mmcgan::text::pvdm::{Pvdm, PvdmConfig};
+
+pub fn bar(len: u64, msg: &'static str, quiet: bool) -> ProgressBar {
+    if quiet {
+        return ProgressBar::hidden();
+    }
+    let b = ProgressBar::new(len);
+    b.set_style(
+        ProgressStyle::with_template(
+            "{msg} [{elapsed_precise}] {wide_bar} {pos}/{len} (eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    b.set_message(msg);
+    b
+}
+
+/// The commit the binary runs from, when it runs inside the repository.
+pub fn code_version() -> String {
+    let git = |args: &[&str]| {
+        std::process::Command::new("git")
+            .args(args)
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    let version = env!("CARGO_PKG_VERSION");
+    match git(&["rev-parse", "HEAD"]) {
+        Some(commit) => {
+            let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            format!(
+                "{version} {commit}{}",
+                if dirty { " (modified)" } else { "" }
+            )
+        }
+        None => version.to_string(),
+    }
+}
+
+/// A seed per part of the pipeline, derived from the one the user gives.
+pub mod seeds {
+    pub const PVDM: u64 = 1;
+    pub const CORPUS: u64 = 2;
+    pub const EXTRACTOR: u64 = 3;
+    pub const TRIAL: u64 = 4;
+}
+
+/// The seed of trial `t` of a configuration.
+pub fn trial_seed(seed: u64, method: Method, inputs: Inputs, structure: usize, t: usize) -> u64 {
+    derive_seed(
+        seed,
+        &[
+            seeds::TRIAL,
+            method as u64,
+            inputs as u64,
+            structure as u64,
+            t as u64,
+        ],
+    )
+}
+
+/// PV-DM and E, trained or taken from `reuse`, with x_real of every sample.
+pub struct Front {
+    pub pvdm: Pvdm,
+    pub pvdm_part: PvdmPart,
+    pub extractor: Extractor,
+    pub extractor_part: ExtractorPart,
+    pub extractor_history: Option<extractor::ExtractorHistory>,
+    pub features: FeatureSet,
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn front(
+    ds: &Dataset,
+    splitting: Splitting,
+    seed: u64,
+    corpus_sentences: usize,
+    extractor_epochs: usize,
+    reuse: Option<&Path>,
+    retrain_extractor: bool,
+    quiet: bool,
+) -> anyhow::Result<Front> {
+    let reused = match reuse {
+        Some(dir) => Some(
+            ModelManifest::read(dir)
+                .with_context(|| format!("reading the models to reuse in {}", dir.display()))?,
+        ),
+        None => None,
+    };
+    let t0 = std::time::Instant::now();
+    let (pvdm, pvdm_part) = match (reuse, &reused) {
+        (Some(dir), Some(m)) => {
+            let p = Pvdm::load(&dir.join(PVDM_FILE))?;
+            (p, m.pvdm.clone())
+        }
+        _ => {
+            let corpus_seed = derive_seed(seed, &[seeds::CORPUS]);
+            if !quiet {
+                eprintln!("PV-DM: training on {corpus_sentences} grammar sentences");
+            }
+            let lines = pipeline::corpus(corpus_sentences, corpus_seed);
+            let config = PvdmConfig {
+                seed: derive_seed(seed, &[seeds::PVDM]),
+                ..PvdmConfig::paper()
+            };
+            let (p, report) = Pvdm::train(&lines, config).context("training PV-DM")?;
+            let part = PvdmPart {
+                config,
+                corpus_sentences,
+                corpus_seed,
+                vocab_size: report.vocab_size,
+                seconds: t0.elapsed().as_secs_f64(),
+            };
+            if !quiet {
+                eprintln!("PV-DM: {} words, {:.1} s", report.vocab_size, part.seconds);
+            }
+            (p, part)
+        }
+    };
+    let config = match &reused {
+        Some(m) => m.extractor.config,
+        None => ExtractorConfig::paper(),
+    };
+    let t1 = std::time::Instant::now();
+    let visual = pipeline::visual_inputs(ds, &config).context("preprocessing the depth images")?;
+    if !quiet {
+        eprintln!(
+            "read and preprocessed {} depth images in {:.1} s",
+            visual.len(),
+            t1.elapsed().as_secs_f64()
+        );
+    }
+    let labels = pipeline::labels(ds);
+    let split = |s| pipeline::indices(ds, splitting, s);
+    use mmcgan::dataset::format::Split;
+    let (tr, va, te) = (split(Split::Train), split(Split::Valid), split(Split::Test));
+    let pick = |idx: &[usize]| -> (Vec<&VisualInput>, Vec<u32>) {
+        (
+            idx.iter().map(|&i| &visual[i]).collect(),
+            idx.iter().map(|&i| labels[i]).collect(),
+        )
+    };
+    let (train_x, train_y) = pick(&tr);
+    let (valid_x, valid_y) = pick(&va);
+    let (test_x, test_y) = pick(&te);
+    let (e, part, history) = match (reuse, &reused) {
+        (Some(dir), Some(m)) if !retrain_extractor => {
+            let e = Extractor::load(&dir.join(EXTRACTOR_FILE))?;
+            (e, m.extractor.clone(), None)
+        }
+        _ => {
+            let training = ExtractorTraining {
+                epochs: extractor_epochs,
+                ..ExtractorTraining::paper(derive_seed(seed, &[seeds::EXTRACTOR]))
+            };
+            let b = bar(extractor_epochs as u64, "extractor epochs", quiet);
+            let (e, h) = train_extractor(
+                config,
+                training,
+                (&train_x, &train_y),
+                (&valid_x, &valid_y),
+                |epoch, loss, acc| {
+                    let msg = format!(
+                        "extractor: epoch {epoch} loss {loss:.3} valid {:.1} %",
+                        100.0 * acc
+                    );
+                    // Without a terminal the bar is hidden: log every tenth epoch.
+                    if b.is_hidden() && !quiet && (epoch + 1).is_multiple_of(10) {
+                        eprintln!("{msg}");
+                    }
+                    b.set_message(msg);
+                    b.inc(1);
+                },
+            )
+            .context("training the extractor")?;
+            b.finish_and_clear();
+            let test_acc = extractor::accuracy(&e, &test_x, &test_y)?;
+            let part = ExtractorPart {
+                config,
+                training,
+                best_epoch: h.best_epoch,
+                valid_acc: h.best_valid_acc,
+                test_acc,
+                seconds: h.seconds,
+                parameters: e.params.count(),
+            };
+            if !quiet {
+                eprintln!(
+                    "extractor: best valid {:.1} % at epoch {}, test {:.1} %, {:.0} s",
+                    100.0 * part.valid_acc,
+                    part.best_epoch,
+                    100.0 * test_acc,
+                    part.seconds
+                );
+            }
+            (e, part, Some(h))
+        }
+    };
+    let features = pipeline::features(&pvdm, &e, ds, &visual, splitting)?;
+    Ok(Front {
+        pvdm,
+        pvdm_part,
+        extractor: e,
+        extractor_part: part,
+        extractor_history: history,
+        features,
+    })
+}
+
+pub fn run(a: TrainArgs) -> anyhow::Result<()> {
+    let method = Method::parse(&a.method)
+        .with_context(|| format!("unknown method {:?}: baseline, gan, cgan or wgan", a.method))?;
+    let inputs = Inputs::parse(&a.inputs)
+        .with_context(|| format!("unknown inputs {:?}: I, I+C, V or I+C+V", a.inputs))?;
+    let splitting = Splitting::parse(&a.splitting).with_context(|| {
+        format!(
+            "unknown splitting {:?}: standard or unseen-areas",
+            a.splitting
+        )
+    })?;
+    if gan::structure_hidden(a.structure).is_none() {
+        bail!("no D structure ({}): 1 to 5 exist", a.structure);
+    }
+    if a.trials == 0 || a.epochs == 0 || a.extractor_epochs == 0 {
+        bail!("--trials, --epochs and --extractor-epochs must be at least 1");
+    }
+    if a.out.join(MANIFEST).exists() && !a.force {
+        bail!(
+            "{} already holds a model; pass --force to replace it",
+            a.out.display()
+        );
+    }
+    let ds = Dataset::open(&a.data)
+        .with_context(|| format!("reading the data set {}", a.data.display()))?;
+    ds.check_images()?;
+    let f = front(
+        &ds,
+        splitting,
+        a.seed,
+        a.corpus_sentences,
+        a.extractor_epochs,
+        a.reuse.as_deref(),
+        false,
+        a.quiet,
+    )?;
+    let training = GanTraining {
+        epochs: a.epochs,
+        ..GanTraining::paper()
+    };
+    let b = bar(a.trials as u64, "D trials", a.quiet);
+    let mut best: Option<(TrialResult, gan::Discriminator)> = None;
+    let mut results = Vec::new();
+    for t in 0..a.trials {
+        let spec = TrialSpec {
+            method,
+            inputs,
+            structure: a.structure,
+            seed: trial_seed(a.seed, method, inputs, a.structure, t),
+        };
+        let (r, d) = train_trial(spec, &training, &f.features)?;
+        b.set_message(format!(
+            "D trials: last valid {:.1} % test {:.1} %",
+            100.0 * r.valid_acc,
+            100.0 * r.test_acc
+        ));
+        b.inc(1);
+        if best
+            .as_ref()
+            .is_none_or(|(br, _)| r.valid_acc > br.valid_acc)
+        {
+            best = Some((r.clone(), d));
+        }
+        results.push(r);
+    }
+    b.finish_and_clear();
+    let (r, d) = best.expect("at least one trial");
+
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    f.pvdm.save(&a.out.join(PVDM_FILE))?;
+    f.extractor.save(&a.out.join(EXTRACTOR_FILE))?;
+    d.save(&a.out.join(DISCRIMINATOR_FILE))?;
+    let mut files = std::collections::BTreeMap::new();
+    for name in [PVDM_FILE, EXTRACTOR_FILE, DISCRIMINATOR_FILE] {
+        files.insert(name.to_string(), sha256_file(&a.out.join(name))?);
+    }
+    let m = &ds.manifest;
+    let manifest = ModelManifest {
+        format_version: MANIFEST_VERSION,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        code_version: code_version(),
+        dataset: DatasetRef {
+            seed: m.seed,
+            preset: m.preset.clone(),
+            samples: m.samples,
+            samples_sha256: m.samples_sha256.clone(),
+            splitting: splitting.name().to_string(),
+        },
+        pvdm: f.pvdm_part,
+        extractor: f.extractor_part,
+        discriminator: DiscriminatorPart {
+            method,
+            inputs,
+            structure: a.structure,
+            training,
+            trials: results
+                .iter()
+                .map(|t| (t.seed, t.valid_acc, t.test_acc, t.converged()))
+                .collect(),
+            chosen_seed: r.seed,
+            best_epoch: r.best_epoch,
+            valid_acc: r.valid_acc,
+            test_acc: r.test_acc,
+            test_binarised_acc: mmcgan::model::protocol::binarised(&r.confusion),
+            test_confusion: r.confusion,
+            parameters: d.params.count(),
+        },
+        files,
+    };
+    let path = a.out.join(MANIFEST);
+    std::fs::write(&path, serde_json::to_string_pretty(&manifest)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    let record = TrainingRecord {
+        extractor: f.extractor_history,
+        trials: results,
+    };
+    let path = a.out.join("training.json");
+    std::fs::write(&path, serde_json::to_string(&record)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    eprintln!(
+        "wrote {}: {} {} ({}) D, valid {:.1} %, test {:.1} % (binarised {:.1} %)",
+        a.out.display(),
+        method.title(),
+        inputs.name(),
+        a.structure,
+        100.0 * r.valid_acc,
+        100.0 * r.test_acc,
+        100.0 * manifest.discriminator.test_binarised_acc
+    );
+    Ok(())
+}

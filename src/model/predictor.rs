@@ -1,0 +1,341 @@
+//! The model directory (`models/`) and the one inference entry point the node and the
+//! tools share: sentence vectors by PV-DM, x_v by the frozen E (computed once per
+//! observation and kept), class probabilities by D.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use super::extractor::{
+    Extractor, ExtractorConfig, ExtractorHistory, ExtractorTraining, Meta, VisualInput,
+};
+use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Method};
+use crate::depth::Metres;
+use crate::error::ModelError;
+use crate::text::pvdm::{Inference, Pvdm, PvdmConfig};
+
+pub const MANIFEST: &str = "manifest.json";
+pub const PVDM_FILE: &str = "pvdm.safetensors";
+pub const EXTRACTOR_FILE: &str = "extractor.safetensors";
+pub const DISCRIMINATOR_FILE: &str = "discriminator.safetensors";
+pub const MANIFEST_VERSION: u32 = 1;
+
+/// The context sentence used when none is given: the situation of every carry-and-place
+/// task (the robot holds what it is to put down), in the grammar's words.
+pub const DEFAULT_CONTEXT: &str = "The robot is holding the object.";
+
+/// A file of the directory with its checksum.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FileEntry {
+    pub sha256: String,
+    pub bytes: u64,
+}
+
+/// The data set a model was trained on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetRef {
+    pub seed: u64,
+    pub preset: String,
+    pub samples: usize,
+    pub samples_sha256: String,
+    pub splitting: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PvdmPart {
+    pub config: PvdmConfig,
+    pub corpus_sentences: usize,
+    pub corpus_seed: u64,
+    pub vocab_size: usize,
+    pub seconds: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExtractorPart {
+    pub config: ExtractorConfig,
+    pub training: ExtractorTraining,
+    pub best_epoch: usize,
+    pub valid_acc: f64,
+    pub test_acc: f64,
+    pub seconds: f64,
+    pub parameters: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiscriminatorPart {
+    pub method: Method,
+    pub inputs: Inputs,
+    pub structure: usize,
+    pub training: GanTraining,
+    /// (seed, best valid accuracy, its test accuracy, converged) of every trial.
+    pub trials: Vec<(u64, f64, f64, bool)>,
+    /// The trial kept: best validation accuracy.
+    pub chosen_seed: u64,
+    pub best_epoch: usize,
+    pub valid_acc: f64,
+    pub test_acc: f64,
+    /// A1+A2 against A3+A4 on the test split.
+    pub test_binarised_acc: f64,
+    pub test_confusion: Confusion,
+    pub parameters: usize,
+}
+
+/// `manifest.json` of a model directory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelManifest {
+    pub format_version: u32,
+    /// The command line that wrote the directory.
+    pub command: String,
+    pub code_version: String,
+    pub dataset: DatasetRef,
+    pub pvdm: PvdmPart,
+    pub extractor: ExtractorPart,
+    pub discriminator: DiscriminatorPart,
+    pub files: BTreeMap<String, FileEntry>,
+}
+
+pub fn sha256_file(path: &Path) -> Result<FileEntry, ModelError> {
+    let bytes = std::fs::read(path).map_err(|error| ModelError::Io {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    Ok(FileEntry {
+        sha256: Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect(),
+        bytes: bytes.len() as u64,
+    })
+}
+
+impl ModelManifest {
+    pub fn read(dir: &Path) -> Result<Self, ModelError> {
+        let path = dir.join(MANIFEST);
+        let text = std::fs::read_to_string(&path).map_err(|error| ModelError::Io {
+            path: path.clone(),
+            error,
+        })?;
+        let m: ModelManifest = serde_json::from_str(&text).map_err(|e| ModelError::Mismatch {
+            dir: dir.to_path_buf(),
+            message: format!("{MANIFEST}: {e}"),
+        })?;
+        if m.format_version != MANIFEST_VERSION {
+            return Err(ModelError::Mismatch {
+                dir: dir.to_path_buf(),
+                message: format!(
+                    "{MANIFEST}: format_version {} is not {MANIFEST_VERSION}",
+                    m.format_version
+                ),
+            });
+        }
+        Ok(m)
+    }
+
+    /// Checks that each weights file is present with the size and sha256 recorded.
+    pub fn verify_files(&self, dir: &Path) -> Result<(), ModelError> {
+        for name in [PVDM_FILE, EXTRACTOR_FILE, DISCRIMINATOR_FILE] {
+            let want = self.files.get(name).ok_or_else(|| ModelError::Mismatch {
+                dir: dir.to_path_buf(),
+                message: format!("{MANIFEST} lists no {name}"),
+            })?;
+            let got = sha256_file(&dir.join(name))?;
+            if got.bytes != want.bytes {
+                return Err(ModelError::Mismatch {
+                    dir: dir.to_path_buf(),
+                    message: format!(
+                        "{name} has {} bytes, {MANIFEST} says {} (truncated or replaced?)",
+                        got.bytes, want.bytes
+                    ),
+                });
+            }
+            if got.sha256 != want.sha256 {
+                return Err(ModelError::Mismatch {
+                    dir: dir.to_path_buf(),
+                    message: format!(
+                        "{name} has sha256 {}, {MANIFEST} says {} (corrupt or replaced?)",
+                        got.sha256, want.sha256
+                    ),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// x_v of one observation, computed once by the frozen E.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AreaFeature {
+    pub x_v: Vec<f32>,
+    /// E's own class probabilities (diagnostic; D decides).
+    pub extractor_probs: [f32; 4],
+}
+
+/// What PV-DM made of a sentence.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SentenceReport {
+    pub text: String,
+    pub known_tokens: usize,
+    pub unknown: Vec<String>,
+    pub truncated: bool,
+}
+
+/// Scores of several areas for one instruction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scores {
+    /// p(A1)..p(A4) per area, in the order given.
+    pub probs: Vec<[f32; 4]>,
+    pub instruction: SentenceReport,
+    pub context: SentenceReport,
+}
+
+/// The frozen models.
+#[derive(Debug)]
+pub struct Predictor {
+    pub dir: PathBuf,
+    pub manifest: ModelManifest,
+    pub pvdm: Pvdm,
+    pub extractor: Extractor,
+    pub discriminator: Discriminator,
+}
+
+/// Sentences longer than this are refused (the node answers them with an error).
+pub const MAX_SENTENCE_BYTES: usize = 4096;
+
+impl Predictor {
+    /// Loads a model directory: manifest, checksums, the three files with their names,
+    /// shapes and dtypes, and that their dimensions fit together.
+    pub fn load(dir: &Path) -> Result<Self, ModelError> {
+        let manifest = ModelManifest::read(dir)?;
+        manifest.verify_files(dir)?;
+        let pvdm = Pvdm::load(&dir.join(PVDM_FILE))?;
+        let extractor = Extractor::load(&dir.join(EXTRACTOR_FILE))?;
+        let discriminator = Discriminator::load(&dir.join(DISCRIMINATOR_FILE))?;
+        let mismatch = |message: String| ModelError::Mismatch {
+            dir: dir.to_path_buf(),
+            message,
+        };
+        let block = pvdm.config.dim;
+        if extractor.config.feature_dim != block {
+            return Err(mismatch(format!(
+                "x_v is {}-d, the sentence vectors {block}-d",
+                extractor.config.feature_dim
+            )));
+        }
+        let c = &discriminator.config;
+        if c.input_dim != c.inputs.dim(block) {
+            return Err(mismatch(format!(
+                "D takes {} inputs, {} of {block}-d blocks is {}",
+                c.input_dim,
+                c.inputs.name(),
+                c.inputs.dim(block)
+            )));
+        }
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            manifest,
+            pvdm,
+            extractor,
+            discriminator,
+        })
+    }
+
+    pub fn extractor_config(&self) -> &ExtractorConfig {
+        &self.extractor.config
+    }
+
+    /// x_v of an observation (frame in metres, NaN = no data).
+    pub fn area_feature(&self, frame: &Metres, meta: Meta) -> Result<AreaFeature, ModelError> {
+        let input = VisualInput::new(&self.extractor.config, frame, meta)?;
+        let (x_v, p) = self.extractor.features(&[&input])?;
+        Ok(AreaFeature {
+            x_v,
+            extractor_probs: [p[0], p[1], p[2], p[3]],
+        })
+    }
+
+    fn sentence(&self, what: &str, text: &str) -> Result<(Inference, SentenceReport), ModelError> {
+        if text.len() > MAX_SENTENCE_BYTES {
+            return Err(ModelError::BadInput(format!(
+                "{what} is {} bytes, more than {MAX_SENTENCE_BYTES}",
+                text.len()
+            )));
+        }
+        if text.trim().is_empty() {
+            return Err(ModelError::BadInput(format!("{what} is empty")));
+        }
+        let inf = self.pvdm.infer(text);
+        if inf.is_empty() {
+            return Err(ModelError::BadInput(format!(
+                "{what} {text:?} has no word the language model knows"
+            )));
+        }
+        let report = SentenceReport {
+            text: text.to_string(),
+            known_tokens: inf.known_tokens,
+            unknown: inf.unknown.clone(),
+            truncated: inf.truncated,
+        };
+        Ok((inf, report))
+    }
+
+    /// p(A1)..p(A4) of each area for an instruction and a context (empty context: the
+    /// [`DEFAULT_CONTEXT`]). Costs two sentence vectors and one batched pass of D.
+    pub fn score(
+        &self,
+        instruction: &str,
+        context: &str,
+        areas: &[&AreaFeature],
+    ) -> Result<Scores, ModelError> {
+        let (xi, ri) = self.sentence("instruction", instruction)?;
+        let context = if context.trim().is_empty() {
+            DEFAULT_CONTEXT
+        } else {
+            context
+        };
+        let (xc, rc) = self.sentence("context", context)?;
+        let block = self.pvdm.config.dim;
+        let range = self.discriminator.config.inputs.range(block);
+        let mut x = Vec::with_capacity(areas.len() * range.len());
+        for a in areas {
+            if a.x_v.len() != block {
+                return Err(ModelError::BadInput(format!(
+                    "area feature has {} values, expected {block}",
+                    a.x_v.len()
+                )));
+            }
+            let row: Vec<f32> = xi
+                .vector
+                .iter()
+                .chain(&xc.vector)
+                .chain(&a.x_v)
+                .copied()
+                .collect();
+            x.extend_from_slice(&row[range.clone()]);
+        }
+        let probs = if areas.is_empty() {
+            Vec::new()
+        } else {
+            let t = Tensor::from_vec(x, (areas.len(), range.len()), &Device::Cpu)?;
+            self.discriminator
+                .probabilities(&t)?
+                .chunks(4)
+                .map(|p| [p[0], p[1], p[2], p[3]])
+                .collect()
+        };
+        Ok(Scores {
+            probs,
+            instruction: ri,
+            context: rc,
+        })
+    }
+}
+
+/// Everything `mmcgan train` records besides the weights (learning curves).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainingRecord {
+    pub extractor: Option<ExtractorHistory>,
+    pub trials: Vec<super::gan::TrialResult>,
+}

@@ -1,0 +1,175 @@
+//! The paper's evaluation protocol over trials: test accuracy at the epoch of best
+//! validation accuracy, mean and sample standard deviation over the trials that
+//! converged, the count of those that did not, and the tables of the paper's
+//! experiments section laid out on our results.
+
+use serde::{Deserialize, Serialize};
+
+use super::gan::{CLASSES, Confusion, Inputs, Method, TrialResult};
+
+/// Mean and sample standard deviation (n - 1); sd is 0 for one value.
+pub fn mean_sd(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (m, 0.0);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, var.sqrt())
+}
+
+/// A1+A2 against A3+A4 accuracy of a confusion matrix.
+pub fn binarised(conf: &Confusion) -> f64 {
+    let (mut right, mut all) = (0, 0);
+    for (t, row) in conf.iter().enumerate() {
+        for (p, &n) in row.iter().enumerate() {
+            all += n;
+            if (t < 2) == (p < 2) {
+                right += n;
+            }
+        }
+    }
+    right as f64 / all.max(1) as f64
+}
+
+/// Percent per true class.
+pub fn row_normalised(conf: &Confusion) -> [[f64; CLASSES]; CLASSES] {
+    let mut out = [[0.0; CLASSES]; CLASSES];
+    for (i, row) in conf.iter().enumerate() {
+        let n: usize = row.iter().sum();
+        for (j, &c) in row.iter().enumerate() {
+            out[i][j] = 100.0 * c as f64 / n.max(1) as f64;
+        }
+    }
+    out
+}
+
+/// Summary of the trials of one configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CellSummary {
+    pub method: Method,
+    pub inputs: Inputs,
+    pub structure: usize,
+    pub splitting: String,
+    pub trials: usize,
+    pub not_converged: usize,
+    /// Over converged trials (over all when none converged, flagged by
+    /// `not_converged == trials`).
+    pub valid_mean: f64,
+    pub valid_sd: f64,
+    pub test_mean: f64,
+    pub test_sd: f64,
+    pub test_max: f64,
+    pub test_binarised_mean: f64,
+    /// Test accuracy of the trial with the best validation accuracy.
+    pub test_of_best_valid: f64,
+    pub mean_best_epoch: f64,
+    pub mean_seconds: f64,
+}
+
+pub fn summarise(splitting: &str, trials: &[&TrialResult]) -> Option<CellSummary> {
+    let first = trials.first()?;
+    let ok: Vec<&&TrialResult> = trials.iter().filter(|t| t.converged()).collect();
+    let used: Vec<&&TrialResult> = if ok.is_empty() {
+        trials.iter().collect()
+    } else {
+        ok
+    };
+    let pick = |f: &dyn Fn(&TrialResult) -> f64| used.iter().map(|t| f(t)).collect::<Vec<f64>>();
+    let (valid_mean, valid_sd) = mean_sd(&pick(&|t| t.valid_acc));
+    let (test_mean, test_sd) = mean_sd(&pick(&|t| t.test_acc));
+    let best = trials
+        .iter()
+        .fold(None::<&TrialResult>, |b, t| match b {
+            Some(b) if b.valid_acc >= t.valid_acc => Some(b),
+            _ => Some(t),
+        })
+        .expect("non-empty");
+    Some(CellSummary {
+        method: first.method,
+        inputs: first.inputs,
+        structure: first.structure,
+        splitting: splitting.to_string(),
+        trials: trials.len(),
+        not_converged: trials.iter().filter(|t| !t.converged()).count(),
+        valid_mean,
+        valid_sd,
+        test_mean,
+        test_sd,
+        test_max: pick(&|t| t.test_acc).into_iter().fold(f64::MIN, f64::max),
+        test_binarised_mean: mean_sd(&pick(&|t| binarised(&t.confusion))).0,
+        test_of_best_valid: best.test_acc,
+        mean_best_epoch: mean_sd(&pick(&|t| t.best_epoch as f64)).0,
+        mean_seconds: mean_sd(&pick(&|t| t.seconds)).0,
+    })
+}
+
+/// "m +- sd" in percent, with the paper's asterisk and the count when some trials
+/// did not converge.
+pub fn cell(mean: f64, sd: f64, not_converged: usize) -> String {
+    if mean.is_nan() {
+        return "-".to_string();
+    }
+    let star = if not_converged > 0 {
+        format!("*({not_converged})")
+    } else {
+        String::new()
+    };
+    format!("{:.1}{star} ± {:.1}", 100.0 * mean, 100.0 * sd)
+}
+
+/// Welch's t statistic of two samples (positive when `a` has the larger mean).
+pub fn welch_t(a: &[f64], b: &[f64]) -> f64 {
+    let (ma, sa) = mean_sd(a);
+    let (mb, sb) = mean_sd(b);
+    let se = (sa * sa / a.len() as f64 + sb * sb / b.len() as f64).sqrt();
+    if se > 0.0 { (ma - mb) / se } else { f64::NAN }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trial(valid: f64, test: f64, failed: bool) -> TrialResult {
+        TrialResult {
+            method: Method::Cgan,
+            inputs: Inputs::ICV,
+            structure: 4,
+            seed: 1,
+            epochs: Vec::new(),
+            best_epoch: 3,
+            valid_acc: valid,
+            test_acc: test,
+            confusion: [[5, 1, 0, 0], [1, 5, 0, 0], [0, 0, 4, 2], [0, 1, 2, 3]],
+            failure: failed.then(|| "x".to_string()),
+            seconds: 1.0,
+        }
+    }
+
+    #[test]
+    fn statistics_follow_the_protocol() {
+        let (m, sd) = mean_sd(&[0.8, 0.9, 1.0]);
+        assert!((m - 0.9).abs() < 1e-12 && (sd - 0.1).abs() < 1e-12);
+        let ts = [
+            trial(0.7, 0.6, false),
+            trial(0.9, 0.8, false),
+            trial(0.95, 0.3, true),
+        ];
+        let refs: Vec<&TrialResult> = ts.iter().collect();
+        let s = summarise("standard", &refs).expect("summary");
+        assert_eq!((s.trials, s.not_converged), (3, 1));
+        // The non-converged trial is left out of the mean ...
+        assert!((s.test_mean - 0.7).abs() < 1e-12);
+        // ... but selection by validation sees every trial.
+        assert!((s.test_of_best_valid - 0.3).abs() < 1e-12);
+        assert_eq!(cell(s.test_mean, s.test_sd, 1), "70.0*(1) ± 14.1");
+        // Of 24 samples only the A4 predicted as A2 lands on the wrong side.
+        assert!((binarised(&ts[0].confusion) - 23.0 / 24.0).abs() < 1e-12);
+        let r = row_normalised(&ts[0].confusion);
+        assert!((r[2][3] - 100.0 / 3.0).abs() < 1e-9);
+        assert!(welch_t(&[0.9, 0.91, 0.92], &[0.8, 0.81, 0.79]) > 10.0);
+    }
+}

@@ -1,0 +1,263 @@
+//! The learning side end to end through the command line: `train` writes a model
+//! directory that is reproducible and checked on load, `predict` answers or names the
+//! bad input, `eval` runs the protocol and writes its tables.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use common::{run, small_dataset, text};
+
+/// Tiny settings: the real networks, a few epochs.
+fn train_into(out: &Path) -> std::process::Output {
+    run(&[
+        "train",
+        "--data",
+        small_dataset().to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--corpus-sentences",
+        "3000",
+        "--extractor-epochs",
+        "2",
+        "--epochs",
+        "3",
+        "--trials",
+        "2",
+        "--quiet",
+    ])
+}
+
+fn models() -> &'static Path {
+    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &DIR.get_or_init(|| {
+        let tmp = tempfile::tempdir().expect("tmp");
+        let out = tmp.path().join("m");
+        let o = train_into(&out);
+        assert!(o.status.success(), "train failed: {}", text(&o));
+        (tmp, out)
+    })
+    .1
+}
+
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).expect("read"))
+        .expect("json")
+}
+
+#[test]
+fn training_is_reproducible_and_recorded() {
+    let a = manifest(models());
+    let tmp = tempfile::tempdir().expect("tmp");
+    let again = tmp.path().join("m2");
+    let o = train_into(&again);
+    assert!(o.status.success(), "{}", text(&o));
+    let b = manifest(&again);
+    // Same seed, another process: byte-identical weights.
+    assert_eq!(a["files"], b["files"]);
+    for name in [
+        "pvdm.safetensors",
+        "extractor.safetensors",
+        "discriminator.safetensors",
+    ] {
+        let f = &a["files"][name];
+        assert_eq!(f["sha256"].as_str().expect("sha").len(), 64, "{name}");
+    }
+    let d = &a["discriminator"];
+    assert_eq!(d["method"], "cgan");
+    assert_eq!(d["structure"], 4);
+    assert_eq!(d["trials"].as_array().expect("trials").len(), 2);
+    assert!(a["command"].as_str().expect("command").contains("train"));
+    assert!(a["dataset"]["samples_sha256"].is_string());
+    // Refuses to overwrite without --force.
+    let o = train_into(&again);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--force"), "{}", text(&o));
+}
+
+fn predict(models: &Path, depth: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "predict",
+        "--models",
+        models.to_str().expect("utf-8"),
+        "--depth",
+        depth.to_str().expect("utf-8"),
+        "--camera-height",
+        "1.0",
+        "--target-height",
+        "0.7",
+        "--camera-angle",
+        "-0.6",
+        "--instruction",
+        "Put the mug on the table.",
+    ];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
+fn a_depth_image() -> PathBuf {
+    let ds = small_dataset();
+    let first = std::fs::read_to_string(ds.join("samples.jsonl")).expect("read");
+    let rec: serde_json::Value =
+        serde_json::from_str(first.lines().next().expect("line")).expect("json");
+    ds.join(rec["depth"].as_str().expect("depth"))
+}
+
+#[test]
+fn predict_prints_probabilities_and_names_bad_input() {
+    let m = models();
+    let o = predict(
+        m,
+        &a_depth_image(),
+        &["--context", "The robot holds a mug."],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+    let p = &v["probabilities"];
+    let sum: f64 = ["A1", "A2", "A3", "A4"]
+        .iter()
+        .map(|k| p[k].as_f64().expect("p"))
+        .sum();
+    assert!((sum - 1.0).abs() < 1e-4, "{v}");
+    assert!(v["predicted"].as_str().expect("class").starts_with('A'));
+    // Without a context the default one is used, and said.
+    let o = predict(m, &a_depth_image(), &[]);
+    assert!(
+        text(&o).contains("The robot is holding the object."),
+        "{}",
+        text(&o)
+    );
+
+    let o = predict(m, Path::new("/nonexistent/depth.png"), &[]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("/nonexistent/depth.png"), "{}", text(&o));
+
+    let tmp = tempfile::tempdir().expect("tmp");
+    let small = tmp.path().join("small.png");
+    mmcgan::depth::DepthImage::new(64, 48, vec![1000; 64 * 48])
+        .expect("img")
+        .write_png(&small)
+        .expect("write");
+    let o = predict(m, &small, &[]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("64x48"), "{}", text(&o));
+
+    let o = run(&[
+        "predict",
+        "--models",
+        m.to_str().expect("utf-8"),
+        "--depth",
+        a_depth_image().to_str().expect("utf-8"),
+        "--camera-height",
+        "NaN",
+        "--target-height",
+        "0.7",
+        "--camera-angle",
+        "-0.6",
+        "--instruction",
+        "Put it away.",
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("camera height"), "{}", text(&o));
+
+    let o = predict(m, &a_depth_image(), &["--instruction", "   "]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("instruction is empty"), "{}", text(&o));
+    let long = "put ".repeat(2000);
+    let o = predict(m, &a_depth_image(), &["--instruction", &long]);
+    assert!(text(&o).contains("more than 4096"), "{}", text(&o));
+}
+
+#[test]
+fn damaged_model_directories_are_refused_by_name() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let copy = |name: &str| {
+        let d = tmp.path().join(name);
+        std::fs::create_dir_all(&d).expect("mkdir");
+        for f in std::fs::read_dir(models()).expect("ls") {
+            let f = f.expect("entry").path();
+            std::fs::copy(&f, d.join(f.file_name().expect("name"))).expect("copy");
+        }
+        d
+    };
+    let d = copy("truncated");
+    let f = d.join("discriminator.safetensors");
+    let bytes = std::fs::read(&f).expect("read");
+    std::fs::write(&f, &bytes[..bytes.len() - 100]).expect("write");
+    let o = predict(&d, &a_depth_image(), &[]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("discriminator.safetensors has"),
+        "{}",
+        text(&o)
+    );
+
+    let d = copy("missing");
+    std::fs::remove_file(d.join("extractor.safetensors")).expect("rm");
+    let o = predict(&d, &a_depth_image(), &[]);
+    assert!(text(&o).contains("extractor.safetensors"), "{}", text(&o));
+
+    let d = copy("swapped");
+    std::fs::copy(
+        d.join("extractor.safetensors"),
+        d.join("discriminator.safetensors"),
+    )
+    .expect("cp");
+    let o = predict(&d, &a_depth_image(), &[]);
+    assert!(text(&o).contains("sha256"), "{}", text(&o));
+
+    let d = copy("nomanifest");
+    std::fs::remove_file(d.join("manifest.json")).expect("rm");
+    let o = predict(&d, &a_depth_image(), &[]);
+    assert!(text(&o).contains("manifest.json"), "{}", text(&o));
+}
+
+#[test]
+fn eval_runs_the_protocol_and_writes_the_tables() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let out = tmp.path().join("report");
+    let o = run(&[
+        "eval",
+        "--models",
+        models().to_str().expect("utf-8"),
+        "--data",
+        small_dataset().to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--trials",
+        "2",
+        "--epochs",
+        "2",
+        "--parts",
+        "results,structures",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let md = std::fs::read_to_string(out.join("report.md")).expect("md");
+    for want in [
+        "tab:results",
+        "tab:results2",
+        "tab:conf",
+        "Binarised",
+        "| CGAN |",
+        "| Baseline |",
+    ] {
+        assert!(md.contains(want), "{want} missing from\n{md}");
+    }
+    // 16 configurations of tab:results and 12 more structures, two trials each.
+    let lines = std::fs::read_to_string(out.join("trials.jsonl")).expect("jsonl");
+    assert_eq!(lines.lines().count(), 2 * (16 + 12));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("json"))
+            .expect("parse");
+    assert_eq!(json["standard"].as_array().expect("cells").len(), 28);
+    for png in ["confusion.png", "cgan-losses.png", "cgan-accuracy.png"] {
+        let img = image::open(out.join(png)).expect(png);
+        assert!(img.width() > 100, "{png}");
+    }
+    let o = run(&[
+        "eval", "--models", "m", "--data", "d", "--out", "o", "--parts", "tables",
+    ]);
+    assert!(text(&o).contains("unknown part"), "{}", text(&o));
+}
