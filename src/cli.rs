@@ -99,6 +99,9 @@ pub struct EvalArgs {
     /// Trials run at once (default: one per core).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Keep the finished trials of OUT/trials.jsonl and run only the missing ones.
+    #[arg(long)]
+    pub resume: bool,
     /// Epochs of the extractor retrained for the unseen-areas part.
     #[arg(long, default_value_t = 100)]
     pub extractor_epochs: usize,

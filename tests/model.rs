@@ -77,6 +77,15 @@ fn training_is_reproducible_and_recorded() {
 }
 
 fn predict(models: &Path, depth: &Path, extra: &[&str]) -> std::process::Output {
+    predict_with(models, depth, "Put the mug on the table.", extra)
+}
+
+fn predict_with(
+    models: &Path,
+    depth: &Path,
+    instruction: &str,
+    extra: &[&str],
+) -> std::process::Output {
     let mut args = vec![
         "predict",
         "--models",
@@ -90,7 +99,7 @@ fn predict(models: &Path, depth: &Path, extra: &[&str]) -> std::process::Output 
         "--camera-angle",
         "-0.6",
         "--instruction",
-        "Put the mug on the table.",
+        instruction,
     ];
     args.extend_from_slice(extra);
     run(&args)
@@ -161,11 +170,11 @@ fn predict_prints_probabilities_and_names_bad_input() {
     assert!(!o.status.success());
     assert!(text(&o).contains("camera height"), "{}", text(&o));
 
-    let o = predict(m, &a_depth_image(), &["--instruction", "   "]);
+    let o = predict_with(m, &a_depth_image(), "   ", &[]);
     assert!(!o.status.success());
     assert!(text(&o).contains("instruction is empty"), "{}", text(&o));
     let long = "put ".repeat(2000);
-    let o = predict(m, &a_depth_image(), &["--instruction", &long]);
+    let o = predict_with(m, &a_depth_image(), &long, &[]);
     assert!(text(&o).contains("more than 4096"), "{}", text(&o));
 }
 
@@ -198,12 +207,13 @@ fn damaged_model_directories_are_refused_by_name() {
     let o = predict(&d, &a_depth_image(), &[]);
     assert!(text(&o).contains("extractor.safetensors"), "{}", text(&o));
 
-    let d = copy("swapped");
-    std::fs::copy(
-        d.join("extractor.safetensors"),
-        d.join("discriminator.safetensors"),
-    )
-    .expect("cp");
+    // Same size, one weight changed: only the checksum can tell.
+    let d = copy("altered");
+    let f = d.join("discriminator.safetensors");
+    let mut bytes = std::fs::read(&f).expect("read");
+    let k = bytes.len() - 10;
+    bytes[k] ^= 0x40;
+    std::fs::write(&f, &bytes).expect("write");
     let o = predict(&d, &a_depth_image(), &[]);
     assert!(text(&o).contains("sha256"), "{}", text(&o));
 
@@ -245,9 +255,41 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
     ] {
         assert!(md.contains(want), "{want} missing from\n{md}");
     }
-    // 16 configurations of tab:results and 12 more structures, two trials each.
     let lines = std::fs::read_to_string(out.join("trials.jsonl")).expect("jsonl");
-    assert_eq!(lines.lines().count(), 2 * (16 + 12));
+    // A header, then 16 configurations of tab:results and 12 more structures, two
+    // trials each.
+    assert_eq!(lines.lines().count(), 1 + 2 * (16 + 12));
+    // Resuming with everything done trains nothing and gives the same tables.
+    let o = run(&[
+        "eval",
+        "--models",
+        models().to_str().expect("utf-8"),
+        "--data",
+        small_dataset().to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--trials",
+        "2",
+        "--epochs",
+        "2",
+        "--parts",
+        "results,structures",
+        "--resume",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("resuming: 56 finished trials"),
+        "{}",
+        text(&o)
+    );
+    let again = std::fs::read_to_string(out.join("report.md")).expect("md");
+    let tables = |m: &str| {
+        m.lines()
+            .filter(|l| l.starts_with('|'))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(tables(&md), tables(&again));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("json"))
             .expect("parse");

@@ -65,36 +65,155 @@ fn specs(parts: &[Part], trials: usize, seed: u64) -> Vec<TrialSpec> {
     out
 }
 
+/// trials.jsonl: every finished trial is appended at once, so an interrupted run
+/// loses only the trials in flight, and `--resume` runs only what is missing.
+struct Journal {
+    path: std::path::PathBuf,
+    done: std::collections::HashMap<String, TrialResult>,
+    extractors: std::collections::HashMap<String, serde_json::Value>,
+    file: std::sync::Mutex<std::fs::File>,
+}
+
+fn key(splitting: &str, epochs: usize, spec: &TrialSpec) -> String {
+    format!(
+        "{splitting}/{}/{}/{}/{}/{epochs}",
+        spec.method.name(),
+        spec.inputs.name(),
+        spec.structure,
+        spec.seed
+    )
+}
+
+impl Journal {
+    /// `header` names the models, data and seed; resuming under another is refused.
+    fn open(
+        dir: &std::path::Path,
+        resume: bool,
+        header: &serde_json::Value,
+    ) -> anyhow::Result<Self> {
+        let path = dir.join("trials.jsonl");
+        let mut done = std::collections::HashMap::new();
+        let mut extractors = std::collections::HashMap::new();
+        if resume && path.exists() {
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            for (i, line) in text.lines().enumerate() {
+                // A line cut by an interrupted write is the only damage expected.
+                let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+                    eprintln!("{}: line {} is not JSON, ignored", path.display(), i + 1);
+                    continue;
+                };
+                if let Some(h) = v.get("header") {
+                    if h != header {
+                        bail!(
+                            "{} was written for other models, data or seed ({h}, now {header}); run without --resume or with another --out",
+                            path.display()
+                        );
+                    }
+                    continue;
+                }
+                let splitting = v["splitting"].as_str().unwrap_or("").to_string();
+                if let Some(e) = v.get("extractor") {
+                    extractors.insert(splitting, e.clone());
+                    continue;
+                }
+                let epochs = v["epochs"].as_u64().unwrap_or(0) as usize;
+                if let Ok(t) = serde_json::from_value::<TrialResult>(v["trial"].clone()) {
+                    let spec = TrialSpec {
+                        method: t.method,
+                        inputs: t.inputs,
+                        structure: t.structure,
+                        seed: t.seed,
+                    };
+                    done.insert(key(&splitting, epochs, &spec), t);
+                }
+            }
+            eprintln!(
+                "resuming: {} finished trials in {}",
+                done.len(),
+                path.display()
+            );
+        } else {
+            std::fs::write(
+                &path,
+                format!("{}\n", serde_json::json!({ "header": header })),
+            )
+            .with_context(|| format!("creating {}", path.display()))?;
+        }
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        Ok(Self {
+            path,
+            done,
+            extractors,
+            file: std::sync::Mutex::new(file),
+        })
+    }
+
+    fn append(&self, value: &serde_json::Value) -> anyhow::Result<()> {
+        let mut f = self
+            .file
+            .lock()
+            .map_err(|_| anyhow::anyhow!("journal lock poisoned"))?;
+        writeln!(f, "{value}").with_context(|| format!("appending to {}", self.path.display()))?;
+        f.flush()?;
+        Ok(())
+    }
+
+    fn missing(&self, splitting: &str, epochs: usize, specs: &[TrialSpec]) -> usize {
+        specs
+            .iter()
+            .filter(|s| !self.done.contains_key(&key(splitting, epochs, s)))
+            .count()
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
 fn run_trials(
     specs: &[TrialSpec],
+    splitting: &str,
     training: &GanTraining,
-    features: &mmcgan::model::gan::FeatureSet,
+    features: Option<&mmcgan::model::gan::FeatureSet>,
+    journal: &Journal,
     jobs: usize,
     label: &'static str,
     quiet: bool,
 ) -> anyhow::Result<Vec<TrialResult>> {
-    let b = bar(specs.len() as u64, label, quiet);
+    let todo = journal.missing(splitting, training.epochs, specs);
+    let b = bar(todo as u64, label, quiet);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
         .context("starting the trial threads")?;
-    let results: Result<Vec<TrialResult>, _> = pool.install(|| {
+    let results: anyhow::Result<Vec<TrialResult>> = pool.install(|| {
         specs
             .par_iter()
             .map(|spec| {
-                let r = train_trial(*spec, training, features).map(|(r, _)| r);
+                let k = key(splitting, training.epochs, spec);
+                if let Some(t) = journal.done.get(&k) {
+                    return Ok(t.clone());
+                }
+                let features = features.context("features are needed for unfinished trials")?;
+                let (r, _) = train_trial(*spec, training, features)?;
+                journal.append(&serde_json::json!({
+                    "splitting": splitting,
+                    "epochs": training.epochs,
+                    "trial": r,
+                }))?;
                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                if b.is_hidden() && !quiet && (n.is_multiple_of(10) || n == specs.len()) {
-                    eprintln!("{label}: {n}/{} trials", specs.len());
+                if b.is_hidden() && !quiet && (n.is_multiple_of(10) || n == todo) {
+                    eprintln!("{label}: {n}/{todo} trials");
                 }
                 b.inc(1);
-                r
+                Ok(r)
             })
             .collect()
     });
     b.finish_and_clear();
-    Ok(results?)
+    results
 }
 
 type Cells = BTreeMap<(Method, Inputs, usize), Vec<TrialResult>>;
@@ -310,10 +429,15 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let start = std::time::Instant::now();
     let mut md = String::new();
     let mut json = serde_json::Map::new();
-    let mut trials_out = std::io::BufWriter::new(
-        std::fs::File::create(a.out.join("trials.jsonl"))
-            .with_context(|| format!("creating {}", a.out.join("trials.jsonl").display()))?,
-    );
+    let models = mmcgan::model::predictor::ModelManifest::read(&a.models)
+        .with_context(|| format!("reading the models in {}", a.models.display()))?;
+    let header = serde_json::json!({
+        "pvdm": models.files.get(mmcgan::model::predictor::PVDM_FILE).map(|f| f.sha256.clone()),
+        "extractor": models.files.get(mmcgan::model::predictor::EXTRACTOR_FILE).map(|f| f.sha256.clone()),
+        "dataset": ds.manifest.samples_sha256,
+        "seed": a.seed,
+    });
+    let journal = Journal::open(&a.out, a.resume, &header)?;
     let _ = writeln!(
         md,
         "# MMC-GAN evaluation report\n\nCommand: `{}`\n\nCode: {}. Data set: preset {}, seed {}, {} samples. Models (PV-DM, E): {}. {} trials per configuration, {} epochs of G and D, Adam lr {} (beta {} / {}), lambda {}, batch {}.\n",
@@ -357,19 +481,14 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         );
         let results = run_trials(
             &std_specs,
+            "standard",
             &training,
-            &f.features,
+            Some(&f.features),
+            &journal,
             jobs,
             "standard split",
             a.quiet,
         )?;
-        for r in &results {
-            writeln!(
-                trials_out,
-                "{}",
-                serde_json::to_string(&serde_json::json!({"splitting": "standard", "trial": r}))?
-            )?;
-        }
         let cells = group(results);
         let sums: Vec<CellSummary> = cells
             .values()
@@ -441,16 +560,6 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     if parts.contains(&Part::Unseen) {
         // E is trained again on the unseen-areas training split: the shipped E saw
         // every area in training, so its x_v would leak the held-out areas.
-        let f = front(
-            &ds,
-            Splitting::UnseenAreas,
-            a.seed,
-            0,
-            a.extractor_epochs,
-            Some(&a.models),
-            true,
-            a.quiet,
-        )?;
         let specs: Vec<TrialSpec> = Method::ALL
             .iter()
             .flat_map(|&m| {
@@ -462,23 +571,38 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                 })
             })
             .collect();
+        let known = journal.extractors.get("unseen-areas").cloned();
+        let (features, e_part) = match known {
+            Some(part) if journal.missing("unseen-areas", training.epochs, &specs) == 0 => {
+                (None, part)
+            }
+            _ => {
+                let f = front(
+                    &ds,
+                    Splitting::UnseenAreas,
+                    a.seed,
+                    0,
+                    a.extractor_epochs,
+                    Some(&a.models),
+                    true,
+                    a.quiet,
+                )?;
+                let part = serde_json::to_value(&f.extractor_part)?;
+                journal
+                    .append(&serde_json::json!({"splitting": "unseen-areas", "extractor": part}))?;
+                (Some(f.features), part)
+            }
+        };
         let results = run_trials(
             &specs,
+            "unseen-areas",
             &training,
-            &f.features,
+            features.as_ref(),
+            &journal,
             jobs,
             "unseen areas",
             a.quiet,
         )?;
-        for r in &results {
-            writeln!(
-                trials_out,
-                "{}",
-                serde_json::to_string(
-                    &serde_json::json!({"splitting": "unseen-areas", "trial": r})
-                )?
-            )?;
-        }
         let cells = group(results);
         let sums: Vec<CellSummary> = cells
             .values()
@@ -502,8 +626,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let _ = writeln!(
             md,
             "## Unseen areas: I+C+V, D structure (4)\n\nValidation and test areas never occur in training; E retrained on this split's training set (valid {:.1} %, test {:.1} %).\n\n{t}\n{}",
-            100.0 * f.extractor_part.valid_acc,
-            100.0 * f.extractor_part.test_acc,
+            100.0 * e_part["valid_acc"].as_f64().unwrap_or(f64::NAN),
+            100.0 * e_part["test_acc"].as_f64().unwrap_or(f64::NAN),
             comparisons(&cells, "unseen-areas")
                 .lines()
                 .filter(|l| l.contains("against Baseline"))
@@ -511,7 +635,6 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                 .join("\n")
         );
     }
-    trials_out.flush()?;
     let _ = writeln!(md, "\nWall time: {:.0} s.", start.elapsed().as_secs_f64());
     std::fs::write(a.out.join("report.md"), &md)?;
     std::fs::write(

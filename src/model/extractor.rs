@@ -8,7 +8,6 @@
 //! counts and widths open; ours are chosen so that 100 epochs train in minutes on two
 //! CPU cores (see [`ExtractorConfig::paper`]).
 
-use std::collections::HashMap;
 use std::path::Path;
 
 use candle_core::{D, Device, Tensor};
@@ -275,17 +274,13 @@ impl Extractor {
     }
 
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let mut meta = HashMap::new();
-        meta.insert(
-            "config".to_string(),
-            serde_json::to_string(&self.config).expect("config serialises"),
-        );
-        self.params.save(path, EXTRACTOR_KIND, meta)
+        let config = serde_json::to_value(&self.config).expect("config serialises");
+        self.params.save(path, EXTRACTOR_KIND, config)
     }
 
     pub fn load(path: &Path) -> Result<Self, ModelError> {
         let file = WeightsFile::read(path, EXTRACTOR_KIND)?;
-        let config: ExtractorConfig = file.config("config")?;
+        let config: ExtractorConfig = file.config()?;
         let e = Self::new(config, 0)?;
         e.params.load_from(&file)?;
         Ok(e)

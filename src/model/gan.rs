@@ -2,7 +2,6 @@
 //! the DNN baseline, and their training on x_real (the paper's equations 3, 4, 5 and,
 //! for WGAN, 9).
 
-use std::collections::HashMap;
 use std::path::Path;
 
 use candle_core::{D, DType, Device, Tensor};
@@ -211,17 +210,13 @@ impl Discriminator {
     }
 
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let mut meta = HashMap::new();
-        meta.insert(
-            "config".to_string(),
-            serde_json::to_string(&self.config).expect("config serialises"),
-        );
-        self.params.save(path, DISCRIMINATOR_KIND, meta)
+        let config = serde_json::to_value(&self.config).expect("config serialises");
+        self.params.save(path, DISCRIMINATOR_KIND, config)
     }
 
     pub fn load(path: &Path) -> Result<Self, ModelError> {
         let file = WeightsFile::read(path, DISCRIMINATOR_KIND)?;
-        let config: DiscriminatorConfig = file.config("config")?;
+        let config: DiscriminatorConfig = file.config()?;
         if config.input_dim == 0 || config.hidden.is_empty() || config.hidden.contains(&0) {
             return Err(ModelError::BadModel {
                 path: path.to_path_buf(),

@@ -89,13 +89,14 @@ impl ParamSet {
         self.trainable.iter().map(|(_, v)| v.elem_count()).sum()
     }
 
-    /// Writes every tensor as F32 with `metadata` (the network's config as JSON, its
-    /// kind) in the header.
+    /// Writes every tensor as F32 with the network's kind and config in the header.
+    /// The header holds one metadata entry: safetensors writes its metadata map in
+    /// hash order, so two entries would make the same weights different files.
     pub fn save(
         &self,
         path: &Path,
         kind: &'static str,
-        metadata: HashMap<String, String>,
+        config: serde_json::Value,
     ) -> Result<(), ModelError> {
         let bad = |message: String| ModelError::BadModel {
             path: path.to_path_buf(),
@@ -115,8 +116,11 @@ impl ParamSet {
                     .map_err(|e| bad(format!("{name}: {e}")))?;
             views.push((name.as_str(), view));
         }
-        let mut meta = metadata;
-        meta.insert("kind".to_string(), kind.to_string());
+        let mut meta = HashMap::new();
+        meta.insert(
+            HEADER_KEY.to_string(),
+            serde_json::json!({ "kind": kind, "config": config }).to_string(),
+        );
         let bytes = safetensors::serialize(views, Some(meta)).map_err(|e| bad(e.to_string()))?;
         let tmp = path.with_extension("safetensors.tmp");
         std::fs::write(&tmp, bytes)
@@ -171,13 +175,16 @@ impl ParamSet {
     }
 }
 
+/// The one metadata entry of our weights files.
+pub const HEADER_KEY: &str = "mmcgan";
+
 /// A weights file read into memory with its header checked, before the network it
 /// describes is built from the header's config.
 #[derive(Debug)]
 pub struct WeightsFile {
     pub path: std::path::PathBuf,
     pub kind: &'static str,
-    pub metadata: HashMap<String, String>,
+    config: serde_json::Value,
     bytes: Vec<u8>,
 }
 
@@ -196,7 +203,11 @@ impl WeightsFile {
         let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
             .map_err(|e| bad(format!("unreadable safetensors header ({e}); truncated?")))?;
         let metadata = header.metadata().clone().unwrap_or_default();
-        match metadata.get("kind") {
+        let entry: serde_json::Value = metadata
+            .get(HEADER_KEY)
+            .ok_or_else(|| bad(format!("no {HEADER_KEY:?} entry in the header")))
+            .and_then(|t| serde_json::from_str(t).map_err(|e| bad(format!("header: {e}"))))?;
+        match entry["kind"].as_str() {
             Some(k) if k == kind => {}
             Some(k) => return Err(bad(format!("the file holds a {k:?} model"))),
             None => return Err(bad("no kind in the header".into())),
@@ -204,22 +215,17 @@ impl WeightsFile {
         Ok(Self {
             path: path.to_path_buf(),
             kind,
-            metadata,
+            config: entry["config"].clone(),
             bytes,
         })
     }
 
-    /// The header entry `key` parsed as JSON.
-    pub fn config<T: serde::de::DeserializeOwned>(&self, key: &str) -> Result<T, ModelError> {
-        let bad = |message: String| ModelError::BadModel {
+    /// The network's config from the header.
+    pub fn config<T: serde::de::DeserializeOwned>(&self) -> Result<T, ModelError> {
+        serde_json::from_value(self.config.clone()).map_err(|e| ModelError::BadModel {
             path: self.path.clone(),
             kind: self.kind,
-            message,
-        };
-        let text = self
-            .metadata
-            .get(key)
-            .ok_or_else(|| bad(format!("no {key} in the header")))?;
-        serde_json::from_str(text).map_err(|e| bad(format!("{key}: {e}")))
+            message: format!("config: {e}"),
+        })
     }
 }

@@ -375,14 +375,12 @@ impl Pvdm {
             .iter()
             .flat_map(|x| x.to_le_bytes())
             .collect();
+        // One metadata entry: safetensors writes the map in hash order, and two
+        // entries would make the same model different files.
         let mut meta = std::collections::HashMap::new();
         meta.insert(
-            "config".to_string(),
-            serde_json::to_string(&self.config).map_err(|e| bad(e.to_string()))?,
-        );
-        meta.insert(
-            "vocab".to_string(),
-            serde_json::to_string(&self.vocab).map_err(|e| bad(e.to_string()))?,
+            "pvdm".to_string(),
+            serde_json::json!({ "config": self.config, "vocab": self.vocab }).to_string(),
         );
         let tensors = [
             (
@@ -418,16 +416,15 @@ impl Pvdm {
         let (_, header) =
             safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| bad(e.to_string()))?;
         let meta = header.metadata().clone().unwrap_or_default();
-        let config: PvdmConfig = serde_json::from_str(
-            meta.get("config")
-                .ok_or_else(|| bad("no config in the header".into()))?,
+        let entry: serde_json::Value = serde_json::from_str(
+            meta.get("pvdm")
+                .ok_or_else(|| bad("no pvdm entry in the header".into()))?,
         )
-        .map_err(|e| bad(format!("config: {e}")))?;
-        let raw: Vocab = serde_json::from_str(
-            meta.get("vocab")
-                .ok_or_else(|| bad("no vocab in the header".into()))?,
-        )
-        .map_err(|e| bad(format!("vocab: {e}")))?;
+        .map_err(|e| bad(format!("header: {e}")))?;
+        let config: PvdmConfig = serde_json::from_value(entry["config"].clone())
+            .map_err(|e| bad(format!("config: {e}")))?;
+        let raw: Vocab = serde_json::from_value(entry["vocab"].clone())
+            .map_err(|e| bad(format!("vocab: {e}")))?;
         if raw.words.len() != raw.counts.len() || raw.words.is_empty() {
             return Err(bad(
                 "vocab: words and counts differ in length or are empty".into()
