@@ -274,7 +274,7 @@ impl Extractor {
     }
 
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let config = serde_json::to_value(&self.config).expect("config serialises");
+        let config = serde_json::to_value(self.config).expect("config serialises");
         self.params.save(path, EXTRACTOR_KIND, config)
     }
 
