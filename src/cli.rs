@@ -102,6 +102,10 @@ pub struct EvalArgs {
     /// Keep the finished trials of OUT/trials.jsonl and run only the missing ones.
     #[arg(long)]
     pub resume: bool,
+    /// With --resume: train nothing, write the report from the finished trials (cells
+    /// with fewer trials than asked show their count).
+    #[arg(long, requires = "resume")]
+    pub report_only: bool,
     /// Epochs of the extractor retrained for the unseen-areas part.
     #[arg(long, default_value_t = 100)]
     pub extractor_epochs: usize,

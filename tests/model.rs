@@ -290,6 +290,7 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
             .join("\n")
     };
     assert_eq!(tables(&md), tables(&again));
+
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("json"))
             .expect("parse");
@@ -298,6 +299,27 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
         let img = image::open(out.join(png)).expect(png);
         assert!(img.width() > 100, "{png}");
     }
+    // Asking for three trials with --report-only shows the two there are.
+    let o = run(&[
+        "eval",
+        "--models",
+        models().to_str().expect("utf-8"),
+        "--data",
+        small_dataset().to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--trials",
+        "3",
+        "--epochs",
+        "2",
+        "--parts",
+        "results",
+        "--resume",
+        "--report-only",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let partial = std::fs::read_to_string(out.join("report.md")).expect("md");
+    assert!(partial.contains("(n=2)"), "{partial}");
     let o = run(&[
         "eval", "--models", "m", "--data", "d", "--out", "o", "--parts", "tables",
     ]);

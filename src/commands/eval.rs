@@ -7,7 +7,6 @@ use std::fmt::Write as _;
 use std::io::Write as _;
 
 use anyhow::{Context, bail};
-use rayon::prelude::*;
 
 use super::train::{bar, code_version, front, trial_seed};
 use crate::cli::EvalArgs;
@@ -35,30 +34,35 @@ fn parts(s: &str) -> anyhow::Result<Vec<Part>> {
         .collect()
 }
 
+/// The trials to run, most important first, trial-major inside each tier (trial 0 of
+/// every configuration, then trial 1, ...), so an interrupted run leaves balanced
+/// partial results: I+C+V with D (4) for every method, then the other inputs, then
+/// the other D structures.
 fn specs(parts: &[Part], trials: usize, seed: u64) -> Vec<TrialSpec> {
+    let mut tiers: Vec<Vec<(Method, Inputs, usize)>> = vec![Vec::new(), Vec::new(), Vec::new()];
+    if parts.contains(&Part::Results) || parts.contains(&Part::Structures) {
+        tiers[0].extend(Method::ALL.iter().map(|&m| (m, Inputs::ICV, 4)));
+    }
+    if parts.contains(&Part::Results) {
+        for i in [Inputs::I, Inputs::IC, Inputs::V] {
+            tiers[1].extend(Method::ALL.iter().map(|&m| (m, i, 4)));
+        }
+    }
+    if parts.contains(&Part::Structures) {
+        for k in 1..=3 {
+            tiers[2].extend(Method::ALL.iter().map(|&m| (m, Inputs::ICV, k)));
+        }
+    }
     let mut out = Vec::new();
-    let mut add = |method, inputs, structure| {
+    for tier in tiers {
         for t in 0..trials {
-            let spec = TrialSpec {
-                method,
-                inputs,
-                structure,
-                seed: trial_seed(seed, method, inputs, structure, t),
-            };
-            if !out.contains(&spec) {
-                out.push(spec);
-            }
-        }
-    };
-    for m in Method::ALL {
-        if parts.contains(&Part::Results) {
-            for i in Inputs::ALL {
-                add(m, i, 4);
-            }
-        }
-        if parts.contains(&Part::Structures) {
-            for s in 1..=4 {
-                add(m, Inputs::ICV, s);
+            for &(method, inputs, structure) in &tier {
+                out.push(TrialSpec {
+                    method,
+                    inputs,
+                    structure,
+                    seed: trial_seed(seed, method, inputs, structure, t),
+                });
             }
         }
     }
@@ -179,39 +183,78 @@ fn run_trials(
     journal: &Journal,
     jobs: usize,
     label: &'static str,
+    report_only: bool,
     quiet: bool,
 ) -> anyhow::Result<Vec<TrialResult>> {
-    let todo = journal.missing(splitting, training.epochs, specs);
+    let todo = if report_only {
+        0
+    } else {
+        journal.missing(splitting, training.epochs, specs)
+    };
     let b = bar(todo as u64, label, quiet);
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs)
-        .build()
-        .context("starting the trial threads")?;
-    let results: anyhow::Result<Vec<TrialResult>> = pool.install(|| {
-        specs
-            .par_iter()
-            .map(|spec| {
-                let k = key(splitting, training.epochs, spec);
-                if let Some(t) = journal.done.get(&k) {
-                    return Ok(t.clone());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let slots: Vec<std::sync::Mutex<Option<TrialResult>>> =
+        specs.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    let failed: std::sync::Mutex<Option<anyhow::Error>> = std::sync::Mutex::new(None);
+    // Workers take the specs in order, so the most important finish first.
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= specs.len() || failed.lock().map(|f| f.is_some()).unwrap_or(true) {
+                        return;
+                    }
+                    let spec = &specs[i];
+                    let k = key(splitting, training.epochs, spec);
+                    let r = if let Some(t) = journal.done.get(&k) {
+                        Some(t.clone())
+                    } else if report_only {
+                        None
+                    } else {
+                        let run = || -> anyhow::Result<TrialResult> {
+                            let features =
+                                features.context("features are needed for unfinished trials")?;
+                            let (r, _) = train_trial(*spec, training, features)?;
+                            journal.append(&serde_json::json!({
+                                "splitting": splitting,
+                                "epochs": training.epochs,
+                                "trial": r,
+                            }))?;
+                            Ok(r)
+                        };
+                        match run() {
+                            Ok(r) => {
+                                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                                if b.is_hidden() && !quiet && (n.is_multiple_of(10) || n == todo) {
+                                    eprintln!("{label}: {n}/{todo} trials");
+                                }
+                                b.inc(1);
+                                Some(r)
+                            }
+                            Err(e) => {
+                                if let Ok(mut f) = failed.lock() {
+                                    f.get_or_insert(e);
+                                }
+                                return;
+                            }
+                        }
+                    };
+                    if let Ok(mut slot) = slots[i].lock() {
+                        *slot = r;
+                    }
                 }
-                let features = features.context("features are needed for unfinished trials")?;
-                let (r, _) = train_trial(*spec, training, features)?;
-                journal.append(&serde_json::json!({
-                    "splitting": splitting,
-                    "epochs": training.epochs,
-                    "trial": r,
-                }))?;
-                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                if b.is_hidden() && !quiet && (n.is_multiple_of(10) || n == todo) {
-                    eprintln!("{label}: {n}/{todo} trials");
-                }
-                b.inc(1);
-                Ok(r)
-            })
-            .collect()
+            });
+        }
     });
+    if let Some(e) = failed.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    let results = Ok(slots
+        .into_iter()
+        .filter_map(|m| m.into_inner().ok().flatten())
+        .collect());
     b.finish_and_clear();
     results
 }
@@ -244,7 +287,16 @@ fn best_by_valid(trials: &[TrialResult]) -> Option<&TrialResult> {
         })
 }
 
-fn results_table(cells: &Cells, splitting: &str) -> String {
+/// " (n=k)" when a configuration has fewer trials than asked (a partial run).
+fn count_note(c: &CellSummary, expected: usize) -> String {
+    if c.trials < expected {
+        format!(" (n={})", c.trials)
+    } else {
+        String::new()
+    }
+}
+
+fn results_table(cells: &Cells, splitting: &str, expected: usize) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -258,9 +310,10 @@ fn results_table(cells: &Cells, splitting: &str) -> String {
                 Some(c) => {
                     let _ = write!(
                         s,
-                        " {} | {} |",
+                        " {} | {}{} |",
                         cell(c.valid_mean, c.valid_sd, c.not_converged),
-                        cell(c.test_mean, c.test_sd, c.not_converged)
+                        cell(c.test_mean, c.test_sd, c.not_converged),
+                        count_note(&c, expected)
                     );
                 }
                 None => {
@@ -273,7 +326,7 @@ fn results_table(cells: &Cells, splitting: &str) -> String {
     s
 }
 
-fn structures_table(cells: &Cells, splitting: &str) -> String {
+fn structures_table(cells: &Cells, splitting: &str, expected: usize) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -293,7 +346,12 @@ fn structures_table(cells: &Cells, splitting: &str) -> String {
         }
         for c in &sums {
             let _ = match c {
-                Some(c) => write!(s, " {} |", cell(c.test_mean, c.test_sd, c.not_converged)),
+                Some(c) => write!(
+                    s,
+                    " {}{} |",
+                    cell(c.test_mean, c.test_sd, c.not_converged),
+                    count_note(c, expected)
+                ),
                 None => write!(s, " - |"),
             };
         }
@@ -487,6 +545,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             &journal,
             jobs,
             "standard split",
+            a.report_only,
             a.quiet,
         )?;
         let cells = group(results);
@@ -499,14 +558,14 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             let _ = writeln!(
                 md,
                 "## tab:results: mean valid / test accuracy [%], D structure (4)\n\n{}",
-                results_table(&cells, "standard")
+                results_table(&cells, "standard", a.trials)
             );
         }
         if parts.contains(&Part::Structures) {
             let _ = writeln!(
                 md,
                 "## tab:results2: test accuracy [%] per D structure, I+C+V\n\nMaximum over the trials (the paper's statistic; an optimistic one, since it picks by test), then the protocol's mean.\n\n{}",
-                structures_table(&cells, "standard")
+                structures_table(&cells, "standard", a.trials)
             );
         }
         if let Some(best) = cells
@@ -557,7 +616,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let _ = writeln!(md, "## Comparisons\n\n{}", comparisons(&cells, "standard"));
     }
 
-    if parts.contains(&Part::Unseen) {
+    let unseen_started = journal.extractors.contains_key("unseen-areas");
+    if parts.contains(&Part::Unseen) && a.report_only && !unseen_started {
+        let _ = writeln!(md, "## Unseen areas\n\nNot run yet.\n");
+    } else if parts.contains(&Part::Unseen) {
         // E is trained again on the unseen-areas training split: the shipped E saw
         // every area in training, so its x_v would leak the held-out areas.
         let specs: Vec<TrialSpec> = Method::ALL
@@ -573,8 +635,21 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             .collect();
         let known = journal.extractors.get("unseen-areas").cloned();
         let (features, e_part) = match known {
-            Some(part) if journal.missing("unseen-areas", training.epochs, &specs) == 0 => {
+            Some(part)
+                if a.report_only
+                    || journal.missing("unseen-areas", training.epochs, &specs) == 0 =>
+            {
                 (None, part)
+            }
+            None if a.report_only => {
+                let _ = writeln!(
+                    md,
+                    "## Unseen areas
+
+Not run yet.
+"
+                );
+                (None, serde_json::Value::Null)
             }
             _ => {
                 let f = front(
@@ -601,6 +676,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             &journal,
             jobs,
             "unseen areas",
+            a.report_only,
             a.quiet,
         )?;
         let cells = group(results);
@@ -615,10 +691,11 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         for s in &sums {
             let _ = writeln!(
                 t,
-                "| {} | {} | {} | {:.1} | {:.1} |",
+                "| {} | {} | {}{} | {:.1} | {:.1} |",
                 s.method.title(),
                 cell(s.valid_mean, s.valid_sd, s.not_converged),
                 cell(s.test_mean, s.test_sd, s.not_converged),
+                count_note(s, a.trials),
                 100.0 * s.test_max,
                 100.0 * s.test_binarised_mean
             );
