@@ -96,7 +96,8 @@ pub struct EvalArgs {
     /// Comma-separated parts: results (tab:results), structures (tab:results2), unseen.
     #[arg(long, default_value = "results,structures,unseen")]
     pub parts: String,
-    /// Trials run at once (default: one per core).
+    /// Trials run at once, each on one thread (default: one per core; with 1, the
+    /// trial's matrix products use every core).
     #[arg(long)]
     pub jobs: Option<usize>,
     /// Keep the finished trials of OUT/trials.jsonl and run only the missing ones.

@@ -15,6 +15,18 @@ mod commands;
 
 fn main() -> ExitCode {
     let args = cli::Cli::parse();
+    // eval runs one trial per core; candle's matrix products would each spread over
+    // every core too, and two levels of threads on two cores spent half the time in
+    // the kernel. Measured on the paper preset: a baseline trial (100 epochs) took
+    // 129 s with both levels of threads, 77 s on one thread beside another trial.
+    // candle reads the variable once, so it is set here, before any thread exists.
+    if let cli::Command::Eval(a) = &args.command
+        && a.jobs != Some(1)
+        && std::env::var_os("RAYON_NUM_THREADS").is_none()
+    {
+        // SAFETY: no other thread exists yet.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
+    }
     match commands::run(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
