@@ -396,7 +396,8 @@ fn comparisons(cells: &Cells, splitting: &str) -> String {
     };
     let mut s = String::new();
     let mut line = |name: String, a: Vec<f64>, b: Vec<f64>| {
-        if a.is_empty() || b.is_empty() {
+        // A t statistic needs a spread on both sides.
+        if a.len() < 2 || b.len() < 2 {
             return;
         }
         let (ma, _) = protocol::mean_sd(&a);
