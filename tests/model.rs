@@ -223,11 +223,9 @@ fn damaged_model_directories_are_refused_by_name() {
     assert!(text(&o).contains("manifest.json"), "{}", text(&o));
 }
 
-#[test]
-fn eval_runs_the_protocol_and_writes_the_tables() {
-    let tmp = tempfile::tempdir().expect("tmp");
-    let out = tmp.path().join("report");
-    let o = run(&[
+/// `mmcgan eval` on the small data set with two-epoch trials.
+fn eval(out: &Path, trials: &str, parts: &str, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
         "eval",
         "--models",
         models().to_str().expect("utf-8"),
@@ -236,13 +234,21 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
         "--out",
         out.to_str().expect("utf-8"),
         "--trials",
-        "2",
+        trials,
         "--epochs",
         "2",
         "--parts",
-        "results,structures",
-        "--quiet",
-    ]);
+        parts,
+    ];
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
+#[test]
+fn eval_runs_the_protocol_and_writes_the_tables() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let out = tmp.path().join("report");
+    let o = eval(&out, "2", "results,structures", &["--quiet"]);
     assert!(o.status.success(), "{}", text(&o));
     let md = std::fs::read_to_string(out.join("report.md")).expect("md");
     for want in [
@@ -260,22 +266,7 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
     // trials each.
     assert_eq!(lines.lines().count(), 1 + 2 * (16 + 12));
     // Resuming with everything done trains nothing and gives the same tables.
-    let o = run(&[
-        "eval",
-        "--models",
-        models().to_str().expect("utf-8"),
-        "--data",
-        small_dataset().to_str().expect("utf-8"),
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--trials",
-        "2",
-        "--epochs",
-        "2",
-        "--parts",
-        "results,structures",
-        "--resume",
-    ]);
+    let o = eval(&out, "2", "results,structures", &["--resume"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(
         text(&o).contains("resuming: 56 finished trials"),
@@ -300,23 +291,7 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
         assert!(img.width() > 100, "{png}");
     }
     // Asking for three trials with --report-only shows the two there are.
-    let o = run(&[
-        "eval",
-        "--models",
-        models().to_str().expect("utf-8"),
-        "--data",
-        small_dataset().to_str().expect("utf-8"),
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--trials",
-        "3",
-        "--epochs",
-        "2",
-        "--parts",
-        "results",
-        "--resume",
-        "--report-only",
-    ]);
+    let o = eval(&out, "3", "results", &["--resume", "--report-only"]);
     assert!(o.status.success(), "{}", text(&o));
     let partial = std::fs::read_to_string(out.join("report.md")).expect("md");
     assert!(partial.contains("(n=2)"), "{partial}");

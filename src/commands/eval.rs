@@ -272,6 +272,13 @@ fn group(results: Vec<TrialResult>) -> Cells {
     cells
 }
 
+fn summaries(cells: &Cells, splitting: &str) -> Vec<CellSummary> {
+    cells
+        .values()
+        .filter_map(|v| summarise(splitting, &v.iter().collect::<Vec<_>>()))
+        .collect()
+}
+
 fn summary(cells: &Cells, key: (Method, Inputs, usize), splitting: &str) -> Option<CellSummary> {
     let trials: Vec<&TrialResult> = cells.get(&key)?.iter().collect();
     summarise(splitting, &trials)
@@ -550,10 +557,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             a.quiet,
         )?;
         let cells = group(results);
-        let sums: Vec<CellSummary> = cells
-            .values()
-            .filter_map(|v| summarise("standard", &v.iter().collect::<Vec<_>>()))
-            .collect();
+        let sums = summaries(&cells, "standard");
         json.insert("standard".into(), serde_json::to_value(&sums)?);
         if parts.contains(&Part::Results) {
             let _ = writeln!(
@@ -681,10 +685,7 @@ Not run yet.
             a.quiet,
         )?;
         let cells = group(results);
-        let sums: Vec<CellSummary> = cells
-            .values()
-            .filter_map(|v| summarise("unseen-areas", &v.iter().collect::<Vec<_>>()))
-            .collect();
+        let sums = summaries(&cells, "unseen-areas");
         json.insert("unseen-areas".into(), serde_json::to_value(&sums)?);
         let mut t = String::from(
             "| Method | valid | test | test max | binarised test |\n|---|---|---|---|---|\n",
