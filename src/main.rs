@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use clap::Parser;
 
 /// glibc maps and unmaps every large block freed; training frees tens of MB of
-/// activations per step, and perf put over half of an extractor step in the kernel's
+/// activations per step, and perf put nearly half of an extractor step in the kernel's
 /// TLB shootdowns for those unmaps. mimalloc keeps and reuses them: the step halves.
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;

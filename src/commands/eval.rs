@@ -286,12 +286,7 @@ fn summary(cells: &Cells, key: (Method, Inputs, usize), splitting: &str) -> Opti
 
 /// The trial with the best validation accuracy of a configuration (first on ties).
 fn best_by_valid(trials: &[TrialResult]) -> Option<&TrialResult> {
-    trials
-        .iter()
-        .fold(None, |b: Option<&TrialResult>, t| match b {
-            Some(b) if b.valid_acc >= t.valid_acc => Some(b),
-            _ => Some(t),
-        })
+    protocol::best_by_valid(&trials.iter().collect::<Vec<_>>())
 }
 
 /// " (n=k)" when a configuration has fewer trials than asked (a partial run).
@@ -388,16 +383,10 @@ fn comparisons(cells: &Cells, splitting: &str) -> String {
         cells
             .get(&(m, i, 4))
             .map(|v| {
-                let ok: Vec<f64> = v
+                protocol::counted(&v.iter().collect::<Vec<_>>())
                     .iter()
-                    .filter(|t| t.converged())
                     .map(|t| t.test_acc)
-                    .collect();
-                if ok.is_empty() {
-                    v.iter().map(|t| t.test_acc).collect()
-                } else {
-                    ok
-                }
+                    .collect()
             })
             .unwrap_or_default()
     };

@@ -105,15 +105,16 @@ pub fn front(
     quiet: bool,
 ) -> anyhow::Result<Front> {
     let reused = match reuse {
-        Some(dir) => Some(
+        Some(dir) => Some((
+            dir,
             ModelManifest::read(dir)
                 .with_context(|| format!("reading the models to reuse in {}", dir.display()))?,
-        ),
+        )),
         None => None,
     };
     let t0 = std::time::Instant::now();
-    let (pvdm, pvdm_part) = match (reuse, &reused) {
-        (Some(dir), Some(m)) => {
+    let (pvdm, pvdm_part) = match &reused {
+        Some((dir, m)) => {
             let p = Pvdm::load(&dir.join(PVDM_FILE))?;
             (p, m.pvdm.clone())
         }
@@ -142,7 +143,7 @@ pub fn front(
         }
     };
     let config = match &reused {
-        Some(m) => m.extractor.config,
+        Some((_, m)) => m.extractor.config,
         None => ExtractorConfig::paper(),
     };
     let t1 = std::time::Instant::now();
@@ -167,8 +168,8 @@ pub fn front(
     let (train_x, train_y) = pick(&tr);
     let (valid_x, valid_y) = pick(&va);
     let (test_x, test_y) = pick(&te);
-    let (e, part, history) = match (reuse, &reused) {
-        (Some(dir), Some(m)) if !retrain_extractor => {
+    let (e, part, history) = match &reused {
+        Some((dir, m)) if !retrain_extractor => {
             let e = Extractor::load(&dir.join(EXTRACTOR_FILE))?;
             (e, m.extractor.clone(), None)
         }

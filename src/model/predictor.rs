@@ -13,6 +13,7 @@ use super::extractor::{
     Extractor, ExtractorConfig, ExtractorHistory, ExtractorTraining, Meta, VisualInput,
 };
 use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Method};
+use crate::dataset::generate::hex;
 use crate::depth::Metres;
 use crate::error::ModelError;
 use crate::text::pvdm::{Inference, Pvdm, PvdmConfig};
@@ -103,10 +104,7 @@ pub fn sha256_file(path: &Path) -> Result<FileEntry, ModelError> {
         error,
     })?;
     Ok(FileEntry {
-        sha256: Sha256::digest(&bytes)
-            .iter()
-            .map(|b| format!("{b:02x}"))
-            .collect(),
+        sha256: hex(&Sha256::digest(&bytes)),
         bytes: bytes.len() as u64,
     })
 }
@@ -298,7 +296,7 @@ impl Predictor {
         let (xc, rc) = self.sentence("context", context)?;
         let block = self.pvdm.config.dim;
         let range = self.discriminator.config.inputs.range(block);
-        let mut x = Vec::with_capacity(areas.len() * range.len());
+        let mut x: Vec<f32> = Vec::with_capacity(areas.len() * range.len());
         for a in areas {
             if a.x_v.len() != block {
                 return Err(ModelError::BadInput(format!(
@@ -306,14 +304,9 @@ impl Predictor {
                     a.x_v.len()
                 )));
             }
-            let row: Vec<f32> = xi
-                .vector
-                .iter()
-                .chain(&xc.vector)
-                .chain(&a.x_v)
-                .copied()
-                .collect();
-            x.extend_from_slice(&row[range.clone()]);
+            // The columns D takes of [x_inst, x_c, x_v], without building the row.
+            let row = xi.vector.iter().chain(&xc.vector).chain(&a.x_v);
+            x.extend(row.skip(range.start).take(range.len()).copied());
         }
         let probs = if areas.is_empty() {
             Vec::new()

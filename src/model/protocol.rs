@@ -70,24 +70,29 @@ pub struct CellSummary {
     pub mean_seconds: f64,
 }
 
+/// The trials a configuration's statistics are taken over: those that converged, or
+/// all of them when none did (the cell is then flagged by its count).
+pub fn counted<'a>(trials: &[&'a TrialResult]) -> Vec<&'a TrialResult> {
+    let ok: Vec<&TrialResult> = trials.iter().copied().filter(|t| t.converged()).collect();
+    if ok.is_empty() { trials.to_vec() } else { ok }
+}
+
+/// The trial with the best validation accuracy (the first on ties): selection on
+/// validation sees every trial, converged or not.
+pub fn best_by_valid<'a>(trials: &[&'a TrialResult]) -> Option<&'a TrialResult> {
+    trials.iter().copied().fold(None, |b, t| match b {
+        Some(b) if b.valid_acc >= t.valid_acc => Some(b),
+        _ => Some(t),
+    })
+}
+
 pub fn summarise(splitting: &str, trials: &[&TrialResult]) -> Option<CellSummary> {
     let first = trials.first()?;
-    let ok: Vec<&&TrialResult> = trials.iter().filter(|t| t.converged()).collect();
-    let used: Vec<&&TrialResult> = if ok.is_empty() {
-        trials.iter().collect()
-    } else {
-        ok
-    };
+    let used = counted(trials);
     let pick = |f: &dyn Fn(&TrialResult) -> f64| used.iter().map(|t| f(t)).collect::<Vec<f64>>();
     let (valid_mean, valid_sd) = mean_sd(&pick(&|t| t.valid_acc));
     let (test_mean, test_sd) = mean_sd(&pick(&|t| t.test_acc));
-    let best = trials
-        .iter()
-        .fold(None::<&TrialResult>, |b, t| match b {
-            Some(b) if b.valid_acc >= t.valid_acc => Some(b),
-            _ => Some(t),
-        })
-        .expect("non-empty");
+    let best = best_by_valid(trials).expect("non-empty");
     Some(CellSummary {
         method: first.method,
         inputs: first.inputs,
