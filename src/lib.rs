@@ -7,4 +7,5 @@ pub mod error;
 pub mod geometry;
 pub mod model;
 pub mod rng;
+pub mod ros;
 pub mod text;

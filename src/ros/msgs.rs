@@ -1,0 +1,297 @@
+//! The node's own messages (package `mmcgan_msgs`, `msg/` at the top of the
+//! repository), as serde structs in the `.msg` field order so that their CDR is what a
+//! rosidl-generated C++ or Python type reads. Standard types come from
+//! ros2-interfaces-jazzy.
+
+use serde::{Deserialize, Serialize};
+
+pub use ros2_interfaces_jazzy::builtin_interfaces::msg::Time;
+pub use ros2_interfaces_jazzy::diagnostic_msgs::msg::{
+    DiagnosticArray, DiagnosticStatus, KeyValue,
+};
+pub use ros2_interfaces_jazzy::rosgraph_msgs::msg::Clock;
+pub use ros2_interfaces_jazzy::sensor_msgs::msg::{Image, JointState};
+pub use ros2_interfaces_jazzy::std_msgs::msg::{Float64, Header};
+
+/// The ROS package the messages belong to (the DDS type name is
+/// `mmcgan_msgs::msg::dds_::TargetAreaLikelihoodArray_`).
+pub const PACKAGE: &str = "mmcgan_msgs";
+
+/// `msg/TargetAreaLikelihood.msg`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TargetAreaLikelihood {
+    pub area_id: String,
+    pub furniture: String,
+    pub probabilities: [f32; 4],
+    pub binarised_score: f32,
+    pub predicted_class: u8,
+    pub rank: u32,
+    pub observation_stamp: Time,
+    pub live_capture: bool,
+    pub camera_height: f64,
+    pub camera_height_source: u8,
+    pub target_height: f64,
+    pub target_height_source: u8,
+    pub camera_angle: f64,
+    pub camera_angle_source: u8,
+}
+
+impl TargetAreaLikelihood {
+    pub const SOURCE_CONFIGURED: u8 = 0;
+    pub const SOURCE_MEASURED: u8 = 1;
+    pub const SOURCE_DERIVED: u8 = 2;
+    pub const SOURCE_ESTIMATED: u8 = 3;
+}
+
+/// `msg/UnscoredArea.msg`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct UnscoredArea {
+    pub area_id: String,
+    pub furniture: String,
+    pub reason: u8,
+    pub message: String,
+}
+
+impl UnscoredArea {
+    pub const REASON_NO_OBSERVATION: u8 = 0;
+    pub const REASON_BAD_OBSERVATION: u8 = 1;
+}
+
+/// `msg/TargetAreaLikelihoodArray.msg`: the answer to one instruction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct TargetAreaLikelihoodArray {
+    pub header: Header,
+    pub sequence: u64,
+    pub instruction: String,
+    pub context: String,
+    pub context_defaulted: bool,
+    pub unknown_words: Vec<String>,
+    pub status: u8,
+    pub message: String,
+    pub areas: Vec<TargetAreaLikelihood>,
+    pub unscored: Vec<UnscoredArea>,
+    pub latency_ms: f32,
+}
+
+impl TargetAreaLikelihoodArray {
+    pub const STATUS_OK: u8 = 0;
+    pub const STATUS_PARTIAL: u8 = 1;
+    pub const STATUS_ERROR: u8 = 2;
+
+    pub fn status_name(&self) -> &'static str {
+        match self.status {
+            Self::STATUS_OK => "ok",
+            Self::STATUS_PARTIAL => "partial",
+            _ => "error",
+        }
+    }
+}
+
+impl ros2_client::Message for TargetAreaLikelihoodArray {}
+
+/// A `builtin_interfaces/Time` from seconds (negative or non-finite: zero).
+pub fn time_from_secs(t: f64) -> Time {
+    if !t.is_finite() || t <= 0.0 {
+        return Time::default();
+    }
+    let sec = t.floor();
+    let nanosec = (((t - sec) * 1e9).round() as u32).min(999_999_999);
+    Time {
+        sec: sec.min(f64::from(i32::MAX)) as i32,
+        nanosec,
+    }
+}
+
+pub fn secs_of(t: &Time) -> f64 {
+    f64::from(t.sec) + f64::from(t.nanosec) * 1e-9
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Field names and types of a `.msg` file, constants and comments left out.
+    fn msg_fields(text: &str) -> Vec<(String, String)> {
+        text.lines()
+            .map(|l| l.split('#').next().unwrap_or("").trim())
+            .filter(|l| !l.is_empty() && !l.contains('='))
+            .map(|l| {
+                let mut it = l.split_whitespace();
+                (
+                    it.next().unwrap_or("").to_string(),
+                    it.next().unwrap_or("").to_string(),
+                )
+            })
+            .collect()
+    }
+
+    fn msg_constants(text: &str) -> Vec<(String, u8)> {
+        text.lines()
+            .map(|l| l.split('#').next().unwrap_or("").trim())
+            .filter(|l| l.contains('='))
+            .map(|l| {
+                let (lhs, v) = l.split_once('=').unwrap();
+                let name = lhs.split_whitespace().nth(1).unwrap().to_string();
+                (name, v.trim().parse().unwrap())
+            })
+            .collect()
+    }
+
+    fn read(name: &str) -> String {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("msg/msg")
+            .join(name);
+        std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+    }
+
+    // The wire format is the field order; a field renamed, moved or retyped in one
+    // place and not the other breaks every C++ and Python subscriber.
+    #[test]
+    fn rust_structs_follow_the_msg_files() {
+        let cases: [(&str, &[(&str, &str)]); 3] = [
+            (
+                "TargetAreaLikelihood.msg",
+                &[
+                    ("string", "area_id"),
+                    ("string", "furniture"),
+                    ("float32[4]", "probabilities"),
+                    ("float32", "binarised_score"),
+                    ("uint8", "predicted_class"),
+                    ("uint32", "rank"),
+                    ("builtin_interfaces/Time", "observation_stamp"),
+                    ("bool", "live_capture"),
+                    ("float64", "camera_height"),
+                    ("uint8", "camera_height_source"),
+                    ("float64", "target_height"),
+                    ("uint8", "target_height_source"),
+                    ("float64", "camera_angle"),
+                    ("uint8", "camera_angle_source"),
+                ],
+            ),
+            (
+                "UnscoredArea.msg",
+                &[
+                    ("string", "area_id"),
+                    ("string", "furniture"),
+                    ("uint8", "reason"),
+                    ("string", "message"),
+                ],
+            ),
+            (
+                "TargetAreaLikelihoodArray.msg",
+                &[
+                    ("std_msgs/Header", "header"),
+                    ("uint64", "sequence"),
+                    ("string", "instruction"),
+                    ("string", "context"),
+                    ("bool", "context_defaulted"),
+                    ("string[]", "unknown_words"),
+                    ("uint8", "status"),
+                    ("string", "message"),
+                    ("TargetAreaLikelihood[]", "areas"),
+                    ("UnscoredArea[]", "unscored"),
+                    ("float32", "latency_ms"),
+                ],
+            ),
+        ];
+        for (file, want) in cases {
+            let got = msg_fields(&read(file));
+            let want: Vec<(String, String)> = want
+                .iter()
+                .map(|(t, n)| (t.to_string(), n.to_string()))
+                .collect();
+            assert_eq!(got, want, "{file}");
+        }
+        // The same order, from the Rust side: serde_json keeps a struct's field order
+        // in its output text.
+        let json = serde_json::to_string(&TargetAreaLikelihoodArray::default()).unwrap();
+        let order = [
+            "header",
+            "sequence",
+            "instruction",
+            "context",
+            "context_defaulted",
+            "unknown_words",
+            "status",
+            "message",
+            "areas",
+            "unscored",
+            "latency_ms",
+        ];
+        let pos: Vec<usize> = order
+            .iter()
+            .map(|k| json.find(&format!("\"{k}\"")).unwrap())
+            .collect();
+        assert!(pos.windows(2).all(|w| w[0] < w[1]), "{json}");
+        let json = serde_json::to_string(&TargetAreaLikelihood::default()).unwrap();
+        let names: Vec<String> = msg_fields(&read("TargetAreaLikelihood.msg"))
+            .into_iter()
+            .map(|(_, n)| n)
+            .collect();
+        let pos: Vec<usize> = names
+            .iter()
+            .map(|k| json.find(&format!("\"{k}\"")).unwrap())
+            .collect();
+        assert!(pos.windows(2).all(|w| w[0] < w[1]), "{json}");
+    }
+
+    #[test]
+    fn constants_match_the_msg_files() {
+        assert_eq!(
+            msg_constants(&read("TargetAreaLikelihood.msg")),
+            vec![
+                (
+                    "SOURCE_CONFIGURED".into(),
+                    TargetAreaLikelihood::SOURCE_CONFIGURED
+                ),
+                (
+                    "SOURCE_MEASURED".into(),
+                    TargetAreaLikelihood::SOURCE_MEASURED
+                ),
+                (
+                    "SOURCE_DERIVED".into(),
+                    TargetAreaLikelihood::SOURCE_DERIVED
+                ),
+                (
+                    "SOURCE_ESTIMATED".into(),
+                    TargetAreaLikelihood::SOURCE_ESTIMATED
+                ),
+            ]
+        );
+        assert_eq!(
+            msg_constants(&read("UnscoredArea.msg")),
+            vec![
+                (
+                    "REASON_NO_OBSERVATION".into(),
+                    UnscoredArea::REASON_NO_OBSERVATION
+                ),
+                (
+                    "REASON_BAD_OBSERVATION".into(),
+                    UnscoredArea::REASON_BAD_OBSERVATION
+                ),
+            ]
+        );
+        assert_eq!(
+            msg_constants(&read("TargetAreaLikelihoodArray.msg")),
+            vec![
+                ("STATUS_OK".into(), TargetAreaLikelihoodArray::STATUS_OK),
+                (
+                    "STATUS_PARTIAL".into(),
+                    TargetAreaLikelihoodArray::STATUS_PARTIAL
+                ),
+                (
+                    "STATUS_ERROR".into(),
+                    TargetAreaLikelihoodArray::STATUS_ERROR
+                ),
+            ]
+        );
+    }
+
+    #[test]
+    fn time_conversion() {
+        let t = time_from_secs(12.25);
+        assert_eq!((t.sec, t.nanosec), (12, 250_000_000));
+        assert_eq!(time_from_secs(f64::NAN), Time::default());
+        assert!((secs_of(&t) - 12.25).abs() < 1e-9);
+    }
+}
