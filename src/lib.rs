@@ -6,6 +6,7 @@ pub mod depth;
 pub mod error;
 pub mod geometry;
 pub mod model;
+pub mod node;
 pub mod rng;
 pub mod ros;
 pub mod text;

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Regenerates the pre-collected observations of config/areas.toml from the project's
+# own generator (seed 4242, 60 samples; the generator is deterministic, so the PNGs
+# come out byte-identical). Run from the repository root: bash config/observations/make.sh
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+tmp=$(mktemp -d)
+trap 'rm -rf "$tmp"' EXIT
+cargo run --release --quiet -- dataset synth --out "$tmp/set" --seed 4242 --samples 60 --quiet
+# sample id -> file name (area ids and camera poses are in config/areas.toml)
+for pair in s000040:table-1-near-left s000037:desk-3-left s000008:shelf-1-level-2 \
+            s000015:shelf-2-level-2 s000002:drawer-2-drawer-1 s000021:table-4-near-right; do
+  cp "$tmp/set/depth/${pair%%:*}.png" "config/observations/${pair#*:}.png"
+done
+grep -E '"id":"(s000040|s000037|s000008|s000015|s000002|s000021)"' "$tmp/set/samples.jsonl" \
+  | python3 -c 'import json,sys
+for l in sys.stdin:
+    d = json.loads(l)
+    print(d["id"], d["area_id"], d["furniture"], d["target_height_m"], d["camera_height_m"], d["camera_tilt_rad"])'

@@ -1,0 +1,985 @@
+//! The node's logic without DDS: inputs in (depth frames, joint states, camera height,
+//! contexts, capture requests, instructions), answers, logs and diagnostics out. The
+//! DDS wiring (`mmcgan node`) and offline replay feed the same [`Core`], so what a
+//! test sees here is what the robot gets.
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use crate::depth::{DepthImage, Metres};
+use crate::geometry::{Intrinsics, hsr};
+use crate::model::extractor::Meta;
+use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, MAX_SENTENCE_BYTES, Predictor};
+use crate::ros::msgs::{
+    DiagnosticArray, DiagnosticStatus, Header, Image, JointState, KeyValue,
+    TargetAreaLikelihood as Tal, TargetAreaLikelihoodArray as Answer, Time, UnscoredArea, secs_of,
+    time_from_secs,
+};
+
+use super::config::{AreaSpec, AreasFile, TargetHeight};
+use super::plane::estimate_support;
+
+/// Tunable behaviour (the node's ROS parameters).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// A depth frame older than this (s, node clock, since it was received) is not
+    /// captured.
+    pub max_frame_age_s: f64,
+    /// Joint states older than this are not used for capture.
+    pub max_joint_age_s: f64,
+    /// A camera height message older than this gives way to the kinematics.
+    pub max_camera_height_age_s: f64,
+    pub pan_tolerance_rad: f64,
+    pub tilt_tolerance_rad: f64,
+    /// While the head stays on an area, its observation is renewed this often (s).
+    pub recapture_period_s: f64,
+    /// Used when no context has been received (or the last one was empty).
+    pub default_context: String,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            max_frame_age_s: 0.5,
+            max_joint_age_s: 0.5,
+            max_camera_height_age_s: 2.0,
+            pan_tolerance_rad: 0.05,
+            tilt_tolerance_rad: 0.05,
+            recapture_period_s: 1.0,
+            default_context: DEFAULT_CONTEXT.to_string(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Level {
+    Debug,
+    Info,
+    Warn,
+    Error,
+}
+
+/// One area's cached observation: x_v from the frozen extractor and where it came from.
+#[derive(Debug, Clone)]
+pub struct Observation {
+    pub feature: AreaFeature,
+    pub meta: Meta,
+    pub stamp: Time,
+    pub live: bool,
+    pub camera_height_source: u8,
+    pub target_height_source: u8,
+    pub camera_angle_source: u8,
+    /// Node clock when it was taken (s).
+    pub taken_at: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Area {
+    pub spec: AreaSpec,
+    pub observation: Option<Observation>,
+    /// Why the last capture attempt failed (cleared by a good one).
+    pub last_error: Option<String>,
+}
+
+#[derive(Debug, Clone)]
+struct Frame {
+    metres: Metres,
+    stamp: Time,
+    received: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Head {
+    pan: f64,
+    tilt: f64,
+    lift: Option<f64>,
+    received: f64,
+}
+
+/// Arrival times over a window, for rates.
+#[derive(Debug, Default, Clone)]
+struct Rate {
+    times: VecDeque<f64>,
+    total: u64,
+}
+
+const RATE_WINDOW_S: f64 = 5.0;
+
+impl Rate {
+    fn tick(&mut self, now: f64) {
+        self.total += 1;
+        self.times.push_back(now);
+        while self
+            .times
+            .front()
+            .is_some_and(|&t| t < now - RATE_WINDOW_S || t > now)
+        {
+            self.times.pop_front();
+        }
+    }
+    fn hz(&self, now: f64) -> f64 {
+        let n = self
+            .times
+            .iter()
+            .filter(|&&t| t >= now - RATE_WINDOW_S)
+            .count();
+        n as f64 / RATE_WINDOW_S
+    }
+}
+
+#[derive(Debug, Default, Clone)]
+struct Stats {
+    depth: Rate,
+    depth_rejected: u64,
+    depth_last_error: Option<String>,
+    joints: Rate,
+    joints_rejected: u64,
+    joints_last_error: Option<String>,
+    camera_height: Rate,
+    camera_height_rejected: u64,
+    instructions: u64,
+    instruction_errors: u64,
+    instruction_last_error: Option<String>,
+    /// Latencies (ms) of the last answers.
+    latencies: VecDeque<f64>,
+    captures: u64,
+    capture_last_error: Option<String>,
+    undecodable: u64,
+}
+
+const LATENCY_WINDOW: usize = 200;
+/// Repeated input errors are logged at most this often (s); diagnostics count all.
+const LOG_THROTTLE_S: f64 = 5.0;
+
+pub struct Core {
+    pub predictor: Predictor,
+    pub areas: Vec<Area>,
+    pub settings: Settings,
+    pub areas_file: PathBuf,
+    intrinsics: Intrinsics,
+    frame: Option<Frame>,
+    head: Option<Head>,
+    camera_height: Option<(f64, f64)>,
+    context: Option<String>,
+    sequence: u64,
+    stats: Stats,
+    logs: Vec<(Level, String)>,
+    throttle: Vec<(String, f64)>,
+}
+
+impl Core {
+    /// Loads the pre-collected observations of the areas file (x_v computed once each).
+    /// A file that cannot be used stops start-up, naming the area and the file.
+    pub fn new(
+        predictor: Predictor,
+        areas_file: PathBuf,
+        areas: AreasFile,
+        settings: Settings,
+    ) -> Result<Self, String> {
+        let c = predictor.extractor_config();
+        let intrinsics = Intrinsics {
+            width: c.frame_width,
+            height: c.frame_height,
+            ..Intrinsics::XTION
+        };
+        let mut out = Vec::new();
+        for (i, spec) in areas.areas.into_iter().enumerate() {
+            let observation = match &spec.observation {
+                None => None,
+                Some(o) => {
+                    let at = |why: String| {
+                        format!(
+                            "areas file {}: area[{i}] ({}).observation.depth {}: {why}",
+                            areas_file.display(),
+                            spec.id,
+                            o.depth.display()
+                        )
+                    };
+                    let img = DepthImage::read_png_checked(&o.depth, c.frame_width, c.frame_height)
+                        .map_err(|e| at(e.to_string()))?;
+                    let metres = img.to_metres();
+                    let (target, source) = match spec.target_height {
+                        TargetHeight::Metres(h) => (h, Tal::SOURCE_CONFIGURED),
+                        TargetHeight::Estimate => {
+                            let fit = estimate_support(
+                                &metres,
+                                &intrinsics,
+                                o.camera_height,
+                                o.camera_angle,
+                            )
+                            .map_err(|e| at(format!("target_height \"estimate\": {e}")))?;
+                            (fit.height_m, Tal::SOURCE_ESTIMATED)
+                        }
+                    };
+                    let meta = Meta {
+                        camera_height_m: o.camera_height,
+                        target_height_m: target,
+                        camera_angle_rad: o.camera_angle,
+                    };
+                    let feature = predictor
+                        .area_feature(&metres, meta)
+                        .map_err(|e| at(e.to_string()))?;
+                    Some(Observation {
+                        feature,
+                        meta,
+                        stamp: Time::default(),
+                        live: false,
+                        camera_height_source: Tal::SOURCE_CONFIGURED,
+                        target_height_source: source,
+                        camera_angle_source: Tal::SOURCE_CONFIGURED,
+                        taken_at: 0.0,
+                    })
+                }
+            };
+            out.push(Area {
+                spec,
+                observation,
+                last_error: None,
+            });
+        }
+        Ok(Self {
+            predictor,
+            areas: out,
+            settings,
+            areas_file,
+            intrinsics,
+            frame: None,
+            head: None,
+            camera_height: None,
+            context: None,
+            sequence: 0,
+            stats: Stats::default(),
+            logs: Vec::new(),
+            throttle: Vec::new(),
+        })
+    }
+
+    /// Log lines since the last call, for the terminal and /rosout.
+    pub fn drain_logs(&mut self) -> Vec<(Level, String)> {
+        std::mem::take(&mut self.logs)
+    }
+
+    fn log(&mut self, level: Level, msg: String) {
+        self.logs.push((level, msg));
+    }
+
+    /// Logs a repeated input error once per [`LOG_THROTTLE_S`] per kind.
+    fn log_throttled(&mut self, kind: &str, now: f64, msg: String) {
+        match self.throttle.iter_mut().find(|(k, _)| k == kind) {
+            Some((_, last)) if (now - *last).abs() < LOG_THROTTLE_S => return,
+            Some((_, last)) => *last = now,
+            None => self.throttle.push((kind.to_string(), now)),
+        }
+        self.log(Level::Warn, msg);
+    }
+
+    pub fn instructions_answered(&self) -> u64 {
+        self.sequence
+    }
+
+    /// A depth frame (16UC1 mm or 32FC1 m). Bad frames are counted, logged and kept
+    /// out; the last good frame stays.
+    pub fn on_depth(&mut self, img: &Image, now: f64) {
+        self.stats.depth.tick(now);
+        let decoded = Metres::from_image_msg(
+            &img.encoding,
+            img.width,
+            img.height,
+            img.step,
+            img.is_bigendian != 0,
+            &img.data,
+        )
+        .map_err(|e| e.to_string())
+        .and_then(|m| {
+            let (w, h) = (self.intrinsics.width, self.intrinsics.height);
+            if m.width != w || m.height != h {
+                Err(format!(
+                    "frame is {}x{}, the extractor takes {w}x{h}",
+                    m.width, m.height
+                ))
+            } else {
+                Ok(m)
+            }
+        });
+        match decoded {
+            Ok(metres) => {
+                self.frame = Some(Frame {
+                    metres,
+                    stamp: img.header.stamp.clone(),
+                    received: now,
+                });
+                self.stats.depth_last_error = None;
+                self.try_live_capture(now);
+            }
+            Err(e) => {
+                self.stats.depth_rejected += 1;
+                let msg = format!("depth frame rejected: {e}");
+                self.log_throttled("depth", now, msg.clone());
+                self.stats.depth_last_error = Some(msg);
+            }
+        }
+    }
+
+    /// Joint states: head pan and tilt (needed), arm lift (for the camera height).
+    /// Messages that carry none of them (other publishers on /joint_states) are fine.
+    pub fn on_joint_states(&mut self, js: &JointState, now: f64) {
+        self.stats.joints.tick(now);
+        if js.name.len() != js.position.len() {
+            self.stats.joints_rejected += 1;
+            let msg = format!(
+                "joint states rejected: {} names but {} positions",
+                js.name.len(),
+                js.position.len()
+            );
+            self.log_throttled("joints", now, msg.clone());
+            self.stats.joints_last_error = Some(msg);
+            return;
+        }
+        let get = |n: &str| js.name.iter().position(|x| x == n).map(|i| js.position[i]);
+        let (pan, tilt, lift) = (
+            get("head_pan_joint"),
+            get("head_tilt_joint"),
+            get("arm_lift_joint"),
+        );
+        if pan.is_none() && tilt.is_none() && lift.is_none() {
+            return;
+        }
+        let bad = [
+            ("head_pan_joint", pan),
+            ("head_tilt_joint", tilt),
+            ("arm_lift_joint", lift),
+        ]
+        .into_iter()
+        .find(|(_, v)| v.is_some_and(|v| !v.is_finite()));
+        if let Some((name, v)) = bad {
+            self.stats.joints_rejected += 1;
+            let msg = format!("joint states rejected: {name} is {v:?}");
+            self.log_throttled("joints", now, msg.clone());
+            self.stats.joints_last_error = Some(msg);
+            return;
+        }
+        let prev = self.head;
+        let (Some(pan), Some(tilt)) = (pan.or(prev.map(|h| h.pan)), tilt.or(prev.map(|h| h.tilt)))
+        else {
+            let msg =
+                "joint states lack head_pan_joint or head_tilt_joint; the head pose is unknown"
+                    .to_string();
+            self.log_throttled("joints", now, msg.clone());
+            self.stats.joints_last_error = Some(msg);
+            return;
+        };
+        self.head = Some(Head {
+            pan,
+            tilt,
+            lift: lift.or(prev.and_then(|h| h.lift)),
+            received: now,
+        });
+        self.stats.joints_last_error = None;
+        self.try_live_capture(now);
+    }
+
+    /// Camera height in metres from a topic (preferred over the kinematics while fresh).
+    pub fn on_camera_height(&mut self, metres: f64, now: f64) {
+        self.stats.camera_height.tick(now);
+        if !(metres.is_finite() && (0.0..=3.0).contains(&metres)) {
+            self.stats.camera_height_rejected += 1;
+            self.log_throttled(
+                "camera_height",
+                now,
+                format!("camera height {metres} m rejected: outside [0, 3] m"),
+            );
+            return;
+        }
+        self.camera_height = Some((metres, now));
+    }
+
+    /// The context sentence for the next instructions; empty resets to the default.
+    pub fn on_context(&mut self, text: Result<String, String>, now: f64) {
+        match text {
+            Ok(t) if t.trim().is_empty() => {
+                self.context = None;
+                self.log(
+                    Level::Info,
+                    format!("context cleared; using {:?}", self.settings.default_context),
+                );
+            }
+            Ok(t) => {
+                self.log(Level::Info, format!("context: {t:?}"));
+                self.context = Some(t);
+            }
+            Err(e) => {
+                self.stats.undecodable += 1;
+                self.log_throttled(
+                    "context",
+                    now,
+                    format!("context message could not be decoded: {e}"),
+                );
+            }
+        }
+    }
+
+    /// An explicit capture request naming an area: the current frame becomes its
+    /// observation.
+    pub fn on_capture(&mut self, text: Result<String, String>, now: f64) -> Result<(), String> {
+        let id = text.map_err(|e| format!("capture message could not be decoded: {e}"))?;
+        let id = id.trim();
+        let r = match self.areas.iter().position(|a| a.spec.id == id) {
+            None => Err(format!(
+                "capture: no area {id:?} (known: {})",
+                self.areas
+                    .iter()
+                    .map(|a| a.spec.id.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+            Some(i) => self.capture(i, now),
+        };
+        match &r {
+            Ok(()) => {}
+            Err(e) => {
+                self.stats.capture_last_error = Some(e.clone());
+                self.log(Level::Warn, e.clone());
+            }
+        }
+        r
+    }
+
+    fn try_live_capture(&mut self, now: f64) {
+        let Some(head) = self.head else { return };
+        for i in 0..self.areas.len() {
+            let a = &self.areas[i];
+            let Some(c) = a.spec.capture else { continue };
+            let on = (head.pan - c.head_pan).abs() <= self.settings.pan_tolerance_rad
+                && (head.tilt - c.head_tilt).abs() <= self.settings.tilt_tolerance_rad;
+            let due = match &a.observation {
+                Some(o) if o.live => {
+                    now - o.taken_at >= self.settings.recapture_period_s || now < o.taken_at
+                }
+                _ => true,
+            };
+            if on
+                && due
+                && let Err(e) = self.capture(i, now)
+            {
+                let msg = format!("live capture of {}: {e}", self.areas[i].spec.id);
+                self.stats.capture_last_error = Some(msg.clone());
+                self.log_throttled(&format!("capture {i}"), now, msg);
+            }
+        }
+    }
+
+    /// Camera height now: the topic while fresh, else the HSR kinematics.
+    fn camera_height_now(&self, head: &Head, now: f64) -> Result<(f64, u8), String> {
+        if let Some((h, at)) = self.camera_height
+            && now - at <= self.settings.max_camera_height_age_s
+            && now >= at
+        {
+            return Ok((h, Tal::SOURCE_MEASURED));
+        }
+        match head.lift {
+            Some(lift) => Ok((hsr::camera_height(lift, head.tilt), Tal::SOURCE_DERIVED)),
+            None => Err(
+                "no camera height: no fresh camera height message, and arm_lift_joint is not in /joint_states"
+                    .into(),
+            ),
+        }
+    }
+
+    fn capture(&mut self, i: usize, now: f64) -> Result<(), String> {
+        let frame = self.frame.as_ref().ok_or("no depth frame received yet")?;
+        let age = now - frame.received;
+        if age > self.settings.max_frame_age_s {
+            return Err(format!(
+                "the last depth frame is {age:.2} s old (max_frame_age_s {})",
+                self.settings.max_frame_age_s
+            ));
+        }
+        let head = self
+            .head
+            .ok_or("no joint states with the head joints received yet")?;
+        let jage = now - head.received;
+        if jage > self.settings.max_joint_age_s {
+            return Err(format!(
+                "the last joint states are {jage:.2} s old (max_joint_age_s {})",
+                self.settings.max_joint_age_s
+            ));
+        }
+        let (camera_height, ch_source) = self.camera_height_now(&head, now)?;
+        let spec = &self.areas[i].spec;
+        let (target, t_source) = match spec.target_height {
+            TargetHeight::Metres(h) => (h, Tal::SOURCE_CONFIGURED),
+            TargetHeight::Estimate => {
+                let fit =
+                    estimate_support(&frame.metres, &self.intrinsics, camera_height, head.tilt)
+                        .map_err(|e| format!("target height estimate: {e}"))?;
+                (fit.height_m, Tal::SOURCE_ESTIMATED)
+            }
+        };
+        let meta = Meta {
+            camera_height_m: camera_height,
+            target_height_m: target,
+            camera_angle_rad: head.tilt,
+        };
+        let feature = self
+            .predictor
+            .area_feature(&frame.metres, meta)
+            .map_err(|e| e.to_string())?;
+        let first = self.areas[i].observation.as_ref().is_none_or(|o| !o.live);
+        let obs = Observation {
+            feature,
+            meta,
+            stamp: frame.stamp.clone(),
+            live: true,
+            camera_height_source: ch_source,
+            target_height_source: t_source,
+            camera_angle_source: Tal::SOURCE_MEASURED,
+            taken_at: now,
+        };
+        let area = &mut self.areas[i];
+        area.observation = Some(obs);
+        area.last_error = None;
+        self.stats.captures += 1;
+        if first {
+            let msg = format!(
+                "captured {} (camera height {camera_height:.3} m {}, target height {target:.3} m {}, tilt {:.3} rad)",
+                self.areas[i].spec.id,
+                source_name(ch_source),
+                source_name(t_source),
+                head.tilt
+            );
+            self.log(Level::Info, msg);
+        }
+        Ok(())
+    }
+
+    /// Scores every area that has an observation and returns the answer, ranked best
+    /// first. Every call gives exactly one answer, with an error status when nothing
+    /// can be scored.
+    pub fn on_instruction(
+        &mut self,
+        text: Result<String, String>,
+        now: f64,
+        received: Instant,
+    ) -> Answer {
+        self.sequence += 1;
+        self.stats.instructions += 1;
+        let (context, defaulted) = match &self.context {
+            Some(c) => (c.clone(), false),
+            None => (self.settings.default_context.clone(), true),
+        };
+        let mut ans = Answer {
+            header: Header {
+                stamp: time_from_secs(now),
+                frame_id: String::new(),
+            },
+            sequence: self.sequence,
+            instruction: text.clone().unwrap_or_default(),
+            context: context.clone(),
+            context_defaulted: defaulted,
+            ..Answer::default()
+        };
+        let result = text
+            .map_err(|e| format!("instruction could not be decoded: {e}"))
+            .and_then(|t| self.score(&t, &context, &mut ans));
+        match result {
+            Ok(()) => {}
+            Err(e) => {
+                ans.status = Answer::STATUS_ERROR;
+                ans.message = e;
+                ans.areas.clear();
+            }
+        }
+        if ans.status == Answer::STATUS_ERROR {
+            self.stats.instruction_errors += 1;
+            self.stats.instruction_last_error = Some(ans.message.clone());
+            self.log(
+                Level::Warn,
+                format!("instruction #{}: {}", ans.sequence, ans.message),
+            );
+        } else {
+            let best = ans
+                .areas
+                .first()
+                .map(|a| format!("{} (p(A1)+p(A2) {:.3})", a.area_id, a.binarised_score))
+                .unwrap_or_default();
+            self.log(
+                Level::Info,
+                format!(
+                    "instruction #{} {:?}: {} area(s) ranked, best {best}; {}",
+                    ans.sequence,
+                    ans.instruction,
+                    ans.areas.len(),
+                    ans.message
+                ),
+            );
+        }
+        let ms = received.elapsed().as_secs_f64() * 1e3;
+        ans.latency_ms = ms as f32;
+        self.stats.latencies.push_back(ms);
+        if self.stats.latencies.len() > LATENCY_WINDOW {
+            self.stats.latencies.pop_front();
+        }
+        ans
+    }
+
+    fn score(&self, instruction: &str, context: &str, ans: &mut Answer) -> Result<(), String> {
+        if self.areas.is_empty() {
+            return Err(format!(
+                "no candidate areas: the areas file {} names none",
+                self.areas_file.display()
+            ));
+        }
+        if instruction.len() > MAX_SENTENCE_BYTES {
+            return Err(format!(
+                "instruction is {} bytes, more than {MAX_SENTENCE_BYTES}",
+                instruction.len()
+            ));
+        }
+        let scored: Vec<usize> = (0..self.areas.len())
+            .filter(|&i| self.areas[i].observation.is_some())
+            .collect();
+        for a in &self.areas {
+            if a.observation.is_none() {
+                let (reason, message) = match &a.last_error {
+                    Some(e) => (UnscoredArea::REASON_BAD_OBSERVATION, e.clone()),
+                    None => (
+                        UnscoredArea::REASON_NO_OBSERVATION,
+                        "not captured yet: the head has not looked at it".to_string(),
+                    ),
+                };
+                ans.unscored.push(UnscoredArea {
+                    area_id: a.spec.id.clone(),
+                    furniture: a.spec.furniture.clone(),
+                    reason,
+                    message,
+                });
+            }
+        }
+        let feats: Vec<&AreaFeature> = scored
+            .iter()
+            .filter_map(|&i| self.areas[i].observation.as_ref().map(|o| &o.feature))
+            .collect();
+        // Sentences are checked even with no area to score, so the answer says what
+        // was wrong with them first.
+        let s = self
+            .predictor
+            .score(instruction, context, &feats)
+            .map_err(|e| e.to_string().trim_start_matches("bad input: ").to_string())?;
+        let mut unknown: Vec<String> = s.instruction.unknown.clone();
+        unknown.extend(s.context.unknown.iter().cloned());
+        unknown.dedup();
+        ans.unknown_words = unknown;
+        if scored.is_empty() {
+            return Err(format!(
+                "no area has an observation yet ({} configured, all live and not captured)",
+                self.areas.len()
+            ));
+        }
+        for (&i, p) in scored.iter().zip(&s.probs) {
+            let a = &self.areas[i];
+            let o = a.observation.as_ref().expect("filtered above");
+            let class = (0..4)
+                .max_by(|&x, &y| p[x].total_cmp(&p[y]).then(y.cmp(&x)))
+                .unwrap_or(0);
+            ans.areas.push(Tal {
+                area_id: a.spec.id.clone(),
+                furniture: a.spec.furniture.clone(),
+                probabilities: *p,
+                binarised_score: p[0] + p[1],
+                predicted_class: class as u8 + 1,
+                rank: 0,
+                observation_stamp: o.stamp.clone(),
+                live_capture: o.live,
+                camera_height: o.meta.camera_height_m,
+                camera_height_source: o.camera_height_source,
+                target_height: o.meta.target_height_m,
+                target_height_source: o.target_height_source,
+                camera_angle: o.meta.camera_angle_rad,
+                camera_angle_source: o.camera_angle_source,
+            });
+        }
+        rank(&mut ans.areas);
+        let defaulted = if ans.context_defaulted {
+            "context defaulted"
+        } else {
+            "context received"
+        };
+        if ans.unscored.is_empty() {
+            ans.status = Answer::STATUS_OK;
+            ans.message = format!("{} area(s) scored; {defaulted}", ans.areas.len());
+        } else {
+            ans.status = Answer::STATUS_PARTIAL;
+            ans.message = format!(
+                "{} area(s) scored, {} not (see unscored); {defaulted}",
+                ans.areas.len(),
+                ans.unscored.len()
+            );
+        }
+        Ok(())
+    }
+
+    /// The node's health for /diagnostics.
+    pub fn diagnostics(&self, node: &str, now: f64, model_line: &str) -> DiagnosticArray {
+        let kv = |k: &str, v: String| KeyValue {
+            key: k.into(),
+            value: v,
+        };
+        let status =
+            |level: u8, what: &str, message: String, values: Vec<KeyValue>| DiagnosticStatus {
+                level,
+                name: format!("{node}: {what}"),
+                message,
+                hardware_id: "hsr".into(),
+                values,
+            };
+        let s = &self.stats;
+        let mut out = Vec::new();
+        out.push(status(
+            DiagnosticStatus::OK,
+            "models",
+            "loaded".into(),
+            vec![
+                kv("directory", self.predictor.dir.display().to_string()),
+                kv("summary", model_line.to_string()),
+            ],
+        ));
+        let age = |t: Option<f64>| t.map_or("never".to_string(), |t| format!("{:.3}", now - t));
+        let frame_age = self.frame.as_ref().map(|f| now - f.received);
+        let (level, msg) = match (&s.depth_last_error, frame_age) {
+            (Some(e), _) => (DiagnosticStatus::ERROR, e.clone()),
+            (None, None) => (DiagnosticStatus::WARN, "no depth frame received".into()),
+            (None, Some(a)) if a > self.settings.max_frame_age_s => (
+                DiagnosticStatus::WARN,
+                format!("last depth frame {a:.2} s old"),
+            ),
+            (None, Some(_)) => (DiagnosticStatus::OK, "receiving".into()),
+        };
+        out.push(status(
+            level,
+            "depth",
+            msg,
+            vec![
+                kv("rate_hz", format!("{:.1}", s.depth.hz(now))),
+                kv("received", s.depth.total.to_string()),
+                kv("rejected", s.depth_rejected.to_string()),
+                kv(
+                    "last_frame_age_s",
+                    age(self.frame.as_ref().map(|f| f.received)),
+                ),
+            ],
+        ));
+        let head_age = self.head.map(|h| now - h.received);
+        let (level, msg) = match (&s.joints_last_error, head_age) {
+            (Some(e), _) => (DiagnosticStatus::WARN, e.clone()),
+            (None, None) => (
+                DiagnosticStatus::WARN,
+                "no joint states with the head joints".into(),
+            ),
+            (None, Some(a)) if a > self.settings.max_joint_age_s => (
+                DiagnosticStatus::WARN,
+                format!("last joint states {a:.2} s old"),
+            ),
+            (None, Some(_)) => (DiagnosticStatus::OK, "receiving".into()),
+        };
+        out.push(status(
+            level,
+            "joint states",
+            msg,
+            vec![
+                kv("rate_hz", format!("{:.1}", s.joints.hz(now))),
+                kv("rejected", s.joints_rejected.to_string()),
+                kv("last_age_s", age(self.head.map(|h| h.received))),
+                kv(
+                    "head_pan",
+                    self.head
+                        .map_or("unknown".into(), |h| format!("{:.3}", h.pan)),
+                ),
+                kv(
+                    "head_tilt",
+                    self.head
+                        .map_or("unknown".into(), |h| format!("{:.3}", h.tilt)),
+                ),
+                kv(
+                    "arm_lift",
+                    self.head
+                        .and_then(|h| h.lift)
+                        .map_or("unknown".into(), |l| format!("{l:.3}")),
+                ),
+            ],
+        ));
+        let ch = self.head.map(|h| self.camera_height_now(&h, now));
+        let (level, msg) = match &ch {
+            Some(Ok((h, src))) => (
+                DiagnosticStatus::OK,
+                format!("{h:.3} m ({})", source_name(*src)),
+            ),
+            Some(Err(e)) => (DiagnosticStatus::WARN, e.clone()),
+            None => (
+                DiagnosticStatus::WARN,
+                "unknown: no joint states yet".into(),
+            ),
+        };
+        out.push(status(
+            level,
+            "camera height",
+            msg,
+            vec![
+                kv("topic_rate_hz", format!("{:.1}", s.camera_height.hz(now))),
+                kv("topic_rejected", s.camera_height_rejected.to_string()),
+            ],
+        ));
+        let with = self
+            .areas
+            .iter()
+            .filter(|a| a.observation.is_some())
+            .count();
+        let live = self
+            .areas
+            .iter()
+            .filter(|a| a.observation.as_ref().is_some_and(|o| o.live))
+            .count();
+        let level = if self.areas.is_empty() || with == 0 {
+            DiagnosticStatus::ERROR
+        } else if with < self.areas.len() {
+            DiagnosticStatus::WARN
+        } else {
+            DiagnosticStatus::OK
+        };
+        out.push(status(
+            level,
+            "areas",
+            format!(
+                "{with} of {} with an observation ({live} live)",
+                self.areas.len()
+            ),
+            vec![
+                kv("file", self.areas_file.display().to_string()),
+                kv("captures", s.captures.to_string()),
+                kv(
+                    "last_capture_error",
+                    s.capture_last_error.clone().unwrap_or_default(),
+                ),
+            ],
+        ));
+        let mut lat: Vec<f64> = s.latencies.iter().copied().collect();
+        lat.sort_by(f64::total_cmp);
+        let pct = |q: f64| {
+            if lat.is_empty() {
+                "n/a".to_string()
+            } else {
+                format!("{:.3}", lat[((lat.len() - 1) as f64 * q).round() as usize])
+            }
+        };
+        out.push(status(
+            if s.instruction_last_error.is_some() {
+                DiagnosticStatus::WARN
+            } else {
+                DiagnosticStatus::OK
+            },
+            "instructions",
+            s.instruction_last_error
+                .clone()
+                .map_or(format!("{} answered", s.instructions), |e| {
+                    format!("last error: {e}")
+                }),
+            vec![
+                kv("answered", s.instructions.to_string()),
+                kv("errors", s.instruction_errors.to_string()),
+                kv("undecodable_messages", s.undecodable.to_string()),
+                kv("latency_ms_p50", pct(0.5)),
+                kv("latency_ms_p99", pct(0.99)),
+                kv(
+                    "latency_ms_last",
+                    s.latencies
+                        .back()
+                        .map_or("n/a".into(), |l| format!("{l:.3}")),
+                ),
+                kv(
+                    "context",
+                    self.context
+                        .clone()
+                        .unwrap_or_else(|| format!("(default) {}", self.settings.default_context)),
+                ),
+            ],
+        ));
+        DiagnosticArray {
+            header: Header {
+                stamp: time_from_secs(now),
+                frame_id: String::new(),
+            },
+            status: out,
+        }
+    }
+
+    /// Age (s) of the last good depth frame, for the start-up checks of callers.
+    pub fn last_frame_stamp(&self) -> Option<f64> {
+        self.frame.as_ref().map(|f| secs_of(&f.stamp))
+    }
+}
+
+/// Sorts best first by p(A1)+p(A2) (the paper's ranking), ties by p(A1), then by the
+/// areas file's order (the sort is stable), and numbers the ranks from 1.
+pub fn rank(areas: &mut [Tal]) {
+    areas.sort_by(|a, b| {
+        b.binarised_score
+            .total_cmp(&a.binarised_score)
+            .then(b.probabilities[0].total_cmp(&a.probabilities[0]))
+    });
+    for (i, a) in areas.iter_mut().enumerate() {
+        a.rank = i as u32 + 1;
+    }
+}
+
+pub fn source_name(s: u8) -> &'static str {
+    match s {
+        Tal::SOURCE_CONFIGURED => "configured",
+        Tal::SOURCE_MEASURED => "measured",
+        Tal::SOURCE_DERIVED => "derived from arm_lift_joint and head_tilt_joint",
+        Tal::SOURCE_ESTIMATED => "estimated from the depth image",
+        _ => "unknown",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn area(id: &str, p: [f32; 4]) -> Tal {
+        Tal {
+            area_id: id.into(),
+            probabilities: p,
+            binarised_score: p[0] + p[1],
+            ..Tal::default()
+        }
+    }
+
+    #[test]
+    fn ranking_is_by_binarised_score_then_a1_then_order() {
+        let mut v = vec![
+            area("low", [0.1, 0.1, 0.4, 0.4]),
+            area("tie-a", [0.2, 0.4, 0.2, 0.2]),
+            area("best", [0.6, 0.3, 0.05, 0.05]),
+            area("tie-b", [0.4, 0.2, 0.2, 0.2]),
+            area("tie-a2", [0.2, 0.4, 0.2, 0.2]),
+        ];
+        rank(&mut v);
+        let ids: Vec<&str> = v.iter().map(|a| a.area_id.as_str()).collect();
+        assert_eq!(ids, ["best", "tie-b", "tie-a", "tie-a2", "low"]);
+        assert_eq!(
+            v.iter().map(|a| a.rank).collect::<Vec<_>>(),
+            [1, 2, 3, 4, 5]
+        );
+    }
+
+    #[test]
+    fn rates_over_the_window() {
+        let mut r = Rate::default();
+        for i in 0..300 {
+            r.tick(f64::from(i) / 30.0);
+        }
+        assert!((r.hz(10.0) - 30.0).abs() < 0.5, "{}", r.hz(10.0));
+        assert_eq!(r.hz(100.0), 0.0);
+        assert_eq!(r.total, 300);
+    }
+}
