@@ -1,0 +1,275 @@
+//! The node's logic on the shipped models and the default config, without DDS:
+//! answers, ranking, live capture, metadata sources and bad input.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use mmcgan::depth::DepthImage;
+use mmcgan::model::predictor::Predictor;
+use mmcgan::node::config::AreasFile;
+use mmcgan::node::core::{Core, Settings};
+use mmcgan::ros::msgs::{
+    DiagnosticStatus, Image, JointState, TargetAreaLikelihood as Tal, TargetAreaLikelihoodArray as Answer,
+    UnscoredArea, time_from_secs,
+};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn core_with(areas: &Path) -> Core {
+    let p = Predictor::load(&root().join("models")).unwrap();
+    let f = AreasFile::load(areas).unwrap();
+    Core::new(p, areas.to_path_buf(), f, Settings::default()).unwrap()
+}
+
+fn ask(core: &mut Core, text: &str, now: f64) -> Answer {
+    core.on_instruction(Ok(text.to_string()), now, Instant::now())
+}
+
+/// A 16UC1 image message of a PNG from config/observations.
+fn depth_msg(name: &str, stamp: f64) -> Image {
+    let img = DepthImage::read_png(&root().join("config/observations").join(name)).unwrap();
+    Image {
+        header: mmcgan::ros::msgs::Header {
+            stamp: time_from_secs(stamp),
+            frame_id: "head_rgbd_sensor_rgb_frame".into(),
+        },
+        height: img.height,
+        width: img.width,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: img.width * 2,
+        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+    }
+}
+
+fn joints(pan: f64, tilt: f64, lift: Option<f64>) -> JointState {
+    let mut js = JointState {
+        name: vec!["head_pan_joint".into(), "head_tilt_joint".into()],
+        position: vec![pan, tilt],
+        ..JointState::default()
+    };
+    if let Some(l) = lift {
+        js.name.push("arm_lift_joint".into());
+        js.position.push(l);
+    }
+    js
+}
+
+#[test]
+fn default_config_ranks_every_area() {
+    let mut core = core_with(&root().join("config/areas.toml"));
+    let a = ask(&mut core, "Put the milk carton away on the table, please.", 10.0);
+    assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
+    assert_eq!(a.sequence, 1);
+    assert_eq!(a.areas.len(), 6);
+    assert!(a.unscored.is_empty());
+    assert!(a.context_defaulted);
+    assert_eq!(a.header.stamp.sec, 10);
+    for (i, t) in a.areas.iter().enumerate() {
+        assert_eq!(t.rank as usize, i + 1);
+        let sum: f32 = t.probabilities.iter().sum();
+        assert!((sum - 1.0).abs() < 1e-4, "{t:?}");
+        assert!((t.binarised_score - t.probabilities[0] - t.probabilities[1]).abs() < 1e-6);
+        let best = (0..4).max_by(|&x, &y| t.probabilities[x].total_cmp(&t.probabilities[y])).unwrap();
+        assert_eq!(t.predicted_class as usize, best + 1);
+        assert!(!t.live_capture);
+    }
+    assert!(a.areas.windows(2).all(|w| w[0].binarised_score >= w[1].binarised_score));
+    // The "estimate" area: the generator's table is 0.95 m high.
+    let t4 = a.areas.iter().find(|t| t.area_id == "table-4/near-right").unwrap();
+    assert_eq!(t4.target_height_source, Tal::SOURCE_ESTIMATED);
+    assert!((t4.target_height - 0.95).abs() < 0.03, "{}", t4.target_height);
+    // The same instruction gives the same ranking; a context changes the input.
+    let b = ask(&mut core, "Put the milk carton away on the table, please.", 11.0);
+    assert_eq!(b.sequence, 2);
+    assert_eq!(
+        a.areas.iter().map(|t| &t.area_id).collect::<Vec<_>>(),
+        b.areas.iter().map(|t| &t.area_id).collect::<Vec<_>>()
+    );
+    core.on_context(Ok("The robot is holding the milk.".into()), 11.5);
+    let c = ask(&mut core, "Put the milk carton away on the table, please.", 12.0);
+    assert!(!c.context_defaulted);
+    assert_eq!(c.context, "The robot is holding the milk.");
+    assert_ne!(a.areas[0].probabilities, c.areas.iter().find(|t| t.area_id == a.areas[0].area_id).unwrap().probabilities);
+}
+
+#[test]
+fn every_bad_instruction_gets_one_error_answer() {
+    let mut core = core_with(&root().join("config/areas.toml"));
+    let long = "put it on the table ".repeat(300);
+    let cases: Vec<(Result<String, String>, &str)> = vec![
+        (Ok(String::new()), "empty"),
+        (Ok("   ".into()), "empty"),
+        (Ok(long), "bytes"),
+        (Ok("zzzq xxyyq".into()), "no word"),
+        (Err("invalid utf-8 sequence".into()), "could not be decoded"),
+    ];
+    for (i, (text, want)) in cases.into_iter().enumerate() {
+        let a = core.on_instruction(text, 1.0, Instant::now());
+        assert_eq!(a.sequence as usize, i + 1);
+        assert_eq!(a.status, Answer::STATUS_ERROR);
+        assert!(a.message.contains(want), "{want}: {}", a.message);
+        assert!(a.areas.is_empty());
+    }
+    assert_eq!(core.instructions_answered(), 5);
+    let d = core.diagnostics("n", 1.0, "");
+    let instr = d.status.iter().find(|s| s.name.ends_with("instructions")).unwrap();
+    assert_eq!(instr.level, DiagnosticStatus::WARN);
+    assert!(instr.values.iter().any(|kv| kv.key == "errors" && kv.value == "5"));
+}
+
+fn live_config(dir: &Path) -> PathBuf {
+    let obs = root().join("config/observations/table-1-near-left.png");
+    let p = dir.join("areas.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\n\
+             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
+             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = \"estimate\"\n\
+             capture = {{ head_pan = 0.5, head_tilt = -0.515294 }}\n\
+             [[area]]\nid = \"live-shelf\"\nfurniture = \"shelf\"\ntarget_height = 1.45\n\
+             capture = {{ head_pan = -0.8, head_tilt = 0.195 }}\n"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn live_capture_follows_the_head() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut core = core_with(&live_config(dir.path()));
+    // Nothing captured: the fixed area is scored, the live ones are listed.
+    let a = ask(&mut core, "Put the book on the desk.", 1.0);
+    assert_eq!(a.status, Answer::STATUS_PARTIAL, "{}", a.message);
+    assert_eq!(a.areas.len(), 1);
+    assert_eq!(a.unscored.len(), 2);
+    assert!(a.unscored.iter().all(|u| u.reason == UnscoredArea::REASON_NO_OBSERVATION));
+
+    // The head turns to the desk; the frame arrives: captured, camera height from the
+    // kinematics (arm lift 0.2, tilt -0.515 -> 0.752 + 0.1 + ...).
+    let lift = 0.2;
+    let tilt = -0.515294;
+    core.on_joint_states(&joints(0.5, tilt, Some(lift)), 2.0);
+    core.on_depth(&depth_msg("desk-3-left.png", 2.01), 2.02);
+    let a = ask(&mut core, "Put the book on the desk.", 2.1);
+    assert_eq!(a.status, Answer::STATUS_PARTIAL, "{}", a.message);
+    let d = a.areas.iter().find(|t| t.area_id == "live-desk").expect("captured");
+    assert!(d.live_capture);
+    assert_eq!(d.camera_height_source, Tal::SOURCE_DERIVED);
+    let want = mmcgan::geometry::hsr::camera_height(lift, tilt);
+    assert!((d.camera_height - want).abs() < 1e-9);
+    assert_eq!(d.camera_angle_source, Tal::SOURCE_MEASURED);
+    assert_eq!(d.target_height_source, Tal::SOURCE_ESTIMATED);
+    assert_eq!(d.observation_stamp.sec, 2);
+    assert_eq!(d.observation_stamp.nanosec, 10_000_000);
+
+    // A camera height topic wins over the kinematics once the area is captured again.
+    core.on_camera_height(1.142363, 3.0);
+    core.on_depth(&depth_msg("desk-3-left.png", 3.2), 3.2);
+    core.on_joint_states(&joints(0.5, tilt, Some(lift)), 3.21);
+    let a = ask(&mut core, "Put the book on the desk.", 3.3);
+    let d = a.areas.iter().find(|t| t.area_id == "live-desk").unwrap();
+    assert_eq!(d.camera_height_source, Tal::SOURCE_MEASURED);
+    assert!((d.camera_height - 1.142363).abs() < 1e-9);
+    assert!((d.target_height - 0.74).abs() < 0.03, "{}", d.target_height);
+
+    // The shelf by explicit request while the head is elsewhere: refused with a stale
+    // frame, accepted with a fresh one.
+    let e = core.on_capture(Ok("live-shelf".into()), 10.0).unwrap_err();
+    assert!(e.contains("s old"), "{e}");
+    assert!(core.on_capture(Ok("nowhere".into()), 10.0).unwrap_err().contains("no area"));
+    core.on_joint_states(&joints(-0.8, 0.195, Some(0.3)), 10.0);
+    core.on_depth(&depth_msg("shelf-2-level-2.png", 10.0), 10.0);
+    let a = ask(&mut core, "Put the book on the desk.", 10.1);
+    assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
+    assert_eq!(a.areas.len(), 3);
+}
+
+#[test]
+fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut core = core_with(&live_config(dir.path()));
+    core.on_joint_states(&joints(0.0, -0.5, None), 0.0);
+    let good = depth_msg("desk-3-left.png", 1.0);
+    let mut wrong_enc = good.clone();
+    wrong_enc.encoding = "rgb8".into();
+    let mut short = good.clone();
+    short.data.truncate(1000);
+    let mut bad_step = good.clone();
+    bad_step.step = 100;
+    let mut zeros = good.clone();
+    zeros.data.iter_mut().for_each(|b| *b = 0);
+    let nan = Image {
+        encoding: "32FC1".into(),
+        step: good.width * 4,
+        data: std::iter::repeat_n(f32::NAN.to_le_bytes(), (good.width * good.height) as usize)
+            .flatten()
+            .collect(),
+        ..good.clone()
+    };
+    let mut small = good.clone();
+    small.width = 320;
+    small.height = 240;
+    small.step = 640;
+    small.data.truncate(640 * 240);
+    let mut absurd = good.clone();
+    absurd.width = 1 << 30;
+    let cases = [
+        (wrong_enc, "rgb8"),
+        (short, "bytes"),
+        (bad_step, "step"),
+        (zeros, "valid"),
+        (nan, "valid"),
+        (small, "320x240"),
+        (absurd, "size"),
+    ];
+    for (img, want) in cases {
+        core.on_depth(&img, 1.0);
+        let d = core.diagnostics("n", 1.0, "");
+        let depth = d.status.iter().find(|s| s.name.ends_with("depth")).unwrap();
+        assert_eq!(depth.level, DiagnosticStatus::ERROR);
+        assert!(depth.message.to_lowercase().contains(&want.to_lowercase()), "{want}: {}", depth.message);
+    }
+    let logs = core.drain_logs();
+    assert!(!logs.is_empty());
+    // Joint states whose arrays disagree, or NaN.
+    let mut js = joints(0.5, -0.515294, Some(0.2));
+    js.position.pop();
+    core.on_joint_states(&js, 1.0);
+    let mut js = joints(0.5, f64::NAN, Some(0.2));
+    core.on_joint_states(&js, 1.0);
+    js.position[1] = -0.515294;
+    // No frame was ever good: the head on the desk captures nothing.
+    core.on_joint_states(&js, 1.0);
+    let a = ask(&mut core, "Put the book on the desk.", 1.1);
+    let u = a.unscored.iter().find(|u| u.area_id == "live-desk").unwrap();
+    assert_eq!(u.reason, UnscoredArea::REASON_NO_OBSERVATION);
+    // A good frame now, then a bad one: the good one stays and is captured.
+    core.on_depth(&good, 1.2);
+    let mut wrong = good.clone();
+    wrong.encoding = "bgr8".into();
+    core.on_depth(&wrong, 1.25);
+    let a = ask(&mut core, "Put the book on the desk.", 1.3);
+    assert!(a.areas.iter().any(|t| t.area_id == "live-desk"), "{a:?}");
+    // A camera height that cannot be.
+    core.on_camera_height(f64::NAN, 1.3);
+    core.on_camera_height(-4.0, 1.3);
+    let d = core.diagnostics("n", 1.3, "");
+    let ch = d.status.iter().find(|s| s.name.ends_with("camera height")).unwrap();
+    assert!(ch.values.iter().any(|kv| kv.key == "topic_rejected" && kv.value == "2"));
+}
+
+#[test]
+fn an_areas_file_with_nothing_valid() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("areas.toml");
+    std::fs::write(&p, "# nothing here\n").unwrap();
+    let mut core = core_with(&p);
+    let a = ask(&mut core, "Put the cup on the table.", 1.0);
+    assert_eq!(a.status, Answer::STATUS_ERROR);
+    assert!(a.message.contains("names none") && a.message.contains("areas.toml"), "{}", a.message);
+}
