@@ -29,6 +29,32 @@ pub enum Command {
     Eval(EvalArgs),
     /// Score one observation for one instruction with a model directory; prints JSON.
     Predict(PredictArgs),
+    /// Run the ROS 2 node: depth, joint states, camera height and instructions in,
+    /// ranked A1-A4 likelihoods out on /target_area_likelihood. ROS options follow
+    /// --ros-args (-r from:=to, -r __ns:=/ns, -r __node:=name, -p name:=value,
+    /// --params-file FILE, --log-level LEVEL).
+    Node(NodeArgs),
+    /// Send an instruction to a running node over DDS, wait for its answer and print
+    /// the ranking (no ROS install needed).
+    Instruct(InstructArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct NodeArgs {}
+
+#[derive(Debug, Args)]
+pub struct InstructArgs {
+    /// The instruction, e.g. "Put away the milk".
+    pub instruction: String,
+    /// Context sentence, published on the context topic first.
+    #[arg(long)]
+    pub context: Option<String>,
+    /// Seconds to wait for the node and its answer.
+    #[arg(long, default_value_t = 10.0)]
+    pub timeout: f64,
+    /// Print the answer as JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]

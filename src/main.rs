@@ -14,7 +14,9 @@ mod cli;
 mod commands;
 
 fn main() -> ExitCode {
-    let args = cli::Cli::parse();
+    // ROS tools pass `--ros-args ... [--]`; clap sees only the rest.
+    let (own, ros_args) = mmcgan::ros::args::split(std::env::args());
+    let args = cli::Cli::parse_from(own);
     // eval runs one trial per core; candle's matrix products would each spread over
     // every core too, and two levels of threads on two cores spent half the time in
     // the kernel. Measured on the paper preset: a baseline trial (100 epochs) took
@@ -27,7 +29,7 @@ fn main() -> ExitCode {
         // SAFETY: no other thread exists yet.
         unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
     }
-    match commands::run(args) {
+    match commands::run(args, &ros_args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");

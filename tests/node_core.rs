@@ -9,8 +9,8 @@ use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
 use mmcgan::ros::msgs::{
-    DiagnosticStatus, Image, JointState, TargetAreaLikelihood as Tal, TargetAreaLikelihoodArray as Answer,
-    UnscoredArea, time_from_secs,
+    DiagnosticStatus, Image, JointState, TargetAreaLikelihood as Tal,
+    TargetAreaLikelihoodArray as Answer, UnscoredArea, time_from_secs,
 };
 
 fn root() -> PathBuf {
@@ -60,7 +60,11 @@ fn joints(pan: f64, tilt: f64, lift: Option<f64>) -> JointState {
 #[test]
 fn default_config_ranks_every_area() {
     let mut core = core_with(&root().join("config/areas.toml"));
-    let a = ask(&mut core, "Put the milk carton away on the table, please.", 10.0);
+    let a = ask(
+        &mut core,
+        "Put the milk carton away on the table, please.",
+        10.0,
+    );
     assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
     assert_eq!(a.sequence, 1);
     assert_eq!(a.areas.len(), 6);
@@ -72,27 +76,56 @@ fn default_config_ranks_every_area() {
         let sum: f32 = t.probabilities.iter().sum();
         assert!((sum - 1.0).abs() < 1e-4, "{t:?}");
         assert!((t.binarised_score - t.probabilities[0] - t.probabilities[1]).abs() < 1e-6);
-        let best = (0..4).max_by(|&x, &y| t.probabilities[x].total_cmp(&t.probabilities[y])).unwrap();
+        let best = (0..4)
+            .max_by(|&x, &y| t.probabilities[x].total_cmp(&t.probabilities[y]))
+            .unwrap();
         assert_eq!(t.predicted_class as usize, best + 1);
         assert!(!t.live_capture);
     }
-    assert!(a.areas.windows(2).all(|w| w[0].binarised_score >= w[1].binarised_score));
+    assert!(
+        a.areas
+            .windows(2)
+            .all(|w| w[0].binarised_score >= w[1].binarised_score)
+    );
     // The "estimate" area: the generator's table is 0.95 m high.
-    let t4 = a.areas.iter().find(|t| t.area_id == "table-4/near-right").unwrap();
+    let t4 = a
+        .areas
+        .iter()
+        .find(|t| t.area_id == "table-4/near-right")
+        .unwrap();
     assert_eq!(t4.target_height_source, Tal::SOURCE_ESTIMATED);
-    assert!((t4.target_height - 0.95).abs() < 0.03, "{}", t4.target_height);
+    assert!(
+        (t4.target_height - 0.95).abs() < 0.03,
+        "{}",
+        t4.target_height
+    );
     // The same instruction gives the same ranking; a context changes the input.
-    let b = ask(&mut core, "Put the milk carton away on the table, please.", 11.0);
+    let b = ask(
+        &mut core,
+        "Put the milk carton away on the table, please.",
+        11.0,
+    );
     assert_eq!(b.sequence, 2);
     assert_eq!(
         a.areas.iter().map(|t| &t.area_id).collect::<Vec<_>>(),
         b.areas.iter().map(|t| &t.area_id).collect::<Vec<_>>()
     );
     core.on_context(Ok("The robot is holding the milk.".into()), 11.5);
-    let c = ask(&mut core, "Put the milk carton away on the table, please.", 12.0);
+    let c = ask(
+        &mut core,
+        "Put the milk carton away on the table, please.",
+        12.0,
+    );
     assert!(!c.context_defaulted);
     assert_eq!(c.context, "The robot is holding the milk.");
-    assert_ne!(a.areas[0].probabilities, c.areas.iter().find(|t| t.area_id == a.areas[0].area_id).unwrap().probabilities);
+    assert_ne!(
+        a.areas[0].probabilities,
+        c.areas
+            .iter()
+            .find(|t| t.area_id == a.areas[0].area_id)
+            .unwrap()
+            .probabilities
+    );
 }
 
 #[test]
@@ -115,9 +148,18 @@ fn every_bad_instruction_gets_one_error_answer() {
     }
     assert_eq!(core.instructions_answered(), 5);
     let d = core.diagnostics("n", 1.0, "");
-    let instr = d.status.iter().find(|s| s.name.ends_with("instructions")).unwrap();
+    let instr = d
+        .status
+        .iter()
+        .find(|s| s.name.ends_with("instructions"))
+        .unwrap();
     assert_eq!(instr.level, DiagnosticStatus::WARN);
-    assert!(instr.values.iter().any(|kv| kv.key == "errors" && kv.value == "5"));
+    assert!(
+        instr
+            .values
+            .iter()
+            .any(|kv| kv.key == "errors" && kv.value == "5")
+    );
 }
 
 fn live_config(dir: &Path) -> PathBuf {
@@ -147,7 +189,11 @@ fn live_capture_follows_the_head() {
     assert_eq!(a.status, Answer::STATUS_PARTIAL, "{}", a.message);
     assert_eq!(a.areas.len(), 1);
     assert_eq!(a.unscored.len(), 2);
-    assert!(a.unscored.iter().all(|u| u.reason == UnscoredArea::REASON_NO_OBSERVATION));
+    assert!(
+        a.unscored
+            .iter()
+            .all(|u| u.reason == UnscoredArea::REASON_NO_OBSERVATION)
+    );
 
     // The head turns to the desk; the frame arrives: captured, camera height from the
     // kinematics (arm lift 0.2, tilt -0.515 -> 0.752 + 0.1 + ...).
@@ -157,7 +203,11 @@ fn live_capture_follows_the_head() {
     core.on_depth(&depth_msg("desk-3-left.png", 2.01), 2.02);
     let a = ask(&mut core, "Put the book on the desk.", 2.1);
     assert_eq!(a.status, Answer::STATUS_PARTIAL, "{}", a.message);
-    let d = a.areas.iter().find(|t| t.area_id == "live-desk").expect("captured");
+    let d = a
+        .areas
+        .iter()
+        .find(|t| t.area_id == "live-desk")
+        .expect("captured");
     assert!(d.live_capture);
     assert_eq!(d.camera_height_source, Tal::SOURCE_DERIVED);
     let want = mmcgan::geometry::hsr::camera_height(lift, tilt);
@@ -181,7 +231,11 @@ fn live_capture_follows_the_head() {
     // frame, accepted with a fresh one.
     let e = core.on_capture(Ok("live-shelf".into()), 10.0).unwrap_err();
     assert!(e.contains("s old"), "{e}");
-    assert!(core.on_capture(Ok("nowhere".into()), 10.0).unwrap_err().contains("no area"));
+    assert!(
+        core.on_capture(Ok("nowhere".into()), 10.0)
+            .unwrap_err()
+            .contains("no area")
+    );
     core.on_joint_states(&joints(-0.8, 0.195, Some(0.3)), 10.0);
     core.on_depth(&depth_msg("shelf-2-level-2.png", 10.0), 10.0);
     let a = ask(&mut core, "Put the book on the desk.", 10.1);
@@ -232,7 +286,11 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
         let d = core.diagnostics("n", 1.0, "");
         let depth = d.status.iter().find(|s| s.name.ends_with("depth")).unwrap();
         assert_eq!(depth.level, DiagnosticStatus::ERROR);
-        assert!(depth.message.to_lowercase().contains(&want.to_lowercase()), "{want}: {}", depth.message);
+        assert!(
+            depth.message.to_lowercase().contains(&want.to_lowercase()),
+            "{want}: {}",
+            depth.message
+        );
     }
     let logs = core.drain_logs();
     assert!(!logs.is_empty());
@@ -246,7 +304,11 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
     // No frame was ever good: the head on the desk captures nothing.
     core.on_joint_states(&js, 1.0);
     let a = ask(&mut core, "Put the book on the desk.", 1.1);
-    let u = a.unscored.iter().find(|u| u.area_id == "live-desk").unwrap();
+    let u = a
+        .unscored
+        .iter()
+        .find(|u| u.area_id == "live-desk")
+        .unwrap();
     assert_eq!(u.reason, UnscoredArea::REASON_NO_OBSERVATION);
     // A good frame now, then a bad one: the good one stays and is captured.
     core.on_depth(&good, 1.2);
@@ -259,8 +321,16 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
     core.on_camera_height(f64::NAN, 1.3);
     core.on_camera_height(-4.0, 1.3);
     let d = core.diagnostics("n", 1.3, "");
-    let ch = d.status.iter().find(|s| s.name.ends_with("camera height")).unwrap();
-    assert!(ch.values.iter().any(|kv| kv.key == "topic_rejected" && kv.value == "2"));
+    let ch = d
+        .status
+        .iter()
+        .find(|s| s.name.ends_with("camera height"))
+        .unwrap();
+    assert!(
+        ch.values
+            .iter()
+            .any(|kv| kv.key == "topic_rejected" && kv.value == "2")
+    );
 }
 
 #[test]
@@ -271,5 +341,9 @@ fn an_areas_file_with_nothing_valid() {
     let mut core = core_with(&p);
     let a = ask(&mut core, "Put the cup on the table.", 1.0);
     assert_eq!(a.status, Answer::STATUS_ERROR);
-    assert!(a.message.contains("names none") && a.message.contains("areas.toml"), "{}", a.message);
+    assert!(
+        a.message.contains("names none") && a.message.contains("areas.toml"),
+        "{}",
+        a.message
+    );
 }

@@ -2,18 +2,22 @@
 
 pub mod dataset;
 pub mod eval;
+pub mod instruct;
+pub mod node;
 pub mod predict;
 pub mod pvdm;
 pub mod train;
 
 use crate::cli::{Cli, Command};
 
-pub fn run(cli: Cli) -> anyhow::Result<()> {
+pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
     match cli.command {
         Command::Dataset(cmd) => dataset::run(cmd),
         Command::Pvdm(cmd) => pvdm::run(cmd),
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Predict(a) => predict::run(a),
+        Command::Node(a) => node::run(a, ros_args),
+        Command::Instruct(a) => instruct::run(a, ros_args),
     }
 }

@@ -394,6 +394,17 @@ impl Core {
         self.camera_height = Some((metres, now));
     }
 
+    /// A message on an input topic that could not be decoded (wrong type on the topic,
+    /// invalid CDR or UTF-8): counted and logged; instructions get an answer instead.
+    pub fn on_undecodable(&mut self, topic: &str, error: &str, now: f64) {
+        self.stats.undecodable += 1;
+        self.log_throttled(
+            topic,
+            now,
+            format!("message on {topic} could not be decoded: {error}"),
+        );
+    }
+
     /// The context sentence for the next instructions; empty resets to the default.
     pub fn on_context(&mut self, text: Result<String, String>, now: f64) {
         match text {

@@ -2,4 +2,5 @@
 //! node's message types, and the pieces of the DDS wiring that tests can reach.
 
 pub mod args;
+pub mod dds;
 pub mod msgs;

@@ -1,0 +1,611 @@
+//! `mmcgan node`: the ROS 2 node on the HSR. Subscriptions feed one thread that owns
+//! the [`Core`] (so inputs are handled in arrival order and every instruction gets
+//! exactly one answer); it publishes answers, diagnostics and logs.
+
+use std::path::PathBuf;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, anyhow, bail};
+use futures::StreamExt;
+use ros2_client::ros2::LogLevel;
+use ros2_client::{Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, RosoutRaw};
+
+use mmcgan::model::predictor::Predictor;
+use mmcgan::node::config::AreasFile;
+use mmcgan::node::core::{Core, Level, Settings};
+use mmcgan::ros::args::{ParamValue, RosArgs};
+use mmcgan::ros::dds;
+use mmcgan::ros::msgs::{
+    Clock, DiagnosticArray, Float64, Image, JointState, TargetAreaLikelihoodArray, secs_of,
+    time_from_secs,
+};
+
+use crate::cli::NodeArgs;
+
+pub const DEFAULT_NODE_NAME: &str = "target_area_node";
+/// The HSR's registered depth image (../shared/FIELD-NOTES.md).
+pub const DEPTH_TOPIC: &str = "/head_rgbd_sensor/depth_registered/image_rect_raw";
+
+/// The node's parameters: name, default, and what it is for (the README's table).
+pub fn declared() -> Vec<(&'static str, ParamValue, &'static str)> {
+    let s = Settings::default();
+    vec![
+        (
+            "models_dir",
+            ParamValue::String("models".into()),
+            "model directory (manifest.json and three safetensors)",
+        ),
+        (
+            "areas_file",
+            ParamValue::String("config/areas.toml".into()),
+            "candidate areas (TOML)",
+        ),
+        (
+            "max_frame_age_s",
+            ParamValue::Double(s.max_frame_age_s),
+            "a depth frame older than this is not captured",
+        ),
+        (
+            "max_joint_age_s",
+            ParamValue::Double(s.max_joint_age_s),
+            "joint states older than this are not used for capture",
+        ),
+        (
+            "max_camera_height_age_s",
+            ParamValue::Double(s.max_camera_height_age_s),
+            "after this the camera height comes from the kinematics",
+        ),
+        (
+            "capture.pan_tolerance_rad",
+            ParamValue::Double(s.pan_tolerance_rad),
+            "head pan within this of an area's pose captures it",
+        ),
+        (
+            "capture.tilt_tolerance_rad",
+            ParamValue::Double(s.tilt_tolerance_rad),
+            "head tilt within this of an area's pose captures it",
+        ),
+        (
+            "capture.recapture_period_s",
+            ParamValue::Double(s.recapture_period_s),
+            "while the head stays, the observation is renewed this often",
+        ),
+        (
+            "default_context",
+            ParamValue::String(s.default_context.clone()),
+            "context sentence used until one is received",
+        ),
+        (
+            "diagnostics_period_s",
+            ParamValue::Double(1.0),
+            "period of /diagnostics",
+        ),
+    ]
+}
+
+fn to_ros(v: &ParamValue) -> ParameterValue {
+    match v {
+        ParamValue::Bool(b) => ParameterValue::Boolean(*b),
+        ParamValue::Int(i) => ParameterValue::Integer(*i),
+        ParamValue::Double(d) => ParameterValue::Double(*d),
+        ParamValue::String(s) => ParameterValue::String(s.clone()),
+        ParamValue::BoolArray(v) => ParameterValue::BooleanArray(v.clone()),
+        ParamValue::IntArray(v) => ParameterValue::IntegerArray(v.clone()),
+        ParamValue::DoubleArray(v) => ParameterValue::DoubleArray(v.clone()),
+        ParamValue::StringArray(v) => ParameterValue::StringArray(v.clone()),
+    }
+}
+
+/// Checks a value against the declared type (an integer is taken for a double, as
+/// YAML writes `1` for `1.0`) and range.
+fn check_param(name: &str, v: &ParameterValue) -> Result<ParameterValue, String> {
+    let Some((_, default, _)) = declared().into_iter().find(|(n, _, _)| *n == name) else {
+        if name == "use_sim_time" {
+            return match v {
+                ParameterValue::Boolean(_) => Ok(v.clone()),
+                _ => Err("use_sim_time must be a bool".into()),
+            };
+        }
+        return Err(format!("no parameter {name:?} (declared: {})", names()));
+    };
+    match (default, v) {
+        (ParamValue::String(_), ParameterValue::String(s)) if !s.trim().is_empty() => Ok(v.clone()),
+        (ParamValue::String(_), ParameterValue::String(_)) => {
+            Err(format!("{name} must not be empty"))
+        }
+        (ParamValue::Double(_), ParameterValue::Double(d)) if d.is_finite() && *d > 0.0 => {
+            Ok(v.clone())
+        }
+        (ParamValue::Double(_), ParameterValue::Integer(i)) if *i > 0 => {
+            Ok(ParameterValue::Double(*i as f64))
+        }
+        (ParamValue::Double(_), ParameterValue::Double(_) | ParameterValue::Integer(_)) => {
+            Err(format!("{name} must be a positive number"))
+        }
+        (d, _) => Err(format!("{name} must be a {}, got {v:?}", d.type_name())),
+    }
+}
+
+fn names() -> String {
+    declared()
+        .iter()
+        .map(|(n, _, _)| *n)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn get_f64(values: &[(String, ParameterValue)], name: &str) -> f64 {
+    match values.iter().rev().find(|(n, _)| n == name).map(|(_, v)| v) {
+        Some(ParameterValue::Double(d)) => *d,
+        _ => match declared().into_iter().find(|(n, _, _)| *n == name) {
+            Some((_, ParamValue::Double(d), _)) => d,
+            _ => f64::NAN,
+        },
+    }
+}
+
+fn get_str(values: &[(String, ParameterValue)], name: &str) -> String {
+    match values.iter().rev().find(|(n, _)| n == name).map(|(_, v)| v) {
+        Some(ParameterValue::String(s)) => s.clone(),
+        _ => match declared().into_iter().find(|(n, _, _)| *n == name) {
+            Some((_, ParamValue::String(s), _)) => s,
+            _ => String::new(),
+        },
+    }
+}
+
+fn apply_setting(s: &mut Settings, name: &str, v: &ParameterValue) {
+    let d = match v {
+        ParameterValue::Double(d) => *d,
+        _ => f64::NAN,
+    };
+    match name {
+        "max_frame_age_s" => s.max_frame_age_s = d,
+        "max_joint_age_s" => s.max_joint_age_s = d,
+        "max_camera_height_age_s" => s.max_camera_height_age_s = d,
+        "capture.pan_tolerance_rad" => s.pan_tolerance_rad = d,
+        "capture.tilt_tolerance_rad" => s.tilt_tolerance_rad = d,
+        "capture.recapture_period_s" => s.recapture_period_s = d,
+        "default_context" => {
+            if let ParameterValue::String(t) = v {
+                s.default_context = t.clone();
+            }
+        }
+        _ => {}
+    }
+}
+
+enum Event {
+    Depth(Box<Image>),
+    Joints(JointState),
+    CameraHeight(f64),
+    Context(Result<String, String>),
+    Capture(Result<String, String>),
+    Instruction(Result<String, String>, Instant),
+    Clock(f64),
+    Undecodable(String, String),
+    Param(String, ParameterValue),
+    Shutdown,
+}
+
+/// Terminal and /rosout, in rclcpp's terminal format.
+struct Logger {
+    handle: ros2_client::NodeLoggingHandle,
+    name: String,
+    min: Level,
+    stdout: bool,
+    rosout: bool,
+}
+
+impl Logger {
+    fn log(&self, level: Level, stamp: f64, msg: &str) {
+        if level < self.min {
+            return;
+        }
+        let (tag, ros) = match level {
+            Level::Debug => ("DEBUG", LogLevel::Debug),
+            Level::Info => ("INFO", LogLevel::Info),
+            Level::Warn => ("WARN", LogLevel::Warn),
+            Level::Error => ("ERROR", LogLevel::Error),
+        };
+        if self.stdout {
+            eprintln!("[{tag}] [{stamp:.9}] [{}]: {msg}", self.name);
+        }
+        if self.rosout {
+            let t = time_from_secs(stamp);
+            let t = ros2_client::builtin_interfaces::Time::new(t.sec, t.nanosec);
+            self.handle
+                .rosout_raw(t, ros, &self.name, msg, file!(), "mmcgan node", line!());
+        }
+    }
+}
+
+fn wall_now() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+fn parse_level(s: &str) -> anyhow::Result<Level> {
+    Ok(match s {
+        "debug" => Level::Debug,
+        "info" => Level::Info,
+        "warn" | "warning" => Level::Warn,
+        "error" | "fatal" => Level::Error,
+        other => bail!("--log-level {other:?}: use debug, info, warn, error or fatal"),
+    })
+}
+
+pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
+    let ros = RosArgs::parse(ros_args)?;
+    let (node_name, namespace) = ros.node_identity(DEFAULT_NODE_NAME, "/")?;
+    // Parameters: declared defaults, then files and -p in order; each checked.
+    let mut values: Vec<(String, ParameterValue)> = Vec::new();
+    for (name, v) in ros.parameters(&node_name, &namespace)? {
+        let v = check_param(&name, &to_ros(&v)).map_err(|e| anyhow!("parameter {name}: {e}"))?;
+        values.push((name, v));
+    }
+    let min_level = parse_level(ros.log_level.as_deref().unwrap_or("info"))?;
+    let use_sim_time = values
+        .iter()
+        .rev()
+        .find(|(n, _)| n == "use_sim_time")
+        .is_some_and(|(_, v)| *v == ParameterValue::Boolean(true));
+
+    let models_dir = PathBuf::from(get_str(&values, "models_dir"));
+    let areas_path = PathBuf::from(get_str(&values, "areas_file"));
+    let predictor = Predictor::load(&models_dir).with_context(|| {
+        format!(
+            "parameter models_dir: loading the models in {}",
+            models_dir.display()
+        )
+    })?;
+    let areas = AreasFile::load(&areas_path).context("parameter areas_file")?;
+    let mut settings = Settings::default();
+    for (n, v) in &values {
+        apply_setting(&mut settings, n, v);
+    }
+    let core = Core::new(predictor, areas_path.clone(), areas, settings).map_err(|e| anyhow!(e))?;
+    let diag_period = get_f64(&values, "diagnostics_period_s");
+
+    let topic = |name: &str| ros.resolve_topic(name, &node_name, &namespace);
+    let t_depth = topic(DEPTH_TOPIC)?;
+    let t_joints = topic("/joint_states")?;
+    let t_height = topic("camera_height")?;
+    let t_instruction = topic("instruction")?;
+    let t_context = topic("context")?;
+    let t_capture = topic("~/capture")?;
+    let t_answer = topic("/target_area_likelihood")?;
+    let t_diag = topic("/diagnostics")?;
+    let t_clock = topic("/clock")?;
+
+    let ctx = dds::context().map_err(|e| anyhow!(e))?;
+    let (tx, rx) = mpsc::channel::<Event>();
+    let mut options = NodeOptions::new()
+        .enable_rosout(!ros.disable_rosout)
+        .start_parameter_services(true);
+    for (name, default, _) in declared() {
+        let v = values
+            .iter()
+            .rev()
+            .find(|(n, _)| n == name)
+            .map_or_else(|| to_ros(&default), |(_, v)| v.clone());
+        options = options.declare_parameter(name, v);
+    }
+    options = options.parameter_validator(Box::new(|name, v| check_param(name, v).map(|_| ())));
+    let ptx = tx.clone();
+    options = options.parameter_set_action(Box::new(move |name, v| {
+        let _ = ptx.send(Event::Param(name.to_string(), v.clone()));
+        Ok(())
+    }));
+    let mut node = ctx
+        .new_node(
+            NodeName::new(&namespace, &node_name).map_err(|e| anyhow!("node name: {e:?}"))?,
+            options,
+        )
+        .map_err(|e| anyhow!("cannot create the node: {e:?}"))?;
+    if use_sim_time {
+        node.set_parameter("use_sim_time", ParameterValue::Boolean(true))
+            .map_err(|e| anyhow!("use_sim_time: {e}"))?;
+    }
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let _guard = rt.enter();
+    let make = |node: &mut Node, name: &str, ty, qos: &ros2_client::QosProfile| {
+        let n = Name::parse(name).map_err(|e| anyhow!("topic {name}: {e:?}"))?;
+        node.create_topic(&n, ty, qos)
+            .map_err(|e| anyhow!("topic {name}: {e:?}"))
+    };
+    macro_rules! subscribe {
+        ($ty:ty, $name:expr, $mt:expr, $qos:expr, |$m:ident| $ok:expr, |$e:ident| $err:expr) => {{
+            let t = make(&mut node, $name, $mt, &$qos)?;
+            let sub = node
+                .create_subscription::<$ty>(&t, Some($qos))
+                .map_err(|e| anyhow!("subscribing to {}: {e:?}", $name))?;
+            let tx = tx.clone();
+            rt.spawn(async move {
+                let mut s = std::pin::pin!(sub.async_stream());
+                while let Some(r) = s.next().await {
+                    let ev = match r {
+                        Ok(($m, _)) => $ok,
+                        Err($e) => $err,
+                    };
+                    if tx.send(ev).is_err() {
+                        break;
+                    }
+                }
+            });
+        }};
+    }
+    let undecodable = |topic: &str, e: &dyn std::fmt::Debug| {
+        Event::Undecodable(topic.to_string(), format!("{e:?}"))
+    };
+    {
+        let n = t_depth.clone();
+        subscribe!(
+            Image,
+            &t_depth,
+            dds::image_type(),
+            dds::SENSOR,
+            |m| Event::Depth(Box::new(m)),
+            |e| undecodable(&n, &e)
+        );
+        let n = t_joints.clone();
+        subscribe!(
+            JointState,
+            &t_joints,
+            dds::joint_state_type(),
+            dds::SENSOR,
+            |m| Event::Joints(m),
+            |e| undecodable(&n, &e)
+        );
+        let n = t_height.clone();
+        subscribe!(
+            Float64,
+            &t_height,
+            dds::float64_type(),
+            dds::SENSOR,
+            |m| Event::CameraHeight(m.data),
+            |e| undecodable(&n, &e)
+        );
+        subscribe!(
+            String,
+            &t_context,
+            dds::string_type(),
+            dds::COMMANDS,
+            |m| Event::Context(Ok(m)),
+            |e| Event::Context(Err(format!("{e:?}")))
+        );
+        subscribe!(
+            String,
+            &t_capture,
+            dds::string_type(),
+            dds::COMMANDS,
+            |m| Event::Capture(Ok(m)),
+            |e| Event::Capture(Err(format!("{e:?}")))
+        );
+        subscribe!(
+            String,
+            &t_instruction,
+            dds::string_type(),
+            dds::COMMANDS,
+            |m| Event::Instruction(Ok(m), Instant::now()),
+            |e| Event::Instruction(Err(format!("{e:?}")), Instant::now())
+        );
+        if use_sim_time {
+            let n = t_clock.clone();
+            subscribe!(
+                Clock,
+                &t_clock,
+                dds::clock_type(),
+                dds::CLOCK,
+                |m| Event::Clock(secs_of(&m.clock)),
+                |e| undecodable(&n, &e)
+            );
+        }
+    }
+    let answer_topic = make(&mut node, &t_answer, dds::answer_type(), &dds::COMMANDS)?;
+    let answers: Publisher<TargetAreaLikelihoodArray> = node
+        .create_publisher(&answer_topic, None)
+        .map_err(|e| anyhow!("publishing {t_answer}: {e:?}"))?;
+    let diag_topic = make(
+        &mut node,
+        &t_diag,
+        dds::diagnostics_type(),
+        &dds::DIAGNOSTICS,
+    )?;
+    let diagnostics: Publisher<DiagnosticArray> = node
+        .create_publisher(&diag_topic, None)
+        .map_err(|e| anyhow!("publishing {t_diag}: {e:?}"))?;
+    rt.spawn(
+        node.spinner()
+            .map_err(|e| anyhow!("spinner: {e:?}"))?
+            .spin(),
+    );
+
+    let logger = Logger {
+        handle: node.logging_handle(),
+        name: if namespace == "/" {
+            node_name.clone()
+        } else {
+            format!(
+                "{}.{node_name}",
+                namespace.trim_start_matches('/').replace('/', ".")
+            )
+        },
+        min: min_level,
+        stdout: !ros.disable_stdout,
+        rosout: !ros.disable_rosout,
+    };
+    let m = &core.predictor.manifest;
+    let model_line = format!(
+        "PV-DM {} words, extractor, discriminator {} {} structure ({}); data set seed {}",
+        core.predictor.pvdm.vocab.len(),
+        m.discriminator.method.title(),
+        m.discriminator.inputs.name(),
+        m.discriminator.structure,
+        m.dataset.seed
+    );
+    let start = if use_sim_time { 0.0 } else { wall_now() };
+    let live = core
+        .areas
+        .iter()
+        .filter(|a| a.spec.capture.is_some())
+        .count();
+    let pre = core
+        .areas
+        .iter()
+        .filter(|a| a.observation.is_some())
+        .count();
+    for line in [
+        format!(
+            "node {} on DDS domain {}{}",
+            mmcgan::ros::args::fully_qualified(&node_name, &namespace),
+            dds::domain_id().unwrap_or(0),
+            if use_sim_time {
+                ", use_sim_time: following /clock"
+            } else {
+                ""
+            }
+        ),
+        format!("models from {}: {model_line}", models_dir.display()),
+        format!(
+            "{} candidate area(s) from {}: {pre} with a pre-collected observation, {live} with live capture",
+            core.areas.len(),
+            areas_path.display()
+        ),
+        format!(
+            "listening: depth {t_depth} (16UC1 mm or 32FC1 m), joints {t_joints}, camera height {t_height} (std_msgs/Float64, m)"
+        ),
+        format!(
+            "listening: instructions {t_instruction}, context {t_context} (default {:?} until one arrives), capture requests {t_capture}",
+            core.settings.default_context
+        ),
+        format!("publishing: {t_answer} (mmcgan_msgs/TargetAreaLikelihoodArray), {t_diag}"),
+    ] {
+        logger.log(Level::Info, start, &line);
+    }
+
+    // Ctrl-C and SIGTERM end the loop after the inputs already queued are answered.
+    let stx = tx.clone();
+    rt.spawn(async move {
+        let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending::<()>().await } } => {}
+        }
+        let _ = stx.send(Event::Shutdown);
+    });
+    drop(tx);
+
+    let mut core = core;
+    let mut current: std::collections::HashMap<String, ParameterValue> = declared()
+        .into_iter()
+        .map(|(n, d, _)| {
+            let v = values
+                .iter()
+                .rev()
+                .find(|(m, _)| m == n)
+                .map_or_else(|| to_ros(&d), |(_, v)| v.clone());
+            (n.to_string(), v)
+        })
+        .collect();
+    let mut sim_now = 0.0;
+    let now = |sim_now: f64| if use_sim_time { sim_now } else { wall_now() };
+    let period = Duration::from_secs_f64(diag_period);
+    let mut next_diag = Instant::now() + period;
+    let mut shutting_down = false;
+    loop {
+        let ev = match rx.recv_timeout(next_diag.saturating_duration_since(Instant::now())) {
+            Ok(ev) => Some(ev),
+            Err(mpsc::RecvTimeoutError::Timeout) => None,
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        };
+        let t = now(sim_now);
+        match ev {
+            None => {}
+            Some(Event::Shutdown) => {
+                shutting_down = true;
+            }
+            Some(Event::Depth(img)) => core.on_depth(&img, t),
+            Some(Event::Joints(js)) => core.on_joint_states(&js, t),
+            Some(Event::CameraHeight(h)) => core.on_camera_height(h, t),
+            Some(Event::Context(c)) => core.on_context(c, t),
+            Some(Event::Capture(c)) => {
+                let _ = core.on_capture(c, t);
+            }
+            Some(Event::Instruction(text, received)) => {
+                let ans = core.on_instruction(text, t, received);
+                if let Err(e) = answers.publish(ans) {
+                    logger.log(
+                        Level::Error,
+                        t,
+                        &format!("publishing the answer on {t_answer} failed: {e:?}"),
+                    );
+                }
+            }
+            Some(Event::Clock(c)) => sim_now = c,
+            Some(Event::Undecodable(topic, e)) => core.on_undecodable(&topic, &e, t),
+            // ros2-client calls the set action for the declared values too; only
+            // changes are news.
+            Some(Event::Param(name, v)) if current.get(&name) == Some(&v) => {}
+            Some(Event::Param(name, v)) => {
+                current.insert(name.clone(), v.clone());
+                if name == "models_dir" || name == "areas_file" {
+                    logger.log(
+                        Level::Warn,
+                        t,
+                        &format!("{name} changed; it takes effect when the node restarts"),
+                    );
+                } else {
+                    apply_setting(&mut core.settings, &name, &v);
+                    logger.log(Level::Info, t, &format!("parameter {name} = {v:?}"));
+                }
+            }
+        }
+        for (level, msg) in core.drain_logs() {
+            logger.log(level, t, &msg);
+        }
+        if Instant::now() >= next_diag {
+            let d = core.diagnostics(&logger.name, t, &model_line);
+            if let Err(e) = diagnostics.publish(d) {
+                logger.log(
+                    Level::Warn,
+                    t,
+                    &format!("publishing {t_diag} failed: {e:?}"),
+                );
+            }
+            next_diag = Instant::now() + period;
+        }
+        if shutting_down {
+            // Answer what is already queued, then stop.
+            while let Ok(ev) = rx.try_recv() {
+                if let Event::Instruction(text, received) = ev {
+                    let ans = core.on_instruction(text, now(sim_now), received);
+                    let _ = answers.publish(ans);
+                }
+            }
+            logger.log(
+                Level::Info,
+                now(sim_now),
+                &format!(
+                    "shutting down after {} instruction(s)",
+                    core.instructions_answered()
+                ),
+            );
+            break;
+        }
+    }
+    node.stop_spinner();
+    // Give the last answers time to leave before the participant goes.
+    std::thread::sleep(Duration::from_millis(200));
+    drop(answers);
+    drop(diagnostics);
+    drop(node);
+    rt.shutdown_timeout(Duration::from_millis(500));
+    Ok(())
+}

@@ -1,0 +1,81 @@
+//! DDS helpers shared by `mmcgan node` and `mmcgan instruct`: the context on the
+//! ROS_DOMAIN_ID, the QoS profiles of the node's topics, and the standard type names.
+
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::{Context, ContextOptions, MessageTypeName, QosProfile};
+
+/// The DDS domain of `ROS_DOMAIN_ID` (0 when unset), as every ROS 2 tool uses.
+pub fn domain_id() -> Result<u16, String> {
+    match std::env::var("ROS_DOMAIN_ID") {
+        Err(_) => Ok(0),
+        Ok(v) if v.trim().is_empty() => Ok(0),
+        Ok(v) => v
+            .trim()
+            .parse::<u16>()
+            .ok()
+            .filter(|d| *d <= 232)
+            .ok_or_else(|| format!("ROS_DOMAIN_ID {v:?} is not a domain id (0 to 232)")),
+    }
+}
+
+pub fn context() -> Result<Context, String> {
+    // ros2-client warns once per process when ROS_DISTRO is unset; it only names the
+    // type-hash flavour, and we speak Jazzy's.
+    if std::env::var_os("ROS_DISTRO").is_none() {
+        // SAFETY: called before any thread of ours exists (start of the command).
+        unsafe { std::env::set_var("ROS_DISTRO", "jazzy") };
+    }
+    let d = domain_id()?;
+    Context::with_options(ContextOptions::new().domain_id(d))
+        .map_err(|e| format!("cannot create the DDS participant on domain {d}: {e:?}"))
+}
+
+/// Sensor data (rclcpp's `SensorDataQoS`): best effort, volatile, keep last 5. A best
+/// effort reader also matches reliable writers.
+pub const SENSOR: QosProfile = QosProfile {
+    history: History::KeepLast { depth: 5 },
+    ..QosProfile::subscription_default()
+};
+
+/// Commands and answers: reliable, volatile, keep last 100, so a burst of
+/// instructions is not dropped. Reliable needs a rule for a full send window
+/// (../shared/FIELD-NOTES.md).
+pub const COMMANDS: QosProfile = QosProfile {
+    reliability: Reliability::Reliable {
+        when_full: WhenFull::Wait(std::time::Duration::from_millis(100)),
+    },
+    durability: Durability::Volatile,
+    history: History::KeepLast { depth: 100 },
+    ..QosProfile::subscription_default()
+};
+
+/// `/diagnostics` (as diagnostic_updater publishes): reliable, keep last 10.
+pub const DIAGNOSTICS: QosProfile = QosProfile {
+    history: History::KeepLast { depth: 10 },
+    ..COMMANDS
+};
+
+/// `/clock` as `ros2 bag play --clock` publishes it: best effort, keep last 1.
+pub const CLOCK: QosProfile = QosProfile::subscription_default();
+
+pub fn image_type() -> MessageTypeName {
+    MessageTypeName::new("sensor_msgs", "Image")
+}
+pub fn joint_state_type() -> MessageTypeName {
+    MessageTypeName::new("sensor_msgs", "JointState")
+}
+pub fn string_type() -> MessageTypeName {
+    MessageTypeName::new("std_msgs", "String")
+}
+pub fn float64_type() -> MessageTypeName {
+    MessageTypeName::new("std_msgs", "Float64")
+}
+pub fn clock_type() -> MessageTypeName {
+    MessageTypeName::new("rosgraph_msgs", "Clock")
+}
+pub fn diagnostics_type() -> MessageTypeName {
+    MessageTypeName::new("diagnostic_msgs", "DiagnosticArray")
+}
+pub fn answer_type() -> MessageTypeName {
+    MessageTypeName::new(super::msgs::PACKAGE, "TargetAreaLikelihoodArray")
+}

@@ -1,0 +1,396 @@
+//! `mmcgan node` as a real process, talked to over DDS by a peer in this test, inside
+//! a private network namespace the test makes itself (no packet leaves it). The outer
+//! test re-runs this binary under `unshare -rn` with lo up; the inner run does the work.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use futures::StreamExt;
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::{
+    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
+};
+
+use mmcgan::depth::DepthImage;
+use mmcgan::ros::msgs::{
+    DiagnosticArray, DiagnosticStatus, Header, Image, JointState, TargetAreaLikelihood as Tal,
+    TargetAreaLikelihoodArray as Answer, time_from_secs,
+};
+
+const INNER: &str = "MMCGAN_TEST_IN_NETNS";
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs `test` of this binary again inside a new user + network namespace.
+fn in_netns(test: &str) {
+    let exe = std::env::current_exe().unwrap();
+    let out = Command::new("timeout")
+        .args([
+            "120",
+            "unshare",
+            "-rn",
+            "sh",
+            "-c",
+            "ip link set lo up && exec \"$0\" \"$@\"",
+        ])
+        .arg(&exe)
+        .args([test, "--exact", "--nocapture", "--test-threads", "1"])
+        .env(INNER, "1")
+        .env("ROS_DOMAIN_ID", "17")
+        .output()
+        .expect("unshare (util-linux) and ip (iproute2) are needed");
+    let text = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success() && text.contains("1 passed"), "{text}");
+}
+
+const COMMANDS: QosProfile = QosProfile {
+    reliability: Reliability::Reliable {
+        when_full: WhenFull::Wait(Duration::from_millis(100)),
+    },
+    durability: Durability::Volatile,
+    history: History::KeepLast { depth: 100 },
+    ..QosProfile::subscription_default()
+};
+
+struct Peer {
+    node: Node,
+    rt: tokio::runtime::Runtime,
+}
+
+impl Peer {
+    fn new() -> Self {
+        let ctx = Context::with_options(ros2_client::ContextOptions::new().domain_id(17)).unwrap();
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/", "test_peer").unwrap(),
+                NodeOptions::new()
+                    .enable_rosout(false)
+                    .start_parameter_services(false),
+            )
+            .unwrap();
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.spawn(node.spinner().unwrap().spin());
+        Self { node, rt }
+    }
+
+    fn publisher<T: serde::Serialize>(
+        &mut self,
+        topic: &str,
+        pkg: &str,
+        ty: &str,
+        qos: QosProfile,
+    ) -> Publisher<T> {
+        let t = self
+            .node
+            .create_topic(
+                &Name::parse(topic).unwrap(),
+                MessageTypeName::new(pkg, ty),
+                &qos,
+            )
+            .unwrap();
+        self.node.create_publisher(&t, None).unwrap()
+    }
+
+    fn subscription<T: serde::de::DeserializeOwned + 'static>(
+        &mut self,
+        topic: &str,
+        pkg: &str,
+        ty: &str,
+        qos: QosProfile,
+    ) -> ros2_client::Subscription<T> {
+        let t = self
+            .node
+            .create_topic(
+                &Name::parse(topic).unwrap(),
+                MessageTypeName::new(pkg, ty),
+                &qos,
+            )
+            .unwrap();
+        self.node.create_subscription(&t, Some(qos)).unwrap()
+    }
+}
+
+fn depth_msg(name: &str, stamp: f64) -> Image {
+    let img = DepthImage::read_png(&root().join("config/observations").join(name)).unwrap();
+    Image {
+        header: Header {
+            stamp: time_from_secs(stamp),
+            frame_id: "head_rgbd_sensor_rgb_frame".into(),
+        },
+        height: img.height,
+        width: img.width,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: img.width * 2,
+        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+    }
+}
+
+fn live_config(dir: &Path) -> PathBuf {
+    let obs = root().join("config/observations/table-1-near-left.png");
+    let p = dir.join("areas.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\n\
+             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
+             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\n\
+             capture = {{ head_pan = 0.5, head_tilt = -0.515 }}\n"
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn start_node(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_mmcgan"))
+        .arg("node")
+        .args(args)
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn stop(mut child: Child) -> (bool, String) {
+    // SIGINT, as Ctrl-C.
+    let _ = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break Some(s);
+        }
+        if t0.elapsed() > Duration::from_secs(10) {
+            let _ = child.kill();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut log = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut log);
+    }
+    (status.is_some_and(|s| s.success()), log)
+}
+
+#[test]
+fn node_answers_over_dds() {
+    if std::env::var_os(INNER).is_none() {
+        return in_netns("node_answers_over_dds");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let areas = live_config(dir.path());
+    let node = start_node(&[
+        "--ros-args",
+        "-r",
+        "__node:=placer",
+        "-r",
+        "instruction:=/speech/instruction",
+        "-p",
+        &format!("areas_file:={}", areas.display()),
+        "-p",
+        "max_frame_age_s:=2.0",
+        "-p",
+        "max_joint_age_s:=2.0",
+        "-p",
+        "diagnostics_period_s:=0.2",
+    ]);
+    let mut peer = Peer::new();
+    let instr: Publisher<String> =
+        peer.publisher("/speech/instruction", "std_msgs", "String", COMMANDS);
+    let depth: Publisher<Image> = peer.publisher(
+        "/head_rgbd_sensor/depth_registered/image_rect_raw",
+        "sensor_msgs",
+        "Image",
+        QosProfile::subscription_default(),
+    );
+    let joints: Publisher<JointState> =
+        peer.publisher("/joint_states", "sensor_msgs", "JointState", COMMANDS);
+    let answers = peer.subscription::<Answer>(
+        "/target_area_likelihood",
+        "mmcgan_msgs",
+        "TargetAreaLikelihoodArray",
+        COMMANDS,
+    );
+    let diags = peer.subscription::<DiagnosticArray>(
+        "/diagnostics",
+        "diagnostic_msgs",
+        "DiagnosticArray",
+        COMMANDS,
+    );
+
+    let node_ref = &peer.node;
+    let result = peer.rt.block_on(async {
+        tokio::time::timeout(Duration::from_secs(60), async {
+            instr.wait_for_subscription(node_ref).await;
+            answers.wait_for_publisher(node_ref).await;
+            let mut got = std::pin::pin!(answers.async_stream());
+            let mut next = async || got.next().await.unwrap().unwrap().0;
+
+            // 1. No live capture yet: partial, the live area listed as unscored.
+            instr
+                .async_publish("Put the book on the desk.".into())
+                .await
+                .unwrap();
+            let a = next().await;
+            assert_eq!(a.sequence, 1);
+            assert_eq!(a.status, Answer::STATUS_PARTIAL, "{}", a.message);
+            assert_eq!(a.unscored.len(), 1);
+            assert_eq!(a.unscored[0].area_id, "live-desk");
+
+            // 2. The head looks at the desk while frames arrive: captured live, the
+            // camera height from the kinematics.
+            depth.wait_for_subscription(node_ref).await;
+            joints.wait_for_subscription(node_ref).await;
+            let js = JointState {
+                name: vec![
+                    "arm_lift_joint".into(),
+                    "head_pan_joint".into(),
+                    "head_tilt_joint".into(),
+                ],
+                position: vec![0.2, 0.5, -0.515],
+                ..JointState::default()
+            };
+            for i in 0..10 {
+                joints.async_publish(js.clone()).await.unwrap();
+                depth
+                    .async_publish(depth_msg("desk-3-left.png", 100.0 + f64::from(i) * 0.1))
+                    .await
+                    .unwrap();
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+            instr
+                .async_publish("Put the book on the desk.".into())
+                .await
+                .unwrap();
+            let a = next().await;
+            assert_eq!(a.sequence, 2);
+            assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
+            let d = a.areas.iter().find(|t| t.area_id == "live-desk").unwrap();
+            assert!(d.live_capture);
+            assert_eq!(d.camera_height_source, Tal::SOURCE_DERIVED);
+            assert!(
+                (d.camera_height - mmcgan::geometry::hsr::camera_height(0.2, -0.515)).abs() < 1e-9
+            );
+            assert!(d.observation_stamp.sec >= 100);
+            assert_eq!(a.areas.iter().map(|t| t.rank).collect::<Vec<_>>(), [1, 2]);
+
+            // 3. Bad instructions get error answers, in order, one each.
+            let long = "put the cup on the table ".repeat(400);
+            for text in ["", "qqqz vvvx", long.as_str()] {
+                instr.async_publish(text.to_string()).await.unwrap();
+            }
+            for seq in 3..=5 {
+                let a = next().await;
+                assert_eq!(a.sequence, seq);
+                assert_eq!(a.status, Answer::STATUS_ERROR);
+                assert!(!a.message.is_empty());
+            }
+
+            // 4. A frame in a wrong encoding: reported on /diagnostics.
+            let mut bad = depth_msg("desk-3-left.png", 200.0);
+            bad.encoding = "rgb8".into();
+            depth.async_publish(bad).await.unwrap();
+            let mut dstream = std::pin::pin!(diags.async_stream());
+            let t0 = Instant::now();
+            loop {
+                let (d, _) = dstream.next().await.unwrap().unwrap();
+                let st: Vec<&DiagnosticStatus> = d
+                    .status
+                    .iter()
+                    .filter(|s| s.name == "placer: depth")
+                    .collect();
+                if st.first().is_some_and(|s| {
+                    s.level == DiagnosticStatus::ERROR && s.message.contains("rgb8")
+                }) {
+                    break;
+                }
+                assert!(
+                    t0.elapsed() < Duration::from_secs(10),
+                    "no diagnostics about the bad frame"
+                );
+            }
+            // 5. A burst of instructions: exactly one answer each.
+            for i in 0..20 {
+                instr
+                    .async_publish(format!("Place the cup {i} on the table."))
+                    .await
+                    .unwrap();
+            }
+            for seq in 6..26 {
+                let a = next().await;
+                assert_eq!(a.sequence, seq);
+                assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
+            }
+        })
+        .await
+    });
+    let (clean, log) = stop(node);
+    assert!(result.is_ok(), "timed out; node log:\n{log}");
+    assert!(clean, "the node did not exit cleanly on SIGINT:\n{log}");
+    assert!(log.contains("node /placer on DDS domain 17"), "{log}");
+    assert!(log.contains("captured live-desk"), "{log}");
+    assert!(
+        log.contains("shutting down after 25 instruction(s)"),
+        "{log}"
+    );
+}
+
+#[test]
+fn bad_configuration_stops_start_up_naming_the_file() {
+    // No DDS traffic: the node stops before it creates a participant.
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("areas.toml");
+    std::fs::write(
+        &bad,
+        "[[area]]\nid = \"x\"\nfurniture = \"table\"\ntarget_height = \"tall\"\n",
+    )
+    .unwrap();
+    let cases = [
+        (vec![format!("areas_file:={}", bad.display())], "areas.toml"),
+        (
+            vec!["models_dir:=/nonexistent/models".to_string()],
+            "/nonexistent/models",
+        ),
+        (vec!["max_frame_age_s:=-1".to_string()], "max_frame_age_s"),
+        (
+            vec!["no_such_parameter:=1".to_string()],
+            "no_such_parameter",
+        ),
+    ];
+    for (params, want) in cases {
+        let mut args = vec!["node".to_string(), "--ros-args".to_string()];
+        for p in params {
+            args.push("-p".into());
+            args.push(p);
+        }
+        let out = Command::new(env!("CARGO_BIN_EXE_mmcgan"))
+            .args(&args)
+            .current_dir(root())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(err.contains(want), "{want}: {err}");
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_mmcgan"))
+        .args(["node", "--ros-args", "--bogus"])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--bogus"));
+}
