@@ -1,0 +1,85 @@
+//! An independent DDS implementation (Eclipse Cyclone DDS, Python binding from PyPI)
+//! sends an instruction to `mmcgan node` and decodes the answer with types generated
+//! from msg/; the probabilities must equal the node logic's own. Runs in a private
+//! network namespace made by the test. `.ci/run` installs cyclonedds; elsewhere set
+//! MMCGAN_SKIP_INTEROP=1 to leave this test out.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::Instant;
+
+use mmcgan::model::predictor::Predictor;
+use mmcgan::node::config::AreasFile;
+use mmcgan::node::core::{Core, Settings};
+
+const INNER: &str = "MMCGAN_TEST_IN_NETNS";
+const TEXT: &str = "Put the cup on the table, please.";
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn cyclone_dds_peer_gets_the_ranked_answer() {
+    if std::env::var_os("MMCGAN_SKIP_INTEROP").is_some() {
+        eprintln!("MMCGAN_SKIP_INTEROP set: Cyclone DDS interop left out");
+        return;
+    }
+    if std::env::var_os(INNER).is_none() {
+        let probe = Command::new("python3").args(["-c", "import cyclonedds.domain"]).output();
+        assert!(
+            probe.is_ok_and(|o| o.status.success()),
+            "the Python Cyclone DDS binding is missing: pip install cyclonedds (or set MMCGAN_SKIP_INTEROP=1)"
+        );
+        let out = Command::new("timeout")
+            .args(["120", "unshare", "-rn", "sh", "-c", "ip link set lo up && exec \"$0\" \"$@\""])
+            .arg(std::env::current_exe().unwrap())
+            .args(["cyclone_dds_peer_gets_the_ranked_answer", "--exact", "--nocapture"])
+            .env(INNER, "1")
+            .output()
+            .unwrap();
+        let text = format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        assert!(out.status.success() && text.contains("1 passed"), "{text}");
+        return;
+    }
+    let mut node = Command::new(env!("CARGO_BIN_EXE_mmcgan"))
+        .args(["node", "--ros-args", "--log-level", "warn"])
+        .current_dir(root())
+        .env("ROS_DOMAIN_ID", "23")
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    let out = Command::new("timeout")
+        .args(["60", "python3"])
+        .arg(root().join("tests/interop/cyclone_instruct.py"))
+        .args([TEXT, "23"])
+        .output()
+        .unwrap();
+    let _ = Command::new("kill").args(["-INT", &node.id().to_string()]).status();
+    let _ = node.wait();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+
+    // The same instruction through the node logic in this process.
+    let areas = root().join("config/areas.toml");
+    let mut core = Core::new(
+        Predictor::load(&root().join("models")).unwrap(),
+        areas.clone(),
+        AreasFile::load(&areas).unwrap(),
+        Settings::default(),
+    )
+    .unwrap();
+    let want = core.on_instruction(Ok(TEXT.into()), 0.0, Instant::now());
+    assert_eq!(got["status"], 0);
+    assert_eq!(got["sequence"], 1);
+    let areas = got["areas"].as_array().unwrap();
+    assert_eq!(areas.len(), want.areas.len());
+    for (g, w) in areas.iter().zip(&want.areas) {
+        assert_eq!(g["id"], w.area_id.as_str());
+        assert_eq!(g["rank"], w.rank);
+        assert_eq!(g["class"], w.predicted_class);
+        for (gp, wp) in g["p"].as_array().unwrap().iter().zip(w.probabilities) {
+            assert!((gp.as_f64().unwrap() - f64::from(wp)).abs() < 1e-6, "{g} vs {w:?}");
+        }
+    }
+}
