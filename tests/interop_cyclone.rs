@@ -26,19 +26,36 @@ fn cyclone_dds_peer_gets_the_ranked_answer() {
         return;
     }
     if std::env::var_os(INNER).is_none() {
-        let probe = Command::new("python3").args(["-c", "import cyclonedds.domain"]).output();
+        let probe = Command::new("python3")
+            .args(["-c", "import cyclonedds.domain"])
+            .output();
         assert!(
             probe.is_ok_and(|o| o.status.success()),
             "the Python Cyclone DDS binding is missing: pip install cyclonedds (or set MMCGAN_SKIP_INTEROP=1)"
         );
         let out = Command::new("timeout")
-            .args(["120", "unshare", "-rn", "sh", "-c", "ip link set lo up && exec \"$0\" \"$@\""])
+            .args([
+                "120",
+                "unshare",
+                "-rn",
+                "sh",
+                "-c",
+                "ip link set lo up && exec \"$0\" \"$@\"",
+            ])
             .arg(std::env::current_exe().unwrap())
-            .args(["cyclone_dds_peer_gets_the_ranked_answer", "--exact", "--nocapture"])
+            .args([
+                "cyclone_dds_peer_gets_the_ranked_answer",
+                "--exact",
+                "--nocapture",
+            ])
             .env(INNER, "1")
             .output()
             .unwrap();
-        let text = format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        let text = format!(
+            "{}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
         assert!(out.status.success() && text.contains("1 passed"), "{text}");
         return;
     }
@@ -55,9 +72,15 @@ fn cyclone_dds_peer_gets_the_ranked_answer() {
         .args([TEXT, "23"])
         .output()
         .unwrap();
-    let _ = Command::new("kill").args(["-INT", &node.id().to_string()]).status();
+    let _ = Command::new("kill")
+        .args(["-INT", &node.id().to_string()])
+        .status();
     let _ = node.wait();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
 
     // The same instruction through the node logic in this process.
@@ -79,7 +102,10 @@ fn cyclone_dds_peer_gets_the_ranked_answer() {
         assert_eq!(g["rank"], w.rank);
         assert_eq!(g["class"], w.predicted_class);
         for (gp, wp) in g["p"].as_array().unwrap().iter().zip(w.probabilities) {
-            assert!((gp.as_f64().unwrap() - f64::from(wp)).abs() < 1e-6, "{g} vs {w:?}");
+            assert!(
+                (gp.as_f64().unwrap() - f64::from(wp)).abs() < 1e-6,
+                "{g} vs {w:?}"
+            );
         }
     }
 }
