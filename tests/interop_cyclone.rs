@@ -19,6 +19,32 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// A folder on PYTHONPATH holding cyclonedds: the one installed, or else a pinned
+/// copy installed from PyPI into target/pydeps (so `cargo test` needs no set-up).
+fn python_deps() -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/pydeps");
+    let probe = |extra: &PathBuf| {
+        Command::new("python3")
+            .args(["-c", "import cyclonedds.domain"])
+            .env("PYTHONPATH", extra)
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if probe(&dir) {
+        return dir;
+    }
+    let st = Command::new("python3")
+        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--target"])
+        .arg(&dir)
+        .arg("cyclonedds==11.0.1")
+        .status();
+    assert!(
+        st.is_ok_and(|s| s.success()) && probe(&dir),
+        "could not install the Python Cyclone DDS binding (pip install cyclonedds==11.0.1), or set MMCGAN_SKIP_INTEROP=1"
+    );
+    dir
+}
+
 #[test]
 fn cyclone_dds_peer_gets_the_ranked_answer() {
     if std::env::var_os("MMCGAN_SKIP_INTEROP").is_some() {
@@ -26,13 +52,7 @@ fn cyclone_dds_peer_gets_the_ranked_answer() {
         return;
     }
     if std::env::var_os(INNER).is_none() {
-        let probe = Command::new("python3")
-            .args(["-c", "import cyclonedds.domain"])
-            .output();
-        assert!(
-            probe.is_ok_and(|o| o.status.success()),
-            "the Python Cyclone DDS binding is missing: pip install cyclonedds (or set MMCGAN_SKIP_INTEROP=1)"
-        );
+        let pydeps = python_deps();
         let out = Command::new("timeout")
             .args([
                 "120",
@@ -49,6 +69,7 @@ fn cyclone_dds_peer_gets_the_ranked_answer() {
                 "--nocapture",
             ])
             .env(INNER, "1")
+            .env("PYTHONPATH", &pydeps)
             .output()
             .unwrap();
         let text = format!(
