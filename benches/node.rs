@@ -91,6 +91,16 @@ fn in_process() {
         "in process, 37 cached areas, instruction -> ranked answer",
         &mut v,
     );
+    // Where the time goes: the two sentence vectors alone (no area to score).
+    let mut v = Vec::new();
+    for i in 0..2000 {
+        let t0 = Instant::now();
+        core.predictor
+            .score(INSTRUCTIONS[i % 4], "The robot is holding the object.", &[])
+            .unwrap();
+        v.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    report("  of which the two PV-DM sentence vectors", &mut v);
 
     // Live capture: a 16UC1 frame message decoded, preprocessed and through E.
     let img = DepthImage::read_png(&root().join("config/observations/desk-3-left.png")).unwrap();

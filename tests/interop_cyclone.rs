@@ -34,7 +34,14 @@ fn python_deps() -> PathBuf {
         return dir;
     }
     let st = Command::new("python3")
-        .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--target"])
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--target",
+        ])
         .arg(&dir)
         .arg("cyclonedds==11.0.1")
         .status();
