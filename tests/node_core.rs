@@ -231,6 +231,15 @@ fn live_capture_follows_the_head() {
     // frame, accepted with a fresh one.
     let e = core.on_capture(Ok("live-shelf".into()), 10.0).unwrap_err();
     assert!(e.contains("s old"), "{e}");
+    // The answer says why the shelf is not scored.
+    let a = ask(&mut core, "Put the book on the desk.", 10.0);
+    let u = a
+        .unscored
+        .iter()
+        .find(|u| u.area_id == "live-shelf")
+        .unwrap();
+    assert_eq!(u.reason, UnscoredArea::REASON_BAD_OBSERVATION);
+    assert!(u.message.contains("s old"), "{}", u.message);
     assert!(
         core.on_capture(Ok("nowhere".into()), 10.0)
             .unwrap_err()

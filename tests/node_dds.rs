@@ -394,3 +394,184 @@ fn bad_configuration_stops_start_up_naming_the_file() {
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("--bogus"));
 }
+
+async fn call<Req, Resp>(
+    node: &Node,
+    client: &ros2_client::service::Client<Req, Resp>,
+    req: Req,
+) -> Resp
+where
+    Req: ros2_client::Message + 'static,
+    Resp: ros2_client::Message + 'static,
+{
+    client.wait_for_service(node).await;
+    let id = client.async_send_request(req).await.unwrap();
+    client.async_receive_response(id).await.unwrap()
+}
+
+#[test]
+fn sim_time_parameters_and_rosout() {
+    use ros2_client::rcl_interfaces::{
+        GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
+    };
+    use ros2_client::{Parameter, ParameterValue, ServiceMapping, ServiceTypeName};
+    if std::env::var_os(INNER).is_none() {
+        return in_netns("sim_time_parameters_and_rosout");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let params = dir.path().join("params.yaml");
+    std::fs::write(
+        &params,
+        "/**:\n  ros__parameters:\n    use_sim_time: true\n\
+         target_area_node:\n  ros__parameters:\n    default_context: The robot is holding the cup.\n",
+    )
+    .unwrap();
+    let node = start_node(&["--ros-args", "--params-file", params.to_str().unwrap()]);
+    let mut peer = Peer::new();
+    let instr: Publisher<String> = peer.publisher("/instruction", "std_msgs", "String", COMMANDS);
+    let clock: Publisher<mmcgan::ros::msgs::Clock> = peer.publisher(
+        "/clock",
+        "rosgraph_msgs",
+        "Clock",
+        QosProfile::subscription_default(),
+    );
+    let answers = peer.subscription::<Answer>(
+        "/target_area_likelihood",
+        "mmcgan_msgs",
+        "TargetAreaLikelihoodArray",
+        COMMANDS,
+    );
+    let rosout = peer.subscription::<ros2_client::Log>(
+        "/rosout",
+        "rcl_interfaces",
+        "Log",
+        QosProfile {
+            history: History::KeepLast { depth: 1000 },
+            ..QosProfile::subscription_default()
+        },
+    );
+    let sq = QosProfile::publisher_default().history(History::KeepLast { depth: 1 });
+    let get = peer
+        .node
+        .create_client::<GetParametersRequest, GetParametersResponse>(
+            ServiceMapping::Enhanced,
+            &Name::new("/target_area_node", "get_parameters").unwrap(),
+            &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
+            sq.clone(),
+            sq.clone(),
+        )
+        .unwrap();
+    let set = peer
+        .node
+        .create_client::<SetParametersRequest, SetParametersResponse>(
+            ServiceMapping::Enhanced,
+            &Name::new("/target_area_node", "set_parameters").unwrap(),
+            &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
+            sq.clone(),
+            sq,
+        )
+        .unwrap();
+    let node_ref = &peer.node;
+    let result = peer.rt.block_on(async {
+        tokio::time::timeout(Duration::from_secs(60), async {
+            instr.wait_for_subscription(node_ref).await;
+            answers.wait_for_publisher(node_ref).await;
+            clock.wait_for_subscription(node_ref).await;
+            let mut got = std::pin::pin!(answers.async_stream());
+            // Sim time: the answer is stamped with /clock's time.
+            for _ in 0..5 {
+                clock
+                    .async_publish(mmcgan::ros::msgs::Clock {
+                        clock: time_from_secs(1234.5),
+                    })
+                    .await
+                    .unwrap();
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+            instr
+                .async_publish("Put the cup on the table.".into())
+                .await
+                .unwrap();
+            let (a, _) = got.next().await.unwrap().unwrap();
+            assert_eq!(
+                (a.header.stamp.sec, a.header.stamp.nanosec),
+                (1234, 500_000_000)
+            );
+            assert!(a.context_defaulted);
+            assert_eq!(a.context, "The robot is holding the cup.");
+
+            // Parameter services: read, a refused set, an accepted set that applies.
+            let r = call(
+                node_ref,
+                &get,
+                GetParametersRequest {
+                    names: vec!["default_context".into(), "use_sim_time".into()],
+                },
+            )
+            .await;
+            let vals: Vec<ParameterValue> =
+                r.values.into_iter().map(ParameterValue::from).collect();
+            assert_eq!(
+                vals,
+                [
+                    ParameterValue::String("The robot is holding the cup.".into()),
+                    ParameterValue::Boolean(true)
+                ]
+            );
+            let bad = Parameter {
+                name: "max_frame_age_s".into(),
+                value: ParameterValue::Double(-1.0),
+            };
+            let r = call(
+                node_ref,
+                &set,
+                SetParametersRequest {
+                    parameter: vec![bad.into()],
+                },
+            )
+            .await;
+            assert!(!r.results[0].successful);
+            assert!(
+                r.results[0].reason.contains("positive"),
+                "{}",
+                r.results[0].reason
+            );
+            let good = Parameter {
+                name: "default_context".into(),
+                value: ParameterValue::String("The robot is holding the bottle.".into()),
+            };
+            let r = call(
+                node_ref,
+                &set,
+                SetParametersRequest {
+                    parameter: vec![good.into()],
+                },
+            )
+            .await;
+            assert!(r.results[0].successful, "{}", r.results[0].reason);
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            instr
+                .async_publish("Put the cup on the table.".into())
+                .await
+                .unwrap();
+            let (a, _) = got.next().await.unwrap().unwrap();
+            assert_eq!(a.sequence, 2);
+            assert_eq!(a.context, "The robot is holding the bottle.");
+
+            // The node's log reaches /rosout.
+            let mut logs = std::pin::pin!(rosout.async_stream());
+            loop {
+                let (l, _) = logs.next().await.unwrap().unwrap();
+                if l.name() == "target_area_node" && l.get_msg().contains("instruction #2") {
+                    break;
+                }
+            }
+        })
+        .await
+    });
+    let (clean, log) = stop(node);
+    assert!(result.is_ok(), "timed out; node log:\n{log}");
+    assert!(clean, "{log}");
+    assert!(log.contains("use_sim_time: following /clock"), "{log}");
+    assert!(log.contains("parameter default_context"), "{log}");
+}

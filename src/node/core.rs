@@ -444,7 +444,13 @@ impl Core {
                     .collect::<Vec<_>>()
                     .join(", ")
             )),
-            Some(i) => self.capture(i, now),
+            Some(i) => {
+                let r = self.capture(i, now);
+                if let Err(e) = &r {
+                    self.areas[i].last_error = Some(e.clone());
+                }
+                r
+            }
         };
         match &r {
             Ok(()) => {}
@@ -474,6 +480,7 @@ impl Core {
                 && let Err(e) = self.capture(i, now)
             {
                 let msg = format!("live capture of {}: {e}", self.areas[i].spec.id);
+                self.areas[i].last_error = Some(e);
                 self.stats.capture_last_error = Some(msg.clone());
                 self.log_throttled(&format!("capture {i}"), now, msg);
             }
