@@ -660,6 +660,11 @@ impl Core {
         for a in &self.areas {
             if a.observation.is_none() {
                 let (reason, message) = match &a.last_error {
+                    // Capture's missing-input errors all start "no ": the area was not
+                    // seen; the others refused what was seen (stale, no plane, ...).
+                    Some(e) if e.starts_with("no ") => {
+                        (UnscoredArea::REASON_NO_OBSERVATION, e.clone())
+                    }
                     Some(e) => (UnscoredArea::REASON_BAD_OBSERVATION, e.clone()),
                     None => (
                         UnscoredArea::REASON_NO_OBSERVATION,
