@@ -356,3 +356,46 @@ fn an_areas_file_with_nothing_valid() {
         a.message
     );
 }
+
+#[test]
+fn markers_for_areas_with_a_pose() {
+    use mmcgan::ros::msgs::Marker;
+    let dir = tempfile::tempdir().unwrap();
+    let obs = root().join("config/observations/table-1-near-left.png");
+    let p = dir.path().join("areas.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.72\n\
+             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
+             pose = {{ x = 1.0, y = 2.0, z = 0.72 }}\n\
+             [[area]]\nid = \"live\"\nfurniture = \"desk\"\ntarget_height = 0.74\n\
+             capture = {{ head_pan = 0.5, head_tilt = -0.5 }}\npose = {{ frame = \"odom\", x = 0.0, y = 1.0, z = 0.74 }}\n"
+        ),
+    )
+    .unwrap();
+    let mut core = core_with(&p);
+    let a = ask(&mut core, "Put the cup on the table.", 5.0);
+    let m = mmcgan::node::markers::markers(&a, &core.areas).unwrap();
+    assert_eq!(m.markers.len(), 5);
+    assert_eq!(m.markers[0].action, Marker::DELETEALL);
+    let cube = &m.markers[1];
+    assert_eq!(
+        (cube.type_, cube.header.frame_id.as_str()),
+        (Marker::CUBE, "map")
+    );
+    assert_eq!((cube.pose.position.x, cube.pose.position.y), (1.0, 2.0));
+    let s = a.areas[0].binarised_score;
+    assert!((cube.color.g - s).abs() < 1e-6 && (cube.color.r - (1.0 - s)).abs() < 1e-6);
+    assert!(
+        m.markers[2].text.starts_with("#1 t"),
+        "{}",
+        m.markers[2].text
+    );
+    assert_eq!(m.markers[3].header.frame_id, "odom");
+    assert!(m.markers[4].text.contains("not scored"));
+    // No poses, no markers.
+    let mut plain = core_with(&root().join("config/areas.toml"));
+    let a = ask(&mut plain, "Put the cup on the table.", 5.0);
+    assert!(mmcgan::node::markers::markers(&a, &plain.areas).is_none());
+}

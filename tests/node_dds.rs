@@ -146,6 +146,7 @@ fn live_config(dir: &Path) -> PathBuf {
         format!(
             "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\n\
              observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
+             pose = {{ x = 1.5, y = 0.0, z = 0.72 }}\n\
              [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\n\
              capture = {{ head_pan = 0.5, head_tilt = -0.515 }}\n"
         ),
@@ -227,6 +228,12 @@ fn node_answers_over_dds() {
         "TargetAreaLikelihoodArray",
         COMMANDS,
     );
+    let markers = peer.subscription::<mmcgan::ros::msgs::MarkerArray>(
+        "/target_area_markers",
+        "visualization_msgs",
+        "MarkerArray",
+        COMMANDS,
+    );
     let diags = peer.subscription::<DiagnosticArray>(
         "/diagnostics",
         "diagnostic_msgs",
@@ -239,6 +246,7 @@ fn node_answers_over_dds() {
         tokio::time::timeout(Duration::from_secs(60), async {
             instr.wait_for_subscription(node_ref).await;
             answers.wait_for_publisher(node_ref).await;
+            markers.wait_for_publisher(node_ref).await;
             let mut got = std::pin::pin!(answers.async_stream());
             let mut next = async || got.next().await.unwrap().unwrap().0;
 
@@ -252,6 +260,11 @@ fn node_answers_over_dds() {
             assert_eq!(a.status, Answer::STATUS_PARTIAL, "{}", a.message);
             assert_eq!(a.unscored.len(), 1);
             assert_eq!(a.unscored[0].area_id, "live-desk");
+            // RViz markers for the area with a pose: clear, box, label.
+            let mut ms = std::pin::pin!(markers.async_stream());
+            let (m, _) = ms.next().await.unwrap().unwrap();
+            assert_eq!(m.markers.len(), 3);
+            assert!(m.markers[2].text.contains("fixed"), "{}", m.markers[2].text);
 
             // 2. The head looks at the desk while frames arrive: captured live, the
             // camera height from the kinematics.

@@ -17,8 +17,8 @@ use mmcgan::node::core::{Core, Level, Settings};
 use mmcgan::ros::args::{ParamValue, RosArgs};
 use mmcgan::ros::dds;
 use mmcgan::ros::msgs::{
-    Clock, DiagnosticArray, Float64, Image, JointState, TargetAreaLikelihoodArray, secs_of,
-    time_from_secs,
+    Clock, DiagnosticArray, Float64, Image, JointState, MarkerArray, TargetAreaLikelihoodArray,
+    secs_of, time_from_secs,
 };
 
 use crate::cli::NodeArgs;
@@ -278,6 +278,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let t_capture = topic("~/capture")?;
     let t_answer = topic("/target_area_likelihood")?;
     let t_diag = topic("/diagnostics")?;
+    let t_markers = topic("/target_area_markers")?;
     let t_clock = topic("/clock")?;
 
     let ctx = dds::context().map_err(|e| anyhow!(e))?;
@@ -412,6 +413,21 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let answers: Publisher<TargetAreaLikelihoodArray> = node
         .create_publisher(&answer_topic, None)
         .map_err(|e| anyhow!("publishing {t_answer}: {e:?}"))?;
+    let markers: Option<Publisher<MarkerArray>> =
+        if core.areas.iter().any(|a| a.spec.pose.is_some()) {
+            let t = make(
+                &mut node,
+                &t_markers,
+                dds::markers_type(),
+                &dds::DIAGNOSTICS,
+            )?;
+            Some(
+                node.create_publisher(&t, None)
+                    .map_err(|e| anyhow!("publishing {t_markers}: {e:?}"))?,
+            )
+        } else {
+            None
+        };
     let diag_topic = make(
         &mut node,
         &t_diag,
@@ -485,7 +501,14 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             "listening: instructions {t_instruction}, context {t_context} (default {:?} until one arrives), capture requests {t_capture}",
             core.settings.default_context
         ),
-        format!("publishing: {t_answer} (mmcgan_msgs/TargetAreaLikelihoodArray), {t_diag}"),
+        format!(
+            "publishing: {t_answer} (mmcgan_msgs/TargetAreaLikelihoodArray), {t_diag}{}",
+            if markers.is_some() {
+                format!(", {t_markers} (visualization_msgs/MarkerArray)")
+            } else {
+                String::new()
+            }
+        ),
     ] {
         logger.log(Level::Info, start, &line);
     }
@@ -540,6 +563,16 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             }
             Some(Event::Instruction(text, received)) => {
                 let ans = core.on_instruction(text, t, received);
+                if let (Some(p), Some(m)) =
+                    (&markers, mmcgan::node::markers::markers(&ans, &core.areas))
+                    && let Err(e) = p.publish(m)
+                {
+                    logger.log(
+                        Level::Warn,
+                        t,
+                        &format!("publishing {t_markers} failed: {e:?}"),
+                    );
+                }
                 if let Err(e) = answers.publish(ans) {
                     logger.log(
                         Level::Error,

@@ -62,6 +62,23 @@ pub struct AreaSpec {
     pub target_height: TargetHeight,
     pub observation: Option<ObservationSpec>,
     pub capture: Option<CaptureSpec>,
+    /// Where the area is, for RViz markers (optional).
+    pub pose: Option<PoseSpec>,
+}
+
+/// The centre of an area's surface in a fixed frame.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    #[serde(default = "default_frame")]
+    pub frame: String,
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+}
+
+fn default_frame() -> String {
+    "map".into()
 }
 
 /// A depth image taken earlier, with the camera pose it was taken from.
@@ -151,6 +168,17 @@ impl AreasFile {
                         format!("{} is not a file", o.depth.display()),
                     ));
                 }
+            }
+            if let Some(p) = &a.pose
+                && !(p.x.is_finite()
+                    && p.y.is_finite()
+                    && p.z.is_finite()
+                    && !p.frame.trim().is_empty())
+            {
+                return Err(err(
+                    key("pose"),
+                    "x, y, z must be finite and frame non-empty".into(),
+                ));
             }
             if let Some(c) = &a.capture
                 && !(c.head_pan.is_finite() && c.head_tilt.is_finite())

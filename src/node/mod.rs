@@ -3,4 +3,5 @@
 
 pub mod config;
 pub mod core;
+pub mod markers;
 pub mod plane;

@@ -76,6 +76,9 @@ pub fn clock_type() -> MessageTypeName {
 pub fn diagnostics_type() -> MessageTypeName {
     MessageTypeName::new("diagnostic_msgs", "DiagnosticArray")
 }
+pub fn markers_type() -> MessageTypeName {
+    MessageTypeName::new("visualization_msgs", "MarkerArray")
+}
 pub fn answer_type() -> MessageTypeName {
     MessageTypeName::new(super::msgs::PACKAGE, "TargetAreaLikelihoodArray")
 }

@@ -11,7 +11,8 @@ pub use ros2_interfaces_jazzy::diagnostic_msgs::msg::{
 };
 pub use ros2_interfaces_jazzy::rosgraph_msgs::msg::Clock;
 pub use ros2_interfaces_jazzy::sensor_msgs::msg::{Image, JointState};
-pub use ros2_interfaces_jazzy::std_msgs::msg::{Float64, Header};
+pub use ros2_interfaces_jazzy::std_msgs::msg::{ColorRGBA, Float64, Header};
+pub use ros2_interfaces_jazzy::visualization_msgs::msg::{Marker, MarkerArray};
 
 /// The ROS package the messages belong to (the DDS type name is
 /// `mmcgan_msgs::msg::dds_::TargetAreaLikelihoodArray_`).
