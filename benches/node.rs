@@ -130,6 +130,34 @@ fn in_process() {
         v.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     report("capture: decode 640x480 16UC1", &mut vdecode);
+    let m = mmcgan::depth::Metres::from_image_msg(
+        "16UC1", msg.width, msg.height, msg.step, false, &msg.data,
+    )
+    .unwrap();
+    let cfg = *core.predictor.extractor_config();
+    let meta = mmcgan::model::extractor::Meta {
+        camera_height_m: 1.1,
+        target_height_m: 0.74,
+        camera_angle_rad: -0.5,
+    };
+    let (mut vp, mut vi, mut ve) = (Vec::new(), Vec::new(), Vec::new());
+    for _ in 0..300 {
+        let t0 = Instant::now();
+        std::hint::black_box(cfg.preprocess.apply(&m));
+        vp.push(t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = Instant::now();
+        let input = mmcgan::model::extractor::VisualInput::new(&cfg, &m, meta).unwrap();
+        vi.push(t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = Instant::now();
+        std::hint::black_box(core.predictor.extractor.features(&[&input]).unwrap());
+        ve.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    report("capture: preprocess alone", &mut vp);
+    report(
+        "capture: network input (checks, preprocess, channels-last)",
+        &mut vi,
+    );
+    report("capture: extractor forward", &mut ve);
     report("capture: decode + preprocess + extractor (x_v)", &mut v);
 }
 

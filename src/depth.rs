@@ -306,22 +306,37 @@ impl Preprocess {
         let span = (self.z_far - self.z_near).max(1e-6);
         let mut out = vec![0.0f32; 2 * ow * oh];
         let (depth, valid) = out.split_at_mut(ow * oh);
+        // Row by row into one accumulator per block, without branches, so the inner
+        // loop vectorises (a capture decodes and preprocesses every frame it takes).
+        // The additions keep the order of a block-by-block loop (rows, then pixels),
+        // so the planes are bit-identical to what the shipped models were trained on.
+        let (mut sum, mut cnt) = (vec![0.0f32; ow], vec![0u32; ow]);
+        let (mut rv, mut rc) = (vec![0.0f32; ow * p], vec![0u32; ow * p]);
         for by in 0..oh {
-            for bx in 0..ow {
-                let (mut sum, mut n) = (0.0f32, 0u32);
-                for y in by * p..(by + 1) * p {
-                    for &z in &m.data[y * w + bx * p..y * w + (bx + 1) * p] {
-                        if !z.is_nan() {
-                            sum += ((z - self.z_near) / span).clamp(0.0, 1.0);
-                            n += 1;
-                        }
+            sum.fill(0.0);
+            cnt.fill(0);
+            for y in by * p..(by + 1) * p {
+                // Element-wise first (vectorises), then the per-block additions.
+                let row = &m.data[y * w..y * w + ow * p];
+                for ((z, v), c) in row.iter().zip(rv.iter_mut()).zip(rc.iter_mut()) {
+                    let ok = !z.is_nan();
+                    let n = ((z - self.z_near) / span).clamp(0.0, 1.0);
+                    *v = if ok { n } else { 0.0 };
+                    *c = u32::from(ok);
+                }
+                for (bx, (s, c)) in sum.iter_mut().zip(cnt.iter_mut()).enumerate() {
+                    for k in bx * p..(bx + 1) * p {
+                        *s += rv[k];
+                        *c += rc[k];
                     }
                 }
+            }
+            for bx in 0..ow {
                 let i = by * ow + bx;
-                if n > 0 {
-                    depth[i] = sum / n as f32;
+                if cnt[bx] > 0 {
+                    depth[i] = sum[bx] / cnt[bx] as f32;
                 }
-                valid[i] = n as f32 / (p * p) as f32;
+                valid[i] = cnt[bx] as f32 / (p * p) as f32;
             }
         }
         out
@@ -390,6 +405,62 @@ mod tests {
             Metres::from_image_msg("32FC1", 1, 1, 4, false, &nan),
             Err(DepthError::NoValidPixels { .. })
         ));
+    }
+
+    /// The block-by-block loop the shipped models were trained with; the fast path
+    /// must give the same bits.
+    fn preprocess_reference(pp: &Preprocess, m: &Metres) -> Vec<f32> {
+        let p = pp.pool as usize;
+        let (ow, oh) = pp.output_size(m.width, m.height);
+        let (ow, oh, w) = (ow as usize, oh as usize, m.width as usize);
+        let span = (pp.z_far - pp.z_near).max(1e-6);
+        let mut out = vec![0.0f32; 2 * ow * oh];
+        for by in 0..oh {
+            for bx in 0..ow {
+                let (mut sum, mut n) = (0.0f32, 0u32);
+                for y in by * p..(by + 1) * p {
+                    for &z in &m.data[y * w + bx * p..y * w + (bx + 1) * p] {
+                        if !z.is_nan() {
+                            sum += ((z - pp.z_near) / span).clamp(0.0, 1.0);
+                            n += 1;
+                        }
+                    }
+                }
+                if n > 0 {
+                    out[by * ow + bx] = sum / n as f32;
+                }
+                out[ow * oh + by * ow + bx] = n as f32 / (p * p) as f32;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn fast_preprocessing_is_bit_identical() {
+        let mut rng = crate::rng::Rng::new(7);
+        let (w, h) = (642u32, 483u32);
+        let data = (0..w * h)
+            .map(|_| {
+                if rng.uniform() < 0.2 {
+                    f32::NAN
+                } else {
+                    (0.2 + 5.0 * rng.uniform()) as f32
+                }
+            })
+            .collect();
+        let m = Metres {
+            width: w,
+            height: h,
+            data,
+        };
+        let got = Preprocess::XTION.apply(&m);
+        let want = preprocess_reference(&Preprocess::XTION, &m);
+        assert_eq!(got.len(), want.len());
+        assert!(
+            got.iter()
+                .zip(&want)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
     }
 
     #[test]

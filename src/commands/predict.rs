@@ -30,6 +30,8 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
         "probabilities": {"A1": probs[0], "A2": probs[1], "A3": probs[2], "A4": probs[3]},
         "predicted": format!("A{}", class + 1),
         "binarised_score": probs[0] + probs[1],
+        // E's own head, a diagnostic (D decides); reference scripts compare it.
+        "extractor_probabilities": area.extractor_probs,
         "instruction": s.instruction,
         "context": s.context,
         "meta": meta,
