@@ -140,7 +140,7 @@ fn in_process() {
         target_height_m: 0.74,
         camera_angle_rad: -0.5,
     };
-    let (mut vp, mut vi, mut ve) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut vp, mut vi, mut ve, mut vf) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..300 {
         let t0 = Instant::now();
         std::hint::black_box(cfg.preprocess.apply(&m));
@@ -151,14 +151,27 @@ fn in_process() {
         let t0 = Instant::now();
         std::hint::black_box(core.predictor.extractor.features(&[&input]).unwrap());
         ve.push(t0.elapsed().as_secs_f64() * 1e3);
+        let t0 = Instant::now();
+        std::hint::black_box(core.predictor.frozen.features(&input).unwrap());
+        vf.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     report("capture: preprocess alone", &mut vp);
     report(
         "capture: network input (checks, preprocess, channels-last)",
         &mut vi,
     );
-    report("capture: extractor forward", &mut ve);
-    report("capture: decode + preprocess + extractor (x_v)", &mut v);
+    report(
+        "capture: extractor forward, candle (the training path)",
+        &mut ve,
+    );
+    report(
+        "capture: extractor forward, frozen (the node's path)",
+        &mut vf,
+    );
+    report(
+        "capture: decode + preprocess + frozen extractor (x_v), as the node does",
+        &mut v,
+    );
 }
 
 const COMMANDS: QosProfile = QosProfile {

@@ -399,3 +399,40 @@ fn markers_for_areas_with_a_pose() {
     let a = ask(&mut plain, "Put the cup on the table.", 5.0);
     assert!(mmcgan::node::markers::markers(&a, &plain.areas).is_none());
 }
+
+/// The frozen (candle-free) extractor the node captures with gives the shipped E's
+/// x_v: the same numbers as the candle forward used in training and evaluation.
+#[test]
+fn frozen_extractor_equals_candle_on_the_shipped_model() {
+    use mmcgan::model::extractor::{Meta, VisualInput};
+    let p = Predictor::load(&root().join("models")).unwrap();
+    let areas = AreasFile::load(&root().join("config/areas.toml")).unwrap();
+    for a in &areas.areas {
+        let o = a.observation.as_ref().unwrap();
+        let img = DepthImage::read_png(&o.depth).unwrap();
+        let meta = Meta {
+            camera_height_m: o.camera_height,
+            target_height_m: 0.7,
+            camera_angle_rad: o.camera_angle,
+        };
+        let input = VisualInput::new(p.extractor_config(), &img.to_metres(), meta).unwrap();
+        let (xv, probs) = p.extractor.features(&[&input]).unwrap();
+        let (xv2, probs2) = p.frozen.features(&input).unwrap();
+        let scale = xv.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+        assert!(
+            xv.iter()
+                .zip(&xv2)
+                .all(|(a, b)| (a - b).abs() <= 1e-4 * scale),
+            "{}",
+            a.id
+        );
+        assert!(
+            probs
+                .iter()
+                .zip(&probs2)
+                .all(|(a, b)| (a - b).abs() <= 1e-5),
+            "{}",
+            a.id
+        );
+    }
+}

@@ -173,6 +173,24 @@ pub struct Extractor {
 
 pub const EXTRACTOR_KIND: &str = "mmcgan-extractor";
 
+type Pair<'a> = (&'a candle_core::Var, &'a candle_core::Var);
+
+/// Borrowed weights of E, layer by layer.
+pub(crate) struct Layers<'a> {
+    pub conv: Vec<Pair<'a>>,
+    pub fc4: Pair<'a>,
+    pub fc5: Pair<'a>,
+    /// gamma, beta, running mean, running variance.
+    pub bn: (
+        &'a candle_core::Var,
+        &'a candle_core::Var,
+        &'a candle_core::Var,
+        &'a candle_core::Var,
+    ),
+    pub fc6: Pair<'a>,
+    pub out: Pair<'a>,
+}
+
 impl Extractor {
     pub fn new(config: ExtractorConfig, seed: u64) -> Result<Self, ModelError> {
         let mut rng = Rng::for_stream(seed, &[0xE]);
@@ -271,6 +289,23 @@ impl Extractor {
             Tensor::from_vec(planes, (n, h, w, 2), &Device::Cpu)?,
             Tensor::from_vec(meta, (n, 3), &Device::Cpu)?,
         ))
+    }
+
+    /// The weights of each layer, for [`super::frozen::FrozenExtractor`].
+    pub(crate) fn layers(&self) -> Layers<'_> {
+        Layers {
+            conv: self.conv.iter().map(|c| (&c.w, &c.b)).collect(),
+            fc4: (&self.fc4.w, &self.fc4.b),
+            fc5: (&self.fc5.w, &self.fc5.b),
+            bn: (
+                &self.bn5.gamma,
+                &self.bn5.beta,
+                &self.bn5.running_mean,
+                &self.bn5.running_var,
+            ),
+            fc6: (&self.fc6.w, &self.fc6.b),
+            out: (&self.out.w, &self.out.b),
+        }
     }
 
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {

@@ -2,6 +2,7 @@
 //! CNN, the generator and the discriminators, their training and the inference API.
 
 pub mod extractor;
+pub mod frozen;
 pub mod gan;
 pub mod layers;
 pub mod params;

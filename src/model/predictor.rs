@@ -12,6 +12,7 @@ use sha2::{Digest, Sha256};
 use super::extractor::{
     Extractor, ExtractorConfig, ExtractorHistory, ExtractorTraining, Meta, VisualInput,
 };
+use super::frozen::FrozenExtractor;
 use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Method};
 use crate::dataset::generate::hex;
 use crate::depth::Metres;
@@ -196,6 +197,8 @@ pub struct Predictor {
     pub manifest: ModelManifest,
     pub pvdm: Pvdm,
     pub extractor: Extractor,
+    /// The same E without candle, for one observation at a time (captures).
+    pub frozen: FrozenExtractor,
     pub discriminator: Discriminator,
 }
 
@@ -231,11 +234,13 @@ impl Predictor {
                 c.inputs.dim(block)
             )));
         }
+        let frozen = FrozenExtractor::new(&extractor)?;
         Ok(Self {
             dir: dir.to_path_buf(),
             manifest,
             pvdm,
             extractor,
+            frozen,
             discriminator,
         })
     }
@@ -247,10 +252,10 @@ impl Predictor {
     /// x_v of an observation (frame in metres, NaN = no data).
     pub fn area_feature(&self, frame: &Metres, meta: Meta) -> Result<AreaFeature, ModelError> {
         let input = VisualInput::new(&self.extractor.config, frame, meta)?;
-        let (x_v, p) = self.extractor.features(&[&input])?;
+        let (x_v, extractor_probs) = self.frozen.features(&input)?;
         Ok(AreaFeature {
             x_v,
-            extractor_probs: [p[0], p[1], p[2], p[3]],
+            extractor_probs,
         })
     }
 
