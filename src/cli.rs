@@ -37,6 +37,18 @@ pub enum Command {
     /// Send an instruction to a running node over DDS, wait for its answer and print
     /// the ranking (no ROS install needed).
     Instruct(InstructArgs),
+    /// rosbag2 bags (directory with metadata.yaml and MCAP files).
+    #[command(subcommand)]
+    Bag(BagCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BagCommand {
+    /// Topics, types, counts and duration of a bag, as `ros2 bag info` prints them.
+    Info {
+        /// The bag directory.
+        bag: PathBuf,
+    },
 }
 
 #[derive(Debug, Args)]

@@ -1,5 +1,6 @@
 //! One module per verb; each exposes `run(args)`.
 
+pub mod bag;
 pub mod dataset;
 pub mod eval;
 pub mod instruct;
@@ -19,5 +20,6 @@ pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
         Command::Predict(a) => predict::run(a),
         Command::Node(a) => node::run(a, ros_args),
         Command::Instruct(a) => instruct::run(a, ros_args),
+        Command::Bag(c) => bag::run(c),
     }
 }

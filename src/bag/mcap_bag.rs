@@ -1,0 +1,507 @@
+//! Writing and reading rosbag2 directories with MCAP storage.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+use yaml_rust2::{Yaml, YamlLoader};
+
+#[derive(Debug, Error)]
+pub enum BagError {
+    #[error("{path}: {why}")]
+    Io { path: PathBuf, why: String },
+    #[error("{path}: metadata.yaml: {why}")]
+    Metadata { path: PathBuf, why: String },
+    #[error("{path}: MCAP: {why}")]
+    Mcap { path: PathBuf, why: String },
+    #[error("{path}: {why}")]
+    Mismatch { path: PathBuf, why: String },
+    #[error("bag {path}: {why}")]
+    Usage { path: PathBuf, why: String },
+}
+
+/// A topic of a bag, as `metadata.yaml` lists it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TopicInfo {
+    pub name: String,
+    pub type_name: String,
+    pub serialization_format: String,
+    /// The YAML list of offered QoS profiles ("[]" when none were recorded).
+    pub offered_qos_profiles: String,
+    pub message_count: u64,
+}
+
+/// One message: topic index into [`BagInfo::topics`], receive time (ns since the
+/// epoch) and its CDR bytes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RawMessage {
+    pub topic: usize,
+    pub log_time_ns: u64,
+    pub data: Vec<u8>,
+}
+
+/// What `ros2 bag info` prints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BagInfo {
+    pub dir: PathBuf,
+    pub storage: String,
+    pub files: Vec<PathBuf>,
+    pub start_ns: u64,
+    pub duration_ns: u64,
+    pub message_count: u64,
+    pub topics: Vec<TopicInfo>,
+    pub ros_distro: String,
+}
+
+impl std::fmt::Display for BagInfo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let size: u64 = self
+            .files
+            .iter()
+            .filter_map(|p| std::fs::metadata(self.dir.join(p)).ok())
+            .map(|m| m.len())
+            .sum();
+        writeln!(
+            f,
+            "Files:             {}",
+            self.files
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )?;
+        writeln!(f, "Bag size:          {:.1} KiB", size as f64 / 1024.0)?;
+        writeln!(f, "Storage id:        {}", self.storage)?;
+        writeln!(f, "ROS distro:        {}", self.ros_distro)?;
+        writeln!(
+            f,
+            "Duration:          {:.9}s",
+            self.duration_ns as f64 * 1e-9
+        )?;
+        writeln!(
+            f,
+            "Start:             {:.9} (s since the epoch)",
+            self.start_ns as f64 * 1e-9
+        )?;
+        writeln!(
+            f,
+            "End:               {:.9}",
+            (self.start_ns + self.duration_ns) as f64 * 1e-9
+        )?;
+        writeln!(f, "Messages:          {}", self.message_count)?;
+        write!(f, "Topic information:")?;
+        for (i, t) in self.topics.iter().enumerate() {
+            let lead = if i == 0 { " " } else { "\n                   " };
+            write!(
+                f,
+                "{lead}Topic: {} | Type: {} | Count: {} | Serialization Format: {}",
+                t.name, t.type_name, t.message_count, t.serialization_format
+            )?;
+        }
+        writeln!(f)
+    }
+}
+
+/// Writes a bag directory: one MCAP file, then `metadata.yaml` on [`finish`].
+pub struct BagWriter {
+    dir: PathBuf,
+    file: PathBuf,
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    topics: Vec<(TopicInfo, u16)>,
+    start: Option<u64>,
+    end: u64,
+}
+
+impl BagWriter {
+    /// Creates `dir`, which must not exist (as `ros2 bag record -o` refuses).
+    pub fn create(dir: &Path) -> Result<Self, BagError> {
+        if dir.exists() {
+            return Err(BagError::Usage {
+                path: dir.to_path_buf(),
+                why: "already exists".into(),
+            });
+        }
+        let io = |e: std::io::Error| BagError::Io {
+            path: dir.to_path_buf(),
+            why: e.to_string(),
+        };
+        std::fs::create_dir_all(dir).map_err(io)?;
+        let stem = dir
+            .file_name()
+            .map_or("bag".to_string(), |n| n.to_string_lossy().into_owned());
+        let file = PathBuf::from(format!("{stem}_0.mcap"));
+        let f = File::create(dir.join(&file)).map_err(io)?;
+        let writer = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(format!("mmcgan {}", env!("CARGO_PKG_VERSION")))
+            .compression(Some(mcap::Compression::Zstd))
+            .create(BufWriter::new(f))
+            .map_err(|e| BagError::Mcap {
+                path: dir.join(&file),
+                why: e.to_string(),
+            })?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            file,
+            writer: Some(writer),
+            topics: Vec::new(),
+            start: None,
+            end: 0,
+        })
+    }
+
+    fn mcap_err(&self, e: impl std::fmt::Display) -> BagError {
+        BagError::Mcap {
+            path: self.dir.join(&self.file),
+            why: e.to_string(),
+        }
+    }
+
+    /// Adds a topic of a type [`super::schemas::schema`] knows; returns its index.
+    pub fn add_topic(
+        &mut self,
+        name: &str,
+        type_name: &str,
+        offered_qos_profiles: &str,
+    ) -> Result<usize, BagError> {
+        let text = super::schemas::schema(type_name).ok_or_else(|| BagError::Usage {
+            path: self.dir.clone(),
+            why: format!("no message definition for type {type_name}"),
+        })?;
+        let w = self.writer.as_mut().expect("open until finish");
+        let schema = w
+            .add_schema(type_name, "ros2msg", text.as_bytes())
+            .map_err(|e| BagError::Mcap {
+                path: self.dir.join(&self.file),
+                why: e.to_string(),
+            })?;
+        // The channel's QoS must equal metadata.yaml's, or rosbags' reader yields no
+        // messages (../shared/FIELD-NOTES.md).
+        let meta = BTreeMap::from([(
+            "offered_qos_profiles".to_string(),
+            offered_qos_profiles.to_string(),
+        )]);
+        let channel = w
+            .add_channel(schema, name, "cdr", &meta)
+            .map_err(|e| self.mcap_err(e))?;
+        self.topics.push((
+            TopicInfo {
+                name: name.into(),
+                type_name: type_name.into(),
+                serialization_format: "cdr".into(),
+                offered_qos_profiles: offered_qos_profiles.into(),
+                message_count: 0,
+            },
+            channel,
+        ));
+        Ok(self.topics.len() - 1)
+    }
+
+    pub fn write(&mut self, topic: usize, log_time_ns: u64, cdr: &[u8]) -> Result<(), BagError> {
+        let Some((info, channel)) = self.topics.get_mut(topic) else {
+            return Err(BagError::Usage {
+                path: self.dir.clone(),
+                why: format!("no topic {topic}"),
+            });
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: *channel,
+            sequence: info.message_count as u32,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        info.message_count += 1;
+        self.start = Some(self.start.map_or(log_time_ns, |s| s.min(log_time_ns)));
+        self.end = self.end.max(log_time_ns);
+        let w = self.writer.as_mut().expect("open until finish");
+        w.write_to_known_channel(&header, cdr)
+            .map_err(|e| BagError::Mcap {
+                path: self.dir.join(&self.file),
+                why: e.to_string(),
+            })
+    }
+
+    /// Closes the MCAP file and writes `metadata.yaml`.
+    pub fn finish(mut self) -> Result<BagInfo, BagError> {
+        let mut w = self.writer.take().expect("open until finish");
+        w.finish().map_err(|e| self.mcap_err(e))?;
+        drop(w);
+        let start = self.start.unwrap_or(0);
+        let info = BagInfo {
+            dir: self.dir.clone(),
+            storage: "mcap".into(),
+            files: vec![self.file.clone()],
+            start_ns: start,
+            duration_ns: self.end.saturating_sub(start),
+            message_count: self.topics.iter().map(|(t, _)| t.message_count).sum(),
+            topics: self.topics.iter().map(|(t, _)| t.clone()).collect(),
+            ros_distro: "jazzy".into(),
+        };
+        std::fs::write(self.dir.join("metadata.yaml"), metadata_yaml(&info)).map_err(|e| {
+            BagError::Io {
+                path: self.dir.join("metadata.yaml"),
+                why: e.to_string(),
+            }
+        })?;
+        Ok(info)
+    }
+}
+
+fn metadata_yaml(b: &BagInfo) -> String {
+    let file = b.files[0].display();
+    let mut s = format!(
+        "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: {}\n  duration:\n    nanoseconds: {}\n  \
+         starting_time:\n    nanoseconds_since_epoch: {}\n  message_count: {}\n  topics_with_message_count:\n",
+        b.storage, b.duration_ns, b.start_ns, b.message_count
+    );
+    for t in &b.topics {
+        s += &format!(
+            "    - topic_metadata:\n        name: {}\n        type: {}\n        serialization_format: {}\n        \
+             offered_qos_profiles: {}\n        type_description_hash: \"\"\n      message_count: {}\n",
+            t.name, t.type_name, t.serialization_format, t.offered_qos_profiles, t.message_count
+        );
+    }
+    s += &format!(
+        "  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n    - {file}\n  files:\n    - path: {file}\n      \
+         starting_time:\n        nanoseconds_since_epoch: {}\n      duration:\n        nanoseconds: {}\n      message_count: {}\n  \
+         custom_data: ~\n  ros_distro: {}\n",
+        b.start_ns, b.duration_ns, b.message_count, b.ros_distro
+    );
+    s
+}
+
+/// Reads a bag directory with MCAP storage.
+pub struct BagReader {
+    pub info: BagInfo,
+}
+
+impl BagReader {
+    /// Reads and checks `metadata.yaml`; the files must exist.
+    pub fn open(dir: &Path) -> Result<Self, BagError> {
+        let mpath = dir.join("metadata.yaml");
+        let bad = |why: String| BagError::Metadata {
+            path: dir.to_path_buf(),
+            why,
+        };
+        let text = std::fs::read_to_string(&mpath).map_err(|e| BagError::Io {
+            path: mpath.clone(),
+            why: e.to_string(),
+        })?;
+        let docs = YamlLoader::load_from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let root = docs
+            .first()
+            .map(|d| &d["rosbag2_bagfile_information"])
+            .ok_or_else(|| bad("empty".into()))?;
+        if root.is_badvalue() {
+            return Err(bad("no rosbag2_bagfile_information".into()));
+        }
+        let int = |y: &Yaml, what: &str| {
+            y.as_i64()
+                .map(|v| v as u64)
+                .ok_or_else(|| bad(format!("{what} is missing or not an integer")))
+        };
+        let version = int(&root["version"], "version")?;
+        let storage = root["storage_identifier"]
+            .as_str()
+            .unwrap_or("")
+            .to_string();
+        if storage != "mcap" {
+            return Err(bad(format!(
+                "storage {storage:?} (version {version}): only mcap is read here; SQLite3 (.db3) bags come with issue 5"
+            )));
+        }
+        let mut topics = Vec::new();
+        for t in root["topics_with_message_count"]
+            .as_vec()
+            .ok_or_else(|| bad("topics_with_message_count is not a list".into()))?
+        {
+            let m = &t["topic_metadata"];
+            let s = |k: &str| {
+                m[k].as_str()
+                    .map(str::to_string)
+                    .ok_or_else(|| bad(format!("topic_metadata.{k} missing")))
+            };
+            // Version 9 lists QoS profiles; version 8 and older kept a YAML string.
+            let qos = match &m["offered_qos_profiles"] {
+                Yaml::String(q) => q.clone(),
+                Yaml::Array(a) if a.is_empty() => "[]".into(),
+                other => {
+                    let mut out = String::new();
+                    yaml_rust2::YamlEmitter::new(&mut out)
+                        .dump(other)
+                        .map_err(|e| bad(e.to_string()))?;
+                    out.trim_start_matches("---").trim().to_string()
+                }
+            };
+            topics.push(TopicInfo {
+                name: s("name")?,
+                type_name: s("type")?,
+                serialization_format: s("serialization_format")?,
+                offered_qos_profiles: qos,
+                message_count: int(&t["message_count"], "message_count")?,
+            });
+        }
+        let files: Vec<PathBuf> = root["relative_file_paths"]
+            .as_vec()
+            .ok_or_else(|| bad("relative_file_paths is not a list".into()))?
+            .iter()
+            .map(|p| {
+                p.as_str()
+                    .map(PathBuf::from)
+                    .ok_or_else(|| bad("a relative file path is not a string".into()))
+            })
+            .collect::<Result<_, _>>()?;
+        for f in &files {
+            if !dir.join(f).is_file() {
+                return Err(BagError::Mismatch {
+                    path: dir.join(f),
+                    why: "listed in metadata.yaml but missing".into(),
+                });
+            }
+        }
+        Ok(Self {
+            info: BagInfo {
+                dir: dir.to_path_buf(),
+                storage,
+                files,
+                start_ns: int(
+                    &root["starting_time"]["nanoseconds_since_epoch"],
+                    "starting_time",
+                )?,
+                duration_ns: int(&root["duration"]["nanoseconds"], "duration")?,
+                message_count: int(&root["message_count"], "message_count")?,
+                topics,
+                ros_distro: root["ros_distro"].as_str().unwrap_or("").to_string(),
+            },
+        })
+    }
+
+    /// Every message of every file, in file order, then log time. The counts must
+    /// agree with `metadata.yaml`.
+    pub fn messages(&self) -> Result<Vec<RawMessage>, BagError> {
+        let mut out = Vec::new();
+        for f in &self.info.files {
+            let path = self.info.dir.join(f);
+            let buf = std::fs::read(&path).map_err(|e| BagError::Io {
+                path: path.clone(),
+                why: e.to_string(),
+            })?;
+            let stream = mcap::MessageStream::new(&buf).map_err(|e| BagError::Mcap {
+                path: path.clone(),
+                why: e.to_string(),
+            })?;
+            let before = out.len();
+            for m in stream {
+                let m = m.map_err(|e| BagError::Mcap {
+                    path: path.clone(),
+                    why: format!("after {} messages: {e}", out.len() - before),
+                })?;
+                let topic = self
+                    .info
+                    .topics
+                    .iter()
+                    .position(|t| t.name == m.channel.topic)
+                    .ok_or_else(|| BagError::Mismatch {
+                        path: path.clone(),
+                        why: format!("topic {} is not in metadata.yaml", m.channel.topic),
+                    })?;
+                out.push(RawMessage {
+                    topic,
+                    log_time_ns: m.log_time,
+                    data: m.data.into_owned(),
+                });
+            }
+        }
+        out.sort_by_key(|m| m.log_time_ns);
+        for (i, t) in self.info.topics.iter().enumerate() {
+            let n = out.iter().filter(|m| m.topic == i).count() as u64;
+            if n != t.message_count {
+                return Err(BagError::Mismatch {
+                    path: self.info.dir.join("metadata.yaml"),
+                    why: format!(
+                        "{} has {} messages in metadata.yaml, {n} in the files",
+                        t.name, t.message_count
+                    ),
+                });
+            }
+        }
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bag::cdr;
+
+    #[test]
+    fn round_trip_and_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let bag = dir.path().join("b");
+        let mut w = BagWriter::create(&bag).unwrap();
+        let t = w
+            .add_topic("/instruction", "std_msgs/msg/String", "[]")
+            .unwrap();
+        let h = w
+            .add_topic("/camera_height", "std_msgs/msg/Float64", "[]")
+            .unwrap();
+        for i in 0..5u64 {
+            w.write(
+                t,
+                1_000 + i,
+                &cdr::encode(&format!("put it away {i}")).unwrap(),
+            )
+            .unwrap();
+        }
+        w.write(h, 999, &cdr::encode(&1.25f64).unwrap()).unwrap();
+        assert!(w.add_topic("/x", "foo_msgs/msg/Bar", "[]").is_err());
+        let info = w.finish().unwrap();
+        assert_eq!(
+            (info.message_count, info.start_ns, info.duration_ns),
+            (6, 999, 5)
+        );
+        assert!(BagWriter::create(&bag).is_err());
+        let r = BagReader::open(&bag).unwrap();
+        assert_eq!(r.info, info);
+        let m = r.messages().unwrap();
+        assert_eq!(m.len(), 6);
+        assert_eq!(m[0].topic, h);
+        assert_eq!(cdr::decode::<f64>(&m[0].data).unwrap(), 1.25);
+        assert_eq!(cdr::decode::<String>(&m[5].data).unwrap(), "put it away 4");
+        assert!(
+            info.to_string()
+                .contains("Topic: /instruction | Type: std_msgs/msg/String | Count: 5")
+        );
+        // A truncated MCAP file, a missing file, a count that disagrees.
+        let f = bag.join(&info.files[0]);
+        let bytes = std::fs::read(&f).unwrap();
+        std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+        let e = BagReader::open(&bag)
+            .unwrap()
+            .messages()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("b_0.mcap"), "{e}");
+        std::fs::remove_file(&f).unwrap();
+        let e = BagReader::open(&bag).err().unwrap().to_string();
+        assert!(e.contains("missing"), "{e}");
+        std::fs::write(&f, &bytes).unwrap();
+        let y = std::fs::read_to_string(bag.join("metadata.yaml")).unwrap();
+        std::fs::write(
+            bag.join("metadata.yaml"),
+            y.replace("message_count: 5", "message_count: 7"),
+        )
+        .unwrap();
+        let e = BagReader::open(&bag)
+            .unwrap()
+            .messages()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("7 messages in metadata.yaml, 5 in the files"),
+            "{e}"
+        );
+    }
+}

@@ -1,0 +1,210 @@
+//! Our bags open in rosbags (an independent rosbag2 implementation, PyPI) and its
+//! bags open here: standard types and the node's own answer type, whose definition
+//! travels in the bag's schema. rosbags is installed into target/pydeps when missing
+//! (MMCGAN_SKIP_INTEROP=1 leaves this test out).
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use mmcgan::bag::{BagReader, BagWriter, cdr};
+use mmcgan::ros::msgs::{
+    Clock, Header, Image, JointState, TargetAreaLikelihood, TargetAreaLikelihoodArray,
+    UnscoredArea, time_from_secs,
+};
+
+fn python_deps() -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/pydeps");
+    let probe = || {
+        Command::new("python3")
+            .args(["-c", "import rosbags.highlevel, numpy"])
+            .env("PYTHONPATH", &dir)
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !probe() {
+        let st = Command::new("python3")
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+                "--target",
+            ])
+            .arg(&dir)
+            .arg("rosbags==0.11.9")
+            .status();
+        assert!(
+            st.is_ok_and(|s| s.success()) && probe(),
+            "could not install rosbags (pip install rosbags==0.11.9), or set MMCGAN_SKIP_INTEROP=1"
+        );
+    }
+    dir
+}
+
+fn script(args: &[&str]) -> String {
+    let out = Command::new("python3")
+        .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/interop/rosbags_check.py"))
+        .args(args)
+        .env("PYTHONPATH", python_deps())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn rosbags_reads_our_bag() {
+    if std::env::var_os("MMCGAN_SKIP_INTEROP").is_some() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("ours");
+    let mut w = BagWriter::create(&bag).unwrap();
+    let ti = w
+        .add_topic("/instruction", "std_msgs/msg/String", "[]")
+        .unwrap();
+    let td = w
+        .add_topic(
+            "/head_rgbd_sensor/depth_registered/image_rect_raw",
+            "sensor_msgs/msg/Image",
+            "[]",
+        )
+        .unwrap();
+    let tj = w
+        .add_topic("/joint_states", "sensor_msgs/msg/JointState", "[]")
+        .unwrap();
+    let tc = w
+        .add_topic("/clock", "rosgraph_msgs/msg/Clock", "[]")
+        .unwrap();
+    let ta = w
+        .add_topic(
+            "/target_area_likelihood",
+            "mmcgan_msgs/msg/TargetAreaLikelihoodArray",
+            "[]",
+        )
+        .unwrap();
+    let t0 = 1_700_000_000_000_000_000u64;
+    w.write(
+        ti,
+        t0,
+        &cdr::encode(&"Put the milk away.".to_string()).unwrap(),
+    )
+    .unwrap();
+    let img = Image {
+        header: Header {
+            stamp: time_from_secs(1.5),
+            frame_id: "cam".into(),
+        },
+        height: 2,
+        width: 3,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: 6,
+        data: vec![1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12],
+    };
+    w.write(td, t0 + 1, &cdr::encode(&img).unwrap()).unwrap();
+    let js = JointState {
+        name: vec!["head_tilt_joint".into()],
+        position: vec![-0.5],
+        ..JointState::default()
+    };
+    w.write(tj, t0 + 2, &cdr::encode(&js).unwrap()).unwrap();
+    w.write(
+        tc,
+        t0 + 3,
+        &cdr::encode(&Clock {
+            clock: time_from_secs(12.25),
+        })
+        .unwrap(),
+    )
+    .unwrap();
+    let ans = TargetAreaLikelihoodArray {
+        sequence: 3,
+        status: TargetAreaLikelihoodArray::STATUS_PARTIAL,
+        instruction: "Put the milk away.".into(),
+        areas: vec![TargetAreaLikelihood {
+            area_id: "table-1".into(),
+            probabilities: [0.5, 0.25, 0.125, 0.125],
+            rank: 1,
+            ..TargetAreaLikelihood::default()
+        }],
+        unscored: vec![UnscoredArea {
+            area_id: "shelf".into(),
+            ..UnscoredArea::default()
+        }],
+        ..TargetAreaLikelihoodArray::default()
+    };
+    w.write(ta, t0 + 4, &cdr::encode(&ans).unwrap()).unwrap();
+    w.finish().unwrap();
+
+    let lines: Vec<serde_json::Value> = script(&["read", bag.to_str().unwrap()])
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 5);
+    assert_eq!(lines[0]["msg"]["data"], "Put the milk away.");
+    assert_eq!(lines[0]["t"], t0);
+    assert_eq!(lines[1]["msg"]["first"], serde_json::json!([1, 2, 3, 4]));
+    assert_eq!(lines[1]["msg"]["bytes"], 12);
+    assert_eq!(lines[2]["msg"]["position"], serde_json::json!([-0.5]));
+    assert_eq!(lines[3]["msg"]["nanosec"], 250_000_000);
+    let a = &lines[4]["msg"];
+    assert_eq!(
+        lines[4]["type"],
+        "mmcgan_msgs/msg/TargetAreaLikelihoodArray"
+    );
+    assert_eq!(
+        (a["sequence"].as_u64(), a["status"].as_u64()),
+        (Some(3), Some(1))
+    );
+    assert_eq!(
+        a["areas"][0],
+        serde_json::json!(["table-1", [0.5, 0.25, 0.125, 0.125], 1])
+    );
+    assert_eq!(a["unscored"], serde_json::json!(["shelf"]));
+}
+
+#[test]
+fn we_read_a_rosbags_bag() {
+    if std::env::var_os("MMCGAN_SKIP_INTEROP").is_some() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("theirs");
+    script(&["write", bag.to_str().unwrap()]);
+    let r = BagReader::open(&bag).unwrap();
+    assert_eq!(r.info.message_count, 2);
+    let m = r.messages().unwrap();
+    let img: Image = cdr::decode(&m[0].data).unwrap();
+    assert_eq!(
+        (img.width, img.height, img.step, img.encoding.as_str()),
+        (4, 3, 8, "16UC1")
+    );
+    assert_eq!(img.data, (0..24).collect::<Vec<u8>>());
+    assert_eq!((img.header.stamp.sec, img.header.stamp.nanosec), (5, 7));
+    assert_eq!(m[0].log_time_ns, 5_000_000_007);
+    let s: String = cdr::decode(&m[1].data).unwrap();
+    assert_eq!(s, "Put the cup on the table.");
+    assert_eq!(r.info.topics[m[1].topic].type_name, "std_msgs/msg/String");
+    // And `mmcgan bag info` on it.
+    let out = Command::new(env!("CARGO_BIN_EXE_mmcgan"))
+        .args(["bag", "info"])
+        .arg(&bag)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("Messages:          2") && text.contains("Type: sensor_msgs/msg/Image"),
+        "{text}"
+    );
+}
