@@ -37,9 +37,25 @@ pub enum Command {
     /// Send an instruction to a running node over DDS, wait for its answer and print
     /// the ranking (no ROS install needed).
     Instruct(InstructArgs),
+    /// Run the node's logic over a bag without DDS, as fast as the machine allows,
+    /// and write its answers (a bag with /target_area_likelihood, and JSON lines).
+    Replay(ReplayArgs),
     /// rosbag2 bags (directory with metadata.yaml and MCAP files).
     #[command(subcommand)]
     Bag(BagCommand),
+}
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The bag directory.
+    pub bag: PathBuf,
+    /// Output directory (must not exist): answers.jsonl and the bag `answers/`.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value = "models")]
+    pub models: PathBuf,
+    #[arg(long, default_value = "config/areas.toml")]
+    pub areas: PathBuf,
 }
 
 #[derive(Debug, Subcommand)]

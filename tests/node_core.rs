@@ -219,8 +219,8 @@ fn live_capture_follows_the_head() {
 
     // A camera height topic wins over the kinematics once the area is captured again.
     core.on_camera_height(1.142363, 3.0);
-    core.on_depth(&depth_msg("desk-3-left.png", 3.2), 3.2);
-    core.on_joint_states(&joints(0.5, tilt, Some(lift)), 3.21);
+    core.on_joint_states(&joints(0.5, tilt, Some(lift)), 3.2);
+    core.on_depth(&depth_msg("desk-3-left.png", 3.21), 3.21);
     let a = ask(&mut core, "Put the book on the desk.", 3.3);
     let d = a.areas.iter().find(|t| t.area_id == "live-desk").unwrap();
     assert_eq!(d.camera_height_source, Tal::SOURCE_MEASURED);

@@ -7,6 +7,7 @@ pub mod instruct;
 pub mod node;
 pub mod predict;
 pub mod pvdm;
+pub mod replay;
 pub mod train;
 
 use crate::cli::{Cli, Command};
@@ -21,5 +22,6 @@ pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
         Command::Node(a) => node::run(a, ros_args),
         Command::Instruct(a) => instruct::run(a, ros_args),
         Command::Bag(c) => bag::run(c),
+        Command::Replay(a) => replay::run(a),
     }
 }

@@ -95,7 +95,13 @@ struct Head {
     tilt: f64,
     lift: Option<f64>,
     received: f64,
+    /// When pan or tilt last changed (node clock): a frame received before that may
+    /// have been taken while the head was still turning.
+    moved_at: f64,
 }
+
+/// Pan/tilt changes below this (rad) are encoder noise, not motion.
+const HEAD_STILL_RAD: f64 = 1e-3;
 
 /// Arrival times over a window, for rates.
 #[derive(Debug, Default, Clone)]
@@ -369,14 +375,21 @@ impl Core {
             self.stats.joints_last_error = Some(msg);
             return;
         };
+        let moved = prev.is_none_or(|h| {
+            (h.pan - pan).abs() > HEAD_STILL_RAD || (h.tilt - tilt).abs() > HEAD_STILL_RAD
+        });
         self.head = Some(Head {
             pan,
             tilt,
             lift: lift.or(prev.and_then(|h| h.lift)),
             received: now,
+            moved_at: if moved {
+                now
+            } else {
+                prev.map_or(now, |h| h.moved_at)
+            },
         });
         self.stats.joints_last_error = None;
-        self.try_live_capture(now);
     }
 
     /// Camera height in metres from a topic (preferred over the kinematics while fresh).
@@ -462,8 +475,17 @@ impl Core {
         r
     }
 
+    /// On each good frame: areas whose capture pose the head is on take it, if the
+    /// frame arrived after the head stopped moving.
     fn try_live_capture(&mut self, now: f64) {
         let Some(head) = self.head else { return };
+        if self
+            .frame
+            .as_ref()
+            .is_none_or(|f| f.received < head.moved_at)
+        {
+            return;
+        }
         for i in 0..self.areas.len() {
             let a = &self.areas[i];
             let Some(c) = a.spec.capture else { continue };

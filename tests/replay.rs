@@ -1,0 +1,166 @@
+//! `mmcgan replay` over a bag made here: live capture from the depth stream, answers
+//! in order with their statuses, deterministic across runs.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use mmcgan::bag::{BagReader, BagWriter, cdr};
+use mmcgan::depth::DepthImage;
+use mmcgan::ros::msgs::{
+    Header, Image, JointState, TargetAreaLikelihoodArray as Answer, time_from_secs,
+};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
+    let obs = root().join("config/observations/table-1-near-left.png");
+    let areas = dir.join("areas.toml");
+    std::fs::write(
+        &areas,
+        format!(
+            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\n\
+             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
+             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\n\
+             capture = {{ head_pan = 0.5, head_tilt = -0.515 }}\n"
+        ),
+    )
+    .unwrap();
+    let img = DepthImage::read_png(&root().join("config/observations/desk-3-left.png")).unwrap();
+    let bag = dir.join("scenario");
+    let mut w = BagWriter::create(&bag).unwrap();
+    let td = w
+        .add_topic(
+            "/head_rgbd_sensor/depth_registered/image_rect_raw",
+            "sensor_msgs/msg/Image",
+            "[]",
+        )
+        .unwrap();
+    let tj = w
+        .add_topic("/joint_states", "sensor_msgs/msg/JointState", "[]")
+        .unwrap();
+    let ti = w
+        .add_topic("/instruction", "std_msgs/msg/String", "[]")
+        .unwrap();
+    let tc = w
+        .add_topic("/context", "std_msgs/msg/String", "[]")
+        .unwrap();
+    let t0 = 1_000_000_000_000u64;
+    let ns = |s: f64| t0 + (s * 1e9) as u64;
+    // The head is turned away for the first second, then on the desk.
+    for k in 0..60 {
+        let s = f64::from(k) / 30.0;
+        let pan = if s < 1.0 { -1.0 } else { 0.5 };
+        let js = JointState {
+            name: vec![
+                "arm_lift_joint".into(),
+                "head_pan_joint".into(),
+                "head_tilt_joint".into(),
+            ],
+            position: vec![0.2, pan, -0.515],
+            ..JointState::default()
+        };
+        w.write(tj, ns(s), &cdr::encode(&js).unwrap()).unwrap();
+        let mut msg = Image {
+            header: Header {
+                stamp: time_from_secs(1000.0 + s),
+                frame_id: "head_rgbd_sensor_rgb_frame".into(),
+            },
+            height: img.height,
+            width: img.width,
+            encoding: "16UC1".into(),
+            is_bigendian: 0,
+            step: img.width * 2,
+            data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        };
+        if k == 40 {
+            msg.encoding = "rgb8".into(); // a fault in the stream
+        }
+        w.write(td, ns(s + 0.005), &cdr::encode(&msg).unwrap())
+            .unwrap();
+    }
+    w.write(
+        ti,
+        ns(0.5),
+        &cdr::encode(&"Put the book on the desk.".to_string()).unwrap(),
+    )
+    .unwrap();
+    w.write(
+        tc,
+        ns(1.4),
+        &cdr::encode(&"The robot is holding the book.".to_string()).unwrap(),
+    )
+    .unwrap();
+    w.write(
+        ti,
+        ns(1.5),
+        &cdr::encode(&"Put the book on the desk.".to_string()).unwrap(),
+    )
+    .unwrap();
+    w.write(ti, ns(1.6), &cdr::encode(&String::new()).unwrap())
+        .unwrap();
+    w.finish().unwrap();
+    (bag, areas)
+}
+
+fn replay(bag: &Path, areas: &Path, out: &Path) -> Vec<Answer> {
+    let o = Command::new(env!("CARGO_BIN_EXE_mmcgan"))
+        .arg("replay")
+        .arg(bag)
+        .arg("--out")
+        .arg(out)
+        .arg("--areas")
+        .arg(areas)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("3 instruction(s) answered, 1 ok, 1 partial, 1 error"),
+        "{text}"
+    );
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(log.contains("rgb8"), "{log}");
+    std::fs::read_to_string(out.join("answers.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn replay_answers_like_the_node_and_repeats_itself() {
+    let dir = tempfile::tempdir().unwrap();
+    let (bag, areas) = scenario(dir.path());
+    let a = replay(&bag, &areas, &dir.path().join("r1"));
+    assert_eq!(a.len(), 3);
+    assert_eq!(a[0].status, Answer::STATUS_PARTIAL);
+    assert_eq!(a[0].unscored[0].area_id, "live-desk");
+    assert!(a[0].context_defaulted);
+    assert_eq!(a[1].status, Answer::STATUS_OK, "{}", a[1].message);
+    assert_eq!(a[1].context, "The robot is holding the book.");
+    let d = a[1]
+        .areas
+        .iter()
+        .find(|t| t.area_id == "live-desk")
+        .unwrap();
+    assert!(d.live_capture && d.observation_stamp.sec == 1001);
+    assert_eq!(a[1].header.stamp.sec, 1001);
+    assert_eq!(a[2].status, Answer::STATUS_ERROR);
+    assert_eq!(a.iter().map(|x| x.sequence).collect::<Vec<_>>(), [1, 2, 3]);
+    // The answers bag holds the same messages.
+    let r = BagReader::open(&dir.path().join("r1/answers")).unwrap();
+    let m = r.messages().unwrap();
+    assert_eq!(m.len(), 3);
+    let first: Answer = cdr::decode(&m[0].data).unwrap();
+    assert_eq!(first, a[0]);
+    // A second run gives the same answers (the latency field aside).
+    let mut b = replay(&bag, &areas, &dir.path().join("r2"));
+    let mut a = a;
+    for x in a.iter_mut().chain(b.iter_mut()) {
+        x.latency_ms = 0.0;
+    }
+    assert_eq!(a, b);
+}
