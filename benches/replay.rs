@@ -1,0 +1,108 @@
+//! Offline replay speed: a 20 s bag of 30 Hz 640x480 16UC1 depth and joint states
+//! with an instruction every second, replayed by `target/release/mmcgan replay`
+//! (which reads, decodes, and runs the node's logic, captures included).
+//!
+//! `cargo build --release && cargo bench --bench replay`
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Instant;
+
+use mmcgan::bag::{BagWriter, cdr};
+use mmcgan::depth::DepthImage;
+use mmcgan::ros::msgs::{Header, Image, JointState, time_from_secs};
+
+fn main() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let exe = root.join("target/release/mmcgan");
+    assert!(exe.is_file(), "build first: cargo build --release");
+    let dir = tempfile::tempdir().unwrap();
+    let areas = dir.path().join("areas.toml");
+    std::fs::write(
+        &areas,
+        "[[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\n\
+         capture = { head_pan = 0.5, head_tilt = -0.515 }\n",
+    )
+    .unwrap();
+    let img = DepthImage::read_png(&root.join("config/observations/desk-3-left.png")).unwrap();
+    let data: Vec<u8> = img.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    let bag = dir.path().join("bag");
+    let t = Instant::now();
+    let mut w = BagWriter::create(&bag).unwrap();
+    let td = w
+        .add_topic(
+            "/head_rgbd_sensor/depth_registered/image_rect_raw",
+            "sensor_msgs/msg/Image",
+            "[]",
+        )
+        .unwrap();
+    let tj = w
+        .add_topic("/joint_states", "sensor_msgs/msg/JointState", "[]")
+        .unwrap();
+    let ti = w
+        .add_topic("/instruction", "std_msgs/msg/String", "[]")
+        .unwrap();
+    let seconds = 20;
+    for k in 0..seconds * 30 {
+        let s = f64::from(k) / 30.0;
+        let ns = 1_000_000_000_000 + (s * 1e9) as u64;
+        // The head alternates between the desk and elsewhere every 2 s.
+        let pan = if (k / 60) % 2 == 0 { 0.5 } else { -1.0 };
+        let js = JointState {
+            name: vec![
+                "arm_lift_joint".into(),
+                "head_pan_joint".into(),
+                "head_tilt_joint".into(),
+            ],
+            position: vec![0.2, pan, -0.515],
+            ..JointState::default()
+        };
+        w.write(tj, ns, &cdr::encode(&js).unwrap()).unwrap();
+        let msg = Image {
+            header: Header {
+                stamp: time_from_secs(1000.0 + s),
+                frame_id: "head_rgbd_sensor_rgb_frame".into(),
+            },
+            height: img.height,
+            width: img.width,
+            encoding: "16UC1".into(),
+            is_bigendian: 0,
+            step: img.width * 2,
+            data: data.clone(),
+        };
+        w.write(td, ns + 1_000_000, &cdr::encode(&msg).unwrap())
+            .unwrap();
+        if k % 30 == 15 {
+            w.write(
+                ti,
+                ns + 2_000_000,
+                &cdr::encode(&"Put the book on the desk.".to_string()).unwrap(),
+            )
+            .unwrap();
+        }
+    }
+    let info = w.finish().unwrap();
+    let size: u64 = std::fs::read_dir(&bag)
+        .unwrap()
+        .map(|e| e.unwrap().metadata().unwrap().len())
+        .sum();
+    println!(
+        "wrote {} messages ({seconds} s at 30 Hz) in {:.2} s, {:.1} MB on disk (zstd)",
+        info.message_count,
+        t.elapsed().as_secs_f64(),
+        size as f64 / 1e6
+    );
+    let out = dir.path().join("out");
+    let o = Command::new(&exe)
+        .arg("replay")
+        .arg(&bag)
+        .arg("--out")
+        .arg(&out)
+        .arg("--areas")
+        .arg(&areas)
+        .current_dir(&root)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    print!("{}", String::from_utf8_lossy(&o.stdout));
+}
