@@ -3,6 +3,9 @@
 //! travels in the bag's schema. rosbags is installed into target/pydeps when missing
 //! (MMCGAN_SKIP_INTEROP=1 leaves this test out).
 
+mod common;
+use common::python_deps;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -12,41 +15,14 @@ use mmcgan::ros::msgs::{
     UnscoredArea, time_from_secs,
 };
 
-fn python_deps() -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/pydeps");
-    let probe = || {
-        Command::new("python3")
-            .args(["-c", "import rosbags.highlevel, numpy"])
-            .env("PYTHONPATH", &dir)
-            .output()
-            .is_ok_and(|o| o.status.success())
-    };
-    if !probe() {
-        let st = Command::new("python3")
-            .args([
-                "-m",
-                "pip",
-                "install",
-                "--quiet",
-                "--disable-pip-version-check",
-                "--target",
-            ])
-            .arg(&dir)
-            .arg("rosbags==0.11.9")
-            .status();
-        assert!(
-            st.is_ok_and(|s| s.success()) && probe(),
-            "could not install rosbags (pip install rosbags==0.11.9), or set MMCGAN_SKIP_INTEROP=1"
-        );
-    }
-    dir
-}
-
 fn script(args: &[&str]) -> String {
     let out = Command::new("python3")
         .arg(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/interop/rosbags_check.py"))
         .args(args)
-        .env("PYTHONPATH", python_deps())
+        .env(
+            "PYTHONPATH",
+            python_deps("rosbags.highlevel, numpy", "rosbags==0.11.9"),
+        )
         .output()
         .unwrap();
     assert!(

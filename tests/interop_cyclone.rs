@@ -4,7 +4,9 @@
 //! network namespace made by the test. `.ci/run` installs cyclonedds; elsewhere set
 //! MMCGAN_SKIP_INTEROP=1 to leave this test out.
 
-use std::path::PathBuf;
+mod common;
+use common::{python_deps, root};
+
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
@@ -15,43 +17,6 @@ use mmcgan::node::core::{Core, Settings};
 const INNER: &str = "MMCGAN_TEST_IN_NETNS";
 const TEXT: &str = "Put the cup on the table, please.";
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// A folder on PYTHONPATH holding cyclonedds: the one installed, or else a pinned
-/// copy installed from PyPI into target/pydeps (so `cargo test` needs no set-up).
-fn python_deps() -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/pydeps");
-    let probe = |extra: &PathBuf| {
-        Command::new("python3")
-            .args(["-c", "import cyclonedds.domain"])
-            .env("PYTHONPATH", extra)
-            .output()
-            .is_ok_and(|o| o.status.success())
-    };
-    if probe(&dir) {
-        return dir;
-    }
-    let st = Command::new("python3")
-        .args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--disable-pip-version-check",
-            "--target",
-        ])
-        .arg(&dir)
-        .arg("cyclonedds==11.0.1")
-        .status();
-    assert!(
-        st.is_ok_and(|s| s.success()) && probe(&dir),
-        "could not install the Python Cyclone DDS binding (pip install cyclonedds==11.0.1), or set MMCGAN_SKIP_INTEROP=1"
-    );
-    dir
-}
-
 #[test]
 fn cyclone_dds_peer_gets_the_ranked_answer() {
     if std::env::var_os("MMCGAN_SKIP_INTEROP").is_some() {
@@ -59,7 +24,7 @@ fn cyclone_dds_peer_gets_the_ranked_answer() {
         return;
     }
     if std::env::var_os(INNER).is_none() {
-        let pydeps = python_deps();
+        let pydeps = python_deps("cyclonedds.domain", "cyclonedds==11.0.1");
         let out = Command::new("timeout")
             .args([
                 "120",

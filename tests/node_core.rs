@@ -1,6 +1,9 @@
 //! The node's logic on the shipped models and the default config, without DDS:
 //! answers, ranking, live capture, metadata sources and bad input.
 
+mod common;
+use common::{depth_msg, root};
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -10,12 +13,8 @@ use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
 use mmcgan::ros::msgs::{
     DiagnosticStatus, Image, JointState, TargetAreaLikelihood as Tal,
-    TargetAreaLikelihoodArray as Answer, UnscoredArea, time_from_secs,
+    TargetAreaLikelihoodArray as Answer, UnscoredArea,
 };
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 fn core_with(areas: &Path) -> Core {
     let p = Predictor::load(&root().join("models")).unwrap();
@@ -25,23 +24,6 @@ fn core_with(areas: &Path) -> Core {
 
 fn ask(core: &mut Core, text: &str, now: f64) -> Answer {
     core.on_instruction(Ok(text.to_string()), now, Instant::now())
-}
-
-/// A 16UC1 image message of a PNG from config/observations.
-fn depth_msg(name: &str, stamp: f64) -> Image {
-    let img = DepthImage::read_png(&root().join("config/observations").join(name)).unwrap();
-    Image {
-        header: mmcgan::ros::msgs::Header {
-            stamp: time_from_secs(stamp),
-            frame_id: "head_rgbd_sensor_rgb_frame".into(),
-        },
-        height: img.height,
-        width: img.width,
-        encoding: "16UC1".into(),
-        is_bigendian: 0,
-        step: img.width * 2,
-        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-    }
 }
 
 fn joints(pan: f64, tilt: f64, lift: Option<f64>) -> JointState {

@@ -2,6 +2,9 @@
 //! a private network namespace the test makes itself (no packet leaves it). The outer
 //! test re-runs this binary under `unshare -rn` with lo up; the inner run does the work.
 
+mod common;
+use common::{depth_msg, root};
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -13,17 +16,12 @@ use ros2_client::{
     Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
 };
 
-use mmcgan::depth::DepthImage;
 use mmcgan::ros::msgs::{
-    DiagnosticArray, DiagnosticStatus, Header, Image, JointState, TargetAreaLikelihood as Tal,
+    DiagnosticArray, DiagnosticStatus, Image, JointState, TargetAreaLikelihood as Tal,
     TargetAreaLikelihoodArray as Answer, time_from_secs,
 };
 
 const INNER: &str = "MMCGAN_TEST_IN_NETNS";
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 /// Runs `test` of this binary again inside a new user + network namespace.
 fn in_netns(test: &str) {
@@ -119,22 +117,6 @@ impl Peer {
             )
             .unwrap();
         self.node.create_subscription(&t, Some(qos)).unwrap()
-    }
-}
-
-fn depth_msg(name: &str, stamp: f64) -> Image {
-    let img = DepthImage::read_png(&root().join("config/observations").join(name)).unwrap();
-    Image {
-        header: Header {
-            stamp: time_from_secs(stamp),
-            frame_id: "head_rgbd_sensor_rgb_frame".into(),
-        },
-        height: img.height,
-        width: img.width,
-        encoding: "16UC1".into(),
-        is_bigendian: 0,
-        step: img.width * 2,
-        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
     }
 }
 

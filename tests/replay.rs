@@ -1,6 +1,9 @@
 //! `mmcgan replay` over a bag made here: live capture from the depth stream, answers
 //! in order with their statuses, deterministic across runs.
 
+mod common;
+use common::root;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -9,10 +12,6 @@ use mmcgan::depth::DepthImage;
 use mmcgan::ros::msgs::{
     Header, Image, JointState, TargetAreaLikelihoodArray as Answer, time_from_secs,
 };
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
 
 fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
     let obs = root().join("config/observations/table-1-near-left.png");

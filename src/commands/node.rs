@@ -135,26 +135,6 @@ fn names() -> String {
         .join(", ")
 }
 
-fn get_f64(values: &[(String, ParameterValue)], name: &str) -> f64 {
-    match values.iter().rev().find(|(n, _)| n == name).map(|(_, v)| v) {
-        Some(ParameterValue::Double(d)) => *d,
-        _ => match declared().into_iter().find(|(n, _, _)| *n == name) {
-            Some((_, ParamValue::Double(d), _)) => d,
-            _ => f64::NAN,
-        },
-    }
-}
-
-fn get_str(values: &[(String, ParameterValue)], name: &str) -> String {
-    match values.iter().rev().find(|(n, _)| n == name).map(|(_, v)| v) {
-        Some(ParameterValue::String(s)) => s.clone(),
-        _ => match declared().into_iter().find(|(n, _, _)| *n == name) {
-            Some((_, ParamValue::String(s), _)) => s,
-            _ => String::new(),
-        },
-    }
-}
-
 fn apply_setting(s: &mut Settings, name: &str, v: &ParameterValue) {
     let d = match v {
         ParameterValue::Double(d) => *d,
@@ -246,6 +226,20 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
         let v = check_param(&name, &to_ros(&v)).map_err(|e| anyhow!("parameter {name}: {e}"))?;
         values.push((name, v));
     }
+    // Every declared parameter's value now: its default, overridden in order.
+    let mut current: std::collections::HashMap<String, ParameterValue> = declared()
+        .into_iter()
+        .map(|(n, d, _)| (n.to_string(), to_ros(&d)))
+        .collect();
+    for (n, v) in &values {
+        if let Some(slot) = current.get_mut(n) {
+            *slot = v.clone();
+        }
+    }
+    let text = |name: &str| match current.get(name) {
+        Some(ParameterValue::String(s)) => s.clone(),
+        _ => unreachable!("{name} is a declared string"),
+    };
     let min_level = parse_level(ros.log_level.as_deref().unwrap_or("info"))?;
     let use_sim_time = values
         .iter()
@@ -253,8 +247,8 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
         .find(|(n, _)| n == "use_sim_time")
         .is_some_and(|(_, v)| *v == ParameterValue::Boolean(true));
 
-    let models_dir = PathBuf::from(get_str(&values, "models_dir"));
-    let areas_path = PathBuf::from(get_str(&values, "areas_file"));
+    let models_dir = PathBuf::from(text("models_dir"));
+    let areas_path = PathBuf::from(text("areas_file"));
     let predictor = Predictor::load(&models_dir).with_context(|| {
         format!(
             "parameter models_dir: loading the models in {}",
@@ -263,11 +257,14 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     })?;
     let areas = AreasFile::load(&areas_path).context("parameter areas_file")?;
     let mut settings = Settings::default();
-    for (n, v) in &values {
+    for (n, v) in &current {
         apply_setting(&mut settings, n, v);
     }
     let core = Core::new(predictor, areas_path.clone(), areas, settings).map_err(|e| anyhow!(e))?;
-    let diag_period = get_f64(&values, "diagnostics_period_s");
+    let diag_period = match current.get("diagnostics_period_s") {
+        Some(ParameterValue::Double(d)) => *d,
+        _ => unreachable!("diagnostics_period_s is a declared double"),
+    };
 
     let topic = |name: &str| ros.resolve_topic(name, &node_name, &namespace);
     let t_depth = topic(DEPTH_TOPIC)?;
@@ -286,13 +283,8 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let mut options = NodeOptions::new()
         .enable_rosout(!ros.disable_rosout)
         .start_parameter_services(true);
-    for (name, default, _) in declared() {
-        let v = values
-            .iter()
-            .rev()
-            .find(|(n, _)| n == name)
-            .map_or_else(|| to_ros(&default), |(_, v)| v.clone());
-        options = options.declare_parameter(name, v);
+    for (name, _, _) in declared() {
+        options = options.declare_parameter(name, current[name].clone());
     }
     options = options.parameter_validator(Box::new(|name, v| check_param(name, v).map(|_| ())));
     let ptx = tx.clone();
@@ -526,17 +518,6 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     drop(tx);
 
     let mut core = core;
-    let mut current: std::collections::HashMap<String, ParameterValue> = declared()
-        .into_iter()
-        .map(|(n, d, _)| {
-            let v = values
-                .iter()
-                .rev()
-                .find(|(m, _)| m == n)
-                .map_or_else(|| to_ros(&d), |(_, v)| v.clone());
-            (n.to_string(), v)
-        })
-        .collect();
     let mut sim_now = 0.0;
     let now = |sim_now: f64| if use_sim_time { sim_now } else { wall_now() };
     let period = Duration::from_secs_f64(diag_period);

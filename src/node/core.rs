@@ -10,10 +10,10 @@ use std::time::Instant;
 use crate::depth::{DepthImage, Metres};
 use crate::geometry::{Intrinsics, hsr};
 use crate::model::extractor::Meta;
-use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, MAX_SENTENCE_BYTES, Predictor};
+use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, Predictor};
 use crate::ros::msgs::{
     DiagnosticArray, DiagnosticStatus, Header, Image, JointState, KeyValue,
-    TargetAreaLikelihood as Tal, TargetAreaLikelihoodArray as Answer, Time, UnscoredArea, secs_of,
+    TargetAreaLikelihood as Tal, TargetAreaLikelihoodArray as Answer, Time, UnscoredArea,
     time_from_secs,
 };
 
@@ -670,12 +670,6 @@ impl Core {
                 self.areas_file.display()
             ));
         }
-        if instruction.len() > MAX_SENTENCE_BYTES {
-            return Err(format!(
-                "instruction is {} bytes, more than {MAX_SENTENCE_BYTES}",
-                instruction.len()
-            ));
-        }
         let scored: Vec<usize> = (0..self.areas.len())
             .filter(|&i| self.areas[i].observation.is_some())
             .collect();
@@ -955,11 +949,6 @@ impl Core {
             },
             status: out,
         }
-    }
-
-    /// Age (s) of the last good depth frame, for the start-up checks of callers.
-    pub fn last_frame_stamp(&self) -> Option<f64> {
-        self.frame.as_ref().map(|f| secs_of(&f.stamp))
     }
 }
 

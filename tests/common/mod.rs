@@ -7,6 +7,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+use mmcgan::depth::DepthImage;
+use mmcgan::ros::msgs::{Header, Image, time_from_secs};
+
 pub const SMALL: usize = 24;
 
 pub fn bin() -> Command {
@@ -73,4 +76,58 @@ pub fn walk(dir: &Path) -> Vec<PathBuf> {
     }
     out.sort();
     out
+}
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A 16UC1 image message of a PNG from config/observations.
+pub fn depth_msg(name: &str, stamp: f64) -> Image {
+    let img = DepthImage::read_png(&root().join("config/observations").join(name)).unwrap();
+    Image {
+        header: Header {
+            stamp: time_from_secs(stamp),
+            frame_id: "head_rgbd_sensor_rgb_frame".into(),
+        },
+        height: img.height,
+        width: img.width,
+        encoding: "16UC1".into(),
+        is_bigendian: 0,
+        step: img.width * 2,
+        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+    }
+}
+
+/// A folder for PYTHONPATH in which `import` works: the Python already has it, or
+/// the pinned `requirement` is installed from PyPI into target/pydeps (so
+/// `cargo test` needs no set-up).
+pub fn python_deps(import: &str, requirement: &str) -> PathBuf {
+    let dir = root().join("target/pydeps");
+    let probe = || {
+        Command::new("python3")
+            .args(["-c", &format!("import {import}")])
+            .env("PYTHONPATH", &dir)
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !probe() {
+        let st = Command::new("python3")
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+                "--target",
+            ])
+            .arg(&dir)
+            .arg(requirement)
+            .status();
+        assert!(
+            st.is_ok_and(|s| s.success()) && probe(),
+            "could not install {requirement} (pip install {requirement}), or set MMCGAN_SKIP_INTEROP=1"
+        );
+    }
+    dir
 }
