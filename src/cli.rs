@@ -40,22 +40,113 @@ pub enum Command {
     /// Run the node's logic over a bag without DDS, as fast as the machine allows,
     /// and write its answers (a bag with /target_area_likelihood, and JSON lines).
     Replay(ReplayArgs),
-    /// rosbag2 bags (directory with metadata.yaml and MCAP files).
+    /// rosbag2 bags: info, synth, play, record.
     #[command(subcommand)]
     Bag(BagCommand),
 }
 
+/// What a bag tool does when part of a bag cannot be read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DamageArg {
+    /// Stop with an error naming the file, the record and how much was read.
+    Stop,
+    /// Say what was skipped and how much was read, and go on.
+    Skip,
+}
+
+impl From<DamageArg> for mmcgan::bag::OnDamage {
+    fn from(d: DamageArg) -> Self {
+        match d {
+            DamageArg::Stop => Self::Stop,
+            DamageArg::Skip => Self::Skip,
+        }
+    }
+}
+
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
-    /// The bag directory.
+    /// The bag directory (MCAP or SQLite3 storage).
     pub bag: PathBuf,
-    /// Output directory (must not exist): answers.jsonl and the bag `answers/`.
+    /// Output directory (must not exist): answers.jsonl, summary.json and the bag
+    /// `answers/`. Default: `replay-<bag name>` in the current directory.
     #[arg(long)]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     #[arg(long, default_value = "models")]
     pub models: PathBuf,
-    #[arg(long, default_value = "config/areas.toml")]
-    pub areas: PathBuf,
+    /// Areas file. Default: the bag's own `areas.toml` when it has one (bags from
+    /// `mmcgan bag synth`), else config/areas.toml.
+    #[arg(long)]
+    pub areas: Option<PathBuf>,
+    /// When part of the bag is unreadable.
+    #[arg(long, value_enum, default_value = "stop")]
+    pub on_damage: DamageArg,
+}
+
+#[derive(Debug, Args)]
+pub struct BagSynthArgs {
+    /// The bag directory to write (must not exist).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, value_enum, default_value = "tour")]
+    pub scenario: mmcgan::bag::synth::Scenario,
+    /// Candidate areas the head visits (1 to 8).
+    #[arg(long, default_value_t = 3)]
+    pub areas: usize,
+    /// Instructions after the tour (1 to 100).
+    #[arg(long, default_value_t = 4)]
+    pub instructions: usize,
+    /// Depth frame rate, Hz.
+    #[arg(long, default_value_t = 30.0)]
+    pub depth_hz: f64,
+    /// Seconds the head rests on each area.
+    #[arg(long, default_value_t = 1.5)]
+    pub dwell: f64,
+}
+
+#[derive(Debug, Args)]
+pub struct PlayArgs {
+    /// The bag directory (MCAP or SQLite3 storage).
+    pub bag: PathBuf,
+    /// Playback speed factor.
+    #[arg(long, default_value_t = 1.0)]
+    pub rate: f64,
+    /// Publish /clock (rosgraph_msgs/Clock) at this rate in Hz (40 when given alone).
+    #[arg(long, num_args = 0..=1, default_missing_value = "40")]
+    pub clock: Option<f64>,
+    /// Play the bag again and again until interrupted.
+    #[arg(long = "loop")]
+    pub loop_: bool,
+    /// Only these topics (default: all).
+    #[arg(long, num_args = 1..)]
+    pub topics: Vec<String>,
+    /// Seconds to wait before playing (for subscribers to be discovered).
+    #[arg(long, default_value_t = 0.0)]
+    pub delay: f64,
+    /// When part of the bag is unreadable.
+    #[arg(long, value_enum, default_value = "stop")]
+    pub on_damage: DamageArg,
+    /// Write the timing of every published message (scheduled and actual, JSON) here.
+    #[arg(long)]
+    pub timing: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// The bag directory to write (must not exist).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Topics, as TOPIC or TOPIC:=pkg/msg/Type. Without a type, the node's own
+    /// topics have known types and others are looked up in DDS discovery.
+    #[arg(required = true)]
+    pub topics: Vec<String>,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Stop after this many messages in all.
+    #[arg(long)]
+    pub max_messages: Option<u64>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -64,7 +155,17 @@ pub enum BagCommand {
     Info {
         /// The bag directory.
         bag: PathBuf,
+        /// When part of the bag is unreadable.
+        #[arg(long, value_enum, default_value = "skip")]
+        on_damage: DamageArg,
     },
+    /// Write a scenario bag from the data set generator, with the expected class of
+    /// every area for every instruction in its metadata and its areas file beside.
+    Synth(BagSynthArgs),
+    /// Publish a bag over DDS as `ros2 bag play` does.
+    Play(PlayArgs),
+    /// Record topics from DDS into a bag as `ros2 bag record` does.
+    Record(RecordArgs),
 }
 
 #[derive(Debug, Args)]

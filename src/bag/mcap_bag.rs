@@ -6,7 +6,6 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use thiserror::Error;
-use yaml_rust2::{Yaml, YamlLoader};
 
 #[derive(Debug, Error)]
 pub enum BagError {
@@ -16,6 +15,8 @@ pub enum BagError {
     Metadata { path: PathBuf, why: String },
     #[error("{path}: MCAP: {why}")]
     Mcap { path: PathBuf, why: String },
+    #[error("{path}: SQLite3: {why}")]
+    Sqlite { path: PathBuf, why: String },
     #[error("{path}: {why}")]
     Mismatch { path: PathBuf, why: String },
     #[error("bag {path}: {why}")]
@@ -53,6 +54,8 @@ pub struct BagInfo {
     pub message_count: u64,
     pub topics: Vec<TopicInfo>,
     pub ros_distro: String,
+    /// `custom_data` of metadata.yaml (version 6 and later): string keys and values.
+    pub custom_data: BTreeMap<String, String>,
 }
 
 impl std::fmt::Display for BagInfo {
@@ -112,11 +115,18 @@ pub struct BagWriter {
     topics: Vec<(TopicInfo, u16)>,
     start: Option<u64>,
     end: u64,
+    custom_data: BTreeMap<String, String>,
 }
 
 impl BagWriter {
-    /// Creates `dir`, which must not exist (as `ros2 bag record -o` refuses).
+    /// Creates `dir`, which must not exist (as `ros2 bag record -o` refuses), with
+    /// chunks of 4 MiB.
     pub fn create(dir: &Path) -> Result<Self, BagError> {
+        Self::create_with_chunks(dir, 4 << 20)
+    }
+
+    /// As [`Self::create`] with chunks of about `chunk_bytes` (uncompressed).
+    pub fn create_with_chunks(dir: &Path, chunk_bytes: u64) -> Result<Self, BagError> {
         if dir.exists() {
             return Err(BagError::Usage {
                 path: dir.to_path_buf(),
@@ -137,6 +147,7 @@ impl BagWriter {
             .profile("ros2")
             .library(format!("mmcgan {}", env!("CARGO_PKG_VERSION")))
             .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(chunk_bytes.max(1024)))
             .create(BufWriter::new(f))
             .map_err(|e| BagError::Mcap {
                 path: dir.join(&file),
@@ -149,7 +160,13 @@ impl BagWriter {
             topics: Vec::new(),
             start: None,
             end: 0,
+            custom_data: BTreeMap::new(),
         })
+    }
+
+    /// Sets a `custom_data` entry of metadata.yaml.
+    pub fn set_custom_data(&mut self, key: &str, value: &str) {
+        self.custom_data.insert(key.into(), value.into());
     }
 
     fn mcap_err(&self, e: impl std::fmt::Display) -> BagError {
@@ -170,6 +187,28 @@ impl BagWriter {
             path: self.dir.clone(),
             why: format!("no message definition for type {type_name}"),
         })?;
+        self.add_topic_with(name, type_name, offered_qos_profiles, &text)
+    }
+
+    /// Adds a topic of any type; one the project has no definition for gets an empty
+    /// schema text (as a recorder that could not look the type up).
+    pub fn add_topic_any(
+        &mut self,
+        name: &str,
+        type_name: &str,
+        offered_qos_profiles: &str,
+    ) -> Result<usize, BagError> {
+        let text = super::schemas::schema(type_name).unwrap_or_default();
+        self.add_topic_with(name, type_name, offered_qos_profiles, &text)
+    }
+
+    fn add_topic_with(
+        &mut self,
+        name: &str,
+        type_name: &str,
+        offered_qos_profiles: &str,
+        text: &str,
+    ) -> Result<usize, BagError> {
         let w = self.writer.as_mut().expect("open until finish");
         let schema = w
             .add_schema(type_name, "ros2msg", text.as_bytes())
@@ -238,6 +277,7 @@ impl BagWriter {
             message_count: self.topics.iter().map(|(t, _)| t.message_count).sum(),
             topics: self.topics.iter().map(|(t, _)| t.clone()).collect(),
             ros_distro: "jazzy".into(),
+            custom_data: self.custom_data.clone(),
         };
         std::fs::write(self.dir.join("metadata.yaml"), metadata_yaml(&info)).map_err(|e| {
             BagError::Io {
@@ -266,175 +306,27 @@ fn metadata_yaml(b: &BagInfo) -> String {
     s += &format!(
         "  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n    - {file}\n  files:\n    - path: {file}\n      \
          starting_time:\n        nanoseconds_since_epoch: {}\n      duration:\n        nanoseconds: {}\n      message_count: {}\n  \
-         custom_data: ~\n  ros_distro: {}\n",
-        b.start_ns, b.duration_ns, b.message_count, b.ros_distro
+         custom_data:",
+        b.start_ns, b.duration_ns, b.message_count
     );
+    if b.custom_data.is_empty() {
+        s += " ~\n";
+    } else {
+        s.push('\n');
+        for (k, v) in &b.custom_data {
+            // JSON strings are YAML double-quoted scalars.
+            let q = |x: &str| serde_json::to_string(x).unwrap_or_default();
+            s += &format!("    {}: {}\n", q(k), q(v));
+        }
+    }
+    s += &format!("  ros_distro: {}\n", b.ros_distro);
     s
-}
-
-/// Reads a bag directory with MCAP storage.
-pub struct BagReader {
-    pub info: BagInfo,
-}
-
-impl BagReader {
-    /// Reads and checks `metadata.yaml`; the files must exist.
-    pub fn open(dir: &Path) -> Result<Self, BagError> {
-        let mpath = dir.join("metadata.yaml");
-        let bad = |why: String| BagError::Metadata {
-            path: dir.to_path_buf(),
-            why,
-        };
-        let text = std::fs::read_to_string(&mpath).map_err(|e| BagError::Io {
-            path: mpath.clone(),
-            why: e.to_string(),
-        })?;
-        let docs = YamlLoader::load_from_str(&text).map_err(|e| bad(e.to_string()))?;
-        let root = docs
-            .first()
-            .map(|d| &d["rosbag2_bagfile_information"])
-            .ok_or_else(|| bad("empty".into()))?;
-        if root.is_badvalue() {
-            return Err(bad("no rosbag2_bagfile_information".into()));
-        }
-        let int = |y: &Yaml, what: &str| {
-            y.as_i64()
-                .map(|v| v as u64)
-                .ok_or_else(|| bad(format!("{what} is missing or not an integer")))
-        };
-        let version = int(&root["version"], "version")?;
-        let storage = root["storage_identifier"]
-            .as_str()
-            .unwrap_or("")
-            .to_string();
-        if storage != "mcap" {
-            return Err(bad(format!(
-                "storage {storage:?} (version {version}): only mcap is read here; SQLite3 (.db3) bags come with issue 5"
-            )));
-        }
-        let mut topics = Vec::new();
-        for t in root["topics_with_message_count"]
-            .as_vec()
-            .ok_or_else(|| bad("topics_with_message_count is not a list".into()))?
-        {
-            let m = &t["topic_metadata"];
-            let s = |k: &str| {
-                m[k].as_str()
-                    .map(str::to_string)
-                    .ok_or_else(|| bad(format!("topic_metadata.{k} missing")))
-            };
-            // Version 9 lists QoS profiles; version 8 and older kept a YAML string.
-            let qos = match &m["offered_qos_profiles"] {
-                Yaml::String(q) => q.clone(),
-                Yaml::Array(a) if a.is_empty() => "[]".into(),
-                other => {
-                    let mut out = String::new();
-                    yaml_rust2::YamlEmitter::new(&mut out)
-                        .dump(other)
-                        .map_err(|e| bad(e.to_string()))?;
-                    out.trim_start_matches("---").trim().to_string()
-                }
-            };
-            topics.push(TopicInfo {
-                name: s("name")?,
-                type_name: s("type")?,
-                serialization_format: s("serialization_format")?,
-                offered_qos_profiles: qos,
-                message_count: int(&t["message_count"], "message_count")?,
-            });
-        }
-        let files: Vec<PathBuf> = root["relative_file_paths"]
-            .as_vec()
-            .ok_or_else(|| bad("relative_file_paths is not a list".into()))?
-            .iter()
-            .map(|p| {
-                p.as_str()
-                    .map(PathBuf::from)
-                    .ok_or_else(|| bad("a relative file path is not a string".into()))
-            })
-            .collect::<Result<_, _>>()?;
-        for f in &files {
-            if !dir.join(f).is_file() {
-                return Err(BagError::Mismatch {
-                    path: dir.join(f),
-                    why: "listed in metadata.yaml but missing".into(),
-                });
-            }
-        }
-        Ok(Self {
-            info: BagInfo {
-                dir: dir.to_path_buf(),
-                storage,
-                files,
-                start_ns: int(
-                    &root["starting_time"]["nanoseconds_since_epoch"],
-                    "starting_time",
-                )?,
-                duration_ns: int(&root["duration"]["nanoseconds"], "duration")?,
-                message_count: int(&root["message_count"], "message_count")?,
-                topics,
-                ros_distro: root["ros_distro"].as_str().unwrap_or("").to_string(),
-            },
-        })
-    }
-
-    /// Every message of every file, in file order, then log time. The counts must
-    /// agree with `metadata.yaml`.
-    pub fn messages(&self) -> Result<Vec<RawMessage>, BagError> {
-        let mut out = Vec::new();
-        for f in &self.info.files {
-            let path = self.info.dir.join(f);
-            let buf = std::fs::read(&path).map_err(|e| BagError::Io {
-                path: path.clone(),
-                why: e.to_string(),
-            })?;
-            let stream = mcap::MessageStream::new(&buf).map_err(|e| BagError::Mcap {
-                path: path.clone(),
-                why: e.to_string(),
-            })?;
-            let before = out.len();
-            for m in stream {
-                let m = m.map_err(|e| BagError::Mcap {
-                    path: path.clone(),
-                    why: format!("after {} messages: {e}", out.len() - before),
-                })?;
-                let topic = self
-                    .info
-                    .topics
-                    .iter()
-                    .position(|t| t.name == m.channel.topic)
-                    .ok_or_else(|| BagError::Mismatch {
-                        path: path.clone(),
-                        why: format!("topic {} is not in metadata.yaml", m.channel.topic),
-                    })?;
-                out.push(RawMessage {
-                    topic,
-                    log_time_ns: m.log_time,
-                    data: m.data.into_owned(),
-                });
-            }
-        }
-        out.sort_by_key(|m| m.log_time_ns);
-        for (i, t) in self.info.topics.iter().enumerate() {
-            let n = out.iter().filter(|m| m.topic == i).count() as u64;
-            if n != t.message_count {
-                return Err(BagError::Mismatch {
-                    path: self.info.dir.join("metadata.yaml"),
-                    why: format!(
-                        "{} has {} messages in metadata.yaml, {n} in the files",
-                        t.name, t.message_count
-                    ),
-                });
-            }
-        }
-        Ok(out)
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bag::cdr;
+    use crate::bag::{BagReader, cdr};
 
     #[test]
     fn round_trip_and_errors() {
@@ -494,13 +386,21 @@ mod tests {
             y.replace("message_count: 5", "message_count: 7"),
         )
         .unwrap();
+        let e = BagReader::open(&bag).err().unwrap().to_string();
+        assert!(e.contains("counts add up to 8"), "{e}");
+        std::fs::write(
+            bag.join("metadata.yaml"),
+            y.replace("message_count: 5", "message_count: 7")
+                .replace("message_count: 6", "message_count: 8"),
+        )
+        .unwrap();
         let e = BagReader::open(&bag)
             .unwrap()
             .messages()
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("7 messages in metadata.yaml, 5 in the files"),
+            e.contains("7 messages in metadata.yaml, 5 were read from the files"),
             "{e}"
         );
     }

@@ -3,6 +3,10 @@
 
 pub mod cdr;
 pub mod mcap_bag;
+pub mod qos;
+pub mod reader;
 pub mod schemas;
+pub mod synth;
 
-pub use mcap_bag::{BagError, BagInfo, BagReader, BagWriter, RawMessage, TopicInfo};
+pub use mcap_bag::{BagError, BagInfo, BagWriter, RawMessage, TopicInfo};
+pub use reader::{BagReader, OnDamage, ReadSummary};

@@ -1,17 +1,73 @@
 //! `mmcgan bag ...`: rosbag2 bags.
 
-use crate::cli::BagCommand;
-use mmcgan::bag::BagReader;
+use anyhow::Context as _;
+
+use crate::cli::{BagCommand, DamageArg};
+use mmcgan::bag::synth::{SynthOptions, synth};
+use mmcgan::bag::{BagError, BagReader, OnDamage};
 
 pub fn run(c: BagCommand) -> anyhow::Result<()> {
     match c {
-        BagCommand::Info { bag } => {
-            let r = BagReader::open(&bag)?;
-            // Read every message so a damaged file or a wrong count is reported here
-            // rather than at replay.
-            r.messages()?;
+        BagCommand::Info { bag, on_damage } => info(&bag, on_damage),
+        BagCommand::Synth(a) => {
+            let o = SynthOptions {
+                seed: a.seed,
+                scenario: a.scenario,
+                areas: a.areas,
+                instructions: a.instructions,
+                depth_hz: a.depth_hz,
+                dwell_s: a.dwell,
+            };
+            let r = synth(&a.out, &o)?;
             print!("{}", r.info);
+            println!(
+                "Areas:             {} (areas file {})",
+                r.areas.join(", "),
+                a.out.join("areas.toml").display()
+            );
+            println!(
+                "Expected classes:  {} instruction(s) x {} area(s) in custom_data {}",
+                r.expected.len(),
+                r.areas.len(),
+                mmcgan::bag::synth::EXPECTED_KEY
+            );
             Ok(())
         }
+        BagCommand::Play(a) => super::bag_dds::play(a),
+        BagCommand::Record(a) => super::bag_dds::record(a),
+    }
+}
+
+fn info(bag: &std::path::Path, on_damage: DamageArg) -> anyhow::Result<()> {
+    let r = BagReader::open(bag)?;
+    // Every message is read, so a damaged file or a wrong count shows here rather
+    // than at replay.
+    let summary = r
+        .for_each(on_damage.into(), |_| Ok::<(), BagError>(()))
+        .with_context(|| format!("reading {}", bag.display()))?;
+    print!("{}", r.info);
+    if !r.info.custom_data.is_empty() {
+        let keys: Vec<&str> = r.info.custom_data.keys().map(String::as_str).collect();
+        println!("Custom data:       {}", keys.join(", "));
+    }
+    if summary.complete() {
+        println!("Read:              all {} messages", summary.read());
+        Ok(())
+    } else {
+        println!(
+            "Read:              {} of {} messages; damage:",
+            summary.read(),
+            r.info.message_count
+        );
+        for d in &summary.damage {
+            println!("  {d}");
+        }
+        debug_assert_eq!(OnDamage::from(on_damage), OnDamage::Skip);
+        anyhow::bail!(
+            "{}: damaged ({} of {} messages readable)",
+            bag.display(),
+            summary.read(),
+            r.info.message_count
+        )
     }
 }

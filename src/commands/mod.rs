@@ -1,6 +1,7 @@
 //! One module per verb; each exposes `run(args)`.
 
 pub mod bag;
+pub mod bag_dds;
 pub mod dataset;
 pub mod eval;
 pub mod instruct;

@@ -25,7 +25,7 @@ use crate::cli::NodeArgs;
 
 pub const DEFAULT_NODE_NAME: &str = "target_area_node";
 /// The HSR's registered depth image (../shared/FIELD-NOTES.md).
-pub const DEPTH_TOPIC: &str = "/head_rgbd_sensor/depth_registered/image_rect_raw";
+pub use mmcgan::ros::dds::DEPTH_TOPIC;
 
 /// The node's parameters: name, default, and what it is for (the README's table).
 pub fn declared() -> Vec<(&'static str, ParamValue, &'static str)> {

@@ -198,6 +198,51 @@ fn propose_language(kind: FurnitureKind, desired: Class, rng: &mut Rng) -> Langu
     }
 }
 
+/// Draws a scene for an area with `count` obstacles aimed for: layout, robot pose,
+/// clutter and the wall behind.
+pub fn draw_scene(cat: &Catalog, area: usize, count: usize, rng: &mut Rng) -> Scene {
+    let a = &cat.areas[area];
+    let layout = *rng.pick(&[
+        Layout::Scattered,
+        Layout::Clustered,
+        Layout::AlongBack,
+        Layout::Rows,
+    ]);
+    let robot = sample_robot(cat, a, rng);
+    let obstacles = sample_obstacles(cat, a, count, layout, rng);
+    let inst = &cat.instances[a.instance];
+    // The wall stands behind the whole body (an open drawer's cabinet reaches
+    // beyond the drawer) with a gap of a few centimetres to a metre.
+    let extent = match inst.body {
+        Body::OpenDrawer { pulled_out, .. } => pulled_out + inst.depth + 0.02,
+        _ => inst.depth,
+    };
+    Scene {
+        area,
+        obstacles,
+        layout,
+        robot,
+        wall_x: robot.standoff + extent + rng.range(0.05, 1.2),
+    }
+}
+
+/// The facts the rule labels a scene with, for a given instruction and context.
+pub fn scene_facts(cat: &Catalog, scene: &Scene, spec: LanguageSpec, opts: &GenOptions) -> Facts {
+    let a = &cat.areas[scene.area];
+    let carried = &CARRIED[spec.object];
+    let renderer = Renderer::new(cat, scene, opts.sensor.intrinsics, opts.sensor.baseline_m);
+    Facts {
+        furniture: a.kind,
+        target_height_m: a.height,
+        reach_depth_m: a.centre().0,
+        free_square_m: scene.largest_free_square(cat),
+        object_size_m: carried.size,
+        clearance_m: a.clearance,
+        visible_fraction: area_visible_fraction(cat, scene, &renderer),
+        language: spec,
+    }
+}
+
 /// Tries to build a sample of the desired class for the area; the last draw is kept
 /// if none hits (the counts then drift a little from the quotas).
 fn plan_one(
@@ -219,40 +264,8 @@ fn plan_one(
             Class::A4 => (4, 18),
         };
         let count = lo + rng.below(hi - lo + 1);
-        let layout = *rng.pick(&[
-            Layout::Scattered,
-            Layout::Clustered,
-            Layout::AlongBack,
-            Layout::Rows,
-        ]);
-        let robot = sample_robot(cat, a, &mut rng);
-        let obstacles = sample_obstacles(cat, a, count, layout, &mut rng);
-        let inst = &cat.instances[a.instance];
-        // The wall stands behind the whole body (an open drawer's cabinet reaches
-        // beyond the drawer) with a gap of a few centimetres to a metre.
-        let extent = match inst.body {
-            Body::OpenDrawer { pulled_out, .. } => pulled_out + inst.depth + 0.02,
-            _ => inst.depth,
-        };
-        let scene = Scene {
-            area,
-            obstacles,
-            layout,
-            robot,
-            wall_x: robot.standoff + extent + rng.range(0.05, 1.2),
-        };
-        let carried = &CARRIED[spec.object];
-        let renderer = Renderer::new(cat, &scene, opts.sensor.intrinsics, opts.sensor.baseline_m);
-        let facts = Facts {
-            furniture: a.kind,
-            target_height_m: a.height,
-            reach_depth_m: a.centre().0,
-            free_square_m: scene.largest_free_square(cat),
-            object_size_m: carried.size,
-            clearance_m: a.clearance,
-            visible_fraction: area_visible_fraction(cat, &scene, &renderer),
-            language: spec,
-        };
+        let scene = draw_scene(cat, area, count, &mut rng);
+        let facts = scene_facts(cat, &scene, spec, opts);
         let verdict = rule(&facts);
         let (label, noise) = noisy_label(&verdict, &opts.noise, &mut rng);
         let hit = label == desired;

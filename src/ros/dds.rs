@@ -4,6 +4,9 @@
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::{Context, ContextOptions, MessageTypeName, QosProfile};
 
+/// The HSR's Xtion depth topic, the node's default depth input.
+pub const DEPTH_TOPIC: &str = "/head_rgbd_sensor/depth_registered/image_rect_raw";
+
 /// The DDS domain of `ROS_DOMAIN_ID` (0 when unset), as every ROS 2 tool uses.
 pub fn domain_id() -> Result<u16, String> {
     match std::env::var("ROS_DOMAIN_ID") {

@@ -1,0 +1,847 @@
+//! Reading rosbag2 directories: `metadata.yaml` (versions 4 to 9), then MCAP files
+//! (Jazzy's default) or SQLite3 files (`.db3`, Humble's default).
+//!
+//! Messages come out in receive-time order, streamed: an MCAP file is read chunk by
+//! chunk and a message is released once no later chunk can hold an earlier one (the
+//! chunk headers give each chunk's first log time), so memory stays near one chunk
+//! for the bags rosbag2 writes, whose chunks follow each other in time.
+//!
+//! Damage (a cut file, a chunk whose CRC does not match, a record that does not
+//! parse) either stops the read with an error naming the file, the record and how
+//! many messages were read, or, with [`OnDamage::Skip`], is noted and the read goes
+//! on with the next readable record. Either way the messages read are counted per
+//! topic against `metadata.yaml`, so nothing is dropped silently.
+
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap, HashMap};
+use std::io::Read as _;
+use std::path::{Path, PathBuf};
+
+use yaml_rust2::{Yaml, YamlLoader};
+
+use super::mcap_bag::{BagError, BagInfo, RawMessage, TopicInfo};
+
+/// What to do when part of a bag cannot be read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OnDamage {
+    /// Stop with an error that says where and how much was read.
+    #[default]
+    Stop,
+    /// Note the damage, skip the unreadable record and go on.
+    Skip,
+}
+
+/// What a read delivered.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReadSummary {
+    /// Messages delivered per topic (index into [`BagInfo::topics`]).
+    pub per_topic: Vec<u64>,
+    /// One line per damaged record or disagreeing count (only with [`OnDamage::Skip`]).
+    pub damage: Vec<String>,
+}
+
+impl ReadSummary {
+    pub fn read(&self) -> u64 {
+        self.per_topic.iter().sum()
+    }
+    pub fn complete(&self) -> bool {
+        self.damage.is_empty()
+    }
+}
+
+/// A bag directory, its metadata read and checked; the messages are read on demand.
+pub struct BagReader {
+    pub info: BagInfo,
+}
+
+const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+
+impl BagReader {
+    /// Reads and checks `metadata.yaml`; the files it lists must exist.
+    pub fn open(dir: &Path) -> Result<Self, BagError> {
+        let mpath = dir.join("metadata.yaml");
+        let bad = |why: String| BagError::Metadata {
+            path: dir.to_path_buf(),
+            why,
+        };
+        let text = std::fs::read_to_string(&mpath).map_err(|e| BagError::Io {
+            path: mpath.clone(),
+            why: e.to_string(),
+        })?;
+        let docs = YamlLoader::load_from_str(&text).map_err(|e| bad(e.to_string()))?;
+        let root = docs
+            .first()
+            .map(|d| &d["rosbag2_bagfile_information"])
+            .ok_or_else(|| bad("empty".into()))?;
+        if root.is_badvalue() {
+            return Err(bad("no rosbag2_bagfile_information".into()));
+        }
+        let int = |y: &Yaml, what: &str| {
+            y.as_i64()
+                .filter(|v| *v >= 0)
+                .map(|v| v as u64)
+                .ok_or_else(|| bad(format!("{what} is missing or not a non-negative integer")))
+        };
+        let version = int(&root["version"], "version")?;
+        if !(4..=9).contains(&version) {
+            return Err(bad(format!(
+                "version {version}: this reader knows versions 4 to 9 (Foxy to Jazzy)"
+            )));
+        }
+        let storage = root["storage_identifier"]
+            .as_str()
+            .unwrap_or("")
+            .to_string();
+        if storage != "mcap" && storage != "sqlite3" {
+            return Err(bad(format!(
+                "storage_identifier {storage:?}: only mcap and sqlite3 bags are read"
+            )));
+        }
+        let compression = root["compression_format"].as_str().unwrap_or("");
+        if !compression.is_empty() {
+            return Err(bad(format!(
+                "compression_format {compression:?}: whole-file compressed bags are not read \
+                 (decompress the files first, or record with storage-level compression)"
+            )));
+        }
+        let mut topics = Vec::new();
+        for t in root["topics_with_message_count"]
+            .as_vec()
+            .ok_or_else(|| bad("topics_with_message_count is not a list".into()))?
+        {
+            let m = &t["topic_metadata"];
+            let s = |k: &str| {
+                m[k].as_str()
+                    .map(str::to_string)
+                    .ok_or_else(|| bad(format!("topic_metadata.{k} missing")))
+            };
+            // Version 9 lists QoS profiles; version 8 and older kept a YAML string.
+            let qos = match &m["offered_qos_profiles"] {
+                Yaml::String(q) => q.clone(),
+                Yaml::BadValue => "[]".into(),
+                Yaml::Array(a) if a.is_empty() => "[]".into(),
+                other => {
+                    let mut out = String::new();
+                    yaml_rust2::YamlEmitter::new(&mut out)
+                        .dump(other)
+                        .map_err(|e| bad(e.to_string()))?;
+                    out.trim_start_matches("---").trim().to_string()
+                }
+            };
+            let name = s("name")?;
+            if topics.iter().any(|t: &TopicInfo| t.name == name) {
+                return Err(bad(format!("topic {name} is listed twice")));
+            }
+            topics.push(TopicInfo {
+                name,
+                type_name: s("type")?,
+                serialization_format: s("serialization_format")?,
+                offered_qos_profiles: qos,
+                message_count: int(&t["message_count"], "message_count")?,
+            });
+        }
+        let files: Vec<PathBuf> = root["relative_file_paths"]
+            .as_vec()
+            .ok_or_else(|| bad("relative_file_paths is not a list".into()))?
+            .iter()
+            .map(|p| {
+                p.as_str()
+                    .map(PathBuf::from)
+                    .ok_or_else(|| bad("a relative file path is not a string".into()))
+            })
+            .collect::<Result<_, _>>()?;
+        if files.is_empty() {
+            return Err(bad("relative_file_paths is empty".into()));
+        }
+        for f in &files {
+            if f.is_absolute() || f.components().any(|c| c == std::path::Component::ParentDir) {
+                return Err(bad(format!(
+                    "relative file path {} leaves the bag directory",
+                    f.display()
+                )));
+            }
+            if !dir.join(f).is_file() {
+                return Err(BagError::Mismatch {
+                    path: dir.join(f),
+                    why: "listed in metadata.yaml but missing".into(),
+                });
+            }
+        }
+        let message_count = int(&root["message_count"], "message_count")?;
+        let listed: u64 = topics.iter().map(|t| t.message_count).sum();
+        if listed != message_count {
+            return Err(bad(format!(
+                "message_count {message_count} but the topics' counts add up to {listed}"
+            )));
+        }
+        let mut custom_data = BTreeMap::new();
+        if let Some(h) = root["custom_data"].as_hash() {
+            for (k, v) in h {
+                if let (Some(k), Some(v)) = (k.as_str(), v.as_str()) {
+                    custom_data.insert(k.to_string(), v.to_string());
+                }
+            }
+        }
+        Ok(Self {
+            info: BagInfo {
+                dir: dir.to_path_buf(),
+                storage,
+                files,
+                start_ns: int(
+                    &root["starting_time"]["nanoseconds_since_epoch"],
+                    "starting_time",
+                )?,
+                duration_ns: int(&root["duration"]["nanoseconds"], "duration")?,
+                message_count,
+                topics,
+                ros_distro: root["ros_distro"].as_str().unwrap_or("").to_string(),
+                custom_data,
+            },
+        })
+    }
+
+    /// Every message, strictly: any damage or count that disagrees with
+    /// `metadata.yaml` is an error. Holds the whole bag in memory; [`Self::for_each`]
+    /// streams.
+    pub fn messages(&self) -> Result<Vec<RawMessage>, BagError> {
+        let mut out = Vec::new();
+        self.for_each(OnDamage::Stop, |m| {
+            out.push(m);
+            Ok::<(), BagError>(())
+        })?;
+        Ok(out)
+    }
+
+    /// Streams every message to `f`, file by file in `metadata.yaml`'s order and in
+    /// log-time order within a file (ties in file order).
+    pub fn for_each<E: From<BagError>>(
+        &self,
+        on_damage: OnDamage,
+        mut f: impl FnMut(RawMessage) -> Result<(), E>,
+    ) -> Result<ReadSummary, E> {
+        let mut summary = ReadSummary {
+            per_topic: vec![0; self.info.topics.len()],
+            damage: Vec::new(),
+        };
+        for file in &self.info.files {
+            let path = self.info.dir.join(file);
+            let mut emit = |m: RawMessage| {
+                summary.per_topic[m.topic] += 1;
+                f(m)
+            };
+            let mut damage = Vec::new();
+            match self.info.storage.as_str() {
+                "sqlite3" => read_sqlite(&path, &self.info.topics, &mut emit)?,
+                _ => read_mcap(&path, &self.info.topics, on_damage, &mut damage, &mut emit)?,
+            }
+            summary.damage.extend(damage);
+        }
+        for (t, n) in self.info.topics.iter().zip(&summary.per_topic) {
+            if *n != t.message_count {
+                let why = format!(
+                    "{} has {} messages in metadata.yaml, {n} were read from the files",
+                    t.name, t.message_count
+                );
+                if on_damage == OnDamage::Stop {
+                    return Err(BagError::Mismatch {
+                        path: self.info.dir.join("metadata.yaml"),
+                        why,
+                    }
+                    .into());
+                }
+                summary.damage.push(why);
+            }
+        }
+        Ok(summary)
+    }
+}
+
+/// A message waiting in the reorder buffer: ordered by log time, then by position in
+/// the file.
+struct Pending {
+    log_time: u64,
+    order: u64,
+    msg: RawMessage,
+}
+impl PartialEq for Pending {
+    fn eq(&self, o: &Self) -> bool {
+        (self.log_time, self.order) == (o.log_time, o.order)
+    }
+}
+impl Eq for Pending {}
+impl PartialOrd for Pending {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Pending {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        (self.log_time, self.order).cmp(&(o.log_time, o.order))
+    }
+}
+
+/// Per-file state of the MCAP walk: channels seen and the reorder buffer.
+struct McapWalk<'a> {
+    path: &'a Path,
+    topics: &'a [TopicInfo],
+    channels: HashMap<u16, usize>,
+    heap: BinaryHeap<Reverse<Pending>>,
+    order: u64,
+    read: u64,
+}
+
+impl McapWalk<'_> {
+    fn err(&self, why: String) -> BagError {
+        BagError::Mcap {
+            path: self.path.to_path_buf(),
+            why: format!(
+                "{why} ({} messages read from this file before it)",
+                self.read
+            ),
+        }
+    }
+
+    /// Releases buffered messages older than `watermark` (all with `None`).
+    fn release<E>(
+        &mut self,
+        watermark: Option<u64>,
+        f: &mut impl FnMut(RawMessage) -> Result<(), E>,
+    ) -> Result<(), E> {
+        while let Some(Reverse(p)) = self.heap.peek() {
+            if watermark.is_some_and(|w| p.log_time >= w) {
+                break;
+            }
+            let Some(Reverse(p)) = self.heap.pop() else {
+                break;
+            };
+            self.read += 1;
+            f(p.msg)?;
+        }
+        Ok(())
+    }
+
+    /// Handles one record (top level or inside a chunk); `at` names it in errors.
+    fn record(&mut self, op: u8, body: &[u8], at: &str) -> Result<(), String> {
+        match op {
+            0x04 => match mcap::parse_record(op, body) {
+                Ok(mcap::records::Record::Channel(c)) => {
+                    let t = self
+                        .topics
+                        .iter()
+                        .position(|t| t.name == c.topic)
+                        .ok_or_else(|| {
+                            format!("{at}: channel {} is not in metadata.yaml", c.topic)
+                        })?;
+                    if c.message_encoding != "cdr" {
+                        return Err(format!(
+                            "{at}: channel {} has message encoding {:?}, not cdr",
+                            c.topic, c.message_encoding
+                        ));
+                    }
+                    self.channels.insert(c.id, t);
+                    Ok(())
+                }
+                Ok(_) => Ok(()),
+                Err(e) => Err(format!("{at}: channel record: {e}")),
+            },
+            0x05 => {
+                if body.len() < 22 {
+                    return Err(format!("{at}: message record of {} bytes", body.len()));
+                }
+                let channel = u16::from_le_bytes([body[0], body[1]]);
+                let log_time = u64::from_le_bytes(body[6..14].try_into().unwrap_or_default());
+                let topic = *self.channels.get(&channel).ok_or_else(|| {
+                    format!("{at}: message on channel {channel}, which no channel record defined")
+                })?;
+                self.order += 1;
+                self.heap.push(Reverse(Pending {
+                    log_time,
+                    order: self.order,
+                    msg: RawMessage {
+                        topic,
+                        log_time_ns: log_time,
+                        data: body[22..].to_vec(),
+                    },
+                }));
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// Walks the records of `data` (a file's data section or a chunk's records) from
+/// `start`, calling `each(op, body, offset)` until it returns false or the data ends.
+/// A record that runs past the end is an error: nothing after it can be found.
+fn records(
+    data: &[u8],
+    start: usize,
+    mut each: impl FnMut(u8, &[u8], usize) -> Result<bool, String>,
+) -> Result<(), String> {
+    let mut pos = start;
+    while pos < data.len() {
+        if data.len() - pos < 9 {
+            return Err(format!(
+                "cut at byte {pos}: {} bytes left, a record header needs 9",
+                data.len() - pos
+            ));
+        }
+        let op = data[pos];
+        let len = u64::from_le_bytes(data[pos + 1..pos + 9].try_into().unwrap_or_default());
+        let left = (data.len() - pos - 9) as u64;
+        if len > left {
+            return Err(format!(
+                "cut at byte {pos}: record {} claims {len} bytes, only {left} follow",
+                op_name(op)
+            ));
+        }
+        let body = &data[pos + 9..pos + 9 + len as usize];
+        if !each(op, body, pos)? {
+            return Ok(());
+        }
+        pos += 9 + len as usize;
+    }
+    Ok(())
+}
+
+fn op_name(op: u8) -> String {
+    let n = match op {
+        0x01 => "header",
+        0x02 => "footer",
+        0x03 => "schema",
+        0x04 => "channel",
+        0x05 => "message",
+        0x06 => "chunk",
+        0x07 => "message index",
+        0x08 => "chunk index",
+        0x09 => "attachment",
+        0x0A => "attachment index",
+        0x0B => "statistics",
+        0x0C => "metadata",
+        0x0D => "metadata index",
+        0x0E => "summary offset",
+        0x0F => "data end",
+        _ => "unknown",
+    };
+    format!("{n} (0x{op:02x})")
+}
+
+fn decompress_chunk(h: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+    const MAX: u64 = 1 << 32;
+    if h.uncompressed_size > MAX {
+        return Err(format!(
+            "claims {} bytes uncompressed (over 4 GiB)",
+            h.uncompressed_size
+        ));
+    }
+    let out = match h.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, h.uncompressed_size as usize)
+            .map_err(|e| format!("zstd: {e}"))?,
+        "lz4" => {
+            let mut out = Vec::with_capacity(h.uncompressed_size as usize);
+            lz4::Decoder::new(data)
+                .and_then(|mut d| d.read_to_end(&mut out))
+                .map_err(|e| format!("lz4: {e}"))?;
+            out
+        }
+        other => return Err(format!("compression {other:?} is not supported")),
+    };
+    if out.len() as u64 != h.uncompressed_size {
+        return Err(format!(
+            "decompressed to {} bytes, the header says {}",
+            out.len(),
+            h.uncompressed_size
+        ));
+    }
+    if h.uncompressed_crc != 0 {
+        let crc = crc32fast::hash(&out);
+        if crc != h.uncompressed_crc {
+            return Err(format!(
+                "CRC mismatch (stored {:08x}, computed {crc:08x})",
+                h.uncompressed_crc
+            ));
+        }
+    }
+    Ok(out)
+}
+
+fn read_mcap<E: From<BagError>>(
+    path: &Path,
+    topics: &[TopicInfo],
+    on_damage: OnDamage,
+    damage: &mut Vec<String>,
+    f: &mut impl FnMut(RawMessage) -> Result<(), E>,
+) -> Result<(), E> {
+    let io = |e: std::io::Error| BagError::Io {
+        path: path.to_path_buf(),
+        why: e.to_string(),
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    // SAFETY: the map is read only; a bag is not written while it is read (rosbag2
+    // never appends to a closed file), which is the condition for a stable mapping.
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    let buf: &[u8] = &map;
+    // Each chunk's first log time, in file order (a cheap pass over record headers):
+    // a message may be released once no chunk still to come starts before it.
+    let mut starts = Vec::new();
+    let _ = records(buf, 8.min(buf.len()), |op, body, _| {
+        if op == 0x06 && body.len() >= 8 {
+            starts.push(u64::from_le_bytes(body[..8].try_into().unwrap_or_default()));
+        }
+        Ok(op != 0x0F)
+    });
+    let mut later_min = vec![u64::MAX; starts.len() + 1];
+    for i in (0..starts.len()).rev() {
+        later_min[i] = later_min[i + 1].min(starts[i]);
+    }
+    let mut chunk_no = 0usize;
+    let mut w = McapWalk {
+        path,
+        topics,
+        channels: HashMap::new(),
+        heap: BinaryHeap::new(),
+        order: 0,
+        read: 0,
+    };
+    if buf.len() < 8 || &buf[..8] != MCAP_MAGIC {
+        return Err(w
+            .err("not an MCAP file (no magic at the start)".into())
+            .into());
+    }
+    let mut user_err: Option<E> = None;
+    let mut ended = false;
+    let walk = records(buf, 8, |op, body, pos| {
+        let at = format!("{} record at byte {pos}", op_name(op));
+        let result = match op {
+            0x06 => {
+                let parsed = match mcap::parse_record(op, body) {
+                    Ok(mcap::records::Record::Chunk { header, data }) => Ok((header, data)),
+                    Ok(_) => Err(format!("{at}: not a chunk")),
+                    Err(e) => Err(format!("{at}: {e}")),
+                };
+                chunk_no += 1;
+                let watermark = later_min.get(chunk_no - 1).copied().unwrap_or(0);
+                parsed.and_then(|(h, data)| {
+                    // Nothing in this chunk or a later one is older than the watermark.
+                    if let Err(e) = w.release(Some(watermark.min(h.message_start_time)), f) {
+                        user_err = Some(e);
+                        return Ok(());
+                    }
+                    let inner = decompress_chunk(&h, &data).map_err(|e| {
+                        format!(
+                            "{at} (log times {:.3} to {:.3} s): {e}",
+                            h.message_start_time as f64 * 1e-9,
+                            h.message_end_time as f64 * 1e-9
+                        )
+                    })?;
+                    records(&inner, 0, |op, body, p| {
+                        w.record(op, body, &format!("{at}, inner {} at {p}", op_name(op)))
+                            .map(|()| true)
+                    })
+                    .map_err(|e| format!("{at}: {e}"))
+                })
+            }
+            0x05 => {
+                // Unchunked messages come in write order: release what is older than
+                // this one and than every chunk still to come.
+                if body.len() >= 14 {
+                    let t = u64::from_le_bytes(body[6..14].try_into().unwrap_or_default())
+                        .min(later_min.get(chunk_no).copied().unwrap_or(0));
+                    if let Err(e) = w.release(Some(t), f) {
+                        user_err = Some(e);
+                        return Ok(false);
+                    }
+                }
+                w.record(op, body, &at)
+            }
+            0x0F => {
+                ended = true;
+                return Ok(false);
+            }
+            _ => w.record(op, body, &at),
+        };
+        if user_err.is_some() {
+            return Ok(false);
+        }
+        match result {
+            Ok(()) => Ok(true),
+            Err(e) if on_damage == OnDamage::Skip => {
+                damage.push(format!("{}: {e}; skipped", path.display()));
+                Ok(true)
+            }
+            Err(e) => Err(e),
+        }
+    });
+    if let Some(e) = user_err {
+        return Err(e);
+    }
+    if let Err(e) = walk {
+        // Whatever was read before the damage is still delivered when skipping.
+        if on_damage == OnDamage::Stop {
+            return Err(w.err(e).into());
+        }
+        damage.push(format!(
+            "{}: {e}; the rest of the file is unreadable",
+            path.display()
+        ));
+    } else if !ended || buf.len() < 16 || &buf[buf.len() - 8..] != MCAP_MAGIC {
+        let e = if ended {
+            "the file does not end with the MCAP magic: its summary or footer is cut off \
+             (the messages before it were all read)"
+        } else {
+            "the file ends without a data-end record (cut short?)"
+        }
+        .to_string();
+        if on_damage == OnDamage::Stop {
+            return Err(w.err(e).into());
+        }
+        damage.push(format!("{}: {e}", path.display()));
+    }
+    w.release(None, f)
+}
+
+fn read_sqlite<E: From<BagError>>(
+    path: &Path,
+    topics: &[TopicInfo],
+    f: &mut impl FnMut(RawMessage) -> Result<(), E>,
+) -> Result<(), E> {
+    let err = |why: String| BagError::Sqlite {
+        path: path.to_path_buf(),
+        why,
+    };
+    let db = rusqlite::Connection::open_with_flags(
+        path,
+        rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX,
+    )
+    .map_err(|e| err(e.to_string()))?;
+    let mut ids: HashMap<i64, usize> = HashMap::new();
+    {
+        let mut q = db
+            .prepare("SELECT id, name, type, serialization_format FROM topics")
+            .map_err(|e| err(format!("topics table: {e}")))?;
+        let rows = q
+            .query_map([], |r| {
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                    r.get::<_, String>(3)?,
+                ))
+            })
+            .map_err(|e| err(format!("topics table: {e}")))?;
+        for row in rows {
+            let (id, name, ty, format) = row.map_err(|e| err(format!("topics table: {e}")))?;
+            let t = topics
+                .iter()
+                .position(|t| t.name == name)
+                .ok_or_else(|| err(format!("topic {name} ({ty}) is not in metadata.yaml")))?;
+            if topics[t].type_name != ty || format != "cdr" {
+                return Err(err(format!(
+                    "topic {name} is {ty} in {format} here, {} in {} in metadata.yaml",
+                    topics[t].type_name, topics[t].serialization_format
+                ))
+                .into());
+            }
+            ids.insert(id, t);
+        }
+    }
+    let mut q = db
+        .prepare("SELECT id, topic_id, timestamp, data FROM messages ORDER BY timestamp, id")
+        .map_err(|e| err(format!("messages table: {e}")))?;
+    let mut rows = q
+        .query([])
+        .map_err(|e| err(format!("messages table: {e}")))?;
+    let mut read = 0u64;
+    loop {
+        let row = match rows.next() {
+            Ok(Some(r)) => r,
+            Ok(None) => break,
+            Err(e) => return Err(err(format!("messages table after {read} rows: {e}")).into()),
+        };
+        let get = || -> rusqlite::Result<(i64, i64, i64, Vec<u8>)> {
+            Ok((row.get(0)?, row.get(1)?, row.get(2)?, row.get(3)?))
+        };
+        let (id, topic_id, stamp, data) =
+            get().map_err(|e| err(format!("messages row after {read} rows: {e}")))?;
+        let topic = *ids.get(&topic_id).ok_or_else(|| {
+            err(format!(
+                "message id {id} names topic id {topic_id}, which the topics table lacks"
+            ))
+        })?;
+        read += 1;
+        f(RawMessage {
+            topic,
+            log_time_ns: stamp.max(0) as u64,
+            data,
+        })?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bag::{BagWriter, cdr};
+
+    /// A bag of `n` strings in small chunks (about five messages each), written in
+    /// reverse time order within each group of three.
+    fn bag(dir: &Path, n: u64) -> PathBuf {
+        let p = dir.join("b");
+        let mut w = BagWriter::create_with_chunks(&p, 200).unwrap();
+        let t = w.add_topic("/s", "std_msgs/msg/String", "[]").unwrap();
+        for i in 0..n {
+            let time = 1_000 + (i / 3) * 3 + (2 - i % 3);
+            w.write(
+                t,
+                time,
+                &cdr::encode(&format!("message number {i:04}")).unwrap(),
+            )
+            .unwrap();
+        }
+        w.finish().unwrap();
+        p
+    }
+
+    /// (offset, op) of the top-level records of an MCAP file.
+    fn layout(buf: &[u8]) -> Vec<(usize, u8)> {
+        let mut out = Vec::new();
+        records(buf, 8, |op, _, pos| {
+            out.push((pos, op));
+            Ok(op != 0x0F)
+        })
+        .unwrap();
+        out
+    }
+
+    fn read(p: &Path, on: OnDamage) -> Result<(Vec<u64>, ReadSummary), BagError> {
+        let r = BagReader::open(p)?;
+        let mut times = Vec::new();
+        let s = r.for_each(on, |m| {
+            times.push(m.log_time_ns);
+            Ok::<(), BagError>(())
+        })?;
+        Ok((times, s))
+    }
+
+    #[test]
+    fn ordered_streaming_and_damage() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = bag(dir.path(), 60);
+        let (times, s) = read(&p, OnDamage::Stop).unwrap();
+        assert_eq!(times.len(), 60);
+        assert!(times.windows(2).all(|w| w[0] <= w[1]), "log-time order");
+        assert!(s.complete());
+        let file = p.join("b_0.mcap");
+        let good = std::fs::read(&file).unwrap();
+        let chunks: Vec<usize> = layout(&good)
+            .into_iter()
+            .filter(|(_, op)| *op == 0x06)
+            .map(|(pos, _)| pos)
+            .collect();
+        assert!(chunks.len() >= 3, "{} chunks", chunks.len());
+
+        // A flipped byte in the second chunk's compressed data.
+        let mut bad = good.clone();
+        let at = chunks[1] + 9 + 60;
+        bad[at] ^= 0x5A;
+        std::fs::write(&file, &bad).unwrap();
+        let e = read(&p, OnDamage::Stop).unwrap_err().to_string();
+        assert!(
+            e.contains("b_0.mcap") && e.contains("chunk (0x06) record at byte"),
+            "{e}"
+        );
+        assert!(e.contains("messages read from this file before it"), "{e}");
+        let (times, s) = read(&p, OnDamage::Skip).unwrap();
+        assert!(times.len() < 60 && times.len() >= 20, "{}", times.len());
+        assert!(
+            s.damage.iter().any(|d| d.contains("skipped")),
+            "{:?}",
+            s.damage
+        );
+        assert!(
+            s.damage.iter().any(|d| d.contains(&format!(
+                "60 messages in metadata.yaml, {} were read",
+                times.len()
+            ))),
+            "{:?}",
+            s.damage
+        );
+
+        // Cut in the middle of the third chunk.
+        std::fs::write(&file, &good[..chunks[2] + 40]).unwrap();
+        let e = read(&p, OnDamage::Stop).unwrap_err().to_string();
+        assert!(e.contains("cut at byte") && e.contains("b_0.mcap"), "{e}");
+        let (times, s) = read(&p, OnDamage::Skip).unwrap();
+        assert!(!times.is_empty() && times.len() < 60);
+        assert!(
+            s.damage.iter().any(|d| d.contains("unreadable")),
+            "{:?}",
+            s.damage
+        );
+
+        // Not an MCAP file at all.
+        std::fs::write(&file, b"hello, this is not a bag").unwrap();
+        let e = read(&p, OnDamage::Skip).unwrap_err().to_string();
+        assert!(e.contains("not an MCAP file"), "{e}");
+    }
+
+    /// A Humble-style bag: metadata.yaml version 5 and a .db3 with rosbag2's tables.
+    #[test]
+    fn sqlite3_bags() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("h");
+        std::fs::create_dir(&p).unwrap();
+        let db = rusqlite::Connection::open(p.join("h_0.db3")).unwrap();
+        db.execute_batch(
+            "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, \
+             serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL);
+             CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, \
+             timestamp INTEGER NOT NULL, data BLOB NOT NULL);
+             INSERT INTO topics VALUES(1, '/instruction', 'std_msgs/msg/String', 'cdr', '');",
+        )
+        .unwrap();
+        for (i, t) in [(1, 30), (2, 10), (3, 20)] {
+            db.execute(
+                "INSERT INTO messages VALUES(?1, 1, ?2, ?3)",
+                rusqlite::params![i, t, cdr::encode(&format!("m{i}")).unwrap()],
+            )
+            .unwrap();
+        }
+        drop(db);
+        let meta = |count: u64| {
+            format!(
+                "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: sqlite3\n  \
+                 relative_file_paths:\n    - h_0.db3\n  duration:\n    nanoseconds: 20\n  \
+                 starting_time:\n    nanoseconds_since_epoch: 10\n  message_count: {count}\n  \
+                 topics_with_message_count:\n    - topic_metadata:\n        name: /instruction\n        \
+                 type: std_msgs/msg/String\n        serialization_format: cdr\n        \
+                 offered_qos_profiles: \"- history: 3\\n  depth: 0\\n  reliability: 1\\n\"\n      \
+                 message_count: {count}\n  compression_format: \"\"\n  compression_mode: \"\"\n"
+            )
+        };
+        std::fs::write(p.join("metadata.yaml"), meta(3)).unwrap();
+        let r = BagReader::open(&p).unwrap();
+        let m = r.messages().unwrap();
+        let texts: Vec<String> = m.iter().map(|m| cdr::decode(&m.data).unwrap()).collect();
+        assert_eq!(texts, ["m2", "m3", "m1"]);
+        assert_eq!(m[0].log_time_ns, 10);
+        std::fs::write(p.join("metadata.yaml"), meta(4)).unwrap();
+        let e = BagReader::open(&p)
+            .unwrap()
+            .messages()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("4 messages in metadata.yaml, 3 were read"),
+            "{e}"
+        );
+        std::fs::write(p.join("h_0.db3"), b"not a database, just bytes of text").unwrap();
+        let e = BagReader::open(&p)
+            .unwrap()
+            .messages()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("h_0.db3") && e.contains("SQLite3"), "{e}");
+    }
+}
