@@ -182,8 +182,12 @@ fn live_capture_follows_the_head() {
     let lift = 0.2;
     let tilt = -0.515294;
     core.on_joint_states(&joints(0.5, tilt, Some(lift)), 2.0);
+    // A frame 20 ms after the head moved is not taken: it has not settled.
     core.on_depth(&depth_msg("desk-3-left.png", 2.01), 2.02);
-    let a = ask(&mut core, "Put the book on the desk.", 2.1);
+    let a = ask(&mut core, "Put the book on the desk.", 2.03);
+    assert!(a.unscored.iter().any(|u| u.area_id == "live-desk"), "{a:?}");
+    core.on_depth(&depth_msg("desk-3-left.png", 2.01), 2.12);
+    let a = ask(&mut core, "Put the book on the desk.", 2.13);
     assert_eq!(a.status, Answer::STATUS_PARTIAL, "{}", a.message);
     let d = a
         .areas
@@ -228,8 +232,8 @@ fn live_capture_follows_the_head() {
             .contains("no area")
     );
     core.on_joint_states(&joints(-0.8, 0.195, Some(0.3)), 10.0);
-    core.on_depth(&depth_msg("shelf-2-level-2.png", 10.0), 10.0);
-    let a = ask(&mut core, "Put the book on the desk.", 10.1);
+    core.on_depth(&depth_msg("shelf-2-level-2.png", 10.1), 10.11);
+    let a = ask(&mut core, "Put the book on the desk.", 10.2);
     assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
     assert_eq!(a.areas.len(), 3);
 }

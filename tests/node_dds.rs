@@ -3,7 +3,7 @@
 //! test re-runs this binary under `unshare -rn` with lo up; the inner run does the work.
 
 mod common;
-use common::{depth_msg, root};
+use common::{INNER, depth_msg, root};
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -21,32 +21,8 @@ use mmcgan::ros::msgs::{
     TargetAreaLikelihoodArray as Answer, time_from_secs,
 };
 
-const INNER: &str = "MMCGAN_TEST_IN_NETNS";
-
-/// Runs `test` of this binary again inside a new user + network namespace.
 fn in_netns(test: &str) {
-    let exe = std::env::current_exe().unwrap();
-    let out = Command::new("timeout")
-        .args([
-            "120",
-            "unshare",
-            "-rn",
-            "sh",
-            "-c",
-            "ip link set lo up && exec \"$0\" \"$@\"",
-        ])
-        .arg(&exe)
-        .args([test, "--exact", "--nocapture", "--test-threads", "1"])
-        .env(INNER, "1")
-        .env("ROS_DOMAIN_ID", "17")
-        .output()
-        .expect("unshare (util-linux) and ip (iproute2) are needed");
-    let text = format!(
-        "{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(out.status.success() && text.contains("1 passed"), "{text}");
+    common::in_netns(test, "17", &[]);
 }
 
 const COMMANDS: QosProfile = QosProfile {

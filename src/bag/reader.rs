@@ -119,14 +119,7 @@ impl BagReader {
             let qos = match &m["offered_qos_profiles"] {
                 Yaml::String(q) => q.clone(),
                 Yaml::BadValue => "[]".into(),
-                Yaml::Array(a) if a.is_empty() => "[]".into(),
-                other => {
-                    let mut out = String::new();
-                    yaml_rust2::YamlEmitter::new(&mut out)
-                        .dump(other)
-                        .map_err(|e| bad(e.to_string()))?;
-                    out.trim_start_matches("---").trim().to_string()
-                }
+                other => flow(other),
             };
             let name = s("name")?;
             if topics.iter().any(|t: &TopicInfo| t.name == name) {
@@ -253,6 +246,37 @@ impl BagReader {
             }
         }
         Ok(summary)
+    }
+}
+
+/// A YAML value on one line in flow style, so that a writer can put it after a key
+/// in metadata.yaml and in an MCAP channel alike.
+fn flow(y: &Yaml) -> String {
+    match y {
+        Yaml::Array(a) => format!("[{}]", a.iter().map(flow).collect::<Vec<_>>().join(", ")),
+        Yaml::Hash(h) => format!(
+            "{{{}}}",
+            h.iter()
+                .map(|(k, v)| format!("{}: {}", flow(k), flow(v)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        Yaml::String(s) => {
+            let plain = !s.is_empty()
+                && s.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.' || c == '-')
+                && s.parse::<f64>().is_err()
+                && !matches!(s.as_str(), "true" | "false" | "null" | "~");
+            if plain {
+                s.clone()
+            } else {
+                serde_json::to_string(s).unwrap_or_default()
+            }
+        }
+        Yaml::Integer(i) => i.to_string(),
+        Yaml::Real(r) => r.clone(),
+        Yaml::Boolean(b) => b.to_string(),
+        _ => "null".into(),
     }
 }
 

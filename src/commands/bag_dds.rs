@@ -260,8 +260,6 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     loop {
         loops += 1;
-        let t0 = Instant::now();
-        *position.lock().unwrap_or_else(|e| e.into_inner()) = Some((t0, info.start_ns));
         // Reading runs on its own thread, a few hundred messages ahead, so that
         // decompressing a chunk does not delay the messages around it.
         let (tx, rx) = std::sync::mpsc::sync_channel::<mmcgan::bag::RawMessage>(256);
@@ -269,12 +267,19 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
         let reading = std::thread::spawn(move || -> Result<mmcgan::bag::ReadSummary, BagError> {
             let r = BagReader::open(&dir)?;
             r.for_each(on_damage, |m| {
-                // A closed channel means playing stopped.
-                let _ = tx.send(m);
-                Ok::<(), BagError>(())
+                // A closed channel means playing stopped: stop reading too.
+                tx.send(m).map_err(|_| BagError::Usage {
+                    path: dir.clone(),
+                    why: "playing stopped".into(),
+                })
             })
         });
-        for m in rx.iter() {
+        // The schedule starts when the first message is at hand (its chunk read).
+        let mut queue = rx.iter().peekable();
+        let _ = queue.peek();
+        let t0 = Instant::now();
+        *position.lock().unwrap_or_else(|e| e.into_inner()) = Some((t0, info.start_ns));
+        for m in queue {
             if stop.load(Ordering::Relaxed) {
                 break;
             }
@@ -303,9 +308,12 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
             }
         }
         drop(rx);
-        let summary = reading
-            .join()
-            .map_err(|_| anyhow::anyhow!("the bag reader thread failed"))??;
+        let summary = match reading.join() {
+            Ok(Ok(s)) => s,
+            Ok(Err(_)) if stop.load(Ordering::Relaxed) => break,
+            Ok(Err(e)) => return Err(e.into()),
+            Err(_) => bail!("the bag reader thread failed"),
+        };
         for d in &summary.damage {
             println!("damage: {d}");
         }

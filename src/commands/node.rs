@@ -72,6 +72,11 @@ pub fn declared() -> Vec<(&'static str, ParamValue, &'static str)> {
             "while the head stays, the observation is renewed this often",
         ),
         (
+            "capture.settle_s",
+            ParamValue::Double(s.settle_s),
+            "a frame is captured only this long after the head last moved",
+        ),
+        (
             "default_context",
             ParamValue::String(s.default_context.clone()),
             "context sentence used until one is received",
@@ -147,6 +152,7 @@ fn apply_setting(s: &mut Settings, name: &str, v: &ParameterValue) {
         "capture.pan_tolerance_rad" => s.pan_tolerance_rad = d,
         "capture.tilt_tolerance_rad" => s.tilt_tolerance_rad = d,
         "capture.recapture_period_s" => s.recapture_period_s = d,
+        "capture.settle_s" => s.settle_s = d,
         "default_context" => {
             if let ParameterValue::String(t) = v {
                 s.default_context = t.clone();

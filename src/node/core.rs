@@ -34,6 +34,11 @@ pub struct Settings {
     pub tilt_tolerance_rad: f64,
     /// While the head stays on an area, its observation is renewed this often (s).
     pub recapture_period_s: f64,
+    /// A frame is captured only if it arrived this long (s) after the joint states
+    /// last showed the head moving: joint states come every 10-20 ms, so without a
+    /// settling time a frame arriving between two of them while the head turns (at
+    /// the start of a move off an area, say) would count as still.
+    pub settle_s: f64,
     /// Used when no context has been received (or the last one was empty).
     pub default_context: String,
 }
@@ -47,6 +52,7 @@ impl Default for Settings {
             pan_tolerance_rad: 0.05,
             tilt_tolerance_rad: 0.05,
             recapture_period_s: 1.0,
+            settle_s: 0.1,
             default_context: DEFAULT_CONTEXT.to_string(),
         }
     }
@@ -476,13 +482,13 @@ impl Core {
     }
 
     /// On each good frame: areas whose capture pose the head is on take it, if the
-    /// frame arrived after the head stopped moving.
+    /// frame arrived after the head stopped moving and settled.
     fn try_live_capture(&mut self, now: f64) {
         let Some(head) = self.head else { return };
         if self
             .frame
             .as_ref()
-            .is_none_or(|f| f.received < head.moved_at)
+            .is_none_or(|f| f.received < head.moved_at + self.settings.settle_s)
         {
             return;
         }

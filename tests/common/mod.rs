@@ -131,3 +131,38 @@ pub fn python_deps(import: &str, requirement: &str) -> PathBuf {
     }
     dir
 }
+
+/// Set in the inner run of a test that re-runs itself in a network namespace.
+pub const INNER: &str = "MMCGAN_TEST_IN_NETNS";
+
+/// Runs `test` of the current test binary again inside a new user + network
+/// namespace with only `lo` up (no packet leaves it), on DDS domain `domain`, with
+/// extra environment `env`; asserts that it passed.
+pub fn in_netns(test: &str, domain: &str, env: &[(&str, &std::ffi::OsStr)]) {
+    let exe = std::env::current_exe().unwrap();
+    let mut c = Command::new("timeout");
+    c.args([
+        "150",
+        "unshare",
+        "-rn",
+        "sh",
+        "-c",
+        "ip link set lo up && exec \"$0\" \"$@\"",
+    ])
+    .arg(&exe)
+    .args([test, "--exact", "--nocapture", "--test-threads", "1"])
+    .env(INNER, "1")
+    .env("ROS_DOMAIN_ID", domain);
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let out = c
+        .output()
+        .expect("unshare (util-linux) and ip (iproute2) are needed");
+    let text = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success() && text.contains("1 passed"), "{text}");
+}

@@ -3,6 +3,9 @@
 
     rosbags_check.py read BAG     -> one JSON line per message (topic, time, a digest)
     rosbags_check.py write BAG    -> writes a Jazzy bag (MCAP, version 9) of known content
+    rosbags_check.py copy SRC DST sqlite3|mcap
+                                  -> rewrites SRC message by message (raw CDR, QoS and
+                                     custom data kept) with rosbags' own writer
 """
 
 import json
@@ -57,5 +60,26 @@ def write(path):
         w.write(ci, 6_000_000_000, ts.serialize_cdr(String(data="Put the cup on the table."), String.__msgtype__))
 
 
+def copy(src, dst, storage):
+    from rosbags.rosbag2 import Reader
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    plugin = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}[storage]
+    with Reader(Path(src)) as r, Writer(Path(dst), version=9, storage_plugin=plugin) as w:
+        from ruamel.yaml import YAML
+        meta = YAML(typ="safe").load((Path(src) / "metadata.yaml").read_text())
+        for k, v in (meta["rosbag2_bagfile_information"].get("custom_data") or {}).items():
+            w.set_custom_data(k, v)
+        out = {}
+        for c in r.connections:
+            out[c.id] = w.add_connection(c.topic, c.msgtype, typestore=ts,
+                                         serialization_format=c.ext.serialization_format,
+                                         offered_qos_profiles=c.ext.offered_qos_profiles)
+        for c, t, raw in r.messages():
+            w.write(out[c.id], t, raw)
+
+
 if __name__ == "__main__":
-    {"read": read, "write": write}[sys.argv[1]](sys.argv[2])
+    if sys.argv[1] == "copy":
+        copy(sys.argv[2], sys.argv[3], sys.argv[4])
+    else:
+        {"read": read, "write": write}[sys.argv[1]](sys.argv[2])
