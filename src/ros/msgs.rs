@@ -107,6 +107,49 @@ pub fn secs_of(t: &Time) -> f64 {
     f64::from(t.sec) + f64::from(t.nanosec) * 1e-9
 }
 
+impl TargetAreaLikelihoodArray {
+    /// The answer without what depends on timing (header stamp, latency, observation
+    /// stamps), with probabilities and angles as integers in units of 1e-4 and lengths
+    /// in units of 0.1 mm (integers, so a JSON round trip cannot move them): what two
+    /// runs over the same bag must agree on, offline or live.
+    pub fn comparable(&self) -> serde_json::Value {
+        let r = |x: f64, q: f64| (x / q).round() as i64;
+        let areas: Vec<serde_json::Value> = self
+            .areas
+            .iter()
+            .map(|a| {
+                serde_json::json!({
+                    "area_id": a.area_id,
+                    "furniture": a.furniture,
+                    "rank": a.rank,
+                    "predicted_class": a.predicted_class,
+                    "probabilities": a.probabilities.map(|p| r(f64::from(p), 1e-4)),
+                    "live_capture": a.live_capture,
+                    "camera_height": r(a.camera_height, 1e-4),
+                    "camera_height_source": a.camera_height_source,
+                    "target_height": r(a.target_height, 1e-4),
+                    "target_height_source": a.target_height_source,
+                    "camera_angle": r(a.camera_angle, 1e-4),
+                    "camera_angle_source": a.camera_angle_source,
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "sequence": self.sequence,
+            "instruction": self.instruction,
+            "context": self.context,
+            "context_defaulted": self.context_defaulted,
+            "unknown_words": self.unknown_words,
+            "status": self.status,
+            "message": self.message,
+            "areas": areas,
+            "unscored": self.unscored.iter().map(|u| serde_json::json!({
+                "area_id": u.area_id, "reason": u.reason, "message": u.message,
+            })).collect::<Vec<_>>(),
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -294,48 +337,5 @@ mod tests {
         assert_eq!((t.sec, t.nanosec), (12, 250_000_000));
         assert_eq!(time_from_secs(f64::NAN), Time::default());
         assert!((secs_of(&t) - 12.25).abs() < 1e-9);
-    }
-}
-
-impl TargetAreaLikelihoodArray {
-    /// The answer without what depends on timing (header stamp, latency, observation
-    /// stamps), with probabilities and angles as integers in units of 1e-4 and lengths
-    /// in units of 0.1 mm (integers, so a JSON round trip cannot move them): what two
-    /// runs over the same bag must agree on, offline or live.
-    pub fn comparable(&self) -> serde_json::Value {
-        let r = |x: f64, q: f64| (x / q).round() as i64;
-        let areas: Vec<serde_json::Value> = self
-            .areas
-            .iter()
-            .map(|a| {
-                serde_json::json!({
-                    "area_id": a.area_id,
-                    "furniture": a.furniture,
-                    "rank": a.rank,
-                    "predicted_class": a.predicted_class,
-                    "probabilities": a.probabilities.map(|p| r(f64::from(p), 1e-4)),
-                    "live_capture": a.live_capture,
-                    "camera_height": r(a.camera_height, 1e-4),
-                    "camera_height_source": a.camera_height_source,
-                    "target_height": r(a.target_height, 1e-4),
-                    "target_height_source": a.target_height_source,
-                    "camera_angle": r(a.camera_angle, 1e-4),
-                    "camera_angle_source": a.camera_angle_source,
-                })
-            })
-            .collect();
-        serde_json::json!({
-            "sequence": self.sequence,
-            "instruction": self.instruction,
-            "context": self.context,
-            "context_defaulted": self.context_defaulted,
-            "unknown_words": self.unknown_words,
-            "status": self.status,
-            "message": self.message,
-            "areas": areas,
-            "unscored": self.unscored.iter().map(|u| serde_json::json!({
-                "area_id": u.area_id, "reason": u.reason, "message": u.message,
-            })).collect::<Vec<_>>(),
-        })
     }
 }
