@@ -1,6 +1,8 @@
 //! Offline replay speed: a 20 s bag of 30 Hz 640x480 16UC1 depth and joint states
-//! with an instruction every second, replayed by `target/release/mmcgan replay`
-//! (which reads, decodes, and runs the node's logic, captures included).
+//! with an instruction every second, and a scenario bag from `mmcgan bag synth` (six
+//! areas, 30 Hz depth, 50 Hz joints, 20 instructions), each replayed three times by
+//! `target/release/mmcgan replay` (which reads, decompresses, decodes and runs the
+//! node's logic, captures included).
 //!
 //! `cargo build --release && cargo bench --bench replay`
 
@@ -92,17 +94,38 @@ fn main() {
         t.elapsed().as_secs_f64(),
         size as f64 / 1e6
     );
-    let out = dir.path().join("out");
+    let synth = dir.path().join("synth");
     let o = Command::new(&exe)
-        .arg("replay")
-        .arg(&bag)
-        .arg("--out")
-        .arg(&out)
-        .arg("--areas")
-        .arg(&areas)
+        .args(["bag", "synth", "--out"])
+        .arg(&synth)
+        .args(["--seed", "5", "--areas", "6", "--instructions", "20"])
         .current_dir(&root)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    print!("{}", String::from_utf8_lossy(&o.stdout));
+    for (name, b, a) in [
+        ("20 s alternating", &bag, areas.clone()),
+        ("synth tour", &synth, synth.join("areas.toml")),
+    ] {
+        for run in 0..3 {
+            let out = dir.path().join(format!("out-{run}-{}", name.len()));
+            let o = Command::new(&exe)
+                .arg("replay")
+                .arg(b)
+                .arg("--out")
+                .arg(&out)
+                .arg("--areas")
+                .arg(&a)
+                .current_dir(&root)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            let text = String::from_utf8_lossy(&o.stdout);
+            let line = text
+                .lines()
+                .find(|l| l.starts_with("replayed"))
+                .unwrap_or("");
+            println!("{name}, run {run}: {line}");
+        }
+    }
 }

@@ -473,3 +473,96 @@ fn live_play_to_the_node_equals_the_offline_replay() {
         );
     }
 }
+
+#[test]
+fn play_rate_topics_and_loop() {
+    if std::env::var_os(INNER).is_none() {
+        return common::in_netns("play_rate_topics_and_loop", "24", &[]);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let b = dir.path().join("strings");
+    let mut w = BagWriter::create(&b).unwrap();
+    let qos = mmcgan::bag::qos::offered_yaml(&mmcgan::ros::dds::COMMANDS);
+    let ti = w
+        .add_topic("/instruction", "std_msgs/msg/String", &qos)
+        .unwrap();
+    let tc = w
+        .add_topic("/context", "std_msgs/msg/String", &qos)
+        .unwrap();
+    // Ten instructions 100 ms apart, a context beside each.
+    for i in 0..10u64 {
+        let t = 1_000_000_000 + i * 100_000_000;
+        w.write(ti, t, &cdr::encode(&format!("instruction {i}")).unwrap())
+            .unwrap();
+        w.write(tc, t + 1, &cdr::encode(&format!("context {i}")).unwrap())
+            .unwrap();
+    }
+    w.finish().unwrap();
+    let exe = env!("CARGO_BIN_EXE_mmcgan");
+    let rec = dir.path().join("rec");
+    let recorder = Command::new(exe)
+        .args(["bag", "record", "--out"])
+        .arg(&rec)
+        .args(["/instruction", "/context", "--duration", "30"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // At rate 2 one pass takes 0.45 s: stopped after about 2 s it has looped.
+    let play = Command::new(exe)
+        .args(["bag", "play"])
+        .arg(&b)
+        .args([
+            "--rate",
+            "2",
+            "--loop",
+            "--topics",
+            "/instruction",
+            "--delay",
+            "2",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(4000));
+    let _ = Command::new("kill")
+        .args(["-INT", &play.id().to_string()])
+        .status();
+    let play_out = finish(play, 10);
+    assert!(play_out.status.success(), "{}", text(&play_out));
+    assert!(text(&play_out).contains("loops)"), "{}", text(&play_out));
+    std::thread::sleep(Duration::from_millis(500));
+    let _ = Command::new("kill")
+        .args(["-INT", &recorder.id().to_string()])
+        .status();
+    let rec_out = finish(recorder, 10);
+    assert!(rec_out.status.success(), "{}", text(&rec_out));
+    let r = BagReader::open(&rec).unwrap();
+    let m = r.messages().unwrap();
+    let context = r
+        .info
+        .topics
+        .iter()
+        .position(|t| t.name == "/context")
+        .unwrap();
+    assert!(
+        m.iter().all(|m| m.topic != context),
+        "--topics played /context"
+    );
+    let texts: Vec<String> = m.iter().map(|m| cdr::decode(&m.data).unwrap()).collect();
+    assert!(texts.len() > 10, "looped: {texts:?}");
+    assert_eq!(
+        texts[..10],
+        (0..10)
+            .map(|i| format!("instruction {i}"))
+            .collect::<Vec<_>>()[..]
+    );
+    // Rate 2: within a pass, 50 ms apart rather than the recorded 100 ms.
+    let mut gaps: Vec<u64> = m[..10]
+        .windows(2)
+        .map(|w| w[1].log_time_ns - w[0].log_time_ns)
+        .collect();
+    gaps.sort_unstable();
+    assert!(gaps[4] < 80_000_000 && gaps[4] > 20_000_000, "{gaps:?}");
+}

@@ -792,6 +792,13 @@ mod tests {
             s.damage
         );
 
+        // A chunk whose stored CRC does not match its (intact) records.
+        let mut bad = good.clone();
+        bad[chunks[0] + 9 + 24] ^= 0x01;
+        std::fs::write(&file, &bad).unwrap();
+        let e = read(&p, OnDamage::Stop).unwrap_err().to_string();
+        assert!(e.contains("CRC mismatch (stored"), "{e}");
+
         // Cut in the middle of the third chunk.
         std::fs::write(&file, &good[..chunks[2] + 40]).unwrap();
         let e = read(&p, OnDamage::Stop).unwrap_err().to_string();

@@ -143,6 +143,8 @@ struct Sent {
     topic: usize,
     scheduled_s: f64,
     actual_s: f64,
+    /// How long the DDS write call took.
+    write_s: f64,
 }
 
 pub fn play(a: PlayArgs) -> anyhow::Result<()> {
@@ -260,9 +262,9 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     loop {
         loops += 1;
-        // Reading runs on its own thread, a few hundred messages ahead, so that
+        // Reading runs on its own thread, up to 64 messages ahead, so that
         // decompressing a chunk does not delay the messages around it.
-        let (tx, rx) = std::sync::mpsc::sync_channel::<mmcgan::bag::RawMessage>(256);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<mmcgan::bag::RawMessage>(64);
         let dir = a.bag.clone();
         let reading = std::thread::spawn(move || -> Result<mmcgan::bag::ReadSummary, BagError> {
             let r = BagReader::open(&dir)?;
@@ -299,11 +301,13 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
             if let Err(e) = w.write(msg, None) {
                 eprintln!("{}: write failed: {e:?}", info.topics[m.topic].name);
             }
+            let write_s = t0.elapsed().as_secs_f64() - actual;
             if loops == 1 {
                 sent.push(Sent {
                     topic: m.topic,
                     scheduled_s: at,
                     actual_s: actual,
+                    write_s,
                 });
             }
         }
@@ -397,6 +401,7 @@ fn write_timing(
                 "topic": topics[s.topic].name,
                 "scheduled_s": s.scheduled_s,
                 "actual_s": s.actual_s,
+                "write_s": s.write_s,
             })
         })
         .collect();
