@@ -386,6 +386,17 @@ fn rosbags_copies_in_mcap_and_sqlite3_replay_the_same() {
     }
 }
 
+/// Starts `mmcgan` with `args` in the repository root, its output piped.
+fn spawn(args: &[&std::ffi::OsStr]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_mmcgan"))
+        .args(args)
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
 /// Waits for `child` up to `secs`, then kills it; returns its output.
 fn finish(mut child: Child, secs: u64) -> Output {
     let end = Instant::now() + Duration::from_secs(secs);
@@ -405,44 +416,41 @@ fn live_play_to_the_node_equals_the_offline_replay() {
         return common::in_netns("live_play_to_the_node_equals_the_offline_replay", "23", &[]);
     }
     let dir = tempfile::tempdir().unwrap();
-    let exe = env!("CARGO_BIN_EXE_mmcgan");
     for name in BAGS {
         let b = bag(name);
         let areas = b.join("areas.toml");
         let (offline, _) = replay(&b, &areas, &dir.path().join(format!("offline-{name}")), &[]);
-        let node = Command::new(exe)
-            .args(["node", "--ros-args", "-p"])
-            .arg(format!("areas_file:={}", areas.display()))
-            .args(["-p", "use_sim_time:=true"])
-            .current_dir(root())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
+        let areas_param = format!("areas_file:={}", areas.display());
+        let node = spawn(&[
+            "node".as_ref(),
+            "--ros-args".as_ref(),
+            "-p".as_ref(),
+            areas_param.as_ref(),
+            "-p".as_ref(),
+            "use_sim_time:=true".as_ref(),
+        ]);
         let rec = dir.path().join(format!("live-{name}"));
-        let recorder = Command::new(exe)
-            .args(["bag", "record", "--out"])
-            .arg(&rec)
-            .args([
-                "/target_area_likelihood",
-                "--duration",
-                "60",
-                "--max-messages",
-            ])
-            .arg(offline.len().to_string())
-            .current_dir(root())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
+        let n = offline.len().to_string();
+        let recorder = spawn(&[
+            "bag".as_ref(),
+            "record".as_ref(),
+            "--out".as_ref(),
+            rec.as_os_str(),
+            "/target_area_likelihood".as_ref(),
+            "--duration".as_ref(),
+            "60".as_ref(),
+            "--max-messages".as_ref(),
+            n.as_ref(),
+        ]);
         // The node loads its models and both are discovered before playing starts.
-        let play = Command::new(exe)
-            .args(["bag", "play"])
-            .arg(&b)
-            .args(["--clock", "--delay", "3"])
-            .current_dir(root())
-            .output()
-            .unwrap();
+        let play = mmcgan(&[
+            "bag".as_ref(),
+            "play".as_ref(),
+            b.as_os_str(),
+            "--clock".as_ref(),
+            "--delay".as_ref(),
+            "3".as_ref(),
+        ]);
         assert!(play.status.success(), "{}", text(&play));
         let rec_out = finish(recorder, 20);
         let _ = Command::new("kill")
@@ -498,33 +506,30 @@ fn play_rate_topics_and_loop() {
             .unwrap();
     }
     w.finish().unwrap();
-    let exe = env!("CARGO_BIN_EXE_mmcgan");
     let rec = dir.path().join("rec");
-    let recorder = Command::new(exe)
-        .args(["bag", "record", "--out"])
-        .arg(&rec)
-        .args(["/instruction", "/context", "--duration", "30"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let recorder = spawn(&[
+        "bag".as_ref(),
+        "record".as_ref(),
+        "--out".as_ref(),
+        rec.as_os_str(),
+        "/instruction".as_ref(),
+        "/context".as_ref(),
+        "--duration".as_ref(),
+        "30".as_ref(),
+    ]);
     // At rate 2 one pass takes 0.45 s: stopped after about 2 s it has looped.
-    let play = Command::new(exe)
-        .args(["bag", "play"])
-        .arg(&b)
-        .args([
-            "--rate",
-            "2",
-            "--loop",
-            "--topics",
-            "/instruction",
-            "--delay",
-            "2",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let play = spawn(&[
+        "bag".as_ref(),
+        "play".as_ref(),
+        b.as_os_str(),
+        "--rate".as_ref(),
+        "2".as_ref(),
+        "--loop".as_ref(),
+        "--topics".as_ref(),
+        "/instruction".as_ref(),
+        "--delay".as_ref(),
+        "2".as_ref(),
+    ]);
     std::thread::sleep(Duration::from_millis(4000));
     let _ = Command::new("kill")
         .args(["-INT", &play.id().to_string()])
