@@ -397,6 +397,23 @@ fn spawn(args: &[&std::ffi::OsStr]) -> Child {
         .unwrap()
 }
 
+/// Collects a child's stderr on a thread; returns what it has said so far, shared.
+fn collect_stderr(child: &mut Child) -> std::sync::Arc<std::sync::Mutex<String>> {
+    let log = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+    if let Some(err) = child.stderr.take() {
+        let l = log.clone();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+                let mut g = l.lock().unwrap();
+                g.push_str(&line);
+                g.push('\n');
+            }
+        });
+    }
+    log
+}
+
 /// Waits for `child` up to `secs`, then kills it; returns its output.
 fn finish(mut child: Child, secs: u64) -> Output {
     let end = Instant::now() + Duration::from_secs(secs);
@@ -429,6 +446,18 @@ fn live_play_to_the_node_equals_the_offline_replay() {
             "-p".as_ref(),
             "use_sim_time:=true".as_ref(),
         ]);
+        let mut node = node;
+        let node_log = collect_stderr(&mut node);
+        // Play only once the node has loaded its models and subscribed.
+        let t0 = Instant::now();
+        while !node_log.lock().unwrap().contains("listening: instructions") {
+            assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "the node did not start: {}",
+                node_log.lock().unwrap()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
         let rec = dir.path().join(format!("live-{name}"));
         let n = offline.len().to_string();
         let recorder = spawn(&[
@@ -442,14 +471,14 @@ fn live_play_to_the_node_equals_the_offline_replay() {
             "--max-messages".as_ref(),
             n.as_ref(),
         ]);
-        // The node loads its models and both are discovered before playing starts.
+        // The node and the recorder are discovered during the delay.
         let play = mmcgan(&[
             "bag".as_ref(),
             "play".as_ref(),
             b.as_os_str(),
             "--clock".as_ref(),
             "--delay".as_ref(),
-            "3".as_ref(),
+            "2".as_ref(),
         ]);
         assert!(play.status.success(), "{}", text(&play));
         let rec_out = finish(recorder, 20);
@@ -458,7 +487,14 @@ fn live_play_to_the_node_equals_the_offline_replay() {
             .status();
         let node_out = finish(node, 10);
         let live: Vec<Answer> = BagReader::open(&rec)
-            .unwrap_or_else(|e| panic!("{e}\n{}\n{}", text(&rec_out), text(&node_out)))
+            .unwrap_or_else(|e| {
+                panic!(
+                    "{e}\n{}\n{}{}",
+                    text(&rec_out),
+                    text(&node_out),
+                    node_log.lock().unwrap()
+                )
+            })
             .messages()
             .unwrap()
             .iter()
@@ -468,11 +504,12 @@ fn live_play_to_the_node_equals_the_offline_replay() {
         let first = (0..l.len().max(o.len())).find(|i| l.get(*i) != o.get(*i));
         assert!(
             first.is_none(),
-            "{name}: live answer {first:?} differs from the offline replay\nlive:    {:?}\noffline: {:?}\nrecorder: {}\nnode: {}",
+            "{name}: live answer {first:?} differs from the offline replay\nlive:    {:?}\noffline: {:?}\nrecorder: {}\nnode: {}{}",
             first.and_then(|i| l.get(i)),
             first.and_then(|i| o.get(i)),
             text(&rec_out),
-            text(&node_out)
+            text(&node_out),
+            node_log.lock().unwrap()
         );
         println!(
             "{name}: {} live answers equal the offline replay; {}",
