@@ -80,6 +80,10 @@ pub struct ReplayArgs {
     /// When part of the bag is unreadable.
     #[arg(long, value_enum, default_value = "stop")]
     pub on_damage: DamageArg,
+    /// Read the bag's topic FROM as the node's input TO (FROM:=TO, repeatable), e.g.
+    /// --remap /hsrb/joint_states:=/joint_states for a bag with ROS 1 names.
+    #[arg(long, value_name = "FROM:=TO")]
+    pub remap: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -130,6 +134,10 @@ pub struct PlayArgs {
     /// Write the timing of every published message (scheduled and actual, JSON) here.
     #[arg(long)]
     pub timing: Option<PathBuf>,
+    /// Publish the bag's topic FROM as TO (FROM:=TO, repeatable), as
+    /// `ros2 bag play --remap`.
+    #[arg(long, value_name = "FROM:=TO")]
+    pub remap: Vec<String>,
 }
 
 #[derive(Debug, Args)]

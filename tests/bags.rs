@@ -228,10 +228,15 @@ fn copy_bag(from: &Path, to: &Path) {
 /// Rewrites a bag with the writer's default 4 MiB chunks (the committed bags use
 /// large chunks to stay small, so one damaged chunk would take most of them).
 fn rechunk(from: &Path, to: &Path) {
+    rewrite(from, to, |n| n.to_string());
+}
+
+/// Rewrites a bag, renaming its topics with `rename`.
+fn rewrite(from: &Path, to: &Path, rename: impl Fn(&str) -> String) {
     let r = BagReader::open(from).unwrap();
     let mut w = BagWriter::create(to).unwrap();
     for t in &r.info.topics {
-        w.add_topic(&t.name, &t.type_name, &t.offered_qos_profiles)
+        w.add_topic(&rename(&t.name), &t.type_name, &t.offered_qos_profiles)
             .unwrap();
     }
     for (k, v) in &r.info.custom_data {
@@ -607,4 +612,56 @@ fn play_rate_topics_and_loop() {
         .collect();
     gaps.sort_unstable();
     assert!(gaps[4] < 80_000_000 && gaps[4] > 20_000_000, "{gaps:?}");
+}
+
+#[test]
+fn replay_remaps_a_bag_with_other_topic_names() {
+    let dir = tempfile::tempdir().unwrap();
+    // The tour with ROS 1 (/hsrb/) names for the sensor topics.
+    let b = dir.path().join("hsrb");
+    rewrite(&bag("tour"), &b, |n| {
+        if n == "/joint_states" || n.starts_with("/head_rgbd_sensor") {
+            format!("/hsrb{n}")
+        } else {
+            n.to_string()
+        }
+    });
+    let areas = bag("tour").join("areas.toml");
+    let (plain, t) = replay(&b, &areas, &dir.path().join("r1"), &[]);
+    assert!(
+        t.contains("not read by the node: /hsrb/head_rgbd_sensor"),
+        "{t}"
+    );
+    assert!(plain.iter().all(|a| a.areas.is_empty()));
+    let depth = "/hsrb/head_rgbd_sensor/depth_registered/image_rect_raw:=/head_rgbd_sensor/depth_registered/image_rect_raw";
+    let (remapped, _) = replay(
+        &b,
+        &areas,
+        &dir.path().join("r2"),
+        &[
+            "--remap",
+            depth,
+            "--remap",
+            "/hsrb/joint_states:=/joint_states",
+        ],
+    );
+    let want: Vec<serde_json::Value> = std::fs::read_to_string(golden("tour"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(comparable(&remapped), want);
+    let o = mmcgan(&[
+        "replay".as_ref(),
+        b.as_os_str(),
+        "--out".as_ref(),
+        dir.path().join("r3").as_os_str(),
+        "--remap".as_ref(),
+        "/nowhere:=/joint_states".as_ref(),
+    ]);
+    assert!(
+        !o.status.success() && text(&o).contains("/nowhere is not a topic"),
+        "{}",
+        text(&o)
+    );
 }

@@ -10,3 +10,22 @@ pub mod synth;
 
 pub use mcap_bag::{BagError, BagInfo, BagWriter, RawMessage, TopicInfo};
 pub use reader::{BagReader, OnDamage, ReadSummary};
+
+/// Parses `FROM:=TO` topic remappings (absolute names) for the bag tools.
+pub fn parse_remaps(args: &[String]) -> Result<std::collections::HashMap<String, String>, String> {
+    let mut out = std::collections::HashMap::new();
+    for a in args {
+        let Some((from, to)) = a.split_once(":=") else {
+            return Err(format!("--remap {a:?}: expected FROM:=TO"));
+        };
+        if !from.starts_with('/') || !to.starts_with('/') || from.len() < 2 || to.len() < 2 {
+            return Err(format!(
+                "--remap {a:?}: both names must be absolute topic names, e.g. /hsrb/joint_states:=/joint_states"
+            ));
+        }
+        if out.insert(from.to_string(), to.to_string()).is_some() {
+            return Err(format!("--remap: {from} is remapped twice"));
+        }
+    }
+    Ok(out)
+}

@@ -159,8 +159,14 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
     if !(a.delay.is_finite() && (0.0..=3600.0).contains(&a.delay)) {
         bail!("--delay {}: 0 to 3600 s", a.delay);
     }
+    let remaps = mmcgan::bag::parse_remaps(&a.remap).map_err(anyhow::Error::msg)?;
     let reader = BagReader::open(&a.bag)?;
     let info = reader.info.clone();
+    for from in remaps.keys() {
+        if !info.topics.iter().any(|t| &t.name == from) {
+            bail!("--remap: {from} is not a topic of {}", a.bag.display());
+        }
+    }
     for t in &a.topics {
         if !info.topics.iter().any(|x| &x.name == t) {
             bail!("--topics: {t} is not in {}", a.bag.display());
@@ -186,7 +192,7 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
         let q: QosPolicies = (&profile).into();
         let topic = dp
             .create_topic(
-                dds_topic(&t.name)?,
+                dds_topic(remaps.get(&t.name).unwrap_or(&t.name))?,
                 dds_type(&t.type_name)?,
                 &q,
                 TopicKind::NoKey,

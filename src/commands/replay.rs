@@ -38,13 +38,20 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     if out.exists() {
         bail!("--out {} already exists", out.display());
     }
+    let remaps = mmcgan::bag::parse_remaps(&a.remap).map_err(anyhow::Error::msg)?;
     let reader = BagReader::open(&a.bag)?;
+    for from in remaps.keys() {
+        if !reader.info.topics.iter().any(|t| &t.name == from) {
+            bail!("--remap: {from} is not a topic of {}", a.bag.display());
+        }
+    }
     let mut inputs = vec![None; reader.info.topics.len()];
     for (i, t) in reader.info.topics.iter().enumerate() {
-        if let Some((name, ty)) = INPUTS.iter().find(|(n, _)| *n == t.name) {
+        let name_in = remaps.get(&t.name).unwrap_or(&t.name);
+        if let Some((name, ty)) = INPUTS.iter().find(|(n, _)| n == name_in) {
             if *ty != t.type_name {
                 bail!(
-                    "{}: topic {} is {}, the node reads {ty}",
+                    "{}: topic {} is {}, the node reads {ty} on {name}",
                     a.bag.display(),
                     t.name,
                     t.type_name
