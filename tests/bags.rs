@@ -539,12 +539,18 @@ fn play_rate_topics_and_loop() {
     let tc = w
         .add_topic("/context", "std_msgs/msg/String", &qos)
         .unwrap();
-    // Ten instructions 100 ms apart, a context beside each.
+    // A topic the recorder has no type for: it must find it in discovery.
+    let th = w
+        .add_topic("/chatter", "std_msgs/msg/String", &qos)
+        .unwrap();
+    // Ten instructions 100 ms apart, a context and a chatter line beside each.
     for i in 0..10u64 {
         let t = 1_000_000_000 + i * 100_000_000;
         w.write(ti, t, &cdr::encode(&format!("instruction {i}")).unwrap())
             .unwrap();
         w.write(tc, t + 1, &cdr::encode(&format!("context {i}")).unwrap())
+            .unwrap();
+        w.write(th, t + 2, &cdr::encode(&format!("chatter {i}")).unwrap())
             .unwrap();
     }
     w.finish().unwrap();
@@ -556,6 +562,7 @@ fn play_rate_topics_and_loop() {
         rec.as_os_str(),
         "/instruction".as_ref(),
         "/context".as_ref(),
+        "/chatter".as_ref(),
         "--duration".as_ref(),
         "30".as_ref(),
     ]);
@@ -569,6 +576,7 @@ fn play_rate_topics_and_loop() {
         "--loop".as_ref(),
         "--topics".as_ref(),
         "/instruction".as_ref(),
+        "/chatter".as_ref(),
         "--delay".as_ref(),
         "2".as_ref(),
     ]);
@@ -597,6 +605,15 @@ fn play_rate_topics_and_loop() {
         m.iter().all(|m| m.topic != context),
         "--topics played /context"
     );
+    let chatter = r
+        .info
+        .topics
+        .iter()
+        .position(|t| t.name == "/chatter")
+        .unwrap();
+    assert_eq!(r.info.topics[chatter].type_name, "std_msgs/msg/String");
+    assert!(m.iter().filter(|m| m.topic == chatter).count() >= 10);
+    let m: Vec<_> = m.into_iter().filter(|m| m.topic != chatter).collect();
     let texts: Vec<String> = m.iter().map(|m| cdr::decode(&m.data).unwrap()).collect();
     assert!(texts.len() > 10, "looped: {texts:?}");
     assert_eq!(
