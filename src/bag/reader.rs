@@ -397,10 +397,10 @@ impl McapWalk<'_> {
 /// Walks the records of `data` (a file's data section or a chunk's records) from
 /// `start`, calling `each(op, body, offset)` until it returns false or the data ends.
 /// A record that runs past the end is an error: nothing after it can be found.
-fn records(
-    data: &[u8],
+fn records<'a>(
+    data: &'a [u8],
     start: usize,
-    mut each: impl FnMut(u8, &[u8], usize) -> Result<bool, String>,
+    mut each: impl FnMut(u8, &'a [u8], usize) -> Result<bool, String>,
 ) -> Result<(), String> {
     let mut pos = start;
     while pos < data.len() {
@@ -508,12 +508,23 @@ fn read_mcap<E: From<BagError>>(
     let buf: &[u8] = &map;
     // Each chunk's first log time, in file order (a cheap pass over record headers):
     // a message may be released once no chunk still to come starts before it.
+    // The summary section after the data repeats every channel record: taking them
+    // first means a damaged chunk that held a channel's definition does not make
+    // every later message of that channel unreadable.
     let mut starts = Vec::new();
-    let _ = records(buf, 8.min(buf.len()), |op, body, _| {
-        if op == 0x06 && body.len() >= 8 {
-            starts.push(u64::from_le_bytes(body[..8].try_into().unwrap_or_default()));
+    let mut summary_channels = Vec::new();
+    let mut in_summary = false;
+    let _ = records(buf, 8.min(buf.len()), |op, body, pos| {
+        match op {
+            0x06 if !in_summary && body.len() >= 8 => {
+                starts.push(u64::from_le_bytes(body[..8].try_into().unwrap_or_default()));
+            }
+            0x0F => in_summary = true,
+            0x04 if in_summary => summary_channels.push((pos, body)),
+            0x02 => return Ok(false),
+            _ => {}
         }
-        Ok(op != 0x0F)
+        Ok(true)
     });
     let mut later_min = vec![u64::MAX; starts.len() + 1];
     for i in (0..starts.len()).rev() {
@@ -528,6 +539,12 @@ fn read_mcap<E: From<BagError>>(
         order: 0,
         read: 0,
     };
+    for (pos, body) in summary_channels {
+        // A bad summary record is not fatal: the data section defines channels too.
+        if let Err(e) = w.record(0x04, body, &format!("summary channel record at byte {pos}")) {
+            damage.push(format!("{}: {e}", path.display()));
+        }
+    }
     if buf.len() < 8 || &buf[..8] != MCAP_MAGIC {
         return Err(w
             .err("not an MCAP file (no magic at the start)".into())
@@ -535,6 +552,7 @@ fn read_mcap<E: From<BagError>>(
     }
     let mut user_err: Option<E> = None;
     let mut ended = false;
+    let mut skipped = 0usize;
     let walk = records(buf, 8, |op, body, pos| {
         let at = format!("{} record at byte {pos}", op_name(op));
         let result = match op {
@@ -560,7 +578,7 @@ fn read_mcap<E: From<BagError>>(
                         )
                     })?;
                     records(&inner, 0, |op, body, p| {
-                        w.record(op, body, &format!("{at}, inner {} at {p}", op_name(op)))
+                        w.record(op, body, &format!("inner {} at {p}", op_name(op)))
                             .map(|()| true)
                     })
                     .map_err(|e| format!("{at}: {e}"))
@@ -591,12 +609,24 @@ fn read_mcap<E: From<BagError>>(
         match result {
             Ok(()) => Ok(true),
             Err(e) if on_damage == OnDamage::Skip => {
-                damage.push(format!("{}: {e}; skipped", path.display()));
+                // The first few in full; then only counted, so a badly damaged file
+                // does not bury the summary.
+                if skipped < 20 {
+                    damage.push(format!("{}: {e}; skipped", path.display()));
+                }
+                skipped += 1;
                 Ok(true)
             }
             Err(e) => Err(e),
         }
     });
+    if skipped > 20 {
+        damage.push(format!(
+            "{}: {} more damaged records skipped",
+            path.display(),
+            skipped - 20
+        ));
+    }
     if let Some(e) = user_err {
         return Err(e);
     }
@@ -788,6 +818,19 @@ mod tests {
                 "60 messages in metadata.yaml, {} were read",
                 times.len()
             ))),
+            "{:?}",
+            s.damage
+        );
+
+        // The first chunk, which defines the channel, unreadable: the summary's copy
+        // of the channel record keeps the later chunks readable.
+        let mut bad = good.clone();
+        bad[chunks[0] + 9 + 60] ^= 0x5A;
+        std::fs::write(&file, &bad).unwrap();
+        let (times, s) = read(&p, OnDamage::Skip).unwrap();
+        assert!(times.len() >= 20, "{} read, {:?}", times.len(), s.damage);
+        assert!(
+            !s.damage.iter().any(|d| d.contains("no channel record")),
             "{:?}",
             s.damage
         );
