@@ -83,15 +83,17 @@ impl std::fmt::Display for BagInfo {
             "Duration:          {:.9}s",
             self.duration_ns as f64 * 1e-9
         )?;
+        // Whole nanoseconds: an f64 of seconds since the epoch cannot hold them.
+        let secs = |ns: u64| format!("{}.{:09}", ns / 1_000_000_000, ns % 1_000_000_000);
         writeln!(
             f,
-            "Start:             {:.9} (s since the epoch)",
-            self.start_ns as f64 * 1e-9
+            "Start:             {} (s since the epoch)",
+            secs(self.start_ns)
         )?;
         writeln!(
             f,
-            "End:               {:.9}",
-            (self.start_ns + self.duration_ns) as f64 * 1e-9
+            "End:               {}",
+            secs(self.start_ns.saturating_add(self.duration_ns))
         )?;
         writeln!(f, "Messages:          {}", self.message_count)?;
         write!(f, "Topic information:")?;
