@@ -2,16 +2,13 @@
 //! in order with their statuses, deterministic across runs.
 
 mod common;
-use common::root;
+use common::{depth_msg, root};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use mmcgan::bag::{BagReader, BagWriter, cdr};
-use mmcgan::depth::DepthImage;
-use mmcgan::ros::msgs::{
-    Header, Image, JointState, TargetAreaLikelihoodArray as Answer, time_from_secs,
-};
+use mmcgan::ros::msgs::{JointState, TargetAreaLikelihoodArray as Answer, time_from_secs};
 
 fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
     let obs = root().join("config/observations/table-1-near-left.png");
@@ -26,7 +23,7 @@ fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
         ),
     )
     .unwrap();
-    let img = DepthImage::read_png(&root().join("config/observations/desk-3-left.png")).unwrap();
+    let frame = depth_msg("desk-3-left.png", 0.0);
     let bag = dir.join("scenario");
     let mut w = BagWriter::create(&bag).unwrap();
     let td = w
@@ -61,18 +58,8 @@ fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
             ..JointState::default()
         };
         w.write(tj, ns(s), &cdr::encode(&js).unwrap()).unwrap();
-        let mut msg = Image {
-            header: Header {
-                stamp: time_from_secs(1000.0 + s),
-                frame_id: "head_rgbd_sensor_rgb_frame".into(),
-            },
-            height: img.height,
-            width: img.width,
-            encoding: "16UC1".into(),
-            is_bigendian: 0,
-            step: img.width * 2,
-            data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-        };
+        let mut msg = frame.clone();
+        msg.header.stamp = time_from_secs(1000.0 + s);
         if k == 40 {
             msg.encoding = "rgb8".into(); // a fault in the stream
         }

@@ -4,7 +4,7 @@ use anyhow::Context as _;
 
 use crate::cli::{BagCommand, DamageArg};
 use mmcgan::bag::synth::{SynthOptions, synth};
-use mmcgan::bag::{BagError, BagReader, OnDamage};
+use mmcgan::bag::{BagError, BagReader};
 
 pub fn run(c: BagCommand) -> anyhow::Result<()> {
     match c {
@@ -62,7 +62,6 @@ fn info(bag: &std::path::Path, on_damage: DamageArg) -> anyhow::Result<()> {
         for d in &summary.damage {
             println!("  {d}");
         }
-        debug_assert_eq!(OnDamage::from(on_damage), OnDamage::Skip);
         anyhow::bail!(
             "{}: damaged ({} of {} messages readable)",
             bag.display(),
