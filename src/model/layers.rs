@@ -233,6 +233,12 @@ pub fn cross_entropy(logits: &Tensor, targets: &Tensor) -> Result<Tensor> {
 /// Adam (Kingma & Ba) with its moment estimates kept beside each parameter and the
 /// parameter updated through `Var::set`: candle's AdamW holds many full-size
 /// temporaries per parameter (../shared/FIELD-NOTES.md), this holds two.
+///
+/// The update is one fused pass over each parameter's slice. Written as candle tensor
+/// ops it took thirteen passes, each with a fresh buffer, and was about a third of a
+/// D training step; the fused pass does the same f32 (or f64) operations in the same
+/// order, so its results are bit-identical to the tensor form (a test keeps that),
+/// and every trial and model trained before it reproduces.
 #[derive(Debug)]
 pub struct Adam {
     pub lr: f64,
@@ -240,7 +246,71 @@ pub struct Adam {
     pub beta2: f64,
     pub eps: f64,
     t: i32,
-    state: Vec<(Var, Tensor, Tensor)>,
+    state: Vec<(Var, Moments)>,
+}
+
+/// The scalars of one Adam step, as candle's `tensor * f64` and `tensor + f64` apply
+/// them: an affine map `v * mul + add` with both cast to the element type.
+#[derive(Debug, Clone, Copy)]
+struct AdamStep {
+    b1: f64,
+    one_minus_b1: f64,
+    b2: f64,
+    one_minus_b2: f64,
+    eps: f64,
+    step: f64,
+}
+
+/// Adam's moment estimates of one parameter, in its element type.
+#[derive(Debug)]
+enum Moments {
+    F32(Vec<f32>, Vec<f32>),
+    F64(Vec<f64>, Vec<f64>),
+}
+
+macro_rules! fused_adam {
+    ($name:ident, $t:ty) => {
+        /// One fused Adam update from `g`: `m` and `v` in place, the new parameter
+        /// values returned.
+        fn $name(s: AdamStep, p: &[$t], m: &mut [$t], v: &mut [$t], g: &[$t]) -> Vec<$t> {
+            let (b1, ob1) = (s.b1 as $t, s.one_minus_b1 as $t);
+            let (b2, ob2) = (s.b2 as $t, s.one_minus_b2 as $t);
+            let (eps, step) = (s.eps as $t, s.step as $t);
+            let zero: $t = 0.0;
+            let one: $t = 1.0;
+            let n = p.len();
+            let (m, v, g) = (&mut m[..n], &mut v[..n], &g[..n]);
+            let mut out: Vec<$t> = vec![0.0; n];
+            // An indexed loop over slices cut to one length: the form LLVM vectorises
+            // (the iterator chain with a collect did not, and took a fifth of a step).
+            for i in 0..n {
+                // Each line is one candle op of the tensor form, rounding where it did:
+                // `x * c` is `x * c + 0`, `x + c` is `x * 1 + c`.
+                m[i] = (m[i] * b1 + zero) + (g[i] * ob1 + zero);
+                v[i] = (v[i] * b2 + zero) + ((g[i] * g[i]) * ob2 + zero);
+                let denom = v[i].sqrt() * one + eps;
+                out[i] = p[i] - ((m[i] / denom) * step + zero);
+            }
+            out
+        }
+    };
+}
+fused_adam!(fused_adam_f32, f32);
+fused_adam!(fused_adam_f64, f64);
+
+/// Calls `f` with a tensor's elements in order: borrowed from its storage when it is
+/// a contiguous CPU tensor (gradients and parameters are), copied out otherwise.
+fn with_elements<T: candle_core::WithDType, R>(t: &Tensor, f: impl FnOnce(&[T]) -> R) -> Result<R> {
+    {
+        let (storage, layout) = t.storage_and_layout();
+        if let (candle_core::Storage::Cpu(cpu), Some((start, end))) =
+            (&*storage, layout.contiguous_offsets())
+        {
+            return Ok(f(&cpu.as_slice::<T>()?[start..end]));
+        }
+    }
+    let copy = t.flatten_all()?.to_vec1::<T>()?;
+    Ok(f(&copy))
 }
 
 impl Adam {
@@ -252,8 +322,17 @@ impl Adam {
     ) -> Result<Self> {
         let mut state = Vec::new();
         for v in vars {
-            let z = v.as_tensor().zeros_like()?;
-            state.push((v.clone(), z.clone(), z));
+            let n = v.elem_count();
+            let moments = match v.dtype() {
+                DType::F32 => Moments::F32(vec![0.0; n], vec![0.0; n]),
+                DType::F64 => Moments::F64(vec![0.0; n], vec![0.0; n]),
+                other => {
+                    return Err(candle_core::Error::Msg(format!(
+                        "Adam supports f32 and f64 parameters, not {other:?}"
+                    )));
+                }
+            };
+            state.push((v.clone(), moments));
         }
         Ok(Self {
             lr,
@@ -265,26 +344,67 @@ impl Adam {
         })
     }
 
-    /// One update from the gradients of `loss`.
-    pub fn backward_step(&mut self, loss: &Tensor) -> Result<()> {
-        let grads = loss.backward()?;
+    fn next_step(&mut self) -> AdamStep {
         self.t += 1;
         let (b1, b2) = (self.beta1, self.beta2);
         let c1 = 1.0 - b1.powi(self.t);
         let c2 = 1.0 - b2.powi(self.t);
-        let step = self.lr * c2.sqrt() / c1;
-        for (var, m, v) in &mut self.state {
+        AdamStep {
+            b1,
+            one_minus_b1: 1.0 - b1,
+            b2,
+            one_minus_b2: 1.0 - b2,
+            // The eps of the bias-corrected form, moved inside the corrected scale.
+            eps: self.eps * c2.sqrt(),
+            step: self.lr * c2.sqrt() / c1,
+        }
+    }
+
+    /// One update from the gradients of `loss`.
+    pub fn backward_step(&mut self, loss: &Tensor) -> Result<()> {
+        let grads = loss.backward()?;
+        let s = self.next_step();
+        for (var, moments) in &mut self.state {
+            let Some(g) = grads.get(var) else { continue };
+            let p = var.as_tensor();
+            let updated = match moments {
+                Moments::F32(m, v) => {
+                    let next =
+                        with_elements(g, |g| with_elements(p, |p| fused_adam_f32(s, p, m, v, g)))??;
+                    Tensor::from_vec(next, p.shape(), p.device())?
+                }
+                Moments::F64(m, v) => {
+                    let next =
+                        with_elements(g, |g| with_elements(p, |p| fused_adam_f64(s, p, m, v, g)))??;
+                    Tensor::from_vec(next, p.shape(), p.device())?
+                }
+            };
+            var.set(&updated)?;
+        }
+        Ok(())
+    }
+
+    /// The same update written as candle tensor ops, as `backward_step` was before
+    /// it was fused: kept as the reference the fused pass is tested against.
+    #[cfg(test)]
+    fn backward_step_tensor_ops(
+        &mut self,
+        loss: &Tensor,
+        moments: &mut [(Tensor, Tensor)],
+    ) -> Result<()> {
+        let grads = loss.backward()?;
+        let s = self.next_step();
+        for ((var, _), (m, v)) in self.state.iter().zip(moments) {
             let Some(g) = grads.get(var) else { continue };
             // A leaf's gradient still carries the forward graph (candle detaches only
             // the gradients of inner nodes); kept in m and v it would chain every
             // step's graph to the next and never be freed.
             let g = g.detach();
             let g = &g;
-            *m = ((&*m * b1)? + (g * (1.0 - b1))?)?;
-            *v = ((&*v * b2)? + (g.sqr()? * (1.0 - b2))?)?;
-            // The eps of the bias-corrected form, moved inside the corrected scale.
-            let denom = (v.sqrt()? + self.eps * c2.sqrt())?;
-            var.set(&(var.as_tensor() - ((&*m / denom)? * step)?)?)?;
+            *m = ((&*m * s.b1)? + (g * s.one_minus_b1)?)?;
+            *v = ((&*v * s.b2)? + (g.sqr()? * s.one_minus_b2)?)?;
+            let denom = (v.sqrt()? + s.eps)?;
+            var.set(&(var.as_tensor() - ((&*m / denom)? * s.step)?)?)?;
         }
         Ok(())
     }
@@ -467,5 +587,65 @@ mod tests {
         let u = uniform(&mut Rng::new(1), &[1000], 0.1, DType::F64, &Device::Cpu).expect("u");
         let v: Vec<f64> = u.to_vec1().expect("v");
         assert!(v.iter().all(|x| (-0.1..0.1).contains(x)));
+    }
+
+    /// The fused Adam pass is bit-identical to the tensor-op form it replaced, over
+    /// many steps (where any difference in rounding would compound), in f32 and f64.
+    #[test]
+    fn fused_adam_equals_the_tensor_ops_bit_for_bit() {
+        for dtype in [DType::F32, DType::F64] {
+            let run = |fused: bool| -> Vec<Vec<f64>> {
+                let w0 = randn(&mut Rng::new(4), &[7, 5], 0.5, dtype, &Device::Cpu).expect("w");
+                let b0 = randn(&mut Rng::new(5), &[5], 0.5, dtype, &Device::Cpu).expect("b");
+                let (w, b) = (
+                    Var::from_tensor(&w0).expect("w"),
+                    Var::from_tensor(&b0).expect("b"),
+                );
+                let mut adam = Adam::new([&w, &b].into_iter(), 5e-2, 0.5, 0.9).expect("adam");
+                let mut moments: Vec<(Tensor, Tensor)> = [&w, &b]
+                    .iter()
+                    .map(|v| {
+                        let z = v.as_tensor().zeros_like().expect("zeros");
+                        (z.clone(), z)
+                    })
+                    .collect();
+                for step in 0..40u64 {
+                    let x = randn(&mut Rng::new(100 + step), &[9, 7], 1.0, dtype, &Device::Cpu)
+                        .expect("x");
+                    let y = x
+                        .matmul(w.as_tensor())
+                        .and_then(|h| h.broadcast_add(b.as_tensor()))
+                        .and_then(|h| h.tanh())
+                        .and_then(|h| h.sqr())
+                        .and_then(|h| h.mean_all())
+                        .expect("loss");
+                    if fused {
+                        adam.backward_step(&y).expect("step");
+                    } else {
+                        adam.backward_step_tensor_ops(&y, &mut moments)
+                            .expect("step");
+                    }
+                }
+                [&w, &b]
+                    .iter()
+                    .map(|v| {
+                        v.as_tensor()
+                            .to_dtype(DType::F64)
+                            .and_then(|t| t.flatten_all())
+                            .and_then(|t| t.to_vec1())
+                            .expect("values")
+                    })
+                    .collect()
+            };
+            let (fused, reference) = (run(true), run(false));
+            assert_eq!(fused, reference, "{dtype:?}");
+            // And it trained: the weights moved.
+            let w0: Vec<f64> = randn(&mut Rng::new(4), &[7, 5], 0.5, dtype, &Device::Cpu)
+                .and_then(|t| t.to_dtype(DType::F64))
+                .and_then(|t| t.flatten_all())
+                .and_then(|t| t.to_vec1())
+                .expect("w0");
+            assert_ne!(fused[0], w0);
+        }
     }
 }
