@@ -234,11 +234,11 @@ pub fn cross_entropy(logits: &Tensor, targets: &Tensor) -> Result<Tensor> {
 /// parameter updated through `Var::set`: candle's AdamW holds many full-size
 /// temporaries per parameter (../shared/FIELD-NOTES.md), this holds two.
 ///
-/// The update is one fused pass over each parameter's slice. Written as candle tensor
-/// ops it took thirteen passes, each with a fresh buffer, and was about a third of a
-/// D training step; the fused pass does the same f32 (or f64) operations in the same
-/// order, so its results are bit-identical to the tensor form (a test keeps that),
-/// and every trial and model trained before it reproduces.
+/// The update is one fused pass over each parameter's slice; written as candle tensor
+/// ops it was thirteen passes, each with a fresh buffer. The fused pass does the same
+/// f32 (or f64) operations in the same order, so its results are bit-identical to the
+/// tensor form (a test keeps that), and every trial and model trained before it
+/// reproduces.
 #[derive(Debug)]
 pub struct Adam {
     pub lr: f64,
