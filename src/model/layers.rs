@@ -281,8 +281,8 @@ macro_rules! fused_adam {
             let n = p.len();
             let (m, v, g) = (&mut m[..n], &mut v[..n], &g[..n]);
             let mut out: Vec<$t> = vec![0.0; n];
-            // An indexed loop over slices cut to one length: the form LLVM vectorises
-            // (the iterator chain with a collect did not, and took a fifth of a step).
+            // Slices cut to one length, so the indexed loop has no bounds checks and
+            // LLVM vectorises it (checked in perf's disassembly: packed sqrt and div).
             for i in 0..n {
                 // Each line is one candle op of the tensor form, rounding where it did:
                 // `x * c` is `x * c + 0`, `x + c` is `x * 1 + c`.
