@@ -29,6 +29,16 @@ pub enum Command {
     Eval(EvalArgs),
     /// Score one observation for one instruction with a model directory; prints JSON.
     Predict(PredictArgs),
+    /// Fit the temperature of a model directory's D on a data set's validation split,
+    /// measure ECE on its test split, and record both in the manifest (with a
+    /// reliability diagram PNG).
+    Calibrate(ModelCalibrateArgs),
+    /// The geometric baseline (free square from the depth and pose, the rule, keyword
+    /// matching) on a data set's validation and test splits.
+    Geometric(GeometricArgs),
+    /// Linear probes of what x_inst, x_c and x_v carry (named furniture, object,
+    /// context, furniture in view, height band, free space), on a data set's test split.
+    Probe(ProbeArgs),
     /// Run the ROS 2 node: depth, joint states, camera height and instructions in,
     /// ranked A1-A4 likelihoods out on /target_area_likelihood. ROS options follow
     /// --ros-args (-r from:=to, -r __ns:=/ns, -r __node:=name, -p name:=value,
@@ -231,11 +241,64 @@ pub struct TrainArgs {
     /// Take PV-DM and E from this model directory instead of training them.
     #[arg(long)]
     pub reuse: Option<PathBuf>,
+    /// E's input: add the height plane (depth back-projected with the camera pose
+    /// into heights above the target surface). Off in the paper's configuration.
+    #[arg(long)]
+    pub height_plane: bool,
+    /// What E is trained on: label (the paper) or vision (the rule's class without
+    /// the sentences' furniture, from the training samples' recorded facts).
+    #[arg(long, default_value = "label")]
+    pub extractor_target: String,
+    /// PV-DM inference passes per sentence (gensim's default 10).
+    #[arg(long, default_value_t = 10)]
+    pub pvdm_infer_epochs: usize,
     /// Replace the files of an existing model directory.
     #[arg(long)]
     pub force: bool,
     #[arg(long)]
     pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ModelCalibrateArgs {
+    /// Model directory (its manifest is rewritten with the calibration).
+    #[arg(long)]
+    pub models: PathBuf,
+    /// The data set the models were trained on (checked against the manifest).
+    #[arg(long)]
+    pub data: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct GeometricArgs {
+    /// Data set directory.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// standard or unseen-areas.
+    #[arg(long, default_value = "standard")]
+    pub splitting: String,
+    /// Also write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct ProbeArgs {
+    /// Model directory whose PV-DM and E give the features.
+    #[arg(long)]
+    pub models: PathBuf,
+    /// Data set directory: probes are fitted on its training split, scored on test.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// standard or unseen-areas.
+    #[arg(long, default_value = "standard")]
+    pub splitting: String,
+    /// Also write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Override the PV-DM model's inference passes (to measure what they buy).
+    #[arg(long)]
+    pub infer_epochs: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -394,6 +457,11 @@ pub struct SynthArgs {
     /// paper (1,282 samples, the paper's furniture) or large (20,000 samples).
     #[arg(long, default_value = "paper")]
     pub preset: String,
+    /// How sentences meet images: independent (the paper's procedure: furniture and
+    /// object drawn at random, the rule labels the pair) or quota (the earlier
+    /// generator: sentences redrawn until the slot's class is hit).
+    #[arg(long, default_value = "independent")]
+    pub pairing: String,
     /// Number of samples (default: the preset's).
     #[arg(long)]
     pub samples: Option<usize>,

@@ -63,6 +63,8 @@ pub enum DepthError {
 pub enum DatasetError {
     #[error("unknown preset '{0}' (expected 'paper' or 'large')")]
     UnknownPreset(String),
+    #[error("unknown pairing '{0}' (expected 'independent' or 'quota')")]
+    UnknownPairing(String),
     #[error("the number of samples must be at least {min}, got {got}")]
     TooFewSamples { min: usize, got: usize },
     #[error("the number of samples must be at most {max}, got {got}")]

@@ -17,6 +17,10 @@ fn estimates_generated_target_heights() {
             "4243",
             "--samples",
             "80",
+            // The frames this test's figures were measured on (README): the scenes
+            // of the quota pairing at this seed.
+            "--pairing",
+            "quota",
             "--quiet",
             "--out",
         ])

@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
-cargo run --release --quiet -- dataset synth --out "$tmp/set" --seed 4242 --samples 60 --quiet
+cargo run --release --quiet -- dataset synth --out "$tmp/set" --seed 4242 --samples 60 --pairing quota --quiet
 # sample id -> file name (area ids and camera poses are in config/areas.toml)
 for pair in s000040:table-1-near-left s000037:desk-3-left s000008:shelf-1-level-2 \
             s000015:shelf-2-level-2 s000002:drawer-2-drawer-1 s000021:table-4-near-right; do

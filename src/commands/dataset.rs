@@ -11,7 +11,7 @@ use crate::cli::{
 };
 use mmcgan::dataset::calibration::{self, FrameStats};
 use mmcgan::dataset::format::Dataset;
-use mmcgan::dataset::generate::{self, GenOptions, Preset};
+use mmcgan::dataset::generate::{self, GenOptions, Pairing, Preset};
 use mmcgan::dataset::sensor::XtionModel;
 use mmcgan::dataset::{language, stats};
 
@@ -29,6 +29,7 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
 fn synth(a: SynthArgs) -> anyhow::Result<()> {
     let preset = Preset::parse(&a.preset)?;
     let mut opts = GenOptions::new(preset, a.seed);
+    opts.pairing = Pairing::parse(&a.pairing)?;
     if let Some(n) = a.samples {
         opts.samples = n;
     }

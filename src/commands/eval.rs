@@ -8,7 +8,7 @@ use std::io::Write as _;
 
 use anyhow::{Context, bail};
 
-use super::train::{bar, code_version, front, trial_seed};
+use super::train::{Variant, bar, code_version, front, trial_seed};
 use crate::cli::EvalArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::gan::{GanTraining, Inputs, Method, TrialResult, TrialSpec, train_trial};
@@ -525,6 +525,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             0,
             Some(&a.models),
             false,
+            Variant::paper(),
             a.quiet,
         )?;
         let _ = writeln!(
@@ -654,6 +655,7 @@ Not run yet.
                     a.extractor_epochs,
                     Some(&a.models),
                     true,
+                    Variant::paper(),
                     a.quiet,
                 )?;
                 let part = serde_json::to_value(&f.extractor_part)?;

@@ -2,11 +2,14 @@
 
 pub mod bag;
 pub mod bag_dds;
+pub mod calibrate;
 pub mod dataset;
 pub mod eval;
+pub mod geometric;
 pub mod instruct;
 pub mod node;
 pub mod predict;
+pub mod probe;
 pub mod pvdm;
 pub mod replay;
 pub mod train;
@@ -20,6 +23,9 @@ pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Predict(a) => predict::run(a),
+        Command::Probe(a) => probe::run(a),
+        Command::Geometric(a) => geometric::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
         Command::Node(a) => node::run(a, ros_args),
         Command::Instruct(a) => instruct::run(a, ros_args),
         Command::Bag(c) => bag::run(c),

@@ -8,8 +8,10 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::cli::TrainArgs;
 use mmcgan::dataset::format::Dataset;
+use mmcgan::model::calibration::{self, Calibration};
 use mmcgan::model::extractor::{
-    self, Extractor, ExtractorConfig, ExtractorTraining, VisualInput, train_extractor,
+    self, Extractor, ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput,
+    train_extractor,
 };
 use mmcgan::model::gan::{
     self, FeatureSet, GanTraining, Inputs, Method, TrialResult, TrialSpec, train_trial,
@@ -83,6 +85,59 @@ pub fn trial_seed(seed: u64, method: Method, inputs: Inputs, structure: usize, t
     )
 }
 
+/// Where the pipeline departs from the paper's configuration (issue 11), each chosen
+/// on validation; [`Variant::paper`] is the paper-faithful one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Variant {
+    /// E's third input plane (heights above the target surface).
+    pub height_plane: bool,
+    /// What E is trained to predict.
+    pub extractor_target: ExtractorTarget,
+    /// PV-DM inference passes (gensim's default is 10).
+    pub infer_epochs: usize,
+}
+
+impl Variant {
+    pub fn paper() -> Self {
+        Self {
+            height_plane: false,
+            extractor_target: ExtractorTarget::Label,
+            infer_epochs: PvdmConfig::paper().infer_epochs,
+        }
+    }
+}
+
+/// Fits the temperature of `d` on the validation split, measures it on test and
+/// draws the reliability diagram into `dir/reliability.png`.
+pub fn calibrate_into(
+    dir: &Path,
+    d: &gan::Discriminator,
+    f: &FeatureSet,
+) -> anyhow::Result<Calibration> {
+    let (vl, tl) = (f.logits(d, &f.valid)?, f.logits(d, &f.test)?);
+    let (vy, ty) = (f.labels(&f.valid), f.labels(&f.test));
+    let c = calibration::calibrate((&vl, &vy), (&tl, &ty));
+    let probs =
+        |t: f64| -> Vec<[f32; 4]> { tl.iter().map(|l| calibration::softmax_t(l, t)).collect() };
+    let path = dir.join(RELIABILITY_PNG);
+    calibration::plot_reliability(
+        &path,
+        &format!(
+            "Reliability on test ({} samples), T = {:.2} fitted on validation",
+            ty.len(),
+            c.temperature
+        ),
+        &calibration::reliability(&probs(1.0), &ty),
+        &calibration::reliability(&probs(c.temperature), &ty),
+        (c.test_ece_before, c.test_ece_after),
+    )
+    .with_context(|| format!("writing {}", path.display()))?;
+    Ok(c)
+}
+
+/// The reliability diagram beside a model's weights.
+pub const RELIABILITY_PNG: &str = "reliability.png";
+
 /// PV-DM and E, trained or taken from `reuse`, with x_real of every sample.
 pub struct Front {
     pub pvdm: Pvdm,
@@ -102,6 +157,7 @@ pub fn front(
     extractor_epochs: usize,
     reuse: Option<&Path>,
     retrain_extractor: bool,
+    variant: Variant,
     quiet: bool,
 ) -> anyhow::Result<Front> {
     let reused = match reuse {
@@ -126,6 +182,7 @@ pub fn front(
             let lines = pipeline::corpus(corpus_sentences, corpus_seed);
             let config = PvdmConfig {
                 seed: derive_seed(seed, &[seeds::PVDM]),
+                infer_epochs: variant.infer_epochs,
                 ..PvdmConfig::paper()
             };
             let (p, report) = Pvdm::train(&lines, config).context("training PV-DM")?;
@@ -144,7 +201,15 @@ pub fn front(
     };
     let config = match &reused {
         Some((_, m)) => m.extractor.config,
-        None => ExtractorConfig::paper(),
+        None => ExtractorConfig {
+            height_plane: variant.height_plane,
+            ..ExtractorConfig::paper()
+        },
+    };
+    // A retrained E (the unseen-areas part) learns what the reused one learnt.
+    let target = match &reused {
+        Some((_, m)) => m.extractor.training.target,
+        None => variant.extractor_target,
     };
     let t1 = std::time::Instant::now();
     let visual = pipeline::visual_inputs(ds, &config).context("preprocessing the depth images")?;
@@ -155,7 +220,14 @@ pub fn front(
             t1.elapsed().as_secs_f64()
         );
     }
-    let labels = pipeline::labels(ds);
+    let labels: Vec<u32> = match target {
+        ExtractorTarget::Label => pipeline::labels(ds),
+        ExtractorTarget::Vision => ds
+            .samples
+            .iter()
+            .map(|r| r.vision_class().index() as u32)
+            .collect(),
+    };
     let split = |s| pipeline::indices(ds, splitting, s);
     use mmcgan::dataset::format::Split;
     let (tr, va, te) = (split(Split::Train), split(Split::Valid), split(Split::Test));
@@ -176,6 +248,7 @@ pub fn front(
         _ => {
             let training = ExtractorTraining {
                 epochs: extractor_epochs,
+                target,
                 ..ExtractorTraining::paper(derive_seed(seed, &[seeds::EXTRACTOR]))
             };
             let b = bar(extractor_epochs as u64, "extractor epochs", quiet);
@@ -266,6 +339,16 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         a.extractor_epochs,
         a.reuse.as_deref(),
         false,
+        Variant {
+            height_plane: a.height_plane,
+            extractor_target: ExtractorTarget::parse(&a.extractor_target).with_context(|| {
+                format!(
+                    "unknown --extractor-target {:?}: label or vision",
+                    a.extractor_target
+                )
+            })?,
+            infer_epochs: a.pvdm_infer_epochs,
+        },
         a.quiet,
     )?;
     let training = GanTraining {
@@ -301,6 +384,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     let (r, d) = best.expect("at least one trial");
 
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let calibration = calibrate_into(&a.out, &d, &f.features)?;
     f.pvdm.save(&a.out.join(PVDM_FILE))?;
     f.extractor.save(&a.out.join(EXTRACTOR_FILE))?;
     d.save(&a.out.join(DISCRIMINATOR_FILE))?;
@@ -339,6 +423,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             test_confusion: r.confusion,
             parameters: d.params.count(),
         },
+        calibration: Some(calibration),
         files,
     };
     let path = a.out.join(MANIFEST);
@@ -351,6 +436,14 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     let path = a.out.join("training.json");
     std::fs::write(&path, serde_json::to_string(&record)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
+    eprintln!(
+        "calibration: T = {:.3} (validation NLL {:.3} -> {:.3}), test ECE {:.3} -> {:.3}",
+        calibration.temperature,
+        calibration.valid_nll_before,
+        calibration.valid_nll_after,
+        calibration.test_ece_before,
+        calibration.test_ece_after
+    );
     eprintln!(
         "wrote {}: {} {} ({}) D, valid {:.1} %, test {:.1} % (binarised {:.1} %)",
         a.out.display(),

@@ -115,6 +115,10 @@ pub struct Manifest {
     pub generator_version: String,
     pub seed: u64,
     pub preset: String,
+    /// How sentences were paired with images (`independent` or `quota`); data sets
+    /// written before the field existed were quota-paired.
+    #[serde(default = "quota_pairing")]
+    pub pairing: String,
     pub samples: usize,
     /// Samples per split and class: `{"train": [A1, A2, A3, A4], "valid": ..., "test": ...}`.
     pub counts: SplitCounts,
@@ -128,6 +132,44 @@ pub struct Manifest {
     pub label_noise: NoiseModel,
     /// sha256 of samples.jsonl, so a reader can tell the records are the ones written.
     pub samples_sha256: String,
+}
+
+impl SampleRecord {
+    /// The facts the rule labelled this sample from, as recorded.
+    pub fn rule_facts(&self) -> crate::dataset::label::Facts {
+        use crate::dataset::language::LanguageSpec;
+        crate::dataset::label::Facts {
+            furniture: self.furniture,
+            target_height_m: self.target_height_m,
+            reach_depth_m: self.facts.reach_depth_m,
+            free_square_m: self.facts.free_square_m,
+            object_size_m: self.facts.object_size_m,
+            clearance_m: self.facts.clearance_m.unwrap_or(f64::INFINITY),
+            visible_fraction: self.facts.area_visible_fraction,
+            language: LanguageSpec {
+                object: crate::dataset::catalog::CARRIED
+                    .iter()
+                    .position(|o| o.key == self.facts.object)
+                    .unwrap_or(0),
+                instruction: self.facts.instruction_type,
+                instruction_furniture: self.facts.instruction_furniture,
+                context: self.facts.context_type,
+                context_furniture: self.facts.context_furniture,
+            },
+        }
+    }
+
+    /// The rule's noise-free class with neither sentence naming a furniture (the
+    /// object kept): what the image, its metadata and the object decide.
+    pub fn vision_class(&self) -> Class {
+        let mut f = self.rule_facts();
+        f.language = crate::dataset::generate::without_furniture(f.language);
+        crate::dataset::label::rule(&f).class
+    }
+}
+
+fn quota_pairing() -> String {
+    "quota".into()
 }
 
 /// A data set read back from disk, with its records validated.

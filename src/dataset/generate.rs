@@ -2,11 +2,25 @@
 //! by the rule, assigns the splits, renders the depth frames and writes the data set
 //! atomically.
 //!
-//! The class and furniture proportions of the paper (`tab:data_table`,
-//! `tab:data_coll`) are met by quota sampling: each sample slot is given an area and
-//! a class to aim for, then scenes and sentences are drawn until the *rule* (with its
-//! noise) gives that class. The label always comes from the rule; the quotas only
-//! choose which of the drawn scenes are kept.
+//! Two ways of pairing language with images ([`Pairing`]):
+//!
+//! - `independent` (the default; the paper's data set section): each sample's
+//!   pseudo-instruction and context are drawn at random, their furniture and object
+//!   independently of the area in view ("a pseudo-sentence is randomly generated from
+//!   a randomly selected target piece of furniture and/or object"), and the rule
+//!   labels the pair. Only the image side is steered: each slot is given an area
+//!   (the per-kind counts of `tab:data_coll`) and a *vision class* to aim for (the
+//!   rule's class with the sentences' furniture removed), and scenes are redrawn,
+//!   with the sentences fixed, until the rule gives it. The vision-class proportions
+//!   are solved so that the final classes keep `tab:data_table`'s A1:A2:A3 ratios;
+//!   the language decides the rest (mostly A4), so the class totals differ from the
+//!   paper's (said by `dataset stats`).
+//! - `quota` (the earlier generator, kept for comparison and for files made with it):
+//!   scenes *and sentences* are drawn until the rule gives the slot's class from
+//!   `tab:data_table`; it meets the paper's totals exactly but couples the sentence's
+//!   furniture to the image (only about 10 % of the labels depend on the language).
+//!
+//! The label always comes from the rule; the quotas only choose which draws are kept.
 
 use std::io::Write;
 use std::path::Path;
@@ -74,10 +88,48 @@ impl Preset {
     }
 }
 
+/// How sentences are paired with images (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pairing {
+    /// The paper's procedure: sentences drawn independently of the area in view.
+    Independent,
+    /// The earlier generator: sentences drawn until the slot's class is hit.
+    Quota,
+}
+
+impl Pairing {
+    pub fn parse(s: &str) -> Result<Self, DatasetError> {
+        match s {
+            "independent" => Ok(Self::Independent),
+            "quota" => Ok(Self::Quota),
+            other => Err(DatasetError::UnknownPairing(other.to_string())),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Independent => "independent",
+            Self::Quota => "quota",
+        }
+    }
+}
+
+/// Share of instructions of type I_Y (naming a furniture): the paper has two sets,
+/// Y and N, and gives no proportion; equal sets are the plain reading.
+pub const NAMED_SHARE: f64 = 0.5;
+/// Context types (holding, on a furniture, elsewhere): the paper's four example
+/// contexts are two "holding" and two "on F"; a few "elsewhere" ("on the floor")
+/// keep the grammar's third form in use.
+pub const CONTEXT_SHARES: [f64; 3] = [0.45, 0.45, 0.10];
+/// Share of the slots whose image alone is aimed at A4 (clutter that leaves no room
+/// for the object, or no head room): the language makes most A4 labels under
+/// independent pairing, but the images must still show areas too full to use.
+pub const VISION_A4_SHARE: f64 = 0.10;
+
 /// What to generate.
 #[derive(Debug, Clone)]
 pub struct GenOptions {
     pub preset: Preset,
+    pub pairing: Pairing,
     pub seed: u64,
     pub samples: usize,
     pub sensor: XtionModel,
@@ -89,6 +141,7 @@ impl GenOptions {
     pub fn new(preset: Preset, seed: u64) -> Self {
         Self {
             preset,
+            pairing: Pairing::Independent,
             seed,
             samples: preset.default_samples(),
             sensor: XtionModel::CALIBRATED,
@@ -198,6 +251,85 @@ fn propose_language(kind: FurnitureKind, desired: Class, rng: &mut Rng) -> Langu
     }
 }
 
+/// Draws a language spec as the paper does, independently of the area in view: the
+/// object, whether the instruction names a furniture and which (uniform over the four
+/// kinds), the context type and its furniture (uniform too).
+pub fn draw_language(rng: &mut Rng) -> LanguageSpec {
+    let object = rng.below(CARRIED.len());
+    let named = rng.chance(NAMED_SHARE);
+    let instruction_furniture = named.then(|| *rng.pick(&FurnitureKind::ALL));
+    let (context, context_furniture) = match rng.weighted(&CONTEXT_SHARES) {
+        0 => (ContextType::Holding, None),
+        1 => (
+            ContextType::OnFurniture,
+            Some(*rng.pick(&FurnitureKind::ALL)),
+        ),
+        _ => (ContextType::Elsewhere, None),
+    };
+    LanguageSpec {
+        object,
+        instruction: if named {
+            InstructionType::Named
+        } else {
+            InstructionType::Unnamed
+        },
+        instruction_furniture,
+        context,
+        context_furniture,
+    }
+}
+
+/// The same spec with no furniture in either sentence (the object kept): what the
+/// image side of a sample decides on its own.
+pub fn without_furniture(spec: LanguageSpec) -> LanguageSpec {
+    LanguageSpec {
+        instruction: InstructionType::Unnamed,
+        instruction_furniture: None,
+        context: ContextType::Holding,
+        context_furniture: None,
+        ..spec
+    }
+}
+
+/// The best class the sentences' furniture allows on an area of `kind` (A1 = no
+/// limit): another kind named gives A4, a table/desk mix-up A3, the context naming
+/// this kind as the object's source A4 (the rule's language rows).
+pub fn language_cap(kind: FurnitureKind, spec: &LanguageSpec) -> Class {
+    let mut cap = Class::A1;
+    if spec.instruction == InstructionType::Named
+        && let Some(named) = spec.instruction_furniture
+        && named != kind
+    {
+        cap = if named.is_table_like() && kind.is_table_like() {
+            Class::A3
+        } else {
+            Class::A4
+        };
+    }
+    if spec.context == ContextType::OnFurniture && spec.context_furniture == Some(kind) {
+        cap = Class::A4;
+    }
+    cap
+}
+
+/// Vision-class proportions for independent pairing: given the share of slots whose
+/// language caps them at A4 (`l4`) and at A3 (`l3`, after the labeler's leniency),
+/// the proportions v (with v4 = [`VISION_A4_SHARE`]) under which the final classes
+/// A1:A2:A3 keep the paper's ratios. Final A1 = v1 u, A2 = v2 u with u = 1 - l4 - l3,
+/// and A3 = v3 (1 - l4) + (v1 + v2) l3.
+pub fn vision_shares(l4: f64, l3: f64) -> [f64; 4] {
+    let t: Vec<f64> = (0..4)
+        .map(|c| PAPER_SPLITS.iter().map(|s| s[c]).sum::<usize>() as f64)
+        .collect();
+    let u = (1.0 - l4 - l3).max(1e-6);
+    let r2 = t[1] / t[0];
+    let r3 = t[2] / t[0];
+    // v2 = r2 v1 and v3 = v1 (u r3 - (1 + r2) l3) / (1 - l4); v1 + v2 + v3 = 1 - v4.
+    let k3 = ((u * r3 - (1.0 + r2) * l3) / (1.0 - l4).max(1e-6)).max(0.0);
+    let v1 = (1.0 - VISION_A4_SHARE) / (1.0 + r2 + k3);
+    [v1, r2 * v1, k3 * v1, VISION_A4_SHARE]
+}
+
 /// Draws a scene for an area with `count` obstacles aimed for: layout, robot pose,
 /// clutter and the wall behind.
 pub fn draw_scene(cat: &Catalog, area: usize, count: usize, rng: &mut Rng) -> Scene {
@@ -243,8 +375,22 @@ pub fn scene_facts(cat: &Catalog, scene: &Scene, spec: LanguageSpec, opts: &GenO
     }
 }
 
+/// Obstacle counts to draw from when aiming at a class.
+fn clutter_range(desired: Class) -> (usize, usize) {
+    match desired {
+        Class::A1 => (0, 3),
+        Class::A2 => (0, 7),
+        Class::A3 => (2, 11),
+        Class::A4 => (4, 18),
+    }
+}
+
 /// Tries to build a sample of the desired class for the area; the last draw is kept
 /// if none hits (the counts then drift a little from the quotas).
+///
+/// Under [`Pairing::Independent`] the language is drawn once, from a stream that
+/// knows nothing of the area, and `desired` is the *vision* class: only the scene is
+/// redrawn. Under [`Pairing::Quota`] both are redrawn until the final label hits.
 fn plan_one(
     cat: &Catalog,
     area: usize,
@@ -254,21 +400,35 @@ fn plan_one(
 ) -> Planned {
     let mut rng = Rng::for_stream(opts.seed, &[0x91A4, index as u64]);
     let a = &cat.areas[area];
+    let fixed = match opts.pairing {
+        Pairing::Independent => Some(draw_language(&mut Rng::for_stream(
+            opts.seed,
+            &[0x1A96, index as u64],
+        ))),
+        Pairing::Quota => None,
+    };
     let mut last = None;
     for _attempt in 0..400 {
-        let spec = propose_language(a.kind, desired, &mut rng);
-        let (lo, hi) = match desired {
-            Class::A1 => (0, 3),
-            Class::A2 => (0, 7),
-            Class::A3 => (2, 11),
-            Class::A4 => (4, 18),
+        let spec = match fixed {
+            Some(spec) => spec,
+            None => propose_language(a.kind, desired, &mut rng),
         };
+        let (lo, hi) = clutter_range(desired);
         let count = lo + rng.below(hi - lo + 1);
         let scene = draw_scene(cat, area, count, &mut rng);
         let facts = scene_facts(cat, &scene, spec, opts);
         let verdict = rule(&facts);
         let (label, noise) = noisy_label(&verdict, &opts.noise, &mut rng);
-        let hit = label == desired;
+        let hit = match fixed {
+            Some(_) => {
+                let vision = Facts {
+                    language: without_furniture(spec),
+                    ..facts
+                };
+                rule(&vision).class == desired
+            }
+            None => label == desired,
+        };
         last = Some((scene, spec, facts, verdict, label, noise));
         if hit {
             break;
@@ -324,10 +484,28 @@ pub fn plan(opts: &GenOptions) -> Result<Plan, DatasetError> {
     }
     rng.shuffle(&mut slots);
 
-    // Desired classes: the paper's totals, most constrained slots first.
-    let totals: Vec<f64> = (0..4)
-        .map(|c| PAPER_SPLITS.iter().map(|s| s[c]).sum::<usize>() as f64)
-        .collect();
+    // Desired classes, most constrained slots first: under quota pairing the paper's
+    // totals; under independent pairing vision classes in the proportions that keep
+    // the paper's A1:A2:A3 ratios once the (independently drawn) language has capped
+    // what it caps. The shares of capped slots are counted over the whole plan, so no
+    // slot's image depends on its own sentences.
+    let totals: Vec<f64> = match opts.pairing {
+        Pairing::Quota => (0..4)
+            .map(|c| PAPER_SPLITS.iter().map(|s| s[c]).sum::<usize>() as f64)
+            .collect(),
+        Pairing::Independent => {
+            let (mut l4, mut l3) = (0.0, 0.0);
+            for (i, &area) in slots.iter().enumerate() {
+                let spec = draw_language(&mut Rng::for_stream(opts.seed, &[0x1A96, i as u64]));
+                match language_cap(cat.areas[area].kind, &spec) {
+                    Class::A4 => l4 += 1.0,
+                    Class::A3 => l3 += 1.0 - opts.noise.table_desk_leniency,
+                    _ => {}
+                }
+            }
+            vision_shares(l4 / n as f64, l3 / n as f64).to_vec()
+        }
+    };
     let mut quota = apportion(n, &totals);
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by_key(|&i| std::cmp::Reverse(area_floor(&cat, slots[i])));
@@ -620,6 +798,7 @@ fn write_into(dir: &Path, opts: &GenOptions) -> Result<Manifest, DatasetError> {
         generator_version: env!("CARGO_PKG_VERSION").into(),
         seed: opts.seed,
         preset: opts.preset.name().into(),
+        pairing: opts.pairing.name().into(),
         samples: records.len(),
         counts: count_by_split(&records, false),
         counts_unseen_areas: count_by_split(&records, true),
@@ -678,8 +857,49 @@ mod tests {
     }
 
     #[test]
-    fn paper_plan_meets_the_papers_tables() {
+    fn independent_pairing_draws_furniture_apart_from_the_image() {
         let opts = GenOptions::new(Preset::Paper, 1);
+        let plan = plan(&opts).expect("plan");
+        // Per kind in view: how often an I_Y instruction names that same kind. Drawn
+        // independently it is one in four whatever is in view; the quota generator
+        // named the kind in view for about nine in ten.
+        let mut named = [[0usize; 2]; 4];
+        let mut decided = 0;
+        for p in &plan.samples {
+            let kind = plan.catalog.areas[p.scene.area].kind;
+            let row = FurnitureKind::ALL
+                .iter()
+                .position(|k| *k == kind)
+                .expect("kind");
+            if let Some(k) = p.spec.instruction_furniture {
+                named[row][usize::from(k == kind)] += 1;
+            }
+            let vision = rule(&Facts {
+                language: without_furniture(p.spec),
+                ..p.facts
+            });
+            if vision.class != p.verdict.class {
+                decided += 1;
+            }
+            // The language drawn for a slot is the one of its own stream, whatever
+            // the area (the scene never steers it).
+            let again = draw_language(&mut Rng::for_stream(1, &[0x1A96, p.index as u64]));
+            assert_eq!(again, p.spec);
+        }
+        for (row, [other, own]) in named.iter().enumerate() {
+            let share = *own as f64 / (own + other) as f64;
+            assert!((0.12..0.40).contains(&share), "kind {row}: {share}");
+        }
+        // The share of labels the language decides lands where the paper's I-only
+        // accuracy puts it (30-50 %).
+        let share = decided as f64 / plan.samples.len() as f64;
+        assert!((0.28..0.50).contains(&share), "{share}");
+    }
+
+    #[test]
+    fn quota_plan_meets_the_papers_tables() {
+        let mut opts = GenOptions::new(Preset::Paper, 1);
+        opts.pairing = Pairing::Quota;
         let Plan {
             catalog: cat,
             samples: planned,

@@ -9,7 +9,7 @@ use image::{Rgb, RgbImage};
 
 use super::catalog::FurnitureKind;
 use super::format::{Dataset, SampleRecord, count_by_split};
-use super::label::Class;
+use super::label::{Class, Reason};
 use crate::depth::DepthImage;
 use crate::error::DatasetError;
 
@@ -122,7 +122,57 @@ pub fn facts_table(samples: &[SampleRecord]) -> String {
         "Factors setting the rule's class (A2-A4): {}",
         list.join(", ")
     );
+    let decided = language_decided(samples);
+    let _ = writeln!(
+        s,
+        "Decided by the language (the rule's class would change if neither sentence named a furniture): {} of {} ({:.1} %)",
+        decided,
+        samples.len(),
+        100.0 * decided as f64 / n
+    );
+    let mut same = [[0usize; 2]; 4];
+    for r in samples {
+        if let Some(k) = r.facts.instruction_furniture {
+            let row = FurnitureKind::ALL
+                .iter()
+                .position(|x| *x == r.furniture)
+                .unwrap_or(0);
+            same[row][usize::from(k == r.furniture)] += 1;
+        }
+    }
+    let cells: Vec<String> = FurnitureKind::ALL
+        .iter()
+        .zip(same)
+        .map(|(k, [other, own])| {
+            let total = (own + other).max(1);
+            format!("{} {:.0} %", k.name(), 100.0 * own as f64 / total as f64)
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        "I_Y naming the kind in view, per kind in view (1 in 4 when drawn independently): {}",
+        cells.join(", ")
+    );
     s
+}
+
+/// Samples whose noise-free class the sentences' furniture decides: every factor
+/// that set the class is a language factor (another kind named, a table/desk
+/// mix-up, the context naming this kind as the source), so without them the rule
+/// would give a better class.
+pub fn language_decided(samples: &[SampleRecord]) -> usize {
+    samples
+        .iter()
+        .filter(|r| {
+            !r.facts.reasons.is_empty()
+                && r.facts.reasons.iter().all(|x| {
+                    matches!(
+                        x,
+                        Reason::FurnitureMismatch | Reason::TableDeskMismatch | Reason::Source
+                    )
+                })
+        })
+        .count()
 }
 
 /// Opens a data set, checks every record and image, and returns the report text.
@@ -131,9 +181,10 @@ pub fn report(ds: &Dataset) -> String {
     let m = &ds.manifest;
     let _ = writeln!(
         s,
-        "Data set {} (preset {}, seed {}, generator {} {})",
+        "Data set {} (preset {}, pairing {}, seed {}, generator {} {})",
         ds.dir.display(),
         m.preset,
+        m.pairing,
         m.seed,
         m.generator,
         m.generator_version

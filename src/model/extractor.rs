@@ -38,7 +38,20 @@ pub struct ExtractorConfig {
     pub classes: usize,
     /// Dropout rate on the first layer's output.
     pub dropout: f64,
+    /// A third input plane: every valid pixel back-projected with the camera pose
+    /// (camera height and tilt) into its height above the target surface, averaged
+    /// per block. The surface reads 0, what stands on it above 0, so free space is
+    /// metric and the same from every viewpoint. Not in the paper (its E sees depth
+    /// and metadata only); off in [`ExtractorConfig::paper`]. Files written before
+    /// the field existed have it off.
+    #[serde(default)]
+    pub height_plane: bool,
 }
+
+/// Heights above the target surface are clamped to +-this and divided by it (m): a
+/// plate on a table is 2 cm, a bottle 25 cm; the next shelf board or the floor are
+/// all "far" alike.
+pub const HEIGHT_PLANE_RANGE_M: f32 = 0.3;
 
 impl ExtractorConfig {
     /// The frame is averaged 4x4 first (640x480 -> 160x120, with a second plane of
@@ -58,7 +71,21 @@ impl ExtractorConfig {
             feature_dim: 200,
             classes: 4,
             dropout: 0.2,
+            height_plane: false,
         }
+    }
+
+    /// The paper's E with the height plane added (see [`ExtractorConfig::height_plane`]).
+    pub fn with_height_plane() -> Self {
+        Self {
+            height_plane: true,
+            ..Self::paper()
+        }
+    }
+
+    /// Input planes: normalised depth, valid share, and the height plane if on.
+    pub fn planes(&self) -> usize {
+        2 + usize::from(self.height_plane)
     }
 
     /// (height, width) of the input planes.
@@ -120,8 +147,8 @@ impl Meta {
     }
 }
 
-/// One observation turned into network input: channels-last planes (h, w, 2) and
-/// metadata.
+/// One observation turned into network input: channels-last planes (h, w, planes)
+/// and metadata.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VisualInput {
     pub planes: Vec<f32>,
@@ -146,16 +173,56 @@ impl VisualInput {
         }
         let planar = config.preprocess.apply(frame);
         let (h, w) = config.input_size();
-        let mut planes = vec![0.0f32; 2 * h * w];
+        let c = config.planes();
+        let mut planes = vec![0.0f32; c * h * w];
         for i in 0..h * w {
-            planes[2 * i] = planar[i];
-            planes[2 * i + 1] = planar[h * w + i];
+            planes[c * i] = planar[i];
+            planes[c * i + 1] = planar[h * w + i];
+        }
+        if config.height_plane {
+            let heights = height_plane(config, frame, meta);
+            for i in 0..h * w {
+                planes[c * i + 2] = heights[i];
+            }
         }
         Ok(Self {
             planes,
             meta: meta.to_array(),
         })
     }
+}
+
+/// The height plane of [`ExtractorConfig::height_plane`]: per block, the mean over its
+/// valid pixels of (height above the target surface) / [`HEIGHT_PLANE_RANGE_M`],
+/// clamped to [-1, 1]; 0 where no pixel is valid (the valid-share plane tells).
+/// A pixel (u, v) at depth z lies at height H + z (sin t - cos t (v - cy) / fy) for a
+/// camera at height H tilted by t (pan and u do not change heights).
+pub fn height_plane(config: &ExtractorConfig, frame: &Metres, meta: Meta) -> Vec<f32> {
+    let k = crate::geometry::Intrinsics::XTION;
+    let p = config.preprocess.pool.max(1) as usize;
+    let (ow, oh) = config.preprocess.output_size(frame.width, frame.height);
+    let (ow, oh, fw) = (ow as usize, oh as usize, frame.width as usize);
+    let (st, ct) = (meta.camera_angle_rad.sin(), meta.camera_angle_rad.cos());
+    let base = (meta.camera_height_m - meta.target_height_m) as f32;
+    let mut sum = vec![0.0f32; ow * oh];
+    let mut cnt = vec![0u32; ow * oh];
+    for y in 0..oh * p {
+        let slope = (st - ct * (y as f64 - k.cy) / k.fy) as f32;
+        let row = &frame.data[y * fw..y * fw + ow * p];
+        let out = (y / p) * ow;
+        for (x, z) in row.iter().enumerate() {
+            if z.is_nan() {
+                continue;
+            }
+            let rel = ((base + z * slope) / HEIGHT_PLANE_RANGE_M).clamp(-1.0, 1.0);
+            sum[out + x / p] += rel;
+            cnt[out + x / p] += 1;
+        }
+    }
+    sum.iter()
+        .zip(&cnt)
+        .map(|(s, c)| if *c > 0 { s / *c as f32 } else { 0.0 })
+        .collect()
 }
 
 /// E with its weights.
@@ -197,7 +264,7 @@ impl Extractor {
         let mut p = ParamSet::new();
         let [c1, c2, c3] = config.channels;
         let conv = [
-            Conv2x2::new(&mut p, "conv1", 2, c1, &mut rng)?,
+            Conv2x2::new(&mut p, "conv1", config.planes(), c1, &mut rng)?,
             Conv2x2::new(&mut p, "conv2", c1, c2, &mut rng)?,
             Conv2x2::new(&mut p, "conv3", c2, c3, &mut rng)?,
         ];
@@ -229,7 +296,7 @@ impl Extractor {
     /// statistics in BN).
     ///
     /// # Shapes
-    /// planes (n, h, w, 2), meta (n, 3) -> logits (n, classes), x_v (n, feature_dim)
+    /// planes (n, h, w, planes), meta (n, 3) -> logits (n, classes), x_v (n, feature_dim)
     pub fn forward(
         &self,
         planes: &Tensor,
@@ -271,14 +338,15 @@ impl Extractor {
 
     fn batch(&self, inputs: &[&VisualInput]) -> Result<(Tensor, Tensor), ModelError> {
         let (h, w) = self.config.input_size();
-        let mut planes = Vec::with_capacity(inputs.len() * h * w * 2);
+        let c = self.config.planes();
+        let mut planes = Vec::with_capacity(inputs.len() * h * w * c);
         let mut meta = Vec::with_capacity(inputs.len() * 3);
         for v in inputs {
-            if v.planes.len() != h * w * 2 {
+            if v.planes.len() != h * w * c {
                 return Err(ModelError::BadInput(format!(
                     "visual input has {} values, the extractor takes {}",
                     v.planes.len(),
-                    h * w * 2
+                    h * w * c
                 )));
             }
             planes.extend_from_slice(&v.planes);
@@ -286,7 +354,7 @@ impl Extractor {
         }
         let n = inputs.len();
         Ok((
-            Tensor::from_vec(planes, (n, h, w, 2), &Device::Cpu)?,
+            Tensor::from_vec(planes, (n, h, w, c), &Device::Cpu)?,
             Tensor::from_vec(meta, (n, 3), &Device::Cpu)?,
         ))
     }
@@ -322,6 +390,31 @@ impl Extractor {
     }
 }
 
+/// What E learns to predict.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExtractorTarget {
+    /// The samples' labels (the paper: "E is trained considering the labeled data").
+    #[default]
+    Label,
+    /// The rule's class of each training sample with the sentences' furniture left
+    /// out (what the image and metadata can decide; see
+    /// `dataset::format::SampleRecord::vision_class`). Under independent pairing a
+    /// third of the labels are set by words E never sees; fitting those teaches E
+    /// noise.
+    Vision,
+}
+
+impl ExtractorTarget {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "label" => Some(Self::Label),
+            "vision" => Some(Self::Vision),
+            _ => None,
+        }
+    }
+}
+
 /// Hyper-parameters of E's training.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ExtractorTraining {
@@ -331,6 +424,9 @@ pub struct ExtractorTraining {
     pub beta1: f64,
     pub beta2: f64,
     pub seed: u64,
+    /// Files written before the field existed trained on the labels.
+    #[serde(default)]
+    pub target: ExtractorTarget,
 }
 
 impl ExtractorTraining {
@@ -345,6 +441,7 @@ impl ExtractorTraining {
             beta1: 0.9,
             beta2: 0.999,
             seed,
+            target: ExtractorTarget::Label,
         }
     }
 }
@@ -474,6 +571,8 @@ mod tests {
             feature_dim: 6,
             classes: 4,
             dropout: 0.2,
+            height_plane: false,
+            height_plane: false,
         }
     }
 

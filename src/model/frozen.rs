@@ -56,6 +56,7 @@ fn relu(v: &mut [f32]) {
 pub struct FrozenExtractor {
     height: usize,
     width: usize,
+    planes: usize,
     conv: Vec<Dense>,
     fc4: Dense,
     fc5: Dense,
@@ -88,6 +89,7 @@ impl FrozenExtractor {
         Ok(Self {
             height,
             width,
+            planes: e.config.planes(),
             conv: p
                 .conv
                 .iter()
@@ -104,7 +106,7 @@ impl FrozenExtractor {
 
     /// x_v and E's class probabilities of one observation.
     pub fn features(&self, input: &VisualInput) -> Result<(Vec<f32>, [f32; 4]), ModelError> {
-        let (mut h, mut w, mut c) = (self.height, self.width, 2usize);
+        let (mut h, mut w, mut c) = (self.height, self.width, self.planes);
         if input.planes.len() != h * w * c {
             return Err(ModelError::BadInput(format!(
                 "visual input has {} values, the extractor takes {}",

@@ -209,6 +209,16 @@ impl Discriminator {
             .to_vec1()?)
     }
 
+    /// Class logits of unscaled real features (n, input_dim), one row per sample.
+    pub fn class_logits(&self, x: &Tensor) -> Result<Vec<[f32; CLASSES]>, ModelError> {
+        let (_, logits) = self.forward(&self.scale(x)?)?;
+        let flat: Vec<f32> = logits.flatten_all()?.to_vec1()?;
+        Ok(flat
+            .chunks_exact(CLASSES)
+            .map(|c| [c[0], c[1], c[2], c[3]])
+            .collect())
+    }
+
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
         let config = serde_json::to_value(&self.config).expect("config serialises");
         self.params.save(path, DISCRIMINATOR_KIND, config)
@@ -342,6 +352,23 @@ pub struct FeatureSet {
 }
 
 impl FeatureSet {
+    /// D's class logits for the samples `idx` (the columns of `inputs`).
+    pub fn logits(
+        &self,
+        d: &Discriminator,
+        idx: &[usize],
+    ) -> Result<Vec<[f32; CLASSES]>, ModelError> {
+        if idx.is_empty() {
+            return Ok(Vec::new());
+        }
+        d.class_logits(&self.rows(idx, d.config.inputs)?)
+    }
+
+    /// The labels of the samples `idx`.
+    pub fn labels(&self, idx: &[usize]) -> Vec<u32> {
+        idx.iter().map(|&i| self.y[i]).collect()
+    }
+
     fn rows(&self, idx: &[usize], inputs: Inputs) -> Result<Tensor, ModelError> {
         let w = 3 * self.block;
         let r = inputs.range(self.block);

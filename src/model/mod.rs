@@ -1,12 +1,15 @@
 //! The networks of MMC-GAN (the paper's method sections) on candle: the extractor
 //! CNN, the generator and the discriminators, their training and the inference API.
 
+pub mod calibration;
 pub mod extractor;
 pub mod frozen;
 pub mod gan;
+pub mod geometric;
 pub mod layers;
 pub mod params;
 pub mod pipeline;
 pub mod plot;
 pub mod predictor;
+pub mod probe;
 pub mod protocol;

@@ -96,6 +96,11 @@ pub struct ModelManifest {
     pub pvdm: PvdmPart,
     pub extractor: ExtractorPart,
     pub discriminator: DiscriminatorPart,
+    /// The temperature D's class logits are divided by, fitted on validation
+    /// (`model::calibration`); absent in directories written before it existed,
+    /// whose probabilities are D's softmax as trained.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<super::calibration::Calibration>,
     pub files: BTreeMap<String, FileEntry>,
 }
 
@@ -317,10 +322,11 @@ impl Predictor {
             Vec::new()
         } else {
             let t = Tensor::from_vec(x, (areas.len(), range.len()), &Device::Cpu)?;
+            let temperature = self.manifest.calibration.map_or(1.0, |c| c.temperature);
             self.discriminator
-                .probabilities(&t)?
-                .chunks(4)
-                .map(|p| [p[0], p[1], p[2], p[3]])
+                .class_logits(&t)?
+                .iter()
+                .map(|l| super::calibration::softmax_t(l, temperature))
                 .collect()
         };
         Ok(Scores {

@@ -1,0 +1,47 @@
+//! `mmcgan calibrate`: temperature scaling of an existing model directory.
+
+use anyhow::{Context, bail};
+
+use super::train::{RELIABILITY_PNG, calibrate_into};
+use crate::cli::ModelCalibrateArgs;
+use mmcgan::dataset::format::Dataset;
+use mmcgan::model::pipeline::{self, Splitting};
+use mmcgan::model::predictor::{MANIFEST, Predictor};
+
+pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
+    let p =
+        Predictor::load(&a.models).with_context(|| format!("loading {}", a.models.display()))?;
+    let ds = Dataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
+    let want = &p.manifest.dataset;
+    if ds.manifest.samples_sha256 != want.samples_sha256 {
+        bail!(
+            "{} is not the data set the models were trained on (its samples.jsonl sha256 {} differs from the manifest's {})",
+            a.data.display(),
+            ds.manifest.samples_sha256,
+            want.samples_sha256
+        );
+    }
+    let splitting = Splitting::parse(&want.splitting)
+        .with_context(|| format!("the manifest's splitting {:?} is unknown", want.splitting))?;
+    let visual = pipeline::visual_inputs(&ds, &p.extractor.config)?;
+    let f = pipeline::features(&p.pvdm, &p.extractor, &ds, &visual, splitting)?;
+    let c = calibrate_into(&a.models, &p.discriminator, &f)?;
+    let mut manifest = p.manifest.clone();
+    manifest.calibration = Some(c);
+    let path = a.models.join(MANIFEST);
+    std::fs::write(&path, serde_json::to_string_pretty(&manifest)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))?;
+    println!(
+        "T = {:.3}: validation NLL {:.3} -> {:.3} ({} samples), test ECE {:.3} -> {:.3} ({} samples); wrote {} and {}",
+        c.temperature,
+        c.valid_nll_before,
+        c.valid_nll_after,
+        c.valid_samples,
+        c.test_ece_before,
+        c.test_ece_after,
+        c.test_samples,
+        path.display(),
+        a.models.join(RELIABILITY_PNG).display()
+    );
+    Ok(())
+}

@@ -1,0 +1,98 @@
+//! `mmcgan geometric`: the geometric baseline on a data set.
+
+use anyhow::Context;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::cli::GeometricArgs;
+use mmcgan::dataset::format::{Dataset, Split};
+use mmcgan::model::geometric::{AreaMap, classify};
+use mmcgan::model::pipeline::{self, Splitting, meta_of};
+
+/// Accuracy of the baseline on one split.
+#[derive(Debug, Clone, Serialize)]
+pub struct SplitResult {
+    pub split: String,
+    pub samples: usize,
+    pub accuracy: f64,
+    pub binarised: f64,
+    /// Rows true A1..A4, columns predicted.
+    pub confusion: [[usize; 4]; 4],
+}
+
+pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
+    let splitting = Splitting::parse(&a.splitting).with_context(|| {
+        format!(
+            "unknown --splitting '{}' (standard or unseen-areas)",
+            a.splitting
+        )
+    })?;
+    let ds = Dataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
+    let results = evaluate(&ds, splitting)?;
+    for r in &results {
+        println!(
+            "geometric baseline, {} ({} samples): 4-class {:.1} %, binarised {:.1} %, confusion {:?}",
+            r.split,
+            r.samples,
+            100.0 * r.accuracy,
+            100.0 * r.binarised,
+            r.confusion
+        );
+    }
+    if let Some(path) = &a.json {
+        std::fs::write(path, serde_json::to_string_pretty(&results)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The baseline on the validation and test splits of `ds`.
+pub fn evaluate(ds: &Dataset, splitting: Splitting) -> anyhow::Result<Vec<SplitResult>> {
+    let mut out = Vec::new();
+    for (split, name) in [(Split::Valid, "valid"), (Split::Test, "test")] {
+        let idx = pipeline::indices(ds, splitting, split);
+        let preds: Vec<anyhow::Result<(usize, usize)>> = idx
+            .par_iter()
+            .map(|&i| {
+                let r = &ds.samples[i];
+                let area = ds
+                    .manifest
+                    .areas
+                    .iter()
+                    .find(|x| x.id == r.area_id)
+                    .with_context(|| {
+                        format!("sample {}: area {} not in the manifest", r.id, r.area_id)
+                    })?;
+                let map = AreaMap {
+                    furniture: r.furniture,
+                    size_m: area.size_m,
+                    clearance_m: area.clearance_m.unwrap_or(f64::INFINITY),
+                    reach_depth_m: r.facts.reach_depth_m,
+                };
+                let frame = ds.load_depth(r)?.to_metres();
+                let v = classify(&frame, meta_of(r), &map, &r.instruction, &r.context);
+                Ok((r.label.index(), v.class.index()))
+            })
+            .collect();
+        let mut confusion = [[0usize; 4]; 4];
+        for p in preds {
+            let (t, q) = p?;
+            confusion[t][q] += 1;
+        }
+        let n: usize = confusion.iter().flatten().sum();
+        let right: usize = (0..4).map(|i| confusion[i][i]).sum();
+        let bin: usize = (0..4)
+            .flat_map(|t| (0..4).map(move |q| (t, q)))
+            .filter(|(t, q)| (*t < 2) == (*q < 2))
+            .map(|(t, q)| confusion[t][q])
+            .sum();
+        out.push(SplitResult {
+            split: name.to_string(),
+            samples: n,
+            accuracy: right as f64 / n.max(1) as f64,
+            binarised: bin as f64 / n.max(1) as f64,
+            confusion,
+        });
+    }
+    Ok(out)
+}

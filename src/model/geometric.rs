@@ -1,0 +1,290 @@
+//! A geometric baseline to beat (issue 11): what a robotics engineer would write
+//! without learning. The depth frame is back-projected with the camera pose onto the
+//! target plane; the largest free square in the area's window is measured; the named
+//! object's footprint is looked up by keyword; the named furniture and the context's
+//! "already on the K" are matched by keyword; and the paper's labeling rule (the same
+//! function that labels the data set) gives the class from these *estimated* facts.
+//!
+//! It uses what the robot's map knows and the learned model is not given: the area's
+//! furniture kind, its size, its head room and how far back it lies. Its errors are
+//! therefore those of the free-space estimate and of keyword matching.
+
+use crate::dataset::catalog::{CARRIED, FurnitureKind};
+use crate::dataset::label::{Class, Facts, rule};
+use crate::dataset::language::{ContextType, InstructionType, LanguageSpec, furniture_names};
+use crate::depth::Metres;
+use crate::geometry::{CameraPose, Intrinsics, Vec3};
+use crate::model::extractor::Meta;
+
+/// Grid cell on the target plane, m.
+const CELL_M: f64 = 0.02;
+/// Points this close to the target height are the surface.
+const SURFACE_BAND_M: f64 = 0.02;
+/// Points between the surface band and this height above it are obstacles.
+const OBSTACLE_TOP_M: f64 = 0.6;
+
+/// What the map knows about an area.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AreaMap {
+    pub furniture: FurnitureKind,
+    /// Extent along the view direction and across it, m.
+    pub size_m: [f64; 2],
+    /// Free height above the surface (infinite when open above).
+    pub clearance_m: f64,
+    /// Distance of the area's centre beyond the furniture's front edge, m.
+    pub reach_depth_m: f64,
+}
+
+/// The baseline's estimate and class.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeometricVerdict {
+    pub class: Class,
+    pub free_square_m: f64,
+    pub visible_fraction: f64,
+    /// Index into [`CARRIED`] of the object found in the instruction, if any.
+    pub object: Option<usize>,
+    pub named: Option<FurnitureKind>,
+    pub source: Option<FurnitureKind>,
+}
+
+/// Footprint assumed when no object name is found: the catalogue's median.
+const UNKNOWN_OBJECT: [f64; 3] = [0.10, 0.10, 0.15];
+
+fn words(text: &str) -> String {
+    let t: Vec<String> = crate::text::vocab::tokens(text);
+    format!(" {} ", t.join(" "))
+}
+
+/// The longest catalogue name found in the text (so "water bottle" beats "water").
+pub fn find_object(text: &str) -> Option<usize> {
+    let w = words(text);
+    let mut best: Option<(usize, usize)> = None;
+    for (i, o) in CARRIED.iter().enumerate() {
+        for name in o.names {
+            if w.contains(&format!(" {name} ")) && best.is_none_or(|(_, l)| name.len() > l) {
+                best = Some((i, name.len()));
+            }
+        }
+    }
+    best.map(|b| b.0)
+}
+
+/// The furniture kind a text names, by its longest furniture name ("desk drawer" is
+/// a drawer, not a desk).
+pub fn find_furniture(text: &str) -> Option<FurnitureKind> {
+    let w = words(text);
+    let mut best: Option<(FurnitureKind, usize)> = None;
+    for kind in FurnitureKind::ALL {
+        for name in furniture_names(kind) {
+            if w.contains(&format!(" {name} ")) && best.is_none_or(|(_, l)| name.len() > l) {
+                best = Some((kind, name.len()));
+            }
+        }
+    }
+    best.map(|b| b.0)
+}
+
+/// Largest free square (side, m) and the share of the window observed, from the depth
+/// frame back-projected onto the plane at the target height.
+pub fn free_square(frame: &Metres, meta: Meta, map: &AreaMap) -> (f64, f64) {
+    let k = Intrinsics::XTION;
+    let h = meta.camera_height_m;
+    let target = meta.target_height_m;
+    let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, h), 0.0, meta.camera_angle_rad);
+    // The head is aimed at the area: its centre is where the optical axis meets the
+    // target plane. A camera not looking down at the plane sees no free space on it.
+    if pose.forward.z >= -1e-3 || h <= target {
+        return (0.0, 0.0);
+    }
+    let t = (target - h) / pose.forward.z;
+    let centre = pose.position + pose.forward * t;
+    let (nx, ny) = (
+        ((map.size_m[0] / CELL_M).round() as usize).max(1),
+        ((map.size_m[1] / CELL_M).round() as usize).max(1),
+    );
+    let (x0, y0) = (
+        centre.x - map.size_m[0] / 2.0,
+        centre.y - map.size_m[1] / 2.0,
+    );
+    let mut surface = vec![false; nx * ny];
+    let mut blocked = vec![false; nx * ny];
+    let top = OBSTACLE_TOP_M.min(map.clearance_m);
+    for v in (0..frame.height).step_by(2) {
+        for u in (0..frame.width).step_by(2) {
+            let z = frame.data[(v * frame.width + u) as usize];
+            if !z.is_finite() {
+                continue;
+            }
+            let p = pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z);
+            let rel = p.z - target;
+            let (cx, cy) = ((p.x - x0) / CELL_M, (p.y - y0) / CELL_M);
+            if cx < 0.0 || cy < 0.0 || cx >= nx as f64 || cy >= ny as f64 {
+                continue;
+            }
+            let i = cy as usize * nx + cx as usize;
+            if rel.abs() <= SURFACE_BAND_M {
+                surface[i] = true;
+            } else if rel > SURFACE_BAND_M && rel < top {
+                blocked[i] = true;
+                // What stands on the surface hides the surface behind it; a point
+                // seen above the plane also blocks the cell under it in the view.
+            }
+        }
+    }
+    let observed = surface
+        .iter()
+        .zip(&blocked)
+        .filter(|(s, b)| **s || **b)
+        .count();
+    let visible = observed as f64 / (nx * ny) as f64;
+    // Free = surface seen and nothing above it; the window's border (one cell,
+    // 2 cm, the rule's margin) counts as occupied.
+    let free: Vec<bool> = (0..nx * ny)
+        .map(|i| {
+            let (x, y) = (i % nx, i / nx);
+            surface[i] && !blocked[i] && x > 0 && y > 0 && x + 1 < nx && y + 1 < ny
+        })
+        .collect();
+    // Largest all-free square by the classic dynamic programme.
+    let mut side = vec![0usize; nx * ny];
+    let mut best = 0;
+    for y in 0..ny {
+        for x in 0..nx {
+            let i = y * nx + x;
+            if !free[i] {
+                continue;
+            }
+            side[i] = if x == 0 || y == 0 {
+                1
+            } else {
+                1 + side[i - 1].min(side[i - nx]).min(side[i - nx - 1])
+            };
+            best = best.max(side[i]);
+        }
+    }
+    (best as f64 * CELL_M, visible)
+}
+
+/// The baseline's class of one observation for an instruction and a context.
+pub fn classify(
+    frame: &Metres,
+    meta: Meta,
+    map: &AreaMap,
+    instruction: &str,
+    context: &str,
+) -> GeometricVerdict {
+    let object = find_object(instruction).or_else(|| find_object(context));
+    let size = object.map_or(UNKNOWN_OBJECT, |i| CARRIED[i].size);
+    let named = find_furniture(instruction);
+    // A context that names a furniture says where the object is (its source): the
+    // grammar's holding and elsewhere forms name none.
+    let source = find_furniture(context);
+    let (free, visible) = free_square(frame, meta, map);
+    let facts = Facts {
+        furniture: map.furniture,
+        target_height_m: meta.target_height_m,
+        reach_depth_m: map.reach_depth_m,
+        free_square_m: free,
+        object_size_m: size,
+        clearance_m: map.clearance_m,
+        visible_fraction: visible,
+        language: LanguageSpec {
+            object: object.unwrap_or(0),
+            instruction: if named.is_some() {
+                InstructionType::Named
+            } else {
+                InstructionType::Unnamed
+            },
+            instruction_furniture: named,
+            context: if source.is_some() {
+                ContextType::OnFurniture
+            } else {
+                ContextType::Holding
+            },
+            context_furniture: source,
+        },
+    };
+    GeometricVerdict {
+        class: rule(&facts).class,
+        free_square_m: free,
+        visible_fraction: visible,
+        object,
+        named,
+        source,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keywords_take_the_longest_name() {
+        assert_eq!(
+            find_furniture("put it in the desk drawer"),
+            Some(FurnitureKind::Drawer)
+        );
+        assert_eq!(
+            find_furniture("Put the cup on the desk."),
+            Some(FurnitureKind::Desk)
+        );
+        assert_eq!(find_furniture("Put away the milk"), None);
+        let w = find_object("bring the water bottle").unwrap();
+        assert_eq!(CARRIED[w].key, "water");
+        assert_eq!(find_object("move it"), None);
+    }
+
+    #[test]
+    fn a_flat_empty_plane_is_free_and_a_box_on_it_is_not() {
+        // A camera 1.1 m up looking 30 degrees down at a table top at 0.72 m.
+        let k = Intrinsics::XTION;
+        let meta = Meta {
+            camera_height_m: 1.1,
+            target_height_m: 0.72,
+            camera_angle_rad: -0.6,
+        };
+        let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, 1.1), 0.0, -0.6);
+        let t = (0.72 - 1.1) / pose.forward.z;
+        let centre = pose.position + pose.forward * t;
+        let render = |with_box: bool| {
+            let mut data = vec![f32::NAN; (k.width * k.height) as usize];
+            for v in 0..k.height {
+                for u in 0..k.width {
+                    let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+                    if d.z >= 0.0 {
+                        continue;
+                    }
+                    let mut z = (0.72 - 1.1) / d.z;
+                    if with_box {
+                        // A 20 cm tall box top over the centre, 20 cm wide.
+                        let zb = (0.92 - 1.1) / d.z;
+                        let p = pose.position + d * zb;
+                        if (p.x - centre.x).abs() < 0.1 && (p.y - centre.y).abs() < 0.1 {
+                            z = zb;
+                        }
+                    }
+                    data[(v * k.width + u) as usize] = z as f32;
+                }
+            }
+            Metres {
+                width: k.width,
+                height: k.height,
+                data,
+            }
+        };
+        let map = AreaMap {
+            furniture: FurnitureKind::Table,
+            size_m: [0.45, 0.5],
+            clearance_m: f64::INFINITY,
+            reach_depth_m: 0.3,
+        };
+        let (free, visible) = free_square(&render(false), meta, &map);
+        assert!(free > 0.38 && visible > 0.9, "{free} {visible}");
+        let (boxed, _) = free_square(&render(true), meta, &map);
+        assert!(boxed < 0.2, "{boxed}");
+        let v = classify(&render(false), meta, &map, "Put the cup on the table.", "");
+        assert_eq!(v.class, Class::A1);
+        let v = classify(&render(false), meta, &map, "Put the cup on the shelf.", "");
+        assert_eq!(v.class, Class::A4);
+    }
+}

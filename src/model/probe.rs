@@ -1,0 +1,391 @@
+//! Linear probes: how much of a fact a feature block carries, measured by the test
+//! accuracy of a multinomial logistic regression trained on the training split's
+//! features (issue 11: find the stage where information is lost).
+//!
+//! A probe under about 95 % on a fact its input states plainly (the furniture word
+//! of an instruction) says that stage loses it; a probe near the majority rate says
+//! the block carries nothing of it.
+
+use serde::Serialize;
+
+use crate::dataset::catalog::FurnitureKind;
+use crate::dataset::format::SampleRecord;
+use crate::dataset::language::{ContextType, InstructionType};
+
+/// Which block of x_real a probe reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Block {
+    #[serde(rename = "x_inst")]
+    Instruction,
+    #[serde(rename = "x_c")]
+    Context,
+    #[serde(rename = "x_v")]
+    Visual,
+}
+
+impl Block {
+    pub fn name(self) -> &'static str {
+        match self {
+            Block::Instruction => "x_inst",
+            Block::Context => "x_c",
+            Block::Visual => "x_v",
+        }
+    }
+}
+
+/// A fact of a sample a probe predicts, with its classes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// The furniture the instruction names, or none (5 classes).
+    InstructionFurniture,
+    /// I_Y or I_N.
+    InstructionType,
+    /// The carried object (the catalogue's 24).
+    Object,
+    /// holding, on a furniture, elsewhere.
+    ContextType,
+    /// The furniture the context names, or none (5 classes).
+    ContextFurniture,
+    /// The furniture kind in view (4).
+    FurnitureInView,
+    /// Target height band: < 0.3, 0.3-0.6, 0.6-0.8, 0.8-1.25, > 1.25 m (the rule's
+    /// reach bands).
+    HeightBand,
+    /// Free square / space needed in the rule's bands: < 1, 1-1.25, 1.25-1.6, >= 1.6.
+    SpaceBand,
+}
+
+impl Target {
+    pub const ALL: [(Block, Target); 8] = [
+        (Block::Instruction, Target::InstructionFurniture),
+        (Block::Instruction, Target::InstructionType),
+        (Block::Instruction, Target::Object),
+        (Block::Context, Target::ContextType),
+        (Block::Context, Target::ContextFurniture),
+        (Block::Visual, Target::FurnitureInView),
+        (Block::Visual, Target::HeightBand),
+        (Block::Visual, Target::SpaceBand),
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Target::InstructionFurniture => "named furniture (or none)",
+            Target::InstructionType => "I_Y / I_N",
+            Target::Object => "object",
+            Target::ContextType => "context type",
+            Target::ContextFurniture => "context furniture (or none)",
+            Target::FurnitureInView => "furniture in view",
+            Target::HeightBand => "target height band",
+            Target::SpaceBand => "free space ratio band",
+        }
+    }
+
+    pub fn classes(self) -> usize {
+        match self {
+            Target::InstructionFurniture | Target::ContextFurniture | Target::HeightBand => 5,
+            Target::InstructionType => 2,
+            Target::Object => crate::dataset::catalog::CARRIED.len(),
+            Target::ContextType => 3,
+            Target::FurnitureInView | Target::SpaceBand => 4,
+        }
+    }
+
+    /// Whether the input states the fact in words (the 95 % bar applies).
+    pub fn stated_plainly(self) -> bool {
+        !matches!(self, Target::SpaceBand | Target::HeightBand)
+    }
+
+    /// The class of a sample for this target.
+    pub fn class_of(self, r: &SampleRecord) -> u32 {
+        let kind = |k: Option<FurnitureKind>| match k {
+            None => 0,
+            Some(k) => 1 + FurnitureKind::ALL.iter().position(|x| *x == k).unwrap_or(0) as u32,
+        };
+        match self {
+            Target::InstructionFurniture => kind(r.facts.instruction_furniture),
+            Target::InstructionType => {
+                u32::from(r.facts.instruction_type == InstructionType::Named)
+            }
+            Target::Object => crate::dataset::catalog::CARRIED
+                .iter()
+                .position(|o| o.key == r.facts.object)
+                .unwrap_or(0) as u32,
+            Target::ContextType => match r.facts.context_type {
+                ContextType::Holding => 0,
+                ContextType::OnFurniture => 1,
+                ContextType::Elsewhere => 2,
+            },
+            Target::ContextFurniture => kind(r.facts.context_furniture),
+            Target::FurnitureInView => kind(Some(r.furniture)) - 1,
+            Target::HeightBand => {
+                let h = r.target_height_m;
+                [0.3, 0.6, 0.8, 1.25].iter().filter(|b| h >= **b).count() as u32
+            }
+            Target::SpaceBand => {
+                let x = r.facts.space_ratio;
+                [1.0, 1.25, 1.6].iter().filter(|b| x >= **b).count() as u32
+            }
+        }
+    }
+}
+
+/// The outcome of one probe.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProbeResult {
+    pub block: Block,
+    pub target: String,
+    pub classes: usize,
+    pub train: usize,
+    pub test: usize,
+    /// Test accuracy of the probe.
+    pub accuracy: f64,
+    /// Test accuracy of always answering the training split's most frequent class.
+    pub majority: f64,
+    /// Whether the input states the fact plainly, so that under 95 % is a defect.
+    pub stated_plainly: bool,
+}
+
+/// Multinomial logistic regression on standardised features: full-batch gradient
+/// descent with Adam and a small L2 penalty, deterministic (zero start, fixed steps).
+#[derive(Debug, Clone)]
+pub struct LinearProbe {
+    dim: usize,
+    classes: usize,
+    mean: Vec<f64>,
+    scale: Vec<f64>,
+    /// classes x (dim + 1), the last column the bias.
+    weights: Vec<f64>,
+}
+
+impl LinearProbe {
+    /// Fits on `x` (rows of `dim`) and labels `y` in 0..classes.
+    pub fn fit(x: &[f32], y: &[u32], dim: usize, classes: usize) -> Self {
+        let n = y.len();
+        let mut mean = vec![0.0; dim];
+        let mut scale = vec![0.0; dim];
+        for row in x.chunks_exact(dim) {
+            for (m, v) in mean.iter_mut().zip(row) {
+                *m += f64::from(*v) / n.max(1) as f64;
+            }
+        }
+        for row in x.chunks_exact(dim) {
+            for ((s, v), m) in scale.iter_mut().zip(row).zip(&mean) {
+                *s += (f64::from(*v) - m).powi(2) / n.max(1) as f64;
+            }
+        }
+        for s in &mut scale {
+            *s = if *s > 1e-12 { 1.0 / s.sqrt() } else { 0.0 };
+        }
+        let cols = dim + 1;
+        let z: Vec<f64> = x
+            .chunks_exact(dim)
+            .flat_map(|row| {
+                row.iter()
+                    .zip(&mean)
+                    .zip(&scale)
+                    .map(|((v, m), s)| (f64::from(*v) - m) * s)
+                    .chain(std::iter::once(1.0))
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        let mut w = vec![0.0; classes * cols];
+        let (mut m1, mut m2) = (vec![0.0; w.len()], vec![0.0; w.len()]);
+        let (lr, b1, b2, l2) = (0.05, 0.9, 0.999, 1e-3);
+        let mut grad = vec![0.0; w.len()];
+        let mut p = vec![0.0; classes];
+        for step in 1..=400 {
+            grad.iter_mut().for_each(|g| *g = 0.0);
+            for (row, &label) in z.chunks_exact(cols).zip(y) {
+                logits(&w, row, &mut p);
+                softmax(&mut p);
+                p[label as usize] -= 1.0;
+                for (c, pc) in p.iter().enumerate() {
+                    let g = &mut grad[c * cols..(c + 1) * cols];
+                    for (gi, xi) in g.iter_mut().zip(row) {
+                        *gi += pc * xi / n.max(1) as f64;
+                    }
+                }
+            }
+            let t = step as f64;
+            for i in 0..w.len() {
+                let g = grad[i] + if i % cols == dim { 0.0 } else { l2 * w[i] };
+                m1[i] = b1 * m1[i] + (1.0 - b1) * g;
+                m2[i] = b2 * m2[i] + (1.0 - b2) * g * g;
+                let mh = m1[i] / (1.0 - b1.powf(t));
+                let vh = m2[i] / (1.0 - b2.powf(t));
+                w[i] -= lr * mh / (vh.sqrt() + 1e-8);
+            }
+        }
+        Self {
+            dim,
+            classes,
+            mean,
+            scale,
+            weights: w,
+        }
+    }
+
+    /// The most likely class of one feature row.
+    pub fn predict(&self, row: &[f32]) -> u32 {
+        let z: Vec<f64> = row
+            .iter()
+            .zip(&self.mean)
+            .zip(&self.scale)
+            .map(|((v, m), s)| (f64::from(*v) - m) * s)
+            .chain(std::iter::once(1.0))
+            .collect();
+        let mut p = vec![0.0; self.classes];
+        logits(&self.weights, &z, &mut p);
+        argmax(&p) as u32
+    }
+
+    /// Accuracy on rows `x` with labels `y`.
+    pub fn accuracy(&self, x: &[f32], y: &[u32]) -> f64 {
+        let right = x
+            .chunks_exact(self.dim)
+            .zip(y)
+            .filter(|(row, label)| self.predict(row) == **label)
+            .count();
+        right as f64 / y.len().max(1) as f64
+    }
+}
+
+fn logits(w: &[f64], row: &[f64], out: &mut [f64]) {
+    let cols = row.len();
+    for (c, o) in out.iter_mut().enumerate() {
+        *o = w[c * cols..(c + 1) * cols]
+            .iter()
+            .zip(row)
+            .map(|(a, b)| a * b)
+            .sum();
+    }
+}
+
+fn softmax(p: &mut [f64]) {
+    let max = p.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let mut sum = 0.0;
+    for v in p.iter_mut() {
+        *v = (*v - max).exp();
+        sum += *v;
+    }
+    for v in p.iter_mut() {
+        *v /= sum;
+    }
+}
+
+fn argmax(p: &[f64]) -> usize {
+    p.iter()
+        .enumerate()
+        .fold((0, f64::NEG_INFINITY), |(bi, bv), (i, v)| {
+            if *v > bv { (i, *v) } else { (bi, bv) }
+        })
+        .0
+}
+
+/// Runs one probe: `x` holds one row of `dim` per sample (record order), `train` and
+/// `test` index into it.
+pub fn run_probe(
+    block: Block,
+    target: Target,
+    records: &[SampleRecord],
+    x: &[f32],
+    dim: usize,
+    train: &[usize],
+    test: &[usize],
+) -> ProbeResult {
+    let rows = |idx: &[usize]| -> (Vec<f32>, Vec<u32>) {
+        let mut xs = Vec::with_capacity(idx.len() * dim);
+        let mut ys = Vec::with_capacity(idx.len());
+        for &i in idx {
+            xs.extend_from_slice(&x[i * dim..(i + 1) * dim]);
+            ys.push(target.class_of(&records[i]));
+        }
+        (xs, ys)
+    };
+    let (xtr, ytr) = rows(train);
+    let (xte, yte) = rows(test);
+    let classes = target.classes();
+    let probe = LinearProbe::fit(&xtr, &ytr, dim, classes);
+    let mut counts = vec![0usize; classes];
+    for y in &ytr {
+        counts[*y as usize] += 1;
+    }
+    let major = counts
+        .iter()
+        .enumerate()
+        .max_by_key(|(i, c)| (**c, std::cmp::Reverse(*i)))
+        .map(|(i, _)| i as u32)
+        .unwrap_or(0);
+    let majority = yte.iter().filter(|y| **y == major).count() as f64 / yte.len().max(1) as f64;
+    ProbeResult {
+        block,
+        target: target.name().to_string(),
+        classes,
+        train: ytr.len(),
+        test: yte.len(),
+        accuracy: probe.accuracy(&xte, &yte),
+        majority,
+        stated_plainly: target.stated_plainly(),
+    }
+}
+
+/// The probe table as Markdown.
+pub fn table(results: &[ProbeResult]) -> String {
+    let mut s = String::from(
+        "| feature | fact | classes | test accuracy % | majority % | verdict |\n|---|---|---|---|---|---|\n",
+    );
+    for r in results {
+        let verdict = if r.stated_plainly && r.accuracy < 0.95 {
+            "under 95 %: this stage loses it"
+        } else if r.stated_plainly {
+            "kept"
+        } else {
+            "(derived fact)"
+        };
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.1} | {:.1} | {} |\n",
+            r.block.name(),
+            r.target,
+            r.classes,
+            100.0 * r.accuracy,
+            100.0 * r.majority,
+            verdict
+        ));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    #[test]
+    fn probe_separates_linear_classes_and_not_noise() {
+        // Three classes along two directions of a 20-d space: a linear probe must
+        // find them; with labels independent of x it must stay near chance.
+        let mut rng = Rng::for_stream(7, &[1]);
+        let (n, dim) = (600, 20);
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        let mut noise_y = Vec::new();
+        for i in 0..n {
+            let c = (i % 3) as u32;
+            for d in 0..dim {
+                let centre = match (c, d) {
+                    (1, 0) => 2.0,
+                    (2, 1) => 2.0,
+                    _ => 0.0,
+                };
+                x.push((centre + rng.normal() * 0.5) as f32);
+            }
+            y.push(c);
+            noise_y.push(rng.below(3) as u32);
+        }
+        let half = n / 2 * dim;
+        let p = LinearProbe::fit(&x[..half], &y[..n / 2], dim, 3);
+        assert!(p.accuracy(&x[half..], &y[n / 2..]) > 0.95);
+        let q = LinearProbe::fit(&x[..half], &noise_y[..n / 2], dim, 3);
+        assert!(q.accuracy(&x[half..], &noise_y[n / 2..]) < 0.45);
+    }
+}
