@@ -245,10 +245,19 @@ pub struct TrainArgs {
     /// into heights above the target surface). Off in the paper's configuration.
     #[arg(long)]
     pub height_plane: bool,
+    /// E's second head: trained beside the class head to name the furniture kind in
+    /// view (from the training samples' records). Off in the paper's configuration.
+    #[arg(long)]
+    pub kind_head: bool,
     /// What E is trained on: label (the paper) or vision (the rule's class without
     /// the sentences' furniture, from the training samples' recorded facts).
     #[arg(long, default_value = "label")]
     pub extractor_target: String,
+    /// Real sentences for PV-DM's corpus: an ALFRED TSV (e.g.
+    /// ../shared/data/instructions/alfred/alfred_goals_and_steps.tsv.gz); its train
+    /// split is spread through the grammar corpus, the other splits held out.
+    #[arg(long)]
+    pub real_corpus: Option<PathBuf>,
     /// PV-DM inference passes per sentence (gensim's default 10).
     #[arg(long, default_value_t = 10)]
     pub pvdm_infer_epochs: usize,
@@ -296,6 +305,10 @@ pub struct ProbeArgs {
     /// Also write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Also measure the sentence model on real held-out instructions: an ALFRED TSV
+    /// (token coverage, and a furniture probe fitted on its train split's goals).
+    #[arg(long)]
+    pub real: Option<PathBuf>,
     /// Override the PV-DM model's inference passes (to measure what they buy).
     #[arg(long)]
     pub infer_epochs: Option<usize>,

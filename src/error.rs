@@ -111,6 +111,8 @@ pub enum TextError {
     },
     #[error("{path}: not a valid PV-DM model: {message}")]
     BadModel { path: PathBuf, message: String },
+    #[error("{path}: not an instruction corpus: {message}")]
+    BadCorpus { path: PathBuf, message: String },
 }
 
 /// Errors of the networks: their files, their inputs and the tensor library.

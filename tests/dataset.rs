@@ -8,7 +8,7 @@ use std::path::Path;
 use common::{SMALL, copy_dataset, run, small_dataset, text, walk};
 use mmcgan::dataset::catalog::CARRIED;
 use mmcgan::dataset::format::{Dataset, SAMPLES};
-use mmcgan::dataset::label::{Facts, rule};
+use mmcgan::dataset::label::{Facts, Reason, rule};
 use mmcgan::dataset::language::{InstructionType, LanguageSpec, mentioned_furniture};
 
 fn synth(out: &Path, seed: &str, extra: &[&str], threads: Option<&str>) -> std::process::Output {
@@ -126,6 +126,19 @@ fn labels_follow_the_rule_from_the_recorded_facts() {
             },
         };
         assert_eq!(rule(&facts).class, rec.label_clean, "{}", rec.id);
+        assert_eq!(rec.rule_facts(), facts, "{}", rec.id);
+        // Without the sentences' furniture the class can only get better; it is
+        // worse exactly when every factor that set it is a language factor.
+        let vision = rec.vision_class();
+        assert!(vision <= rec.label_clean, "{}", rec.id);
+        let by_language = !f.reasons.is_empty()
+            && f.reasons.iter().all(|r| {
+                matches!(
+                    r,
+                    Reason::FurnitureMismatch | Reason::TableDeskMismatch | Reason::Source
+                )
+            });
+        assert_eq!(vision < rec.label_clean, by_language, "{}", rec.id);
         // The sentences say what the facts say.
         assert_eq!(
             mentioned_furniture(&rec.instruction),
@@ -171,6 +184,8 @@ fn stats_prints_the_tables_and_writes_a_contact_sheet() {
         "{out}"
     );
     assert!(out.contains("unseen-areas"), "{out}");
+    assert!(out.contains("pairing independent"), "{out}");
+    assert!(out.contains("Decided by the language"), "{out}");
     let sum_line = out
         .lines()
         .find(|l| l.starts_with("Sum ") && l.trim_end().ends_with(&SMALL.to_string()));

@@ -29,13 +29,90 @@ pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
     let visual =
         pipeline::visual_inputs(&ds, &e.config).context("preprocessing the depth images")?;
     let f = pipeline::features(&pvdm, &e, &ds, &visual, splitting)?;
-    let results = probe_features(&ds, &f.x, f.block, splitting);
+    let mut results = probe_features(&ds, &f.x, f.block, splitting);
     print!("{}", probe::table(&results));
+    if let Some(path) = &a.real {
+        let real = mmcgan::text::real::read_alfred(path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let r = real_probe(&pvdm, &real);
+        println!(
+            "real held-out sentences ({}): {} goals and {} steps; tokens known {:.1} % of goals' {}, {:.1} % of steps' {}",
+            path.display(),
+            real.held_out_goals.len(),
+            real.held_out_steps.len(),
+            100.0 * r.goal_coverage.0 as f64 / r.goal_coverage.1.max(1) as f64,
+            r.goal_coverage.1,
+            100.0 * r.step_coverage.0 as f64 / r.step_coverage.1.max(1) as f64,
+            r.step_coverage.1
+        );
+        print!("{}", probe::table(std::slice::from_ref(&r.furniture)));
+        results.push(r.furniture);
+    }
     if let Some(path) = &a.json {
         std::fs::write(path, serde_json::to_string_pretty(&results)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+/// What the sentence model does with real held-out instructions.
+pub struct RealProbe {
+    /// (known, all) tokens of the held-out goals and steps.
+    pub goal_coverage: (usize, usize),
+    pub step_coverage: (usize, usize),
+    /// x_inst -> the furniture kind the goal names (or none, by its words), fitted
+    /// on the training split's goals and scored on the held-out goals.
+    pub furniture: probe::ProbeResult,
+}
+
+pub fn real_probe(pvdm: &Pvdm, real: &mmcgan::text::real::RealSentences) -> RealProbe {
+    use mmcgan::dataset::catalog::FurnitureKind;
+    use mmcgan::dataset::language::mentioned_furniture;
+    use rayon::prelude::*;
+    let known = |t: &str| pvdm.vocab.get(t).is_some();
+    let goal_coverage = mmcgan::text::real::token_coverage(&real.held_out_goals, known);
+    let step_coverage = mmcgan::text::real::token_coverage(&real.held_out_steps, known);
+    let encode = |v: &[String]| -> (Vec<f32>, Vec<u32>) {
+        let rows: Vec<(Vec<f32>, u32)> = v
+            .par_iter()
+            .map(|s| {
+                let y = match mentioned_furniture(s) {
+                    None => 0,
+                    Some(k) => {
+                        1 + FurnitureKind::ALL.iter().position(|x| *x == k).unwrap_or(0) as u32
+                    }
+                };
+                (pvdm.infer(s).vector, y)
+            })
+            .collect();
+        (
+            rows.iter().flat_map(|r| r.0.iter().copied()).collect(),
+            rows.iter().map(|r| r.1).collect(),
+        )
+    };
+    let (xtr, ytr) = encode(&real.train_goals);
+    let (xte, yte) = encode(&real.held_out_goals);
+    let dim = pvdm.config.dim;
+    let lp = probe::LinearProbe::fit(&xtr, &ytr, dim, 5);
+    let mut counts = [0usize; 5];
+    for y in &ytr {
+        counts[*y as usize] += 1;
+    }
+    let major = (0..5).max_by_key(|&c| counts[c]).unwrap_or(0) as u32;
+    RealProbe {
+        goal_coverage,
+        step_coverage,
+        furniture: probe::ProbeResult {
+            block: Block::Instruction,
+            target: "named furniture (or none), real held-out goals".into(),
+            classes: 5,
+            train: ytr.len(),
+            test: yte.len(),
+            accuracy: lp.accuracy(&xte, &yte),
+            majority: yte.iter().filter(|y| **y == major).count() as f64 / yte.len().max(1) as f64,
+            stated_plainly: true,
+        },
+    }
 }
 
 /// Every probe of [`Target::ALL`] over x_real rows `[x_inst, x_c, x_v]` of `block`

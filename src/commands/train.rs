@@ -7,6 +7,7 @@ use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::cli::TrainArgs;
+use mmcgan::dataset::catalog::FurnitureKind;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::calibration::{self, Calibration};
 use mmcgan::model::extractor::{
@@ -19,7 +20,8 @@ use mmcgan::model::gan::{
 use mmcgan::model::pipeline::{self, Splitting};
 use mmcgan::model::predictor::{
     DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, ExtractorPart, MANIFEST,
-    MANIFEST_VERSION, ModelManifest, PVDM_FILE, PvdmPart, TrainingRecord, sha256_file,
+    MANIFEST_VERSION, ModelManifest, PVDM_FILE, PvdmPart, RealCorpusRef, TrainingRecord,
+    sha256_file,
 };
 use mmcgan::rng::derive_seed;
 use mmcgan::text::pvdm::{Pvdm, PvdmConfig};
@@ -87,10 +89,14 @@ pub fn trial_seed(seed: u64, method: Method, inputs: Inputs, structure: usize, t
 
 /// Where the pipeline departs from the paper's configuration (issue 11), each chosen
 /// on validation; [`Variant::paper`] is the paper-faithful one.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Variant {
+    /// Real sentences (an ALFRED TSV) added to PV-DM's corpus.
+    pub real_corpus: Option<std::path::PathBuf>,
     /// E's third input plane (heights above the target surface).
     pub height_plane: bool,
+    /// E's second head, naming the furniture kind in view.
+    pub kind_head: bool,
     /// What E is trained to predict.
     pub extractor_target: ExtractorTarget,
     /// PV-DM inference passes (gensim's default is 10).
@@ -100,7 +106,9 @@ pub struct Variant {
 impl Variant {
     pub fn paper() -> Self {
         Self {
+            real_corpus: None,
             height_plane: false,
+            kind_head: false,
             extractor_target: ExtractorTarget::Label,
             infer_epochs: PvdmConfig::paper().infer_epochs,
         }
@@ -179,7 +187,27 @@ pub fn front(
             if !quiet {
                 eprintln!("PV-DM: training on {corpus_sentences} grammar sentences");
             }
-            let lines = pipeline::corpus(corpus_sentences, corpus_seed);
+            let mut lines = pipeline::corpus(corpus_sentences, corpus_seed);
+            let mut real_corpus = None;
+            if let Some(path) = &variant.real_corpus {
+                let real = mmcgan::text::real::read_alfred(path)
+                    .with_context(|| format!("reading the real corpus {}", path.display()))?;
+                if !quiet {
+                    eprintln!(
+                        "PV-DM: {} real sentences from {} spread through the corpus ({} held out)",
+                        real.train.len(),
+                        path.display(),
+                        real.held_out_goals.len() + real.held_out_steps.len()
+                    );
+                }
+                lines = mmcgan::text::real::interleave(lines, &real.train);
+                real_corpus = Some(RealCorpusRef {
+                    path: path.display().to_string(),
+                    sha256: real.sha256.clone(),
+                    sentences: real.train.len(),
+                    held_out: real.held_out_goals.len() + real.held_out_steps.len(),
+                });
+            }
             let config = PvdmConfig {
                 seed: derive_seed(seed, &[seeds::PVDM]),
                 infer_epochs: variant.infer_epochs,
@@ -190,6 +218,7 @@ pub fn front(
                 config,
                 corpus_sentences,
                 corpus_seed,
+                real_corpus,
                 vocab_size: report.vocab_size,
                 seconds: t0.elapsed().as_secs_f64(),
             };
@@ -203,6 +232,7 @@ pub fn front(
         Some((_, m)) => m.extractor.config,
         None => ExtractorConfig {
             height_plane: variant.height_plane,
+            kind_head: variant.kind_head,
             ..ExtractorConfig::paper()
         },
     };
@@ -252,10 +282,18 @@ pub fn front(
                 ..ExtractorTraining::paper(derive_seed(seed, &[seeds::EXTRACTOR]))
             };
             let b = bar(extractor_epochs as u64, "extractor epochs", quiet);
+            let kinds: Vec<u32> = tr
+                .iter()
+                .map(|&i| {
+                    let k = ds.samples[i].furniture;
+                    FurnitureKind::ALL.iter().position(|x| *x == k).unwrap_or(0) as u32
+                })
+                .collect();
             let (e, h) = train_extractor(
                 config,
                 training,
                 (&train_x, &train_y),
+                Some(&kinds),
                 (&valid_x, &valid_y),
                 |epoch, loss, acc| {
                     let msg = format!(
@@ -340,7 +378,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         a.reuse.as_deref(),
         false,
         Variant {
+            real_corpus: a.real_corpus.clone(),
             height_plane: a.height_plane,
+            kind_head: a.kind_head,
             extractor_target: ExtractorTarget::parse(&a.extractor_target).with_context(|| {
                 format!(
                     "unknown --extractor-target {:?}: label or vision",

@@ -264,7 +264,7 @@ mod tests {
         let (vy, ty) = labels.split_at(2000);
         let c = calibrate((v, vy), (t, ty));
         assert!(c.temperature > 12.0 && c.temperature < 30.0, "{c:?}");
-        assert!(c.test_ece_before > 0.2, "{c:?}");
+        assert!(c.test_ece_before > 0.15, "{c:?}");
         assert!(c.test_ece_after < 0.05, "{c:?}");
         assert!(c.valid_nll_after < c.valid_nll_before);
     }

@@ -46,6 +46,12 @@ pub struct ExtractorConfig {
     /// the field existed have it off.
     #[serde(default)]
     pub height_plane: bool,
+    /// A second head on x_v, trained beside the class head to name the furniture kind
+    /// in view (table, drawer, desk, shelf): D needs the kind from x_v to see that an
+    /// instruction names another, and the class labels alone never ask E for it. Not
+    /// in the paper; absent from older files. Inference does not use the head.
+    #[serde(default)]
+    pub kind_head: bool,
 }
 
 /// Heights above the target surface are clamped to +-this and divided by it (m): a
@@ -72,6 +78,7 @@ impl ExtractorConfig {
             classes: 4,
             dropout: 0.2,
             height_plane: false,
+            kind_head: false,
         }
     }
 
@@ -236,7 +243,11 @@ pub struct Extractor {
     bn5: BatchNorm1d,
     fc6: Linear,
     out: Linear,
+    kind: Option<Linear>,
 }
+
+/// Furniture kinds the kind head names.
+pub const KINDS: usize = 4;
 
 pub const EXTRACTOR_KIND: &str = "mmcgan-extractor";
 
@@ -280,6 +291,17 @@ impl Extractor {
         let bn5 = BatchNorm1d::new(&mut p, "bn5", config.fc5)?;
         let fc6 = Linear::new(&mut p, "fc6", config.fc5, config.feature_dim, &mut rng)?;
         let out = Linear::new(&mut p, "out", config.feature_dim, config.classes, &mut rng)?;
+        let kind = if config.kind_head {
+            Some(Linear::new(
+                &mut p,
+                "kind",
+                config.feature_dim,
+                KINDS,
+                &mut rng,
+            )?)
+        } else {
+            None
+        };
         Ok(Self {
             config,
             params: p,
@@ -289,6 +311,7 @@ impl Extractor {
             bn5,
             fc6,
             out,
+            kind,
         })
     }
 
@@ -459,14 +482,21 @@ pub struct ExtractorHistory {
 
 /// Trains E on `train` with cross-entropy, keeping the weights of the epoch with the
 /// best accuracy on `valid` (the first such epoch). `progress` is called after each
-/// epoch with (epoch, train loss, valid accuracy).
+/// epoch with (epoch, train loss, valid accuracy). With a kind head, `kinds` gives
+/// the furniture kind of each training input and its cross-entropy is added.
 pub fn train_extractor(
     config: ExtractorConfig,
     training: ExtractorTraining,
     train: (&[&VisualInput], &[u32]),
+    kinds: Option<&[u32]>,
     valid: (&[&VisualInput], &[u32]),
     mut progress: impl FnMut(usize, f64, f64),
 ) -> Result<(Extractor, ExtractorHistory), ModelError> {
+    if config.kind_head && kinds.is_none_or(|k| k.len() != train.0.len()) {
+        return Err(ModelError::BadInput(
+            "an extractor with a kind head needs the kind of every training input".into(),
+        ));
+    }
     let start = std::time::Instant::now();
     let e = Extractor::new(config, training.seed)?;
     let mut adam = super::layers::Adam::new(
@@ -498,9 +528,14 @@ pub fn train_extractor(
             let inputs: Vec<&VisualInput> = chunk.iter().map(|&i| xs[i]).collect();
             let labels: Vec<u32> = chunk.iter().map(|&i| ys[i]).collect();
             let (planes, meta) = e.batch(&inputs)?;
-            let (logits, _) = e.forward(&planes, &meta, Some(&mut rng))?;
+            let (logits, feature) = e.forward(&planes, &meta, Some(&mut rng))?;
             let target = Tensor::new(labels.as_slice(), &Device::Cpu)?;
-            let loss = cross_entropy(&logits, &target)?;
+            let mut loss = cross_entropy(&logits, &target)?;
+            if let (Some(head), Some(kinds)) = (&e.kind, kinds) {
+                let k: Vec<u32> = chunk.iter().map(|&i| kinds[i]).collect();
+                let kt = Tensor::new(k.as_slice(), &Device::Cpu)?;
+                loss = (loss + cross_entropy(&head.forward(&feature)?, &kt)?)?;
+            }
             adam.backward_step(&loss)?;
             let l = f64::from(loss.to_scalar::<f32>()?);
             if !l.is_finite() {
@@ -572,7 +607,7 @@ mod tests {
             classes: 4,
             dropout: 0.2,
             height_plane: false,
-            height_plane: false,
+            kind_head: false,
         }
     }
 
@@ -644,11 +679,13 @@ mod tests {
             beta1: 0.9,
             beta2: 0.999,
             seed: 5,
+            target: ExtractorTarget::Label,
         };
         let (e, h) = train_extractor(
             c,
             training,
             (&refs, &labels),
+            None,
             (&refs, &labels),
             |_, _, _| {},
         )
@@ -674,5 +711,45 @@ mod tests {
         assert!(err.contains("e.safetensors"), "{err}");
         let err = Extractor::load(&dir.path().join("missing")).unwrap_err();
         assert!(matches!(err, ModelError::Io { .. }));
+    }
+
+    #[test]
+    fn height_plane_reads_the_target_surface_as_zero() {
+        // A camera 1.1 m up, tilted 0.6 rad down, over an endless plane at 0.72 m:
+        // every block reads 0; the same plane 10 cm higher reads 0.1 / 0.3.
+        let k = crate::geometry::Intrinsics::XTION;
+        let (h, tilt) = (1.1f64, -0.6f64);
+        let plane = |height: f64| {
+            let mut data = vec![f32::NAN; (k.width * k.height) as usize];
+            for v in 0..k.height {
+                let slope = tilt.sin() - tilt.cos() * (f64::from(v) - k.cy) / k.fy;
+                if slope < -1e-3 {
+                    let z = (height - h) / slope;
+                    for u in 0..k.width {
+                        data[(v * k.width + u) as usize] = z as f32;
+                    }
+                }
+            }
+            Metres {
+                width: k.width,
+                height: k.height,
+                data,
+            }
+        };
+        let config = ExtractorConfig::with_height_plane();
+        let meta = Meta {
+            camera_height_m: h,
+            target_height_m: 0.72,
+            camera_angle_rad: tilt,
+        };
+        let on = height_plane(&config, &plane(0.72), meta);
+        assert!(on.iter().all(|x| x.abs() < 1e-3), "{:?}", &on[..4]);
+        let above = height_plane(&config, &plane(0.82), meta);
+        let lit: Vec<f32> = above.into_iter().filter(|x| *x != 0.0).collect();
+        assert!(!lit.is_empty());
+        assert!(lit.iter().all(|x| (x - 0.1 / 0.3).abs() < 1e-3));
+        let input = VisualInput::new(&config, &plane(0.72), meta).unwrap();
+        let (ih, iw) = config.input_size();
+        assert_eq!(input.planes.len(), 3 * ih * iw);
     }
 }

@@ -51,6 +51,10 @@ pub struct PvdmPart {
     pub config: PvdmConfig,
     pub corpus_sentences: usize,
     pub corpus_seed: u64,
+    /// Real sentences spread through the grammar corpus, by path (third-party data,
+    /// not copied into the repository); absent when trained on the grammar alone.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub real_corpus: Option<RealCorpusRef>,
     pub vocab_size: usize,
     pub seconds: f64,
 }
@@ -335,6 +339,18 @@ impl Predictor {
             context: rc,
         })
     }
+}
+
+/// A real-sentence corpus a PV-DM model was trained with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RealCorpusRef {
+    /// As given on the command line (e.g. `../shared/data/instructions/alfred/...`).
+    pub path: String,
+    pub sha256: String,
+    /// Sentences of it in the corpus (its training split's goals and steps).
+    pub sentences: usize,
+    /// Sentences held out (goals and steps of its other splits).
+    pub held_out: usize,
 }
 
 /// Everything `mmcgan train` records besides the weights (learning curves).

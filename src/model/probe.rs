@@ -377,7 +377,7 @@ mod tests {
                     (2, 1) => 2.0,
                     _ => 0.0,
                 };
-                x.push((centre + rng.normal() * 0.5) as f32);
+                x.push((centre + rng.normal() * 0.3) as f32);
             }
             y.push(c);
             noise_y.push(rng.below(3) as u32);

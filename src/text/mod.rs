@@ -2,4 +2,5 @@
 //! the paper's x_inst and x_c (its subsection on multimodal inputs), and its vocabulary.
 
 pub mod pvdm;
+pub mod real;
 pub mod vocab;
