@@ -249,6 +249,10 @@ pub struct TrainArgs {
     /// view (from the training samples' records). Off in the paper's configuration.
     #[arg(long)]
     pub kind_head: bool,
+    /// E's third head: regresses the area's free square and the share of it in view
+    /// (from the training samples' records). Off in the paper's configuration.
+    #[arg(long)]
+    pub space_head: bool,
     /// What E is trained on: label (the paper) or vision (the rule's class without
     /// the sentences' furniture, from the training samples' recorded facts).
     #[arg(long, default_value = "label")]

@@ -300,3 +300,144 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
     ]);
     assert!(text(&o).contains("unknown part"), "{}", text(&o));
 }
+
+#[test]
+fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
+    // Training calibrates: the manifest holds a finite temperature and the diagram.
+    let m = manifest(models());
+    let t = m["calibration"]["temperature"]
+        .as_f64()
+        .expect("temperature");
+    assert!(t.is_finite() && t > 0.0, "{m}");
+    assert!(models().join("reliability.png").exists());
+
+    // `calibrate` refits it into a copy, and refuses another data set.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let copy = tmp.path().join("m");
+    std::fs::create_dir_all(&copy).expect("mkdir");
+    for e in std::fs::read_dir(models()).expect("ls") {
+        let e = e.expect("entry");
+        std::fs::copy(e.path(), copy.join(e.file_name())).expect("copy");
+    }
+    std::fs::remove_file(copy.join("reliability.png")).expect("rm");
+    let data = small_dataset().to_str().expect("utf-8");
+    let o = run(&[
+        "calibrate",
+        "--models",
+        copy.to_str().expect("utf-8"),
+        "--data",
+        data,
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("test ECE"), "{}", text(&o));
+    assert!(copy.join("reliability.png").exists());
+    assert_eq!(manifest(&copy)["calibration"], m["calibration"]);
+    let other = tmp.path().join("other");
+    let o = run(&[
+        "dataset",
+        "synth",
+        "--out",
+        other.to_str().expect("utf-8"),
+        "--seed",
+        "9",
+        "--samples",
+        "12",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = run(&[
+        "calibrate",
+        "--models",
+        copy.to_str().expect("utf-8"),
+        "--data",
+        other.to_str().expect("utf-8"),
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("not the data set the models were trained on"),
+        "{}",
+        text(&o)
+    );
+
+    // Probes: one row per fact, accuracies in [0, 100].
+    let json = tmp.path().join("probes.json");
+    let o = run(&[
+        "probe",
+        "--models",
+        copy.to_str().expect("utf-8"),
+        "--data",
+        data,
+        "--json",
+        json.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("read")).expect("json");
+    let rows = rows.as_array().expect("array");
+    assert_eq!(rows.len(), 8);
+    for r in rows {
+        let a = r["accuracy"].as_f64().expect("accuracy");
+        assert!((0.0..=1.0).contains(&a), "{r}");
+    }
+    assert!(
+        text(&o).contains("| x_inst | named furniture (or none) |"),
+        "{}",
+        text(&o)
+    );
+
+    // The geometric baseline: both splits reported.
+    let o = run(&["geometric", "--data", data]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = text(&o);
+    assert!(
+        out.contains("geometric baseline, valid") && out.contains("geometric baseline, test"),
+        "{out}"
+    );
+}
+
+#[test]
+fn the_improved_extractor_trains_and_answers() {
+    // Height plane, kind head, vision target and longer PV-DM inference: the model
+    // directory loads and `predict` answers through the frozen E with three planes.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let out = tmp.path().join("m");
+    let o = run(&[
+        "train",
+        "--data",
+        small_dataset().to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--corpus-sentences",
+        "3000",
+        "--extractor-epochs",
+        "2",
+        "--epochs",
+        "2",
+        "--trials",
+        "1",
+        "--height-plane",
+        "--kind-head",
+        "--space-head",
+        "--extractor-target",
+        "vision",
+        "--pvdm-infer-epochs",
+        "30",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m = manifest(&out);
+    assert_eq!(m["extractor"]["config"]["height_plane"], true);
+    assert_eq!(m["extractor"]["config"]["kind_head"], true);
+    assert_eq!(m["extractor"]["config"]["space_head"], true);
+    assert_eq!(m["extractor"]["training"]["target"], "vision");
+    assert_eq!(m["pvdm"]["config"]["infer_epochs"], 30);
+    let o = predict(&out, &a_depth_image(), &[]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value =
+        serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).expect("json");
+    let p: f64 = ["A1", "A2", "A3", "A4"]
+        .iter()
+        .map(|k| v["probabilities"][k].as_f64().expect("number"))
+        .sum();
+    assert!((p - 1.0).abs() < 1e-4, "{v}");
+}

@@ -40,7 +40,23 @@ def main(root):
     vc = CountVectorizer(binary=True).fit([r["context"] for r, t in zip(recs, tr) if t])
     text = np.hstack([vi.transform([r["instruction"] for r in recs]).toarray(),
                       vc.transform([r["context"] for r in recs]).toarray()])
-    sets = {"I+C (text only)": text, "V (depth + metadata)": np.hstack([depth, meta]),
+    inst = vi.transform([r["instruction"] for r in recs]).toarray()
+    # The ceiling with perfect features: the rule's own inputs as recorded (what an
+    # ideal E and PV-DM would carry), so only the label noise is left to miss.
+    kinds = ["table", "drawer", "desk", "shelf"]
+    onehot = lambda k: [float(k == x) for x in kinds]
+    facts = np.array([
+        [r["facts"]["space_ratio"], r["facts"]["area_visible_fraction"], r["target_height_m"],
+         r["facts"]["reach_depth_m"],
+         (r["facts"]["clearance_m"] if r["facts"]["clearance_m"] is not None else 9.0)
+         - r["facts"]["object_size_m"][2]]
+        + onehot(r["furniture"]) + onehot(r["facts"]["instruction_furniture"])
+        + onehot(r["facts"]["context_furniture"])
+        + [float(r["facts"]["context_type"] == t) for t in ("holding", "on_furniture", "elsewhere")]
+        for r in recs])
+    sets = {"I (instruction only)": inst, "I+C (text only)": text,
+            "V (depth + metadata)": np.hstack([depth, meta]),
+            "the rule's true facts (ceiling)": facts,
             "I+C+V": np.hstack([text, depth, meta])}
     out = {"samples": len(recs), "noise_ceiling_test": float((y == clean)[split == "test"].mean())}
     for name, x in sets.items():

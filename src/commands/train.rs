@@ -97,6 +97,8 @@ pub struct Variant {
     pub height_plane: bool,
     /// E's second head, naming the furniture kind in view.
     pub kind_head: bool,
+    /// E's third head, measuring the free space.
+    pub space_head: bool,
     /// What E is trained to predict.
     pub extractor_target: ExtractorTarget,
     /// PV-DM inference passes (gensim's default is 10).
@@ -109,6 +111,7 @@ impl Variant {
             real_corpus: None,
             height_plane: false,
             kind_head: false,
+            space_head: false,
             extractor_target: ExtractorTarget::Label,
             infer_epochs: PvdmConfig::paper().infer_epochs,
         }
@@ -233,6 +236,7 @@ pub fn front(
         None => ExtractorConfig {
             height_plane: variant.height_plane,
             kind_head: variant.kind_head,
+            space_head: variant.space_head,
             ..ExtractorConfig::paper()
         },
     };
@@ -282,18 +286,34 @@ pub fn front(
                 ..ExtractorTraining::paper(derive_seed(seed, &[seeds::EXTRACTOR]))
             };
             let b = bar(extractor_epochs as u64, "extractor epochs", quiet);
-            let kinds: Vec<u32> = tr
-                .iter()
-                .map(|&i| {
-                    let k = ds.samples[i].furniture;
-                    FurnitureKind::ALL.iter().position(|x| *x == k).unwrap_or(0) as u32
-                })
-                .collect();
+            // The heads' targets come from the training samples' own records.
+            let aux = extractor::AuxTargets {
+                kinds: config.kind_head.then(|| {
+                    tr.iter()
+                        .map(|&i| {
+                            let k = ds.samples[i].furniture;
+                            FurnitureKind::ALL.iter().position(|x| *x == k).unwrap_or(0) as u32
+                        })
+                        .collect()
+                }),
+                spaces: config.space_head.then(|| {
+                    tr.iter()
+                        .map(|&i| {
+                            let f = &ds.samples[i].facts;
+                            [
+                                (f.free_square_m / extractor::SPACE_HEAD_MAX_M).clamp(0.0, 1.0)
+                                    as f32,
+                                f.area_visible_fraction.clamp(0.0, 1.0) as f32,
+                            ]
+                        })
+                        .collect()
+                }),
+            };
             let (e, h) = train_extractor(
                 config,
                 training,
                 (&train_x, &train_y),
-                Some(&kinds),
+                &aux,
                 (&valid_x, &valid_y),
                 |epoch, loss, acc| {
                     let msg = format!(
@@ -381,6 +401,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             real_corpus: a.real_corpus.clone(),
             height_plane: a.height_plane,
             kind_head: a.kind_head,
+            space_head: a.space_head,
             extractor_target: ExtractorTarget::parse(&a.extractor_target).with_context(|| {
                 format!(
                     "unknown --extractor-target {:?}: label or vision",

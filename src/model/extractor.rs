@@ -52,7 +52,21 @@ pub struct ExtractorConfig {
     /// in the paper; absent from older files. Inference does not use the head.
     #[serde(default)]
     pub kind_head: bool,
+    /// A regression head on x_v for the area's free space: the side of its largest
+    /// free square (m, clamped to [`SPACE_HEAD_MAX_M`], scaled to [0, 1]) and the
+    /// share of it in view. The class labels ask E for free space only through the
+    /// object's size, which E never sees; this asks for it in metres, so x_v
+    /// carries it and D can weigh it against the object the instruction names. Not
+    /// in the paper; absent from older files. Inference does not use the head.
+    #[serde(default)]
+    pub space_head: bool,
 }
+
+/// Free squares above this are all "plenty" to the space head, m.
+pub const SPACE_HEAD_MAX_M: f64 = 0.6;
+/// Weight of the space head's squared error beside the cross-entropies (its targets
+/// lie in [0, 1], so its error is an order of magnitude smaller).
+pub const SPACE_HEAD_WEIGHT: f64 = 5.0;
 
 /// Heights above the target surface are clamped to +-this and divided by it (m): a
 /// plate on a table is 2 cm, a bottle 25 cm; the next shelf board or the floor are
@@ -79,6 +93,7 @@ impl ExtractorConfig {
             dropout: 0.2,
             height_plane: false,
             kind_head: false,
+            space_head: false,
         }
     }
 
@@ -244,6 +259,7 @@ pub struct Extractor {
     fc6: Linear,
     out: Linear,
     kind: Option<Linear>,
+    space: Option<Linear>,
 }
 
 /// Furniture kinds the kind head names.
@@ -302,6 +318,17 @@ impl Extractor {
         } else {
             None
         };
+        let space = if config.space_head {
+            Some(Linear::new(
+                &mut p,
+                "space",
+                config.feature_dim,
+                2,
+                &mut rng,
+            )?)
+        } else {
+            None
+        };
         Ok(Self {
             config,
             params: p,
@@ -312,6 +339,7 @@ impl Extractor {
             fc6,
             out,
             kind,
+            space,
         })
     }
 
@@ -480,21 +508,36 @@ pub struct ExtractorHistory {
     pub seconds: f64,
 }
 
+/// Targets of E's optional heads, one per training input.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AuxTargets {
+    /// Furniture kind in view (0..[`KINDS`]).
+    pub kinds: Option<Vec<u32>>,
+    /// Free square / [`SPACE_HEAD_MAX_M`] clamped to 1, and the share in view.
+    pub spaces: Option<Vec<[f32; 2]>>,
+}
+
 /// Trains E on `train` with cross-entropy, keeping the weights of the epoch with the
 /// best accuracy on `valid` (the first such epoch). `progress` is called after each
-/// epoch with (epoch, train loss, valid accuracy). With a kind head, `kinds` gives
-/// the furniture kind of each training input and its cross-entropy is added.
+/// epoch with (epoch, train loss, valid accuracy). The heads beside the class head
+/// learn from `aux` (one entry per training input).
 pub fn train_extractor(
     config: ExtractorConfig,
     training: ExtractorTraining,
     train: (&[&VisualInput], &[u32]),
-    kinds: Option<&[u32]>,
+    aux: &AuxTargets,
     valid: (&[&VisualInput], &[u32]),
     mut progress: impl FnMut(usize, f64, f64),
 ) -> Result<(Extractor, ExtractorHistory), ModelError> {
-    if config.kind_head && kinds.is_none_or(|k| k.len() != train.0.len()) {
+    let n = train.0.len();
+    if config.kind_head && aux.kinds.as_ref().is_none_or(|k| k.len() != n) {
         return Err(ModelError::BadInput(
             "an extractor with a kind head needs the kind of every training input".into(),
+        ));
+    }
+    if config.space_head && aux.spaces.as_ref().is_none_or(|k| k.len() != n) {
+        return Err(ModelError::BadInput(
+            "an extractor with a space head needs the free space of every training input".into(),
         ));
     }
     let start = std::time::Instant::now();
@@ -531,10 +574,16 @@ pub fn train_extractor(
             let (logits, feature) = e.forward(&planes, &meta, Some(&mut rng))?;
             let target = Tensor::new(labels.as_slice(), &Device::Cpu)?;
             let mut loss = cross_entropy(&logits, &target)?;
-            if let (Some(head), Some(kinds)) = (&e.kind, kinds) {
+            if let (Some(head), Some(kinds)) = (&e.kind, &aux.kinds) {
                 let k: Vec<u32> = chunk.iter().map(|&i| kinds[i]).collect();
                 let kt = Tensor::new(k.as_slice(), &Device::Cpu)?;
                 loss = (loss + cross_entropy(&head.forward(&feature)?, &kt)?)?;
+            }
+            if let (Some(head), Some(spaces)) = (&e.space, &aux.spaces) {
+                let t: Vec<f32> = chunk.iter().flat_map(|&i| spaces[i]).collect();
+                let tt = Tensor::from_vec(t, (chunk.len(), 2), &Device::Cpu)?;
+                let err = (head.forward(&feature)? - tt)?.sqr()?.mean_all()?;
+                loss = (loss + (err * SPACE_HEAD_WEIGHT)?)?;
             }
             adam.backward_step(&loss)?;
             let l = f64::from(loss.to_scalar::<f32>()?);
@@ -608,6 +657,7 @@ mod tests {
             dropout: 0.2,
             height_plane: false,
             kind_head: false,
+            space_head: false,
         }
     }
 
@@ -685,7 +735,7 @@ mod tests {
             c,
             training,
             (&refs, &labels),
-            None,
+            &AuxTargets::default(),
             (&refs, &labels),
             |_, _, _| {},
         )

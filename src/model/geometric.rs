@@ -137,12 +137,16 @@ pub fn free_square(frame: &Metres, meta: Meta, map: &AreaMap) -> (f64, f64) {
         .filter(|(s, b)| **s || **b)
         .count();
     let visible = observed as f64 / (nx * ny) as f64;
-    // Free = surface seen and nothing above it; the window's border (one cell,
-    // 2 cm, the rule's margin) counts as occupied.
+    // Free = nothing seen above the surface there; the window's border (one cell,
+    // 2 cm, the rule's margin) counts as occupied. Cells with no point at all (sensor
+    // holes, the shadow behind an obstacle) count as free: requiring the surface to
+    // be seen in every cell was worse on validation (paper preset 69.8 % against
+    // 78.3 %, a 6,000-sample large set 74.6 % against 77.8 %), because the Xtion's
+    // holes lie mostly on edges and dark or shiny surfaces, not on free table top.
     let free: Vec<bool> = (0..nx * ny)
         .map(|i| {
             let (x, y) = (i % nx, i / nx);
-            surface[i] && !blocked[i] && x > 0 && y > 0 && x + 1 < nx && y + 1 < ny
+            !blocked[i] && x > 0 && y > 0 && x + 1 < nx && y + 1 < ny
         })
         .collect();
     // Largest all-free square by the classic dynamic programme.
