@@ -359,7 +359,8 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
         text(&o)
     );
 
-    // Probes: one row per fact, accuracies in [0, 100].
+    // Probes: one row per fact, accuracies in [0, 1]; the instruction's furniture
+    // word is carried well above the majority rate even by this tiny PV-DM.
     let json = tmp.path().join("probes.json");
     let o = run(&[
         "probe",

@@ -28,9 +28,14 @@ pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
     let c = calibrate_into(&a.models, &p.discriminator, &f)?;
     let mut manifest = p.manifest.clone();
     manifest.calibration = Some(c);
+    // Written beside and renamed over, so an interrupted run leaves the old manifest.
     let path = a.models.join(MANIFEST);
-    std::fs::write(&path, serde_json::to_string_pretty(&manifest)? + "\n")
-        .with_context(|| format!("writing {}", path.display()))?;
+    let tmp = a
+        .models
+        .join(format!(".{MANIFEST}.tmp-{}", std::process::id()));
+    std::fs::write(&tmp, serde_json::to_string_pretty(&manifest)? + "\n")
+        .with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("replacing {}", path.display()))?;
     println!(
         "T = {:.3}: validation NLL {:.3} -> {:.3} ({} samples), test ECE {:.3} -> {:.3} ({} samples); wrote {} and {}",
         c.temperature,

@@ -386,6 +386,18 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             a.out.display()
         );
     }
+    if a.reuse.is_some()
+        && (a.height_plane
+            || a.kind_head
+            || a.space_head
+            || a.real_corpus.is_some()
+            || a.extractor_target != "label"
+            || a.pvdm_infer_epochs != PvdmConfig::paper().infer_epochs)
+    {
+        bail!(
+            "--reuse keeps the PV-DM and E of the models it names; --height-plane, --kind-head, --space-head, --extractor-target, --real-corpus and --pvdm-infer-epochs shape those and cannot be given with it"
+        );
+    }
     let ds = Dataset::open(&a.data)
         .with_context(|| format!("reading the data set {}", a.data.display()))?;
     ds.check_images()?;

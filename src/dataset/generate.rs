@@ -279,6 +279,13 @@ pub fn draw_language(rng: &mut Rng) -> LanguageSpec {
     }
 }
 
+/// The sentences of slot `index` under independent pairing: from a stream of their
+/// own, so they never depend on the area or the scene (and the plan's share of
+/// capped slots counts exactly what is drawn).
+pub fn slot_language(seed: u64, index: usize) -> LanguageSpec {
+    draw_language(&mut Rng::for_stream(seed, &[0x1A96, index as u64]))
+}
+
 /// The same spec with no furniture in either sentence (the object kept): what the
 /// image side of a sample decides on its own.
 pub fn without_furniture(spec: LanguageSpec) -> LanguageSpec {
@@ -401,10 +408,7 @@ fn plan_one(
     let mut rng = Rng::for_stream(opts.seed, &[0x91A4, index as u64]);
     let a = &cat.areas[area];
     let fixed = match opts.pairing {
-        Pairing::Independent => Some(draw_language(&mut Rng::for_stream(
-            opts.seed,
-            &[0x1A96, index as u64],
-        ))),
+        Pairing::Independent => Some(slot_language(opts.seed, index)),
         Pairing::Quota => None,
     };
     let mut last = None;
@@ -496,7 +500,7 @@ pub fn plan(opts: &GenOptions) -> Result<Plan, DatasetError> {
         Pairing::Independent => {
             let (mut l4, mut l3) = (0.0, 0.0);
             for (i, &area) in slots.iter().enumerate() {
-                let spec = draw_language(&mut Rng::for_stream(opts.seed, &[0x1A96, i as u64]));
+                let spec = slot_language(opts.seed, i);
                 match language_cap(cat.areas[area].kind, &spec) {
                     Class::A4 => l4 += 1.0,
                     Class::A3 => l3 += 1.0 - opts.noise.table_desk_leniency,
@@ -883,7 +887,7 @@ mod tests {
             }
             // The language drawn for a slot is the one of its own stream, whatever
             // the area (the scene never steers it).
-            let again = draw_language(&mut Rng::for_stream(1, &[0x1A96, p.index as u64]));
+            let again = slot_language(1, p.index);
             assert_eq!(again, p.spec);
         }
         for (row, [other, own]) in named.iter().enumerate() {

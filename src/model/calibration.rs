@@ -58,11 +58,21 @@ pub fn nll(logits: &[[f32; 4]], labels: &[u32], t: f64) -> f64 {
     sum / labels.len().max(1) as f64
 }
 
+/// Validation splits smaller than this are not trusted to fit T (it stays 1): a
+/// handful of separable samples would drive it to the search's lower bound.
+pub const MIN_FIT_SAMPLES: usize = 30;
+/// The range T is searched in and accepted from a manifest.
+pub const TEMPERATURE_RANGE: (f64, f64) = (0.05, 100.0);
+
 /// The temperature minimising the validation NLL: golden-section search over ln T in
-/// [ln 0.05, ln 100] (the NLL is unimodal in T for fixed logits).
+/// [`TEMPERATURE_RANGE`] (the NLL is unimodal in T for fixed logits); 1 when the
+/// split has fewer than [`MIN_FIT_SAMPLES`].
 pub fn fit_temperature(logits: &[[f32; 4]], labels: &[u32]) -> f64 {
+    if labels.len() < MIN_FIT_SAMPLES {
+        return 1.0;
+    }
     let f = |u: f64| nll(logits, labels, u.exp());
-    let (mut a, mut b) = (0.05f64.ln(), 100f64.ln());
+    let (mut a, mut b) = (TEMPERATURE_RANGE.0.ln(), TEMPERATURE_RANGE.1.ln());
     let g = (5f64.sqrt() - 1.0) / 2.0;
     let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
     let (mut fc, mut fd) = (f(c), f(d));
@@ -267,6 +277,14 @@ mod tests {
         assert!(c.test_ece_before > 0.15, "{c:?}");
         assert!(c.test_ece_after < 0.05, "{c:?}");
         assert!(c.valid_nll_after < c.valid_nll_before);
+    }
+
+    #[test]
+    fn too_few_samples_keep_the_temperature_at_one() {
+        let logits = vec![[5.0f32, 0.0, 0.0, 0.0]; 10];
+        let labels = vec![0u32; 10];
+        assert_eq!(fit_temperature(&logits, &labels), 1.0);
+        assert_eq!(fit_temperature(&[], &[]), 1.0);
     }
 
     #[test]

@@ -769,14 +769,20 @@ mod tests {
         // every block reads 0; the same plane 10 cm higher reads 0.1 / 0.3.
         let k = crate::geometry::Intrinsics::XTION;
         let (h, tilt) = (1.1f64, -0.6f64);
+        // The frame is rendered through the camera model the rest of the project
+        // uses (CameraPose::pixel_ray), not through the formula under test.
+        let pose = crate::geometry::CameraPose::from_pan_tilt(
+            crate::geometry::Vec3::new(0.0, 0.0, h),
+            0.0,
+            tilt,
+        );
         let plane = |height: f64| {
             let mut data = vec![f32::NAN; (k.width * k.height) as usize];
             for v in 0..k.height {
-                let slope = tilt.sin() - tilt.cos() * (f64::from(v) - k.cy) / k.fy;
-                if slope < -1e-3 {
-                    let z = (height - h) / slope;
-                    for u in 0..k.width {
-                        data[(v * k.width + u) as usize] = z as f32;
+                for u in 0..k.width {
+                    let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+                    if d.z < -1e-3 {
+                        data[(v * k.width + u) as usize] = ((height - h) / d.z) as f32;
                     }
                 }
             }

@@ -194,7 +194,19 @@ mod tests {
 
     #[test]
     fn matches_candles_forward() {
-        let config = ExtractorConfig::paper();
+        for config in [
+            ExtractorConfig::paper(),
+            ExtractorConfig {
+                kind_head: true,
+                space_head: true,
+                ..ExtractorConfig::with_height_plane()
+            },
+        ] {
+            matches_for(config);
+        }
+    }
+
+    fn matches_for(config: ExtractorConfig) {
         let e = Extractor::new(config, 3).unwrap();
         let f = FrozenExtractor::new(&e).unwrap();
         let mut rng = crate::rng::Rng::new(11);

@@ -125,9 +125,8 @@ pub fn free_square(frame: &Metres, meta: Meta, map: &AreaMap) -> (f64, f64) {
             if rel.abs() <= SURFACE_BAND_M {
                 surface[i] = true;
             } else if rel > SURFACE_BAND_M && rel < top {
+                // Something stands here (the cell straight below the point).
                 blocked[i] = true;
-                // What stands on the surface hides the surface behind it; a point
-                // seen above the plane also blocks the cell under it in the view.
             }
         }
     }
@@ -240,7 +239,7 @@ mod tests {
 
     #[test]
     fn a_flat_empty_plane_is_free_and_a_box_on_it_is_not() {
-        // A camera 1.1 m up looking 30 degrees down at a table top at 0.72 m.
+        // A camera 1.1 m up looking 0.6 rad (34 degrees) down at a table top at 0.72 m.
         let k = Intrinsics::XTION;
         let meta = Meta {
             camera_height_m: 1.1,

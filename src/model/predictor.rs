@@ -243,6 +243,15 @@ impl Predictor {
                 c.inputs.dim(block)
             )));
         }
+        if let Some(c) = &manifest.calibration {
+            let (lo, hi) = super::calibration::TEMPERATURE_RANGE;
+            if !(c.temperature.is_finite() && (lo..=hi).contains(&c.temperature)) {
+                return Err(mismatch(format!(
+                    "the manifest's calibration temperature {} is outside [{lo}, {hi}]",
+                    c.temperature
+                )));
+            }
+        }
         let frozen = FrozenExtractor::new(&extractor)?;
         Ok(Self {
             dir: dir.to_path_buf(),
