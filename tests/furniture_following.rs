@@ -65,6 +65,9 @@ fn suitability() -> BTreeMap<(String, &'static str), Class> {
     m
 }
 
+/// An instruction from an object name and a furniture word.
+type Phrase = fn(&str, &str) -> String;
+
 #[test]
 fn named_furniture_ranks_a_suitable_area_of_that_kind_first() {
     let suitable = suitability();
@@ -73,7 +76,7 @@ fn named_furniture_ranks_a_suitable_area_of_that_kind_first() {
     let f = AreasFile::load(&areas).unwrap();
     let mut core = Core::new(p, areas.clone(), f, Settings::default()).unwrap();
     let kind_of = |id: &str| id.split('-').next().unwrap().to_string();
-    let phrasings: [(&str, fn(&str, &str) -> String); 3] = [
+    let phrasings: [(&str, Phrase); 3] = [
         ("put", |o, k| format!("Put the {o} on the {k}.")),
         ("place", |o, k| {
             format!("Please place the {o} on top of the {k}.")

@@ -128,12 +128,13 @@ pub fn interleave(grammar: Vec<String>, real: &[String]) -> Vec<String> {
     let mut taken_real = 0usize;
     for i in 0..total {
         // Real sentence k goes to position about k * total / real.len().
-        if taken_real < real.len() && i * real.len() >= taken_real * total {
-            if let Some(s) = r.next() {
-                out.push(s.clone());
-                taken_real += 1;
-                continue;
-            }
+        if taken_real < real.len()
+            && i * real.len() >= taken_real * total
+            && let Some(s) = r.next()
+        {
+            out.push(s.clone());
+            taken_real += 1;
+            continue;
         }
         if let Some(s) = g.next() {
             out.push(s);
