@@ -92,26 +92,18 @@ pub fn real_probe(pvdm: &Pvdm, real: &mmcgan::text::real::RealSentences) -> Real
     };
     let (xtr, ytr) = encode(&real.train_goals);
     let (xte, yte) = encode(&real.held_out_goals);
-    let dim = pvdm.config.dim;
-    let lp = probe::LinearProbe::fit(&xtr, &ytr, dim, 5);
-    let mut counts = [0usize; 5];
-    for y in &ytr {
-        counts[*y as usize] += 1;
-    }
-    let major = (0..5).max_by_key(|&c| counts[c]).unwrap_or(0) as u32;
     RealProbe {
         goal_coverage,
         step_coverage,
-        furniture: probe::ProbeResult {
-            block: Block::Instruction,
-            target: "named furniture (or none), real held-out goals".into(),
-            classes: 5,
-            train: ytr.len(),
-            test: yte.len(),
-            accuracy: lp.accuracy(&xte, &yte),
-            majority: yte.iter().filter(|y| **y == major).count() as f64 / yte.len().max(1) as f64,
-            stated_plainly: true,
-        },
+        furniture: probe::fit_and_score(
+            Block::Instruction,
+            "named furniture (or none), real held-out goals",
+            5,
+            true,
+            (&xtr, &ytr),
+            (&xte, &yte),
+            pvdm.config.dim,
+        ),
     }
 }
 

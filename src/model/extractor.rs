@@ -263,7 +263,7 @@ pub struct Extractor {
 }
 
 /// Furniture kinds the kind head names.
-pub const KINDS: usize = 4;
+pub const KINDS: usize = crate::dataset::catalog::FurnitureKind::ALL.len();
 
 pub const EXTRACTOR_KIND: &str = "mmcgan-extractor";
 

@@ -304,10 +304,31 @@ pub fn run_probe(
     };
     let (xtr, ytr) = rows(train);
     let (xte, yte) = rows(test);
-    let classes = target.classes();
-    let probe = LinearProbe::fit(&xtr, &ytr, dim, classes);
+    fit_and_score(
+        block,
+        target.name(),
+        target.classes(),
+        target.stated_plainly(),
+        (&xtr, &ytr),
+        (&xte, &yte),
+        dim,
+    )
+}
+
+/// Fits a probe on `train` rows and scores it and the training split's most
+/// frequent class (ties to the lower class) on `test`.
+pub fn fit_and_score(
+    block: Block,
+    target: &str,
+    classes: usize,
+    stated_plainly: bool,
+    (xtr, ytr): (&[f32], &[u32]),
+    (xte, yte): (&[f32], &[u32]),
+    dim: usize,
+) -> ProbeResult {
+    let probe = LinearProbe::fit(xtr, ytr, dim, classes);
     let mut counts = vec![0usize; classes];
-    for y in &ytr {
+    for y in ytr {
         counts[*y as usize] += 1;
     }
     let major = counts
@@ -319,13 +340,13 @@ pub fn run_probe(
     let majority = yte.iter().filter(|y| **y == major).count() as f64 / yte.len().max(1) as f64;
     ProbeResult {
         block,
-        target: target.name().to_string(),
+        target: target.to_string(),
         classes,
         train: ytr.len(),
         test: yte.len(),
-        accuracy: probe.accuracy(&xte, &yte),
+        accuracy: probe.accuracy(xte, yte),
         majority,
-        stated_plainly: target.stated_plainly(),
+        stated_plainly,
     }
 }
 
