@@ -238,9 +238,18 @@ fn propose_language(kind: FurnitureKind, desired: Class, rng: &mut Rng) -> Langu
         2 => (ContextType::OnFurniture, Some(kind)),
         _ => (ContextType::OnFurniture, Some(*rng.pick(&others))),
     };
+    spec_of(object, instruction_furniture, (context, context_furniture))
+}
+
+/// A spec from its drawn parts: an instruction naming a furniture is I_Y.
+fn spec_of(
+    object: usize,
+    instruction_furniture: Option<FurnitureKind>,
+    (context, context_furniture): (ContextType, Option<FurnitureKind>),
+) -> LanguageSpec {
     LanguageSpec {
         object,
-        instruction: if named {
+        instruction: if instruction_furniture.is_some() {
             InstructionType::Named
         } else {
             InstructionType::Unnamed
@@ -266,17 +275,7 @@ pub fn draw_language(rng: &mut Rng) -> LanguageSpec {
         ),
         _ => (ContextType::Elsewhere, None),
     };
-    LanguageSpec {
-        object,
-        instruction: if named {
-            InstructionType::Named
-        } else {
-            InstructionType::Unnamed
-        },
-        instruction_furniture,
-        context,
-        context_furniture,
-    }
+    spec_of(object, instruction_furniture, (context, context_furniture))
 }
 
 /// The sentences of slot `index` under independent pairing: from a stream of their
