@@ -11,7 +11,12 @@ use common::{run, small_dataset, text};
 
 /// Tiny settings: the real networks, a few epochs.
 fn train_into(out: &Path) -> std::process::Output {
-    run(&[
+    train_with(out, &[])
+}
+
+/// [`train_into`] with more flags.
+fn train_with(out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
         "train",
         "--data",
         small_dataset().to_str().expect("utf-8"),
@@ -26,7 +31,9 @@ fn train_into(out: &Path) -> std::process::Output {
         "--trials",
         "2",
         "--quiet",
-    ])
+    ];
+    args.extend_from_slice(extra);
+    run(&args)
 }
 
 fn models() -> &'static Path {
@@ -402,29 +409,18 @@ fn the_improved_extractor_trains_and_answers() {
     // directory loads and `predict` answers through the frozen E with three planes.
     let tmp = tempfile::tempdir().expect("tmp");
     let out = tmp.path().join("m");
-    let o = run(&[
-        "train",
-        "--data",
-        small_dataset().to_str().expect("utf-8"),
-        "--out",
-        out.to_str().expect("utf-8"),
-        "--corpus-sentences",
-        "3000",
-        "--extractor-epochs",
-        "2",
-        "--epochs",
-        "2",
-        "--trials",
-        "1",
-        "--height-plane",
-        "--kind-head",
-        "--space-head",
-        "--extractor-target",
-        "vision",
-        "--pvdm-infer-epochs",
-        "30",
-        "--quiet",
-    ]);
+    let o = train_with(
+        &out,
+        &[
+            "--height-plane",
+            "--kind-head",
+            "--space-head",
+            "--extractor-target",
+            "vision",
+            "--pvdm-infer-epochs",
+            "30",
+        ],
+    );
     assert!(o.status.success(), "{}", text(&o));
     let m = manifest(&out);
     assert_eq!(m["extractor"]["config"]["height_plane"], true);
