@@ -253,6 +253,11 @@ pub struct TrainArgs {
     /// (from the training samples' records). Off in the paper's configuration.
     #[arg(long)]
     pub space_head: bool,
+    /// E's metadata: add the free space measured geometrically without a map (the
+    /// largest free square on the target plane in a few windows around the aim
+    /// point, and the share of each observed). Off in the paper's configuration.
+    #[arg(long)]
+    pub plane_features: bool,
     /// What E is trained on: label (the paper) or vision (the rule's class without
     /// the sentences' furniture, from the training samples' recorded facts).
     #[arg(long, default_value = "label")]
@@ -293,6 +298,11 @@ pub struct GeometricArgs {
     /// Also write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Also write, for every sample, the map-free plane features (what
+    /// `train --plane-features` joins to E's metadata) as CSV here: sample id, then
+    /// the values of model::geometric::plane_features.
+    #[arg(long)]
+    pub plane_features_out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -316,6 +326,11 @@ pub struct ProbeArgs {
     /// Override the PV-DM model's inference passes (to measure what they buy).
     #[arg(long)]
     pub infer_epochs: Option<usize>,
+    /// Also write x_real of every sample for outside learners: PATH.f32 (rows of
+    /// [x_inst, x_c, x_v], little-endian f32) and PATH.json (dimensions, labels,
+    /// splits, sample ids), as benches/reference/x_real_learners.py reads them.
+    #[arg(long)]
+    pub features_out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

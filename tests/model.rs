@@ -377,12 +377,33 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
         data,
         "--json",
         json.to_str().expect("utf-8"),
+        "--features-out",
+        tmp.path().join("x_real").to_str().expect("utf-8"),
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let rows: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).expect("read")).expect("json");
     let rows = rows.as_array().expect("array");
-    assert_eq!(rows.len(), 8);
+    assert_eq!(rows.len(), 9);
+    // x_real for outside learners: one row of three blocks per sample, and the
+    // split lists cover every sample once.
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tmp.path().join("x_real.json")).expect("read"),
+    )
+    .expect("json");
+    let (rows_n, cols) = (
+        meta["rows"].as_u64().expect("rows") as usize,
+        meta["columns"].as_u64().expect("columns") as usize,
+    );
+    let bytes = std::fs::metadata(tmp.path().join("x_real.f32"))
+        .expect("f32")
+        .len() as usize;
+    assert_eq!(bytes, 4 * rows_n * cols);
+    let split_total: usize = ["train", "valid", "test"]
+        .iter()
+        .map(|s| meta[*s].as_array().expect("split").len())
+        .sum();
+    assert_eq!(split_total, rows_n);
     for r in rows {
         let a = r["accuracy"].as_f64().expect("accuracy");
         assert!((0.0..=1.0).contains(&a), "{r}");

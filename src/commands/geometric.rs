@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use crate::cli::GeometricArgs;
 use mmcgan::dataset::format::{Dataset, Split};
-use mmcgan::model::geometric::{AreaMap, classify};
+use mmcgan::model::geometric::{AreaMap, classify, plane_features};
 use mmcgan::model::pipeline::{self, Splitting, meta_of};
 
 /// Accuracy of the baseline on one split.
@@ -42,6 +42,23 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
     if let Some(path) = &a.json {
         std::fs::write(path, serde_json::to_string_pretty(&results)?)
             .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if let Some(path) = &a.plane_features_out {
+        let rows: Vec<anyhow::Result<String>> = ds
+            .samples
+            .par_iter()
+            .map(|r| {
+                let frame = ds.load_depth(r)?.to_metres();
+                let f = plane_features(&frame, meta_of(r));
+                let values: Vec<String> = f.iter().map(|v| format!("{v:.4}")).collect();
+                Ok(format!("{},{}\n", r.id, values.join(",")))
+            })
+            .collect();
+        let mut csv = String::new();
+        for row in rows {
+            csv.push_str(&row?);
+        }
+        std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
 }

@@ -29,6 +29,9 @@ pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
     let visual =
         pipeline::visual_inputs(&ds, &e.config).context("preprocessing the depth images")?;
     let f = pipeline::features(&pvdm, &e, &ds, &visual, splitting)?;
+    if let Some(path) = &a.features_out {
+        write_features(path, &ds, &f, splitting)?;
+    }
     let mut results = probe_features(&ds, &f.x, f.block, splitting);
     print!("{}", probe::table(&results));
     if let Some(path) = &a.real {
@@ -52,6 +55,37 @@ pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
         std::fs::write(path, serde_json::to_string_pretty(&results)?)
             .with_context(|| format!("writing {}", path.display()))?;
     }
+    Ok(())
+}
+
+/// x_real rows and what belongs to them, for learners outside the product.
+fn write_features(
+    path: &std::path::Path,
+    ds: &Dataset,
+    f: &mmcgan::model::gan::FeatureSet,
+    splitting: Splitting,
+) -> anyhow::Result<()> {
+    let with = |ext: &str| {
+        let mut p = path.as_os_str().to_owned();
+        p.push(ext);
+        std::path::PathBuf::from(p)
+    };
+    let bytes: Vec<u8> = f.x.iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(with(".f32"), bytes)
+        .with_context(|| format!("writing {}", with(".f32").display()))?;
+    let split_of = |s: Split| pipeline::indices(ds, splitting, s);
+    let meta = serde_json::json!({
+        "rows": ds.samples.len(),
+        "columns": 3 * f.block,
+        "block": f.block,
+        "labels": f.y,
+        "ids": ds.samples.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(),
+        "train": split_of(Split::Train),
+        "valid": split_of(Split::Valid),
+        "test": split_of(Split::Test),
+    });
+    std::fs::write(with(".json"), serde_json::to_string(&meta)?)
+        .with_context(|| format!("writing {}", with(".json").display()))?;
     Ok(())
 }
 

@@ -99,6 +99,8 @@ pub struct Variant {
     pub kind_head: bool,
     /// E's third head, measuring the free space.
     pub space_head: bool,
+    /// The geometric free-space measurements joined to E's metadata.
+    pub plane_features: bool,
     /// What E is trained to predict.
     pub extractor_target: ExtractorTarget,
     /// PV-DM inference passes (gensim's default is 10).
@@ -112,6 +114,7 @@ impl Variant {
             height_plane: false,
             kind_head: false,
             space_head: false,
+            plane_features: false,
             extractor_target: ExtractorTarget::Label,
             infer_epochs: PvdmConfig::paper().infer_epochs,
         }
@@ -237,6 +240,7 @@ pub fn front(
             height_plane: variant.height_plane,
             kind_head: variant.kind_head,
             space_head: variant.space_head,
+            plane_features: variant.plane_features,
             ..ExtractorConfig::paper()
         },
     };
@@ -390,12 +394,13 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         && (a.height_plane
             || a.kind_head
             || a.space_head
+            || a.plane_features
             || a.real_corpus.is_some()
             || a.extractor_target != "label"
             || a.pvdm_infer_epochs != PvdmConfig::paper().infer_epochs)
     {
         bail!(
-            "--reuse keeps the PV-DM and E of the models it names; --height-plane, --kind-head, --space-head, --extractor-target, --real-corpus and --pvdm-infer-epochs shape those and cannot be given with it"
+            "--reuse keeps the PV-DM and E of the models it names; --height-plane, --kind-head, --space-head, --plane-features, --extractor-target, --real-corpus and --pvdm-infer-epochs shape those and cannot be given with it"
         );
     }
     let ds = Dataset::open(&a.data)
@@ -414,6 +419,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             height_plane: a.height_plane,
             kind_head: a.kind_head,
             space_head: a.space_head,
+            plane_features: a.plane_features,
             extractor_target: ExtractorTarget::parse(&a.extractor_target).with_context(|| {
                 format!(
                     "unknown --extractor-target {:?}: label or vision",

@@ -60,6 +60,15 @@ pub struct ExtractorConfig {
     /// in the paper; absent from older files. Inference does not use the head.
     #[serde(default)]
     pub space_head: bool,
+    /// The free space measured geometrically, without a map (see
+    /// [`crate::model::geometric::plane_features`]), joined to the metadata at the
+    /// fifth layer: the largest free square in a few windows around the aim point and
+    /// the share of each observed. A largest-square search is a global operation that
+    /// three 2x2 convolutions do not learn from a few thousand images (free-space
+    /// probe on x_v 46 % with the space head alone); measured, it is one more thing
+    /// the camera says. Not in the paper; absent from older files.
+    #[serde(default)]
+    pub plane_features: bool,
 }
 
 /// Free squares above this are all "plenty" to the space head, m.
@@ -94,6 +103,7 @@ impl ExtractorConfig {
             height_plane: false,
             kind_head: false,
             space_head: false,
+            plane_features: false,
         }
     }
 
@@ -108,6 +118,16 @@ impl ExtractorConfig {
     /// Input planes: normalised depth, valid share, and the height plane if on.
     pub fn planes(&self) -> usize {
         2 + usize::from(self.height_plane)
+    }
+
+    /// Values joined at the fifth layer: the three of [`Meta`] and the plane features
+    /// if on.
+    pub fn meta_len(&self) -> usize {
+        3 + if self.plane_features {
+            crate::model::geometric::PLANE_FEATURES
+        } else {
+            0
+        }
     }
 
     /// (height, width) of the input planes.
@@ -170,11 +190,11 @@ impl Meta {
 }
 
 /// One observation turned into network input: channels-last planes (h, w, planes)
-/// and metadata.
+/// and the values joined at the fifth layer (metadata, then the plane features if on).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VisualInput {
     pub planes: Vec<f32>,
-    pub meta: [f32; 3],
+    pub meta: Vec<f32>,
 }
 
 impl VisualInput {
@@ -207,9 +227,13 @@ impl VisualInput {
                 planes[c * i + 2] = heights[i];
             }
         }
+        let mut joined = meta.to_array().to_vec();
+        if config.plane_features {
+            joined.extend(crate::model::geometric::plane_features(frame, meta));
+        }
         Ok(Self {
             planes,
-            meta: meta.to_array(),
+            meta: joined,
         })
     }
 }
@@ -303,7 +327,13 @@ impl Extractor {
         }
         let (th, tw) = config.trunk_size();
         let fc4 = Linear::new(&mut p, "fc4", th * tw * c3, config.fc4, &mut rng)?;
-        let fc5 = Linear::new(&mut p, "fc5", config.fc4 + 3, config.fc5, &mut rng)?;
+        let fc5 = Linear::new(
+            &mut p,
+            "fc5",
+            config.fc4 + config.meta_len(),
+            config.fc5,
+            &mut rng,
+        )?;
         let bn5 = BatchNorm1d::new(&mut p, "bn5", config.fc5)?;
         let fc6 = Linear::new(&mut p, "fc6", config.fc5, config.feature_dim, &mut rng)?;
         let out = Linear::new(&mut p, "out", config.feature_dim, config.classes, &mut rng)?;
@@ -347,7 +377,7 @@ impl Extractor {
     /// statistics in BN).
     ///
     /// # Shapes
-    /// planes (n, h, w, planes), meta (n, 3) -> logits (n, classes), x_v (n, feature_dim)
+    /// planes (n, h, w, planes), meta (n, meta_len) -> logits (n, classes), x_v (n, feature_dim)
     pub fn forward(
         &self,
         planes: &Tensor,
@@ -391,13 +421,16 @@ impl Extractor {
         let (h, w) = self.config.input_size();
         let c = self.config.planes();
         let mut planes = Vec::with_capacity(inputs.len() * h * w * c);
-        let mut meta = Vec::with_capacity(inputs.len() * 3);
+        let m = self.config.meta_len();
+        let mut meta = Vec::with_capacity(inputs.len() * m);
         for v in inputs {
-            if v.planes.len() != h * w * c {
+            if v.planes.len() != h * w * c || v.meta.len() != m {
                 return Err(ModelError::BadInput(format!(
-                    "visual input has {} values, the extractor takes {}",
+                    "visual input has {} plane values and {} metadata values, the extractor takes {} and {}",
                     v.planes.len(),
-                    h * w * c
+                    v.meta.len(),
+                    h * w * c,
+                    m
                 )));
             }
             planes.extend_from_slice(&v.planes);
@@ -406,7 +439,7 @@ impl Extractor {
         let n = inputs.len();
         Ok((
             Tensor::from_vec(planes, (n, h, w, c), &Device::Cpu)?,
-            Tensor::from_vec(meta, (n, 3), &Device::Cpu)?,
+            Tensor::from_vec(meta, (n, m), &Device::Cpu)?,
         ))
     }
 
@@ -658,6 +691,7 @@ mod tests {
             height_plane: false,
             kind_head: false,
             space_head: false,
+            plane_features: false,
         }
     }
 
@@ -708,6 +742,23 @@ mod tests {
         };
         let err = VisualInput::new(&c, &frame(192, 128, 1.0), bad).unwrap_err();
         assert!(err.to_string().contains("camera height"), "{err}");
+    }
+
+    #[test]
+    fn plane_features_join_the_metadata_and_a_mismatch_is_named() {
+        let with = ExtractorConfig {
+            plane_features: true,
+            ..tiny()
+        };
+        let e = Extractor::new(with, 3).expect("new");
+        let v = VisualInput::new(&with, &frame(192, 128, 1.2), META).expect("input");
+        assert_eq!(v.meta.len(), 3 + crate::model::geometric::PLANE_FEATURES);
+        assert_eq!(v.meta[..3], META.to_array());
+        e.features(&[&v]).expect("features");
+        // An input made for the paper's E lacks the plane features.
+        let old = VisualInput::new(&tiny(), &frame(192, 128, 1.2), META).expect("input");
+        let err = e.features(&[&old]).unwrap_err();
+        assert!(err.to_string().contains("metadata values"), "{err}");
     }
 
     #[test]

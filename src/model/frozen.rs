@@ -163,6 +163,13 @@ impl FrozenExtractor {
         self.fc4.apply(&pooled, &mut f4);
         relu(&mut f4);
         f4.extend_from_slice(&input.meta);
+        if f4.len() != self.fc5.inputs {
+            return Err(ModelError::BadInput(format!(
+                "{} metadata values, the extractor takes {}",
+                input.meta.len(),
+                self.fc5.inputs - self.fc4.outputs
+            )));
+        }
         let mut f5 = vec![0.0f32; self.fc5.outputs];
         self.fc5.apply(&f4, &mut f5);
         for ((v, s), t) in f5.iter_mut().zip(&self.bn_scale).zip(&self.bn_shift) {
@@ -199,6 +206,7 @@ mod tests {
             ExtractorConfig {
                 kind_head: true,
                 space_head: true,
+                plane_features: true,
                 ..ExtractorConfig::with_height_plane()
             },
         ] {
@@ -231,6 +239,7 @@ mod tests {
                 camera_angle_rad: -0.5,
             };
             let input = VisualInput::new(&config, &frame, meta).unwrap();
+            assert_eq!(input.meta.len(), config.meta_len());
             let (xv, p) = e.features(&[&input]).unwrap();
             let (xv2, p2) = f.features(&input).unwrap();
             let scale = xv.iter().fold(1e-3f32, |a, v| a.max(v.abs()));

@@ -84,88 +84,151 @@ pub fn find_furniture(text: &str) -> Option<FurnitureKind> {
     best.map(|b| b.0)
 }
 
+/// Cells of the target plane around the point the camera is aimed at: which hold a
+/// point of the surface, which a point standing on it.
+struct PlaneGrid {
+    nx: usize,
+    ny: usize,
+    surface: Vec<bool>,
+    blocked: Vec<bool>,
+}
+
+impl PlaneGrid {
+    /// Back-projects every second pixel of `frame` with the camera pose of `meta`
+    /// into a grid of `size_m` (along the view, across it) centred where the optical
+    /// axis meets the target plane. Points within [`SURFACE_BAND_M`] of the target
+    /// height are surface; points above it and below `top_m` block their cell. None
+    /// when the camera does not look down at the plane.
+    fn build(frame: &Metres, meta: Meta, size_m: [f64; 2], top_m: f64) -> Option<Self> {
+        let k = Intrinsics::XTION;
+        let h = meta.camera_height_m;
+        let target = meta.target_height_m;
+        let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, h), 0.0, meta.camera_angle_rad);
+        // The head is aimed at the area: its centre is where the optical axis meets the
+        // target plane. A camera not looking down at the plane sees no free space on it.
+        if pose.forward.z >= -1e-3 || h <= target {
+            return None;
+        }
+        let t = (target - h) / pose.forward.z;
+        let centre = pose.position + pose.forward * t;
+        let (nx, ny) = (
+            ((size_m[0] / CELL_M).round() as usize).max(1),
+            ((size_m[1] / CELL_M).round() as usize).max(1),
+        );
+        let (x0, y0) = (centre.x - size_m[0] / 2.0, centre.y - size_m[1] / 2.0);
+        let mut surface = vec![false; nx * ny];
+        let mut blocked = vec![false; nx * ny];
+        for v in (0..frame.height).step_by(2) {
+            for u in (0..frame.width).step_by(2) {
+                let z = frame.data[(v * frame.width + u) as usize];
+                if !z.is_finite() {
+                    continue;
+                }
+                let p =
+                    pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z);
+                let rel = p.z - target;
+                let (cx, cy) = ((p.x - x0) / CELL_M, (p.y - y0) / CELL_M);
+                if cx < 0.0 || cy < 0.0 || cx >= nx as f64 || cy >= ny as f64 {
+                    continue;
+                }
+                let i = cy as usize * nx + cx as usize;
+                if rel.abs() <= SURFACE_BAND_M {
+                    surface[i] = true;
+                } else if rel > SURFACE_BAND_M && rel < top_m {
+                    // Something stands here (the cell straight below the point).
+                    blocked[i] = true;
+                }
+            }
+        }
+        Some(Self {
+            nx,
+            ny,
+            surface,
+            blocked,
+        })
+    }
+
+    /// Largest free square (side, m) and the share of cells observed in the window of
+    /// `size_m` centred in the grid. Free = nothing seen above the surface there, and,
+    /// when `seen` is set, the surface seen; the window's border (one cell, 2 cm, the
+    /// rule's margin) counts as occupied.
+    fn free_square(&self, size_m: [f64; 2], seen: bool) -> (f64, f64) {
+        let wx = ((size_m[0] / CELL_M).round() as usize).clamp(1, self.nx);
+        let wy = ((size_m[1] / CELL_M).round() as usize).clamp(1, self.ny);
+        let (ox, oy) = ((self.nx - wx) / 2, (self.ny - wy) / 2);
+        let cell = |x: usize, y: usize| (oy + y) * self.nx + ox + x;
+        let observed = (0..wx * wy)
+            .filter(|i| {
+                let c = cell(i % wx, i / wx);
+                self.surface[c] || self.blocked[c]
+            })
+            .count();
+        let visible = observed as f64 / (wx * wy) as f64;
+        // Largest all-free square by the classic dynamic programme.
+        let mut side = vec![0usize; wx * wy];
+        let mut best = 0;
+        for y in 1..wy.saturating_sub(1) {
+            for x in 1..wx.saturating_sub(1) {
+                let c = cell(x, y);
+                if self.blocked[c] || (seen && !self.surface[c]) {
+                    continue;
+                }
+                let i = y * wx + x;
+                side[i] = 1 + side[i - 1].min(side[i - wx]).min(side[i - wx - 1]);
+                best = best.max(side[i]);
+            }
+        }
+        (best as f64 * CELL_M, visible)
+    }
+}
+
 /// Largest free square (side, m) and the share of the window observed, from the depth
 /// frame back-projected onto the plane at the target height.
 pub fn free_square(frame: &Metres, meta: Meta, map: &AreaMap) -> (f64, f64) {
-    let k = Intrinsics::XTION;
-    let h = meta.camera_height_m;
-    let target = meta.target_height_m;
-    let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, h), 0.0, meta.camera_angle_rad);
-    // The head is aimed at the area: its centre is where the optical axis meets the
-    // target plane. A camera not looking down at the plane sees no free space on it.
-    if pose.forward.z >= -1e-3 || h <= target {
-        return (0.0, 0.0);
-    }
-    let t = (target - h) / pose.forward.z;
-    let centre = pose.position + pose.forward * t;
-    let (nx, ny) = (
-        ((map.size_m[0] / CELL_M).round() as usize).max(1),
-        ((map.size_m[1] / CELL_M).round() as usize).max(1),
-    );
-    let (x0, y0) = (
-        centre.x - map.size_m[0] / 2.0,
-        centre.y - map.size_m[1] / 2.0,
-    );
-    let mut surface = vec![false; nx * ny];
-    let mut blocked = vec![false; nx * ny];
     let top = OBSTACLE_TOP_M.min(map.clearance_m);
-    for v in (0..frame.height).step_by(2) {
-        for u in (0..frame.width).step_by(2) {
-            let z = frame.data[(v * frame.width + u) as usize];
-            if !z.is_finite() {
-                continue;
-            }
-            let p = pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z);
-            let rel = p.z - target;
-            let (cx, cy) = ((p.x - x0) / CELL_M, (p.y - y0) / CELL_M);
-            if cx < 0.0 || cy < 0.0 || cx >= nx as f64 || cy >= ny as f64 {
-                continue;
-            }
-            let i = cy as usize * nx + cx as usize;
-            if rel.abs() <= SURFACE_BAND_M {
-                surface[i] = true;
-            } else if rel > SURFACE_BAND_M && rel < top {
-                // Something stands here (the cell straight below the point).
-                blocked[i] = true;
-            }
-        }
+    // Cells with no point at all (sensor holes, the shadow behind an obstacle) count
+    // as free: requiring the surface to be seen in every cell was worse on validation
+    // (paper preset 69.8 % against 78.3 %, a 6,000-sample large set 74.6 % against
+    // 77.8 %), because the Xtion's holes lie mostly on edges and dark or shiny
+    // surfaces, not on free table top.
+    PlaneGrid::build(frame, meta, map.size_m, top)
+        .map_or((0.0, 0.0), |g| g.free_square(map.size_m, false))
+}
+
+/// Windows (along the view, across it; m) centred on the aim point in which
+/// [`plane_features`] measures free space without a map: about the areas of a shelf
+/// level, a drawer, a table and a desk.
+pub const PLANE_WINDOWS_M: [[f64; 2]; 4] = [[0.3, 0.9], [0.34, 0.55], [0.42, 0.55], [0.62, 0.62]];
+/// The grid of [`plane_features`] (covers every window), m.
+const PLANE_GRID_M: [f64; 2] = [0.8, 1.0];
+/// What stands higher than this above the surface is not counted as an obstacle by
+/// [`plane_features`]: it has no map to know the head room, and the board above a
+/// shelf level (0.3 m or more) must not read as clutter.
+const PLANE_TOP_M: f64 = 0.25;
+/// Values of [`plane_features`].
+pub const PLANE_FEATURES: usize = 3 * PLANE_WINDOWS_M.len();
+
+/// Map-free free-space measurements for the extractor's metadata: per window of
+/// [`PLANE_WINDOWS_M`], the largest free square counting unseen cells free and
+/// counting them occupied (side / [`crate::model::extractor::SPACE_HEAD_MAX_M`],
+/// clamped to 1), and the share of the window observed. What the geometric baseline
+/// computes with the map's window, given to the network so that it need not learn a
+/// largest-square search from 5,000 images; all zero when the camera does not look
+/// down at the target plane.
+pub fn plane_features(frame: &Metres, meta: Meta) -> [f32; PLANE_FEATURES] {
+    let mut out = [0.0f32; PLANE_FEATURES];
+    let Some(grid) = PlaneGrid::build(frame, meta, PLANE_GRID_M, PLANE_TOP_M) else {
+        return out;
+    };
+    let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
+    for (i, w) in PLANE_WINDOWS_M.iter().enumerate() {
+        let (open, visible) = grid.free_square(*w, false);
+        let (seen, _) = grid.free_square(*w, true);
+        out[3 * i] = (open / scale).min(1.0) as f32;
+        out[3 * i + 1] = (seen / scale).min(1.0) as f32;
+        out[3 * i + 2] = visible as f32;
     }
-    let observed = surface
-        .iter()
-        .zip(&blocked)
-        .filter(|(s, b)| **s || **b)
-        .count();
-    let visible = observed as f64 / (nx * ny) as f64;
-    // Free = nothing seen above the surface there; the window's border (one cell,
-    // 2 cm, the rule's margin) counts as occupied. Cells with no point at all (sensor
-    // holes, the shadow behind an obstacle) count as free: requiring the surface to
-    // be seen in every cell was worse on validation (paper preset 69.8 % against
-    // 78.3 %, a 6,000-sample large set 74.6 % against 77.8 %), because the Xtion's
-    // holes lie mostly on edges and dark or shiny surfaces, not on free table top.
-    let free: Vec<bool> = (0..nx * ny)
-        .map(|i| {
-            let (x, y) = (i % nx, i / nx);
-            !blocked[i] && x > 0 && y > 0 && x + 1 < nx && y + 1 < ny
-        })
-        .collect();
-    // Largest all-free square by the classic dynamic programme.
-    let mut side = vec![0usize; nx * ny];
-    let mut best = 0;
-    for y in 0..ny {
-        for x in 0..nx {
-            let i = y * nx + x;
-            if !free[i] {
-                continue;
-            }
-            side[i] = if x == 0 || y == 0 {
-                1
-            } else {
-                1 + side[i - 1].min(side[i - nx]).min(side[i - nx - 1])
-            };
-            best = best.max(side[i]);
-        }
-    }
-    (best as f64 * CELL_M, visible)
+    out
 }
 
 /// The baseline's class of one observation for an instruction and a context.
@@ -289,5 +352,47 @@ mod tests {
         assert_eq!(v.class, Class::A1);
         let v = classify(&render(false), meta, &map, "Put the cup on the shelf.", "");
         assert_eq!(v.class, Class::A4);
+
+        // Without the map: the open plane is free in every window, and the box takes
+        // the centre of each.
+        let open = plane_features(&render(false), meta);
+        let boxed = plane_features(&render(true), meta);
+        for (i, w) in PLANE_WINDOWS_M.iter().enumerate() {
+            let expect = ((w[0].min(w[1]) - 0.04) / 0.6) as f32;
+            assert!(
+                (open[3 * i] - expect).abs() < 0.02,
+                "window {w:?}: {open:?}"
+            );
+            // Seen cells only: the edges of the view cut the larger windows a little.
+            let seen = open[3 * i + 1];
+            assert!(
+                seen <= open[3 * i] && seen > expect - 0.15,
+                "window {w:?}: {open:?}"
+            );
+            // The shelf's 0.9 m window is wider than the view 0.67 m away (0.74 m).
+            let seen = if w[1] > 0.8 { 0.8 } else { 0.95 };
+            assert!(
+                open[3 * i + 2] > seen,
+                "window {w:?} seen {}",
+                open[3 * i + 2]
+            );
+            // The box takes the square unless the strips beside it hold one as large.
+            if (w[1] - 0.2) / 2.0 < w[0] - 0.04 {
+                assert!(
+                    boxed[3 * i] < open[3 * i] - 0.1,
+                    "window {w:?}: {} {}",
+                    boxed[3 * i],
+                    open[3 * i]
+                );
+            } else {
+                assert_eq!(boxed[3 * i], open[3 * i], "window {w:?}");
+            }
+        }
+        // A camera looking up at the plane measures nothing.
+        let up = Meta {
+            camera_angle_rad: 0.3,
+            ..meta
+        };
+        assert_eq!(plane_features(&render(false), up), [0.0; PLANE_FEATURES]);
     }
 }

@@ -52,11 +52,16 @@ pub enum Target {
     /// reach bands).
     HeightBand,
     /// Free square / space needed in the rule's bands: < 1, 1-1.25, 1.25-1.6, >= 1.6.
+    /// The space needed is the object's, which the image does not show: x_v can know
+    /// this only as far as the free square alone decides it.
     SpaceBand,
+    /// The free square's side alone, what the image shows: < 0.1, 0.1-0.2, 0.2-0.3,
+    /// >= 0.3 m (the catalogue's objects need 0.07 to 0.3 m).
+    FreeSquareBand,
 }
 
 impl Target {
-    pub const ALL: [(Block, Target); 8] = [
+    pub const ALL: [(Block, Target); 9] = [
         (Block::Instruction, Target::InstructionFurniture),
         (Block::Instruction, Target::InstructionType),
         (Block::Instruction, Target::Object),
@@ -65,6 +70,7 @@ impl Target {
         (Block::Visual, Target::FurnitureInView),
         (Block::Visual, Target::HeightBand),
         (Block::Visual, Target::SpaceBand),
+        (Block::Visual, Target::FreeSquareBand),
     ];
 
     pub fn name(self) -> &'static str {
@@ -77,6 +83,7 @@ impl Target {
             Target::FurnitureInView => "furniture in view",
             Target::HeightBand => "target height band",
             Target::SpaceBand => "free space ratio band",
+            Target::FreeSquareBand => "free square band",
         }
     }
 
@@ -86,13 +93,16 @@ impl Target {
             Target::InstructionType => 2,
             Target::Object => crate::dataset::catalog::CARRIED.len(),
             Target::ContextType => 3,
-            Target::FurnitureInView | Target::SpaceBand => 4,
+            Target::FurnitureInView | Target::SpaceBand | Target::FreeSquareBand => 4,
         }
     }
 
     /// Whether the input states the fact in words (the 95 % bar applies).
     pub fn stated_plainly(self) -> bool {
-        !matches!(self, Target::SpaceBand | Target::HeightBand)
+        !matches!(
+            self,
+            Target::SpaceBand | Target::HeightBand | Target::FreeSquareBand
+        )
     }
 
     /// The class of a sample for this target.
@@ -124,6 +134,10 @@ impl Target {
             Target::SpaceBand => {
                 let x = r.facts.space_ratio;
                 [1.0, 1.25, 1.6].iter().filter(|b| x >= **b).count() as u32
+            }
+            Target::FreeSquareBand => {
+                let x = r.facts.free_square_m;
+                [0.1, 0.2, 0.3].iter().filter(|b| x >= **b).count() as u32
             }
         }
     }

@@ -1,0 +1,135 @@
+"""Where does the shipped pipeline lose the answer? Learners on x_real and on facts.
+
+Reads what `mmcgan probe --features-out PATH` writes (PATH.f32, PATH.json: rows
+[x_inst, x_c, x_v] of every sample, labels, splits). Every learner is fitted on the
+training split only and scored on validation and test (4-class; binarised A1+A2
+against A3+A4):
+  - logistic regression, gradient boosting and an MLP on x_real (D's own accuracy
+    is in the model's manifest);
+  - with --sizes, gradient boosting on growing shares of the training split;
+  - with --data DIR (the data set's samples.jsonl), gradient boosting where a block
+    is replaced by the rule's recorded facts: true language facts + x_v,
+    x_inst + x_c + true vision facts, both true, and x_v with the true free square
+    added, which says which block loses what;
+  - with --plane CSV (`mmcgan geometric --plane-features-out CSV`), the true language
+    facts with the map-free plane features, the metadata and the true kind in view:
+    the most an image-only model could make of free space as measured there.
+
+    python3 benches/reference/x_real_learners.py /tmp/feat [--sizes] [--data DIR] [--plane CSV]
+"""
+
+import argparse
+import json
+
+import numpy as np
+from sklearn.ensemble import HistGradientBoostingClassifier
+from sklearn.linear_model import LogisticRegression
+from sklearn.neural_network import MLPClassifier
+from sklearn.preprocessing import StandardScaler
+
+KIND = {None: -1, "table": 0, "drawer": 1, "desk": 2, "shelf": 3}
+CONTEXT = {"holding": 0, "on_furniture": 1, "elsewhere": 2}
+
+
+def load(path):
+    meta = json.load(open(path + ".json"))
+    x = np.fromfile(path + ".f32", dtype="<f4").reshape(meta["rows"], meta["columns"])
+    idx = {k: np.array(meta[k]) for k in ("train", "valid", "test")}
+    return x, np.array(meta["labels"]), idx, meta["ids"]
+
+
+def language_facts(r):
+    f = r["facts"]
+    return [
+        KIND[f["instruction_furniture"]],
+        1 if f["instruction_type"] == "I_Y" else 0,
+        CONTEXT[f["context_type"]],
+        KIND[f["context_furniture"]],
+        *f["object_size_m"],
+    ]
+
+
+def vision_facts(r):
+    """kind, target height, free square, share visible, clearance, reach depth,
+    camera height, camera tilt."""
+    f = r["facts"]
+    clearance = f["clearance_m"] if f["clearance_m"] is not None else 9.0
+    return [
+        KIND[r["furniture"]],
+        r["target_height_m"],
+        f["free_square_m"],
+        f["area_visible_fraction"],
+        min(clearance, 9.0),
+        f["reach_depth_m"],
+        r["camera_height_m"],
+        r["camera_tilt_rad"],
+    ]
+
+
+def report(name, model, x, y, idx):
+    model.fit(x[idx["train"]], y[idx["train"]])
+    line = f"{name:48s}"
+    for split in ("valid", "test"):
+        p = model.predict(x[idx[split]])
+        t = y[idx[split]]
+        line += f" {split} {100 * np.mean(p == t):5.1f} % (bin {100 * np.mean((p < 2) == (t < 2)):5.1f})"
+    print(line, flush=True)
+
+
+def gbm():
+    return HistGradientBoostingClassifier(random_state=1, max_iter=300)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("features")
+    ap.add_argument("--sizes", action="store_true")
+    ap.add_argument("--data")
+    ap.add_argument("--plane")
+    a = ap.parse_args()
+    x, y, idx, ids = load(a.features)
+    xs = StandardScaler().fit(x[idx["train"]]).transform(x)
+    block = x.shape[1] // 3
+    print(f"{a.features}: {len(idx['train'])} train, {len(idx['valid'])} valid, {len(idx['test'])} test")
+    report("x_real, logistic regression", LogisticRegression(max_iter=2000, C=0.1), xs, y, idx)
+    report("x_real, gradient boosting", gbm(), xs, y, idx)
+    report(
+        "x_real, MLP 256-128",
+        MLPClassifier((256, 128), alpha=1e-3, early_stopping=True, random_state=1, max_iter=300),
+        xs, y, idx,
+    )
+    if a.sizes:
+        train = np.random.default_rng(1).permutation(idx["train"])
+        for share in (0.25, 0.5, 0.75, 1.0):
+            part = dict(idx, train=train[: int(share * len(train))])
+            report(f"x_real, gradient boosting, {len(part['train'])} train", gbm(), xs, y, part)
+    if a.data:
+        recs = {}
+        for line in open(f"{a.data}/samples.jsonl"):
+            r = json.loads(line)
+            recs[r["id"]] = r
+        rows = [recs[i] for i in ids]
+        lang = np.array([language_facts(r) for r in rows])
+        vis = np.array([vision_facts(r) for r in rows])
+        xl, xc, xv = xs[:, :block], xs[:, block : 2 * block], xs[:, 2 * block :]
+        report("true language facts + x_v", gbm(), np.hstack([lang, xv]), y, idx)
+        report("x_inst + x_c + true vision facts", gbm(), np.hstack([xl, xc, vis]), y, idx)
+        report("true language + true vision facts", gbm(), np.hstack([lang, vis]), y, idx)
+        report("true language facts + x_v + true free square", gbm(), np.hstack([lang, xv, vis[:, [2]]]), y, idx)
+        if a.plane:
+            plane = {}
+            for line in open(a.plane):
+                cells = line.strip().split(",")
+                plane[cells[0]] = [float(v) for v in cells[1:]]
+            p = np.array([plane[i] for i in ids])
+            report(
+                "true language + plane features + metadata + kind",
+                gbm(),
+                np.hstack([lang, p, vis[:, [0, 1, 6, 7]]]),
+                y,
+                idx,
+            )
+
+
+if __name__ == "__main__":
+    main()
