@@ -22,7 +22,7 @@ import argparse
 import json
 
 import numpy as np
-from sklearn.ensemble import HistGradientBoostingClassifier
+from sklearn.ensemble import HistGradientBoostingClassifier, HistGradientBoostingRegressor
 from sklearn.linear_model import LogisticRegression
 from sklearn.neural_network import MLPClassifier
 from sklearn.preprocessing import StandardScaler
@@ -87,6 +87,8 @@ def main():
     ap.add_argument("--data")
     ap.add_argument("--plane")
     a = ap.parse_args()
+    if a.plane and not a.data:
+        ap.error("--plane needs --data (the true language facts and kind)")
     x, y, idx, ids = load(a.features)
     xs = StandardScaler().fit(x[idx["train"]]).transform(x)
     block = x.shape[1] // 3
@@ -122,6 +124,15 @@ def main():
                 cells = line.strip().split(",")
                 plane[cells[0]] = [float(v) for v in cells[1:]]
             p = np.array([plane[i] for i in ids])
+            # How well the features measure the free square, with the kind in view.
+            xk = np.hstack([p, vis[:, [0]]])
+            reg = HistGradientBoostingRegressor(random_state=1).fit(xk[idx["train"]], vis[idx["train"], 2])
+            t = vis[idx["test"], 2]
+            e = reg.predict(xk[idx["test"]]) - t
+            print(
+                f"free square from plane features + kind (regression, test): R^2 {1 - np.mean(e**2) / np.var(t):.3f},"
+                f" mean absolute error {100 * np.mean(np.abs(e)):.1f} cm"
+            )
             report(
                 "true language + plane features + metadata + kind",
                 gbm(),

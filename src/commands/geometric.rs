@@ -48,7 +48,10 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
             .samples
             .par_iter()
             .map(|r| {
-                let frame = ds.load_depth(r)?.to_metres();
+                let frame = ds
+                    .load_depth(r)
+                    .with_context(|| format!("sample {}", r.id))?
+                    .to_metres();
                 let f = plane_features(&frame, meta_of(r));
                 let values: Vec<String> = f.iter().map(|v| format!("{v:.4}")).collect();
                 Ok(format!("{},{}\n", r.id, values.join(",")))

@@ -30,7 +30,7 @@ pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
         pipeline::visual_inputs(&ds, &e.config).context("preprocessing the depth images")?;
     let f = pipeline::features(&pvdm, &e, &ds, &visual, splitting)?;
     if let Some(path) = &a.features_out {
-        write_features(path, &ds, &f, splitting)?;
+        write_features(path, &ds, &f)?;
     }
     let mut results = probe_features(&ds, &f.x, f.block, splitting);
     print!("{}", probe::table(&results));
@@ -63,7 +63,6 @@ fn write_features(
     path: &std::path::Path,
     ds: &Dataset,
     f: &mmcgan::model::gan::FeatureSet,
-    splitting: Splitting,
 ) -> anyhow::Result<()> {
     let with = |ext: &str| {
         let mut p = path.as_os_str().to_owned();
@@ -73,16 +72,15 @@ fn write_features(
     let bytes: Vec<u8> = f.x.iter().flat_map(|v| v.to_le_bytes()).collect();
     std::fs::write(with(".f32"), bytes)
         .with_context(|| format!("writing {}", with(".f32").display()))?;
-    let split_of = |s: Split| pipeline::indices(ds, splitting, s);
     let meta = serde_json::json!({
         "rows": ds.samples.len(),
         "columns": 3 * f.block,
         "block": f.block,
         "labels": f.y,
         "ids": ds.samples.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(),
-        "train": split_of(Split::Train),
-        "valid": split_of(Split::Valid),
-        "test": split_of(Split::Test),
+        "train": f.train,
+        "valid": f.valid,
+        "test": f.test,
     });
     std::fs::write(with(".json"), serde_json::to_string(&meta)?)
         .with_context(|| format!("writing {}", with(".json").display()))?;

@@ -114,6 +114,13 @@ impl FrozenExtractor {
                 h * w * c
             )));
         }
+        if self.fc4.outputs + input.meta.len() != self.fc5.inputs {
+            return Err(ModelError::BadInput(format!(
+                "{} metadata values, the extractor takes {}",
+                input.meta.len(),
+                self.fc5.inputs.saturating_sub(self.fc4.outputs)
+            )));
+        }
         let mut x = input.planes.clone();
         for d in &self.conv {
             // 2x2 stride-2 convolution, channels last; odd last rows/columns dropped.
@@ -163,13 +170,6 @@ impl FrozenExtractor {
         self.fc4.apply(&pooled, &mut f4);
         relu(&mut f4);
         f4.extend_from_slice(&input.meta);
-        if f4.len() != self.fc5.inputs {
-            return Err(ModelError::BadInput(format!(
-                "{} metadata values, the extractor takes {}",
-                input.meta.len(),
-                self.fc5.inputs - self.fc4.outputs
-            )));
-        }
         let mut f5 = vec![0.0f32; self.fc5.outputs];
         self.fc5.apply(&f4, &mut f5);
         for ((v, s), t) in f5.iter_mut().zip(&self.bn_scale).zip(&self.bn_shift) {

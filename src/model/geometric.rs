@@ -106,7 +106,8 @@ impl PlaneGrid {
         let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, h), 0.0, meta.camera_angle_rad);
         // The head is aimed at the area: its centre is where the optical axis meets the
         // target plane. A camera not looking down at the plane sees no free space on it.
-        if pose.forward.z >= -1e-3 || h <= target {
+        // Written so that NaN metadata also returns None.
+        if !(pose.forward.z < -1e-3 && h > target) {
             return None;
         }
         let t = (target - h) / pose.forward.z;
@@ -128,7 +129,7 @@ impl PlaneGrid {
                     pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z);
                 let rel = p.z - target;
                 let (cx, cy) = ((p.x - x0) / CELL_M, (p.y - y0) / CELL_M);
-                if cx < 0.0 || cy < 0.0 || cx >= nx as f64 || cy >= ny as f64 {
+                if !(cx >= 0.0 && cy >= 0.0 && cx < nx as f64 && cy < ny as f64) {
                     continue;
                 }
                 let i = cy as usize * nx + cx as usize;

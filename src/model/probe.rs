@@ -55,8 +55,9 @@ pub enum Target {
     /// The space needed is the object's, which the image does not show: x_v can know
     /// this only as far as the free square alone decides it.
     SpaceBand,
-    /// The free square's side alone, what the image shows: < 0.1, 0.1-0.2, 0.2-0.3,
-    /// >= 0.3 m (the catalogue's objects need 0.07 to 0.3 m).
+    /// The free square's side alone, what the image shows: < 0.15, 0.15-0.25,
+    /// 0.25-0.4, >= 0.4 m (the catalogue's objects need 0.15 to 0.33 m with the
+    /// rule's margins, and A1 and A2 ask 1.6 and 1.25 times that).
     FreeSquareBand,
 }
 
@@ -137,7 +138,7 @@ impl Target {
             }
             Target::FreeSquareBand => {
                 let x = r.facts.free_square_m;
-                [0.1, 0.2, 0.3].iter().filter(|b| x >= **b).count() as u32
+                [0.15, 0.25, 0.4].iter().filter(|b| x >= **b).count() as u32
             }
         }
     }
