@@ -58,7 +58,7 @@ fn bench(c: &mut Criterion) {
     // One epoch of CGAN training on 1070 random samples = 22 GAN steps of batch 50.
     let n = 1070;
     let data = FeatureSet {
-        block: 200,
+        layout: mmcgan::model::gan::Layout::equal(200),
         x: (0..n * 600).map(|_| rng.normal() as f32).collect(),
         y: (0..n).map(|i| (i % 4) as u32).collect(),
         train: (0..n).collect(),

@@ -50,7 +50,7 @@ fn areas37(dir: &std::path::Path) -> PathBuf {
         let a = &shipped.areas[i % shipped.areas.len()];
         let o = a.observation.as_ref().unwrap();
         text += &format!(
-            "[[area]]\nid = \"area-{i:02}\"\nfurniture = \"{}\"\ntarget_height = 0.72\n\
+            "[[area]]\nid = \"area-{i:02}\"\nfurniture = \"{}\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
              observation = {{ depth = {:?}, camera_height = {}, camera_angle = {} }}\n",
             a.furniture, o.depth, o.camera_height, o.camera_angle
         );
@@ -126,7 +126,13 @@ fn in_process() {
             target_height_m: 0.74,
             camera_angle_rad: -0.5 + f64::from(i) * 1e-4,
         };
-        core.predictor.area_feature(&m, meta).unwrap();
+        let map = mmcgan::model::geometric::AreaMap {
+            furniture: mmcgan::dataset::catalog::FurnitureKind::Desk,
+            size_m: [0.55, 0.5],
+            clearance_m: f64::INFINITY,
+            reach_depth_m: 0.3,
+        };
+        core.predictor.area_feature(&m, meta, Some(&map)).unwrap();
         v.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     report("capture: decode 640x480 16UC1", &mut vdecode);

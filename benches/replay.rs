@@ -22,7 +22,7 @@ fn main() {
     let areas = dir.path().join("areas.toml");
     std::fs::write(
         &areas,
-        "[[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\n\
+        "[[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\nsize = [0.45, 0.55]\nreach = 0.22\n\
          capture = { head_pan = 0.5, head_tilt = -0.515 }\n",
     )
     .unwrap();

@@ -258,6 +258,21 @@ pub struct TrainArgs {
     /// point, and the share of each observed). Off in the paper's configuration.
     #[arg(long)]
     pub plane_features: bool,
+    /// x_inst and x_c: append what linear heads on the sentence vectors read from them
+    /// (named furniture, I_Y / I_N, object and its expected size; context type and
+    /// furniture), fitted on the training split. Off in the paper's configuration.
+    #[arg(long)]
+    pub language_heads: bool,
+    /// With the language heads, x_inst and x_c are the heads' values alone (PV-DM's
+    /// vectors feed only the heads), so paraphrases the heads read alike answer alike.
+    #[arg(long)]
+    pub heads_only: bool,
+    /// x_v: append the area's map entry (furniture, extent, head room, reach depth) and
+    /// the free space measured inside the extent as the geometric baseline measures it;
+    /// the node then needs size, clearance and reach for each area. Off in the paper's
+    /// configuration.
+    #[arg(long)]
+    pub map_features: bool,
     /// What E is trained on: label (the paper) or vision (the rule's class without
     /// the sentences' furniture, from the training samples' recorded facts).
     #[arg(long, default_value = "label")]
@@ -303,6 +318,10 @@ pub struct GeometricArgs {
     /// the values of model::geometric::plane_features.
     #[arg(long)]
     pub plane_features_out: Option<PathBuf>,
+    /// Write a CSV of every sample: id, then the values of
+    /// model::geometric::map_features (the area's map entry and free space inside it).
+    #[arg(long)]
+    pub map_features_out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -389,6 +408,26 @@ pub struct PredictArgs {
     /// Head tilt, rad (negative looks down).
     #[arg(long, allow_hyphen_values = true)]
     pub camera_angle: f64,
+    /// The area's map entry, for models trained with --map-features: its furniture
+    /// (table, drawer, desk or shelf).
+    #[arg(long)]
+    pub furniture: Option<String>,
+    /// ... its extent along the view and across it, m (e.g. 0.45,0.53).
+    #[arg(long, value_delimiter = ',')]
+    pub area_size: Option<Vec<f64>>,
+    /// ... its free height above the surface, m (omit: open above).
+    #[arg(long)]
+    pub clearance: Option<f64>,
+    /// ... the distance of its centre beyond the furniture's front edge, m.
+    #[arg(long)]
+    pub reach: Option<f64>,
+    /// Without those flags the entry comes from this areas file: the area named by
+    /// --area, or else the one whose observation is --depth.
+    #[arg(long, default_value = "config/areas.toml")]
+    pub areas: PathBuf,
+    /// The area of --areas whose map entry to use.
+    #[arg(long)]
+    pub area: Option<String>,
     #[arg(long)]
     pub instruction: String,
     /// Context sentence; when empty, "The robot is holding the object." is used.

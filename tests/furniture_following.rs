@@ -16,6 +16,7 @@ use mmcgan::dataset::label::{Class, rule};
 use mmcgan::dataset::scene::sample_obstacles;
 use mmcgan::dataset::sensor::capture;
 use mmcgan::model::extractor::Meta;
+use mmcgan::model::geometric::AreaMap;
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
@@ -118,14 +119,13 @@ fn named_furniture_ranks_a_suitable_area_of_that_kind_first() {
     }
     println!("named kind ranked first: {first} of {asked}; misses: {misses:?}");
     assert!(asked >= 24, "too few kinds with a suitable area: {asked}");
-    // Issue 11 asks for 11 of 12; the shipped models reach 12 of 27 (README,
-    // "Sentences meet images"): a miss, reported there. What this guards is the
-    // floor above chance: an area drawn at random is of the named kind for about
-    // 0.28 of these instructions (2, 1, 2 and 1 of the six areas are tables, desks,
-    // shelves and drawers), and the earlier models, whose answer ignored the
-    // furniture named, ranked the named kind first for 3 of 12.
+    // Issue 11 asks for 11 of 12. The shipped models (language heads alone as the
+    // sentence blocks, the areas' map entries after x_v) rank the named kind first for
+    // 27 of 27; the earlier ones for 12 of 27 and, before the data set followed the
+    // paper's pairing, 3 of 12 (an area drawn at random is of the named kind for about
+    // 0.28 of these instructions).
     assert!(
-        first * 3 >= asked,
+        first * 12 >= asked * 11,
         "{first} of {asked} ranked the named kind first: {misses:?}"
     );
 }
@@ -158,9 +158,17 @@ fn a_clear_table_beats_the_same_table_cluttered() {
         let mut full = planned.scene.clone();
         let mut rng = Rng::for_stream(99, &[planned.index as u64]);
         full.obstacles = sample_obstacles(cat, &cat.areas[full.area], 16, full.layout, &mut rng);
+        let a = &cat.areas[planned.scene.area];
+        // The map entry as the data set's manifest records it.
+        let map = AreaMap {
+            furniture: a.kind,
+            size_m: [a.x1 - a.x0, a.y1 - a.y0],
+            clearance_m: a.clearance,
+            reach_depth_m: rec.facts.reach_depth_m,
+        };
         let feature = |scene| {
             let img = capture(cat, scene, &opts.sensor, 5);
-            p.area_feature(&img.to_metres(), meta).unwrap()
+            p.area_feature(&img.to_metres(), meta, Some(&map)).unwrap()
         };
         let (fc, ff) = (feature(&clear), feature(&full));
         let s = p

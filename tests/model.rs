@@ -440,17 +440,67 @@ fn the_improved_extractor_trains_and_answers() {
             "vision",
             "--pvdm-infer-epochs",
             "30",
+            "--language-heads",
+            "--map-features",
         ],
     );
     assert!(o.status.success(), "{}", text(&o));
     let m = manifest(&out);
+    // The heads are listed with their checksum and their test accuracies.
+    assert!(out.join("language_heads.safetensors").exists());
+    assert!(m["files"]["language_heads.safetensors"]["sha256"].is_string());
+    assert_eq!(
+        m["language_heads"]["test_accuracy"]
+            .as_array()
+            .expect("accuracies")
+            .len(),
+        5
+    );
     assert_eq!(m["extractor"]["config"]["height_plane"], true);
     assert_eq!(m["extractor"]["config"]["kind_head"], true);
     assert_eq!(m["extractor"]["config"]["space_head"], true);
     assert_eq!(m["extractor"]["training"]["target"], "vision");
     assert_eq!(m["pvdm"]["config"]["infer_epochs"], 30);
+    assert_eq!(m["map_features"], true);
+    // The model reads the area's map entry: without one (and a depth image that is no
+    // observation of the areas file) predict says what to give.
     let o = predict(&out, &a_depth_image(), &[]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--area-size"), "{}", text(&o));
+    let map = [
+        "--furniture",
+        "table",
+        "--area-size",
+        "0.45,0.5",
+        "--reach",
+        "0.2",
+    ];
+    let o = predict(&out, &a_depth_image(), &map);
     assert!(o.status.success(), "{}", text(&o));
+    let bad = [
+        "--furniture",
+        "table",
+        "--area-size",
+        "0.45,-0.5",
+        "--reach",
+        "0.2",
+    ];
+    let o = predict(&out, &a_depth_image(), &bad);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("size -0.5"), "{}", text(&o));
+    // Or from the areas file, by the area's id.
+    let o = predict(&out, &a_depth_image(), &["--area", "shelf-1/level-2"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value =
+        serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).expect("json");
+    assert_eq!(v["map"]["furniture"], "shelf");
+    assert!(
+        v["map"]["from"]
+            .as_str()
+            .expect("from")
+            .contains("shelf-1/level-2")
+    );
+    let o = predict(&out, &a_depth_image(), &map);
     let v: serde_json::Value =
         serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).expect("json");
     let p: f64 = ["A1", "A2", "A3", "A4"]
@@ -458,4 +508,17 @@ fn the_improved_extractor_trains_and_answers() {
         .map(|k| v["probabilities"][k].as_f64().expect("number"))
         .sum();
     assert!((p - 1.0).abs() < 1e-4, "{v}");
+    // A damaged heads file is refused by name, before any answer.
+    let heads = out.join("language_heads.safetensors");
+    let mut bytes = std::fs::read(&heads).expect("read");
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x55;
+    std::fs::write(&heads, bytes).expect("write");
+    let o = predict(&out, &a_depth_image(), &map);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("language_heads.safetensors"),
+        "{}",
+        text(&o)
+    );
 }

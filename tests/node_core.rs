@@ -150,11 +150,11 @@ fn live_config(dir: &Path) -> PathBuf {
     std::fs::write(
         &p,
         format!(
-            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\n\
+            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
              observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
-             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = \"estimate\"\n\
+             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = \"estimate\"\nsize = [0.45, 0.55]\nreach = 0.22\n\
              capture = {{ head_pan = 0.5, head_tilt = -0.515294 }}\n\
-             [[area]]\nid = \"live-shelf\"\nfurniture = \"shelf\"\ntarget_height = 1.45\n\
+             [[area]]\nid = \"live-shelf\"\nfurniture = \"shelf\"\ntarget_height = 1.45\nsize = [0.33, 0.9]\nclearance = 0.38\nreach = 0.17\n\
              capture = {{ head_pan = -0.8, head_tilt = 0.195 }}\n"
         ),
     )
@@ -344,6 +344,33 @@ fn an_areas_file_with_nothing_valid() {
 }
 
 #[test]
+fn an_area_without_its_map_entry_stops_start_up_by_name() {
+    // The shipped models read the area's map entry; an area without size and reach
+    // cannot be scored, and start-up says which and what to add.
+    let dir = tempfile::tempdir().unwrap();
+    let obs = root().join("config/observations/table-1-near-left.png");
+    let p = dir.path().join("areas.toml");
+    std::fs::write(
+        &p,
+        format!(
+            "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.53]\nreach = 0.22\n\
+             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
+             [[area]]\nid = \"bare\"\nfurniture = \"table\"\ntarget_height = 0.74\n\
+             capture = {{ head_pan = 0.5, head_tilt = -0.5 }}\n"
+        ),
+    )
+    .unwrap();
+    let predictor = Predictor::load(&root().join("models")).unwrap();
+    assert!(predictor.needs_map());
+    let f = AreasFile::load(&p).unwrap();
+    let err = Core::new(predictor, p.clone(), f, Settings::default()).unwrap_err();
+    assert!(
+        err.contains("area[1] (bare)") && err.contains("size") && err.contains("reach"),
+        "{err}"
+    );
+}
+
+#[test]
 fn markers_for_areas_with_a_pose() {
     use mmcgan::ros::msgs::Marker;
     let dir = tempfile::tempdir().unwrap();
@@ -352,10 +379,10 @@ fn markers_for_areas_with_a_pose() {
     std::fs::write(
         &p,
         format!(
-            "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.72\n\
+            "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
              observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
              pose = {{ x = 1.0, y = 2.0, z = 0.72 }}\n\
-             [[area]]\nid = \"live\"\nfurniture = \"desk\"\ntarget_height = 0.74\n\
+             [[area]]\nid = \"live\"\nfurniture = \"desk\"\ntarget_height = 0.74\nsize = [0.45, 0.55]\nreach = 0.22\n\
              capture = {{ head_pan = 0.5, head_tilt = -0.5 }}\npose = {{ frame = \"odom\", x = 0.0, y = 1.0, z = 0.74 }}\n"
         ),
     )

@@ -16,9 +16,9 @@ fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
     std::fs::write(
         &areas,
         format!(
-            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\n\
+            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
              observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
-             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\n\
+             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\nsize = [0.45, 0.55]\nreach = 0.22\n\
              capture = {{ head_pan = 0.5, head_tilt = -0.515 }}\n"
         ),
     )

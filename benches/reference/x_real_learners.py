@@ -35,7 +35,9 @@ def load(path):
     meta = json.load(open(path + ".json"))
     x = np.fromfile(path + ".f32", dtype="<f4").reshape(meta["rows"], meta["columns"])
     idx = {k: np.array(meta[k]) for k in ("train", "valid", "test")}
-    return x, np.array(meta["labels"]), idx, meta["ids"]
+    # Block widths: three equal blocks unless the model has language heads.
+    layout = meta.get("layout", [meta["columns"] // 3] * 3)
+    return x, np.array(meta["labels"]), idx, meta["ids"], layout
 
 
 def language_facts(r):
@@ -89,9 +91,9 @@ def main():
     a = ap.parse_args()
     if a.plane and not a.data:
         ap.error("--plane needs --data (the true language facts and kind)")
-    x, y, idx, ids = load(a.features)
+    x, y, idx, ids, layout = load(a.features)
     xs = StandardScaler().fit(x[idx["train"]]).transform(x)
-    block = x.shape[1] // 3
+    i_end, c_end = layout[0], layout[0] + layout[1]
     print(f"{a.features}: {len(idx['train'])} train, {len(idx['valid'])} valid, {len(idx['test'])} test")
     report("x_real, logistic regression", LogisticRegression(max_iter=2000, C=0.1), xs, y, idx)
     report("x_real, gradient boosting", gbm(), xs, y, idx)
@@ -113,7 +115,7 @@ def main():
         rows = [recs[i] for i in ids]
         lang = np.array([language_facts(r) for r in rows])
         vis = np.array([vision_facts(r) for r in rows])
-        xl, xc, xv = xs[:, :block], xs[:, block : 2 * block], xs[:, 2 * block :]
+        xl, xc, xv = xs[:, :i_end], xs[:, i_end:c_end], xs[:, c_end:]
         report("true language facts + x_v", gbm(), np.hstack([lang, xv]), y, idx)
         report("x_inst + x_c + true vision facts", gbm(), np.hstack([xl, xc, vis]), y, idx)
         report("true language + true vision facts", gbm(), np.hstack([lang, vis]), y, idx)

@@ -14,6 +14,10 @@ for pair in s000040:table-1-near-left s000037:desk-3-left s000008:shelf-1-level-
 done
 grep -E '"id":"(s000040|s000037|s000008|s000015|s000002|s000021)"' "$tmp/set/samples.jsonl" \
   | python3 -c 'import json,sys
+# The map entry (size, clearance, reach) comes from the manifest and the sample facts.
+areas = {a["id"]: a for a in json.load(open(sys.argv[1]))["areas"]}
 for l in sys.stdin:
     d = json.loads(l)
-    print(d["id"], d["area_id"], d["furniture"], d["target_height_m"], d["camera_height_m"], d["camera_tilt_rad"])'
+    a = areas[d["area_id"]]
+    print(d["id"], d["area_id"], d["furniture"], d["target_height_m"], d["camera_height_m"], d["camera_tilt_rad"],
+          "size", a["size_m"], "clearance", a["clearance_m"], "reach", d["facts"]["reach_depth_m"])' "$tmp/set/manifest.json"

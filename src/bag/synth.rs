@@ -30,6 +30,7 @@ use crate::dataset::language;
 use crate::dataset::scene::Scene;
 use crate::dataset::sensor::capture;
 use crate::geometry::hsr;
+use crate::model::geometric::AreaMap;
 use crate::rng::{Rng, derive_seed};
 use crate::ros::dds::{COMMANDS, SENSOR};
 use crate::ros::msgs::{Float64, Header, Image, JointState, time_from_secs};
@@ -108,6 +109,7 @@ pub struct Expected {
 struct Stop {
     id: String,
     kind: FurnitureKind,
+    map: AreaMap,
     height: f64,
     scene: Scene,
     pan: f64,
@@ -240,6 +242,7 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
         stops.push(Stop {
             id: area.id.clone(),
             kind: area.kind,
+            map: AreaMap::of_catalog(area),
             height: area.height,
             // The areas stand around the robot 0.8 rad apart, within the pan range.
             pan: (1.2 - 0.8 * j as f64 + scene.robot.head_pan)
@@ -455,10 +458,18 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
     );
     for s in &stops {
         toml += &format!(
-            "\n[[area]]\nid = {:?}\nfurniture = {:?}\ntarget_height = {:.6}\ncapture = {{ head_pan = {:.6}, head_tilt = {:.6} }}\n",
+            "\n[[area]]\nid = {:?}\nfurniture = {:?}\ntarget_height = {:.6}\nsize = [{:.6}, {:.6}]\n{}reach = {:.6}\ncapture = {{ head_pan = {:.6}, head_tilt = {:.6} }}\n",
             s.id,
             s.kind.name(),
             s.height,
+            s.map.size_m[0],
+            s.map.size_m[1],
+            if s.map.clearance_m.is_finite() {
+                format!("clearance = {:.6}\n", s.map.clearance_m)
+            } else {
+                String::new()
+            },
+            s.map.reach_depth_m,
             s.pan,
             s.scene.robot.head_tilt
         );

@@ -24,7 +24,21 @@ pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
     let splitting = Splitting::parse(&want.splitting)
         .with_context(|| format!("the manifest's splitting {:?} is unknown", want.splitting))?;
     let visual = pipeline::visual_inputs(&ds, &p.extractor.config)?;
-    let f = pipeline::features(&p.pvdm, &p.extractor, &ds, &visual, splitting)?;
+    let sv = pipeline::sentence_vectors(&p.pvdm, &ds);
+    let maps = if p.needs_map() {
+        Some(pipeline::map_rows(&ds)?)
+    } else {
+        None
+    };
+    let f = pipeline::features(
+        &sv,
+        p.heads.as_ref(),
+        maps.as_deref(),
+        &p.extractor,
+        &ds,
+        &visual,
+        splitting,
+    )?;
     let c = calibrate_into(&a.models, &p.discriminator, &f)?;
     let mut manifest = p.manifest.clone();
     manifest.calibration = Some(c);

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use crate::cli::GeometricArgs;
 use mmcgan::dataset::format::{Dataset, Split};
-use mmcgan::model::geometric::{AreaMap, classify, plane_features};
+use mmcgan::model::geometric::{classify, map_features, plane_features};
 use mmcgan::model::pipeline::{self, Splitting, meta_of};
 
 /// Accuracy of the baseline on one split.
@@ -63,6 +63,27 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
         }
         std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
     }
+    if let Some(path) = &a.map_features_out {
+        let rows: Vec<anyhow::Result<String>> = ds
+            .samples
+            .par_iter()
+            .map(|r| {
+                let map = pipeline::area_map(&ds, r)?;
+                let frame = ds
+                    .load_depth(r)
+                    .with_context(|| format!("sample {}", r.id))?
+                    .to_metres();
+                let f = map_features(&frame, meta_of(r), &map);
+                let values: Vec<String> = f.iter().map(|v| format!("{v:.4}")).collect();
+                Ok(format!("{},{}\n", r.id, values.join(",")))
+            })
+            .collect();
+        let mut csv = String::new();
+        for row in rows {
+            csv.push_str(&row?);
+        }
+        std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
+    }
     Ok(())
 }
 
@@ -75,20 +96,7 @@ pub fn evaluate(ds: &Dataset, splitting: Splitting) -> anyhow::Result<Vec<SplitR
             .par_iter()
             .map(|&i| {
                 let r = &ds.samples[i];
-                let area = ds
-                    .manifest
-                    .areas
-                    .iter()
-                    .find(|x| x.id == r.area_id)
-                    .with_context(|| {
-                        format!("sample {}: area {} not in the manifest", r.id, r.area_id)
-                    })?;
-                let map = AreaMap {
-                    furniture: r.furniture,
-                    size_m: area.size_m,
-                    clearance_m: area.clearance_m.unwrap_or(f64::INFINITY),
-                    reach_depth_m: r.facts.reach_depth_m,
-                };
+                let map = pipeline::area_map(ds, r)?;
                 let frame = ds.load_depth(r)?.to_metres();
                 let v = classify(&frame, meta_of(r), &map, &r.instruction, &r.context);
                 Ok((r.label.index(), v.class.index()))

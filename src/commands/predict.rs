@@ -1,11 +1,14 @@
 //! `mmcgan predict`: one observation, one instruction, the four probabilities as JSON.
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 
 use crate::cli::PredictArgs;
+use mmcgan::dataset::catalog::FurnitureKind;
 use mmcgan::depth::DepthImage;
 use mmcgan::model::extractor::Meta;
+use mmcgan::model::geometric::AreaMap;
 use mmcgan::model::predictor::Predictor;
+use mmcgan::node::config::AreasFile;
 
 pub fn run(a: PredictArgs) -> anyhow::Result<()> {
     let p = Predictor::load(&a.models)
@@ -18,8 +21,74 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
         target_height_m: a.target_height,
         camera_angle_rad: a.camera_angle,
     };
+    let map = match (&a.furniture, &a.area_size, a.reach) {
+        (None, None, None) if a.clearance.is_none() => None,
+        (Some(_), Some(size), Some(_)) if size.len() != 2 => {
+            bail!("--area-size takes two extents, along and across the view (e.g. 0.45,0.53)")
+        }
+        (Some(f), Some(size), Some(reach)) => {
+            let furniture = FurnitureKind::ALL
+                .into_iter()
+                .find(|k| k.name().eq_ignore_ascii_case(f.trim()))
+                .with_context(|| format!("--furniture {f:?}: one of table, drawer, desk, shelf"))?;
+            Some(AreaMap {
+                furniture,
+                size_m: [size[0], size[1]],
+                clearance_m: a.clearance.unwrap_or(f64::INFINITY),
+                reach_depth_m: reach,
+            })
+        }
+        _ => bail!(
+            "the area's map entry needs --furniture, --area-size and --reach together (--clearance optional)"
+        ),
+    };
+    // A model that reads the map takes the entry from the flags, or else from the areas
+    // file: the area named by --area, or the one whose observation is this depth image.
+    let mut map_source = map.as_ref().map(|_| "command line".to_string());
+    let map = match map {
+        Some(m) => Some(m),
+        None if p.needs_map() || a.area.is_some() => {
+            let file = AreasFile::load(&a.areas).with_context(|| {
+                format!(
+                    "reading the areas file {} for the area's map entry",
+                    a.areas.display()
+                )
+            })?;
+            let depth = std::fs::canonicalize(&a.depth).ok();
+            let found = file.areas.iter().find(|x| match &a.area {
+                Some(id) => &x.id == id,
+                None => {
+                    depth.is_some()
+                        && x.observation
+                            .as_ref()
+                            .and_then(|o| std::fs::canonicalize(&o.depth).ok())
+                            == depth
+                }
+            });
+            let Some(spec) = found else {
+                bail!(
+                    "the models in {} read the area's map entry: give --furniture, --area-size and --reach, or --area naming an area of {}{}",
+                    a.models.display(),
+                    a.areas.display(),
+                    a.area
+                        .as_ref()
+                        .map_or(String::new(), |id| format!(" (it has no area {id:?})"))
+                );
+            };
+            let m = spec.map().with_context(|| {
+                format!(
+                    "area {} of {} has no map entry: it needs size, reach and a furniture of table, drawer, desk or shelf",
+                    spec.id,
+                    a.areas.display()
+                )
+            })?;
+            map_source = Some(format!("{} area {}", a.areas.display(), spec.id));
+            Some(m)
+        }
+        None => None,
+    };
     let area = p
-        .area_feature(&img.to_metres(), meta)
+        .area_feature(&img.to_metres(), meta, map.as_ref())
         .with_context(|| format!("extracting x_v from {}", a.depth.display()))?;
     let s = p.score(&a.instruction, &a.context, &[&area])?;
     let probs = s.probs[0];
@@ -34,7 +103,16 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
         "extractor_probabilities": area.extractor_probs,
         "instruction": s.instruction,
         "context": s.context,
+        "language_heads": s.language,
         "meta": meta,
+        "map": map.as_ref().map(|m| serde_json::json!({
+            "furniture": m.furniture.name(),
+            "size_m": m.size_m,
+            "clearance_m": m.clearance_m.is_finite().then_some(m.clearance_m),
+            "reach_m": m.reach_depth_m,
+            "from": map_source,
+            "used": p.needs_map(),
+        })),
         "models": p.dir.display().to_string(),
     });
     println!("{}", serde_json::to_string_pretty(&out)?);

@@ -5,8 +5,9 @@ use anyhow::Context;
 use crate::cli::ProbeArgs;
 use mmcgan::dataset::format::{Dataset, Split};
 use mmcgan::model::extractor::Extractor;
+use mmcgan::model::heads::LanguageHeads;
 use mmcgan::model::pipeline::{self, Splitting};
-use mmcgan::model::predictor::{EXTRACTOR_FILE, PVDM_FILE};
+use mmcgan::model::predictor::{EXTRACTOR_FILE, HEADS_FILE, ModelManifest, PVDM_FILE};
 use mmcgan::model::probe::{self, Block, Target};
 use mmcgan::text::pvdm::Pvdm;
 
@@ -28,11 +29,35 @@ pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
     let e = Extractor::load(&e_path).with_context(|| format!("loading {}", e_path.display()))?;
     let visual =
         pipeline::visual_inputs(&ds, &e.config).context("preprocessing the depth images")?;
-    let f = pipeline::features(&pvdm, &e, &ds, &visual, splitting)?;
+    let sv = pipeline::sentence_vectors(&pvdm, &ds);
+    // x_real as D of these models takes it: with their language heads when they have
+    // them (the probes below read only the raw vectors of each block).
+    let manifest = ModelManifest::read(&a.models).ok();
+    let heads = match &manifest {
+        Some(m) if m.language_heads.is_some() => Some(
+            LanguageHeads::load(&a.models.join(HEADS_FILE))
+                .with_context(|| format!("loading the language heads of {}", a.models.display()))?,
+        ),
+        _ => None,
+    };
+    let maps = if manifest.as_ref().is_some_and(|m| m.map_features) {
+        Some(pipeline::map_rows(&ds)?)
+    } else {
+        None
+    };
+    let f = pipeline::features(
+        &sv,
+        heads.as_ref(),
+        maps.as_deref(),
+        &e,
+        &ds,
+        &visual,
+        splitting,
+    )?;
     if let Some(path) = &a.features_out {
-        write_features(path, &ds, &f)?;
+        write_features(path, &ds, &f, sv.dim)?;
     }
-    let mut results = probe_features(&ds, &f.x, f.block, splitting);
+    let mut results = probe_features(&ds, &f.x, f.layout, sv.dim, splitting);
     print!("{}", probe::table(&results));
     if let Some(path) = &a.real {
         let real = mmcgan::text::real::read_alfred(path)
@@ -63,6 +88,7 @@ fn write_features(
     path: &std::path::Path,
     ds: &Dataset,
     f: &mmcgan::model::gan::FeatureSet,
+    sv_dim: usize,
 ) -> anyhow::Result<()> {
     let with = |ext: &str| {
         let mut p = path.as_os_str().to_owned();
@@ -74,8 +100,9 @@ fn write_features(
         .with_context(|| format!("writing {}", with(".f32").display()))?;
     let meta = serde_json::json!({
         "rows": ds.samples.len(),
-        "columns": 3 * f.block,
-        "block": f.block,
+        "columns": f.layout.width(),
+        "layout": [f.layout.instruction, f.layout.context, f.layout.visual],
+        "block": sv_dim,
         "labels": f.y,
         "ids": ds.samples.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(),
         "train": f.train,
@@ -139,11 +166,13 @@ pub fn real_probe(pvdm: &Pvdm, real: &mmcgan::text::real::RealSentences) -> Real
     }
 }
 
-/// Every probe of [`Target::ALL`] over x_real rows `[x_inst, x_c, x_v]` of `block`
-/// dimensions each.
+/// Every probe of [`Target::ALL`] over x_real rows `[x_inst, x_c, x_v]` laid out as
+/// `layout`, each probe on the first `block` values of its block (the raw PV-DM or E
+/// vector, not what the language heads add).
 pub fn probe_features(
     ds: &Dataset,
     x: &[f32],
+    layout: mmcgan::model::gan::Layout,
     block: usize,
     splitting: Splitting,
 ) -> Vec<probe::ProbeResult> {
@@ -154,11 +183,11 @@ pub fn probe_features(
         .map(|&(b, t)| {
             let offset = match b {
                 Block::Instruction => 0,
-                Block::Context => block,
-                Block::Visual => 2 * block,
+                Block::Context => layout.instruction,
+                Block::Visual => layout.instruction + layout.context,
             };
             let part: Vec<f32> = x
-                .chunks_exact(3 * block)
+                .chunks_exact(layout.width())
                 .flat_map(|row| row[offset..offset + block].iter().copied())
                 .collect();
             probe::run_probe(b, t, &ds.samples, &part, block, &train, &test)

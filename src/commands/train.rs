@@ -17,11 +17,12 @@ use mmcgan::model::extractor::{
 use mmcgan::model::gan::{
     self, FeatureSet, GanTraining, Inputs, Method, TrialResult, TrialSpec, train_trial,
 };
+use mmcgan::model::heads::LanguageHeads;
 use mmcgan::model::pipeline::{self, Splitting};
 use mmcgan::model::predictor::{
-    DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, ExtractorPart, MANIFEST,
-    MANIFEST_VERSION, ModelManifest, PVDM_FILE, PvdmPart, RealCorpusRef, TrainingRecord,
-    sha256_file,
+    DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, ExtractorPart, HEADS_FILE,
+    HeadsPart, MANIFEST, MANIFEST_VERSION, ModelManifest, PVDM_FILE, PvdmPart, RealCorpusRef,
+    TrainingRecord, sha256_file,
 };
 use mmcgan::rng::derive_seed;
 use mmcgan::text::pvdm::{Pvdm, PvdmConfig};
@@ -105,6 +106,12 @@ pub struct Variant {
     pub extractor_target: ExtractorTarget,
     /// PV-DM inference passes (gensim's default is 10).
     pub infer_epochs: usize,
+    /// Linear heads on the sentence vectors whose probabilities join x_inst and x_c.
+    pub language_heads: bool,
+    /// The sentence blocks are the heads' values alone.
+    pub heads_only: bool,
+    /// The area's map entry and the free space inside its extent, after x_v.
+    pub map_features: bool,
 }
 
 impl Variant {
@@ -117,6 +124,9 @@ impl Variant {
             plane_features: false,
             extractor_target: ExtractorTarget::Label,
             infer_epochs: PvdmConfig::paper().infer_epochs,
+            language_heads: false,
+            heads_only: false,
+            map_features: false,
         }
     }
 }
@@ -159,6 +169,10 @@ pub struct Front {
     pub extractor: Extractor,
     pub extractor_part: ExtractorPart,
     pub extractor_history: Option<extractor::ExtractorHistory>,
+    /// The language heads (fitted on this splitting's training split) when used.
+    pub heads: Option<(LanguageHeads, HeadsPart)>,
+    /// Whether x_v ends with the areas' map features.
+    pub map_features: bool,
     pub features: FeatureSet,
 }
 
@@ -356,13 +370,53 @@ pub fn front(
             (e, part, Some(h))
         }
     };
-    let features = pipeline::features(&pvdm, &e, ds, &visual, splitting)?;
+    let sv = pipeline::sentence_vectors(&pvdm, ds);
+    // Fitted on the splitting's own training split even when reusing a model that has
+    // them: the unseen-areas split must not read sentences of its test areas.
+    let reused_heads = reused.as_ref().and_then(|(_, m)| m.language_heads.as_ref());
+    let heads_only = variant.heads_only || reused_heads.is_some_and(|h| !h.config.keep_vectors);
+    let heads = if variant.language_heads || heads_only || reused_heads.is_some() {
+        let h = pipeline::fit_heads(&sv, ds, splitting, !heads_only)
+            .context("fitting the language heads")?;
+        let test_accuracy = h.accuracy((&sv.instruction, &sv.context), &ds.samples, &te);
+        if !quiet {
+            let list: Vec<String> = test_accuracy
+                .iter()
+                .map(|(n, a)| format!("{n} {:.1} %", 100.0 * a))
+                .collect();
+            eprintln!("language heads (test): {}", list.join(", "));
+        }
+        let part = HeadsPart {
+            config: h.config,
+            test_accuracy,
+        };
+        Some((h, part))
+    } else {
+        None
+    };
+    let map_features = variant.map_features || reused.as_ref().is_some_and(|(_, m)| m.map_features);
+    let maps = if map_features {
+        Some(pipeline::map_rows(ds).context("measuring the areas' map features")?)
+    } else {
+        None
+    };
+    let features = pipeline::features(
+        &sv,
+        heads.as_ref().map(|h| &h.0),
+        maps.as_deref(),
+        &e,
+        ds,
+        &visual,
+        splitting,
+    )?;
     Ok(Front {
         pvdm,
         pvdm_part,
         extractor: e,
         extractor_part: part,
         extractor_history: history,
+        heads,
+        map_features,
         features,
     })
 }
@@ -427,6 +481,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
                 )
             })?,
             infer_epochs: a.pvdm_infer_epochs,
+            language_heads: a.language_heads,
+            heads_only: a.heads_only,
+            map_features: a.map_features,
         },
         a.quiet,
     )?;
@@ -467,8 +524,20 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     f.pvdm.save(&a.out.join(PVDM_FILE))?;
     f.extractor.save(&a.out.join(EXTRACTOR_FILE))?;
     d.save(&a.out.join(DISCRIMINATOR_FILE))?;
+    let stale = a.out.join(HEADS_FILE);
+    if let Some((h, _)) = &f.heads {
+        h.save(&stale)?;
+    } else if stale.exists() {
+        // A --force over a model that had heads must not leave them beside one that
+        // has none.
+        std::fs::remove_file(&stale).with_context(|| format!("removing {}", stale.display()))?;
+    }
     let mut files = std::collections::BTreeMap::new();
-    for name in [PVDM_FILE, EXTRACTOR_FILE, DISCRIMINATOR_FILE] {
+    let heads_file = f.heads.as_ref().map(|_| HEADS_FILE);
+    for name in [PVDM_FILE, EXTRACTOR_FILE, DISCRIMINATOR_FILE]
+        .into_iter()
+        .chain(heads_file)
+    {
         files.insert(name.to_string(), sha256_file(&a.out.join(name))?);
     }
     let m = &ds.manifest;
@@ -503,6 +572,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             parameters: d.params.count(),
         },
         calibration: Some(calibration),
+        language_heads: f.heads.as_ref().map(|h| h.1.clone()),
+        map_features: f.map_features,
         files,
     };
     let path = a.out.join(MANIFEST);

@@ -92,18 +92,23 @@ impl Inputs {
             .find(|i| i.name().eq_ignore_ascii_case(s))
     }
 
-    /// The columns of x_real, given the block size (200); every choice is one run.
-    pub fn range(self, block: usize) -> std::ops::Range<usize> {
+    /// The columns of x_real, given its layout; every choice is one run.
+    pub fn range(self, layout: Layout) -> std::ops::Range<usize> {
+        let Layout {
+            instruction: i,
+            context: c,
+            visual: v,
+        } = layout;
         match self {
-            Inputs::I => 0..block,
-            Inputs::IC => 0..2 * block,
-            Inputs::V => 2 * block..3 * block,
-            Inputs::ICV => 0..3 * block,
+            Inputs::I => 0..i,
+            Inputs::IC => 0..i + c,
+            Inputs::V => i + c..i + c + v,
+            Inputs::ICV => 0..i + c + v,
         }
     }
 
-    pub fn dim(self, block: usize) -> usize {
-        self.range(block).len()
+    pub fn dim(self, layout: Layout) -> usize {
+        self.range(layout).len()
     }
 }
 
@@ -338,12 +343,36 @@ impl GanTraining {
     }
 }
 
+/// Widths of x_real's three blocks [x_inst, x_c, x_v]: 200 each in the paper; the
+/// sentence blocks grow by what the language heads add (`model::heads`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Layout {
+    pub instruction: usize,
+    pub context: usize,
+    pub visual: usize,
+}
+
+impl Layout {
+    /// Three blocks of `block` each (the paper's).
+    pub fn equal(block: usize) -> Self {
+        Self {
+            instruction: block,
+            context: block,
+            visual: block,
+        }
+    }
+
+    /// Columns of a whole row.
+    pub fn width(self) -> usize {
+        self.instruction + self.context + self.visual
+    }
+}
+
 /// x_real of every sample with labels and split membership.
 #[derive(Debug, Clone)]
 pub struct FeatureSet {
-    /// Dimension of each of the three blocks (200).
-    pub block: usize,
-    /// n x 3 block, row-major, unscaled.
+    pub layout: Layout,
+    /// n x layout.width(), row-major, unscaled.
     pub x: Vec<f32>,
     pub y: Vec<u32>,
     pub train: Vec<usize>,
@@ -370,26 +399,26 @@ impl FeatureSet {
     }
 
     fn rows(&self, idx: &[usize], inputs: Inputs) -> Result<Tensor, ModelError> {
-        let w = 3 * self.block;
-        let r = inputs.range(self.block);
+        let w = self.layout.width();
+        let r = inputs.range(self.layout);
         let mut out = Vec::with_capacity(idx.len() * r.len());
         for &i in idx {
             out.extend_from_slice(&self.x[i * w..(i + 1) * w][r.clone()]);
         }
         Ok(Tensor::from_vec(
             out,
-            (idx.len(), inputs.dim(self.block)),
+            (idx.len(), inputs.dim(self.layout)),
             &Device::Cpu,
         )?)
     }
 
     /// Per-column 1 / max |x| over the training rows (1 for all-zero columns).
     pub fn input_scale(&self, inputs: Inputs) -> Vec<f32> {
-        let w = 3 * self.block;
-        let mut m = vec![0.0f32; inputs.dim(self.block)];
+        let w = self.layout.width();
+        let mut m = vec![0.0f32; inputs.dim(self.layout)];
         for &i in &self.train {
             let row = &self.x[i * w..(i + 1) * w];
-            for (k, &v) in row[inputs.range(self.block)].iter().enumerate() {
+            for (k, &v) in row[inputs.range(self.layout)].iter().enumerate() {
                 m[k] = m[k].max(v.abs());
             }
         }
@@ -458,7 +487,7 @@ pub fn train_trial(
     let hidden = structure_hidden(spec.structure).ok_or_else(|| {
         ModelError::BadInput(format!("no D structure ({}); 1 to 5 exist", spec.structure))
     })?;
-    let dim = spec.inputs.dim(data.block);
+    let dim = spec.inputs.dim(data.layout);
     let d = Discriminator::new(
         DiscriminatorConfig {
             inputs: spec.inputs,
@@ -695,7 +724,7 @@ mod tests {
         }
         let idx: Vec<usize> = (0..n).collect();
         FeatureSet {
-            block,
+            layout: Layout::equal(block),
             x,
             y,
             train: idx[..n * 6 / 10].to_vec(),

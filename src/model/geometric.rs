@@ -35,6 +35,20 @@ pub struct AreaMap {
     pub reach_depth_m: f64,
 }
 
+impl AreaMap {
+    /// The map entry of a catalogue area, as the data set's manifest and records state
+    /// it (the reach is the area's centre beyond the furniture's front edge).
+    pub fn of_catalog(a: &crate::dataset::catalog::Area) -> Self {
+        let (d, w) = a.size();
+        Self {
+            furniture: a.kind,
+            size_m: [d, w],
+            clearance_m: a.clearance,
+            reach_depth_m: a.centre().0,
+        }
+    }
+}
+
 /// The baseline's estimate and class.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeometricVerdict {
@@ -228,6 +242,48 @@ pub fn plane_features(frame: &Metres, meta: Meta) -> [f32; PLANE_FEATURES] {
         out[3 * i] = (open / scale).min(1.0) as f32;
         out[3 * i + 1] = (seen / scale).min(1.0) as f32;
         out[3 * i + 2] = visible as f32;
+    }
+    out
+}
+
+/// Values of [`map_features`].
+pub const MAP_FEATURES: usize = 12;
+/// Extents, head room and reach are divided by this in [`map_features`] (m): the
+/// largest area of the catalogue is under a metre, and D standardises its inputs anyway.
+const MAP_SCALE_M: f64 = 1.0;
+
+/// What the robot's map says of an area and what the depth frame shows inside the
+/// area's own extent there: the furniture kind (one-hot, [`FurnitureKind::ALL`] order),
+/// the extent along and across the view, the head room (clamped to 1 m; open above
+/// reads 1) and whether it is open above, the reach depth beyond the front edge, and,
+/// measured as the geometric baseline measures it, the largest free square counting
+/// unseen cells free and counting them occupied (side /
+/// [`crate::model::extractor::SPACE_HEAD_MAX_M`], clamped to 1) and the share of the
+/// area observed. The map-free [`plane_features`] cannot know where an area ends on a
+/// longer board; the map can, and the node's area list states it.
+pub fn map_features(frame: &Metres, meta: Meta, map: &AreaMap) -> [f32; MAP_FEATURES] {
+    let mut out = [0.0f32; MAP_FEATURES];
+    for (i, k) in FurnitureKind::ALL.iter().enumerate() {
+        out[i] = f32::from(u8::from(*k == map.furniture));
+    }
+    out[4] = (map.size_m[0] / MAP_SCALE_M) as f32;
+    out[5] = (map.size_m[1] / MAP_SCALE_M) as f32;
+    let open = !map.clearance_m.is_finite();
+    out[6] = if open {
+        1.0
+    } else {
+        (map.clearance_m / MAP_SCALE_M).clamp(0.0, 1.0) as f32
+    };
+    out[7] = f32::from(u8::from(open));
+    out[8] = (map.reach_depth_m / MAP_SCALE_M) as f32;
+    let top = OBSTACLE_TOP_M.min(map.clearance_m);
+    if let Some(grid) = PlaneGrid::build(frame, meta, map.size_m, top) {
+        let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
+        let (open_side, visible) = grid.free_square(map.size_m, false);
+        let (seen_side, _) = grid.free_square(map.size_m, true);
+        out[9] = (open_side / scale).min(1.0) as f32;
+        out[10] = (seen_side / scale).min(1.0) as f32;
+        out[11] = visible as f32;
     }
     out
 }

@@ -6,6 +6,7 @@ pub mod extractor;
 pub mod frozen;
 pub mod gan;
 pub mod geometric;
+pub mod heads;
 pub mod layers;
 pub mod params;
 pub mod pipeline;

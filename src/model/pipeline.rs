@@ -5,7 +5,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::extractor::{Extractor, ExtractorConfig, Meta, VisualInput};
-use super::gan::FeatureSet;
+use super::gan::{FeatureSet, Layout};
+use super::geometric::{AreaMap, MAP_FEATURES, map_features};
+use super::heads::LanguageHeads;
 use crate::dataset::format::{Dataset, SampleRecord, Split};
 use crate::dataset::language;
 use crate::error::ModelError;
@@ -66,6 +68,29 @@ pub fn meta_of(rec: &SampleRecord) -> Meta {
     }
 }
 
+/// What the map knows of the area a sample shows, from the data set's manifest (the
+/// extent and head room) and the sample's record (the kind and reach depth, constant
+/// per area).
+pub fn area_map(ds: &Dataset, rec: &SampleRecord) -> Result<AreaMap, ModelError> {
+    let area = ds
+        .manifest
+        .areas
+        .iter()
+        .find(|x| x.id == rec.area_id)
+        .ok_or_else(|| {
+            ModelError::BadInput(format!(
+                "sample {}: area {} not in the manifest",
+                rec.id, rec.area_id
+            ))
+        })?;
+    Ok(AreaMap {
+        furniture: rec.furniture,
+        size_m: area.size_m,
+        clearance_m: area.clearance_m.unwrap_or(f64::INFINITY),
+        reach_depth_m: rec.facts.reach_depth_m,
+    })
+}
+
 /// Every sample's depth frame read and preprocessed (in parallel), in record order.
 pub fn visual_inputs(
     ds: &Dataset,
@@ -96,23 +121,18 @@ pub fn indices(ds: &Dataset, splitting: Splitting, split: Split) -> Vec<usize> {
         .collect()
 }
 
-/// x_real of every sample.
-pub fn features(
-    pvdm: &Pvdm,
-    extractor: &Extractor,
-    ds: &Dataset,
-    visual: &[VisualInput],
-    splitting: Splitting,
-) -> Result<FeatureSet, ModelError> {
-    let block = pvdm.config.dim;
-    if extractor.config.feature_dim != block {
-        return Err(ModelError::BadInput(format!(
-            "x_v has {} dimensions and the sentence vectors {block}; x_real needs equal blocks",
-            extractor.config.feature_dim
-        )));
-    }
-    let refs: Vec<&VisualInput> = visual.iter().collect();
-    let (xv, _) = extractor.features(&refs)?;
+/// PV-DM's vectors of every sample's instruction and context, record order.
+#[derive(Debug, Clone)]
+pub struct SentenceVectors {
+    pub dim: usize,
+    /// n x dim.
+    pub instruction: Vec<f32>,
+    /// n x dim.
+    pub context: Vec<f32>,
+}
+
+/// Infers both sentences of every sample (in parallel).
+pub fn sentence_vectors(pvdm: &Pvdm, ds: &Dataset) -> SentenceVectors {
     let text: Vec<(Vec<f32>, Vec<f32>)> = ds
         .samples
         .par_iter()
@@ -123,14 +143,106 @@ pub fn features(
             )
         })
         .collect();
-    let mut x = Vec::with_capacity(ds.samples.len() * 3 * block);
-    for (i, (xi, xc)) in text.iter().enumerate() {
-        x.extend_from_slice(xi);
-        x.extend_from_slice(xc);
+    SentenceVectors {
+        dim: pvdm.config.dim,
+        instruction: text.iter().flat_map(|t| t.0.iter().copied()).collect(),
+        context: text.iter().flat_map(|t| t.1.iter().copied()).collect(),
+    }
+}
+
+/// Fits the language heads on the training split of `splitting`.
+pub fn fit_heads(
+    sv: &SentenceVectors,
+    ds: &Dataset,
+    splitting: Splitting,
+    keep_vectors: bool,
+) -> Result<LanguageHeads, ModelError> {
+    LanguageHeads::fit(
+        &sv.instruction,
+        &sv.context,
+        sv.dim,
+        &ds.samples,
+        &indices(ds, splitting, Split::Train),
+        keep_vectors,
+    )
+}
+
+/// The map features of every sample (its area's map entry from the manifest and the
+/// free space inside the area's extent), record order.
+pub fn map_rows(ds: &Dataset) -> Result<Vec<[f32; MAP_FEATURES]>, ModelError> {
+    ds.samples
+        .par_iter()
+        .map(|rec| {
+            let map = area_map(ds, rec)?;
+            let frame = ds.load_depth(rec)?.to_metres();
+            Ok(map_features(&frame, meta_of(rec), &map))
+        })
+        .collect()
+}
+
+/// x_real of every sample: [x_inst, x_c, x_v], the sentence blocks as `heads` (when
+/// given) make them, x_v followed by the map features when given.
+#[allow(clippy::too_many_arguments)]
+pub fn features(
+    sv: &SentenceVectors,
+    heads: Option<&LanguageHeads>,
+    maps: Option<&[[f32; MAP_FEATURES]]>,
+    extractor: &Extractor,
+    ds: &Dataset,
+    visual: &[VisualInput],
+    splitting: Splitting,
+) -> Result<FeatureSet, ModelError> {
+    let block = sv.dim;
+    if extractor.config.feature_dim != block {
+        return Err(ModelError::BadInput(format!(
+            "x_v has {} dimensions and the sentence vectors {block}; x_real needs equal blocks",
+            extractor.config.feature_dim
+        )));
+    }
+    let n = ds.samples.len();
+    if sv.instruction.len() != n * block || sv.context.len() != n * block || visual.len() != n {
+        return Err(ModelError::BadInput(format!(
+            "x_real of {n} samples from {} sentence and {} visual rows",
+            sv.instruction.len() / block.max(1),
+            visual.len()
+        )));
+    }
+    if maps.is_some_and(|m| m.len() != n) {
+        return Err(ModelError::BadInput(format!(
+            "x_real of {n} samples with map features of {}",
+            maps.map_or(0, <[_]>::len)
+        )));
+    }
+    let refs: Vec<&VisualInput> = visual.iter().collect();
+    let (xv, _) = extractor.features(&refs)?;
+    let layout = Layout {
+        instruction: heads.map_or(block, LanguageHeads::instruction_width),
+        context: heads.map_or(block, LanguageHeads::context_width),
+        visual: block + maps.map_or(0, |_| MAP_FEATURES),
+    };
+    let mut x = Vec::with_capacity(n * layout.width());
+    for i in 0..n {
+        let (xi, xc) = (
+            &sv.instruction[i * block..(i + 1) * block],
+            &sv.context[i * block..(i + 1) * block],
+        );
+        match heads {
+            Some(h) => {
+                x.extend(h.instruction_block(xi)?.0);
+                x.extend(h.context_block(xc)?.0);
+            }
+            None => {
+                x.extend_from_slice(xi);
+                x.extend_from_slice(xc);
+            }
+        }
         x.extend_from_slice(&xv[i * block..(i + 1) * block]);
+        if let Some(m) = maps {
+            x.extend_from_slice(&m[i]);
+        }
     }
     Ok(FeatureSet {
-        block,
+        layout,
         x,
         y: labels(ds),
         train: indices(ds, splitting, Split::Train),

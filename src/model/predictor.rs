@@ -13,7 +13,9 @@ use super::extractor::{
     Extractor, ExtractorConfig, ExtractorHistory, ExtractorTraining, Meta, VisualInput,
 };
 use super::frozen::FrozenExtractor;
-use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Method};
+use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Layout, Method};
+use super::geometric::{AreaMap, MAP_FEATURES, map_features};
+use super::heads::LanguageHeads;
 use crate::dataset::generate::hex;
 use crate::depth::Metres;
 use crate::error::ModelError;
@@ -23,6 +25,8 @@ pub const MANIFEST: &str = "manifest.json";
 pub const PVDM_FILE: &str = "pvdm.safetensors";
 pub const EXTRACTOR_FILE: &str = "extractor.safetensors";
 pub const DISCRIMINATOR_FILE: &str = "discriminator.safetensors";
+/// Present when the model was trained with language heads (`model::heads`).
+pub const HEADS_FILE: &str = "language_heads.safetensors";
 pub const MANIFEST_VERSION: u32 = 1;
 
 /// The context sentence used when none is given: the situation of every carry-and-place
@@ -89,6 +93,15 @@ pub struct DiscriminatorPart {
     pub parameters: usize,
 }
 
+/// The language heads of a model: fitted on the training split, with their test
+/// accuracies (the same facts as the probes of the raw vectors).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeadsPart {
+    pub config: super::heads::HeadsConfig,
+    /// (head, test accuracy) of every head.
+    pub test_accuracy: Vec<(String, f64)>,
+}
+
 /// `manifest.json` of a model directory.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelManifest {
@@ -105,6 +118,15 @@ pub struct ModelManifest {
     /// whose probabilities are D's softmax as trained.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<super::calibration::Calibration>,
+    /// The language heads on the sentence vectors, when the model has them
+    /// ([`HEADS_FILE`]); absent for the paper's x_real.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub language_heads: Option<HeadsPart>,
+    /// Whether x_v ends with the area's map features (`model::geometric::map_features`:
+    /// the map's furniture, extent, head room and reach, and free space measured inside
+    /// the extent); every observation then needs its area's [`AreaMap`].
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub map_features: bool,
     pub files: BTreeMap<String, FileEntry>,
 }
 
@@ -144,7 +166,11 @@ impl ModelManifest {
 
     /// Checks that each weights file is present with the size and sha256 recorded.
     pub fn verify_files(&self, dir: &Path) -> Result<(), ModelError> {
-        for name in [PVDM_FILE, EXTRACTOR_FILE, DISCRIMINATOR_FILE] {
+        let heads = self.language_heads.as_ref().map(|_| HEADS_FILE);
+        for name in [PVDM_FILE, EXTRACTOR_FILE, DISCRIMINATOR_FILE]
+            .into_iter()
+            .chain(heads)
+        {
             let want = self.files.get(name).ok_or_else(|| ModelError::Mismatch {
                 dir: dir.to_path_buf(),
                 message: format!("{MANIFEST} lists no {name}"),
@@ -197,6 +223,8 @@ pub struct Scores {
     pub probs: Vec<[f32; 4]>,
     pub instruction: SentenceReport,
     pub context: SentenceReport,
+    /// What the language heads read from the two sentences (models with heads).
+    pub language: Vec<super::heads::HeadReading>,
 }
 
 /// The frozen models.
@@ -209,6 +237,9 @@ pub struct Predictor {
     /// The same E without candle, for one observation at a time (captures).
     pub frozen: FrozenExtractor,
     pub discriminator: Discriminator,
+    pub heads: Option<LanguageHeads>,
+    /// The widths of x_real's blocks D was trained on.
+    pub layout: Layout,
 }
 
 /// Sentences longer than this are refused (the node answers them with an error).
@@ -234,13 +265,38 @@ impl Predictor {
                 extractor.config.feature_dim
             )));
         }
+        let heads = match &manifest.language_heads {
+            Some(part) => {
+                let h = LanguageHeads::load(&dir.join(HEADS_FILE))?;
+                if h.config != part.config || h.config.dim != block {
+                    return Err(mismatch(format!(
+                        "{HEADS_FILE} has config {:?}, {MANIFEST} says {:?} and the sentence vectors are {block}-d",
+                        h.config, part.config
+                    )));
+                }
+                Some(h)
+            }
+            None => None,
+        };
+        let layout = Layout {
+            instruction: heads
+                .as_ref()
+                .map_or(block, LanguageHeads::instruction_width),
+            context: heads.as_ref().map_or(block, LanguageHeads::context_width),
+            visual: block
+                + if manifest.map_features {
+                    MAP_FEATURES
+                } else {
+                    0
+                },
+        };
         let c = &discriminator.config;
-        if c.input_dim != c.inputs.dim(block) {
+        if c.input_dim != c.inputs.dim(layout) {
             return Err(mismatch(format!(
-                "D takes {} inputs, {} of {block}-d blocks is {}",
+                "D takes {} inputs, {} of x_real laid out as {layout:?} is {}",
                 c.input_dim,
                 c.inputs.name(),
-                c.inputs.dim(block)
+                c.inputs.dim(layout)
             )));
         }
         if let Some(c) = &manifest.calibration {
@@ -260,6 +316,8 @@ impl Predictor {
             extractor,
             frozen,
             discriminator,
+            heads,
+            layout,
         })
     }
 
@@ -267,10 +325,31 @@ impl Predictor {
         &self.extractor.config
     }
 
-    /// x_v of an observation (frame in metres, NaN = no data).
-    pub fn area_feature(&self, frame: &Metres, meta: Meta) -> Result<AreaFeature, ModelError> {
+    /// Whether observations need their area's map entry ([`Self::area_feature`]).
+    pub fn needs_map(&self) -> bool {
+        self.manifest.map_features
+    }
+
+    /// x_v of an observation (frame in metres, NaN = no data); `map` is the area's
+    /// map entry, required when [`Self::needs_map`] and ignored otherwise.
+    pub fn area_feature(
+        &self,
+        frame: &Metres,
+        meta: Meta,
+        map: Option<&AreaMap>,
+    ) -> Result<AreaFeature, ModelError> {
         let input = VisualInput::new(&self.extractor.config, frame, meta)?;
-        let (x_v, extractor_probs) = self.frozen.features(&input)?;
+        let (mut x_v, extractor_probs) = self.frozen.features(&input)?;
+        if self.manifest.map_features {
+            let map = map.ok_or_else(|| {
+                ModelError::BadInput(
+                    "these models read the area's map entry (furniture, size, head room, reach) and the area has none"
+                        .into(),
+                )
+            })?;
+            check_map(map)?;
+            x_v.extend(map_features(frame, meta, map));
+        }
         Ok(AreaFeature {
             x_v,
             extractor_probs,
@@ -317,8 +396,18 @@ impl Predictor {
             context
         };
         let (xc, rc) = self.sentence("context", context)?;
-        let block = self.pvdm.config.dim;
-        let range = self.discriminator.config.inputs.range(block);
+        let block = self.layout.visual;
+        let range = self.discriminator.config.inputs.range(self.layout);
+        // The sentence blocks as D was trained on them: PV-DM's vector and/or what the
+        // language heads read from it.
+        let (x_inst, x_c, language) = match &self.heads {
+            Some(h) => {
+                let (bi, vi) = h.instruction_block(&xi.vector)?;
+                let (bc, vc) = h.context_block(&xc.vector)?;
+                (bi, bc, h.reading(&vi, &vc))
+            }
+            None => (xi.vector.clone(), xc.vector.clone(), Vec::new()),
+        };
         let mut x: Vec<f32> = Vec::with_capacity(areas.len() * range.len());
         for a in areas {
             if a.x_v.len() != block {
@@ -328,7 +417,7 @@ impl Predictor {
                 )));
             }
             // The columns D takes of [x_inst, x_c, x_v], without building the row.
-            let row = xi.vector.iter().chain(&xc.vector).chain(&a.x_v);
+            let row = x_inst.iter().chain(&x_c).chain(&a.x_v);
             x.extend(row.skip(range.start).take(range.len()).copied());
         }
         let probs = if areas.is_empty() {
@@ -346,8 +435,34 @@ impl Predictor {
             probs,
             instruction: ri,
             context: rc,
+            language,
         })
     }
+}
+
+/// Largest area extent, head room and reach accepted from a map entry, m.
+pub const MAP_MAX_M: f64 = 5.0;
+
+/// A map entry's values are finite and plausible: extents in (0, [`MAP_MAX_M`]], head
+/// room positive (infinite: open above), reach in [0, [`MAP_MAX_M`]].
+pub fn check_map(map: &AreaMap) -> Result<(), ModelError> {
+    let bad = |what: &str, v: f64| {
+        ModelError::BadInput(format!(
+            "the area's {what} {v} m is not in the accepted range (extent and reach up to {MAP_MAX_M} m)"
+        ))
+    };
+    for v in map.size_m {
+        if !(v > 0.0 && v <= MAP_MAX_M) {
+            return Err(bad("size", v));
+        }
+    }
+    if map.clearance_m.is_nan() || map.clearance_m <= 0.0 {
+        return Err(bad("head room", map.clearance_m));
+    }
+    if !(0.0..=MAP_MAX_M).contains(&map.reach_depth_m) {
+        return Err(bad("reach depth", map.reach_depth_m));
+    }
+    Ok(())
 }
 
 /// A real-sentence corpus a PV-DM model was trained with.

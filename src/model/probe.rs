@@ -164,12 +164,12 @@ pub struct ProbeResult {
 /// descent with Adam and a small L2 penalty, deterministic (zero start, fixed steps).
 #[derive(Debug, Clone)]
 pub struct LinearProbe {
-    dim: usize,
-    classes: usize,
-    mean: Vec<f64>,
-    scale: Vec<f64>,
+    pub(crate) dim: usize,
+    pub(crate) classes: usize,
+    pub(crate) mean: Vec<f64>,
+    pub(crate) scale: Vec<f64>,
     /// classes x (dim + 1), the last column the bias.
-    weights: Vec<f64>,
+    pub(crate) weights: Vec<f64>,
 }
 
 impl LinearProbe {

@@ -2,6 +2,9 @@
 //! among, and for each a pre-collected observation, a head pose for live capture, or
 //! both.
 
+use crate::dataset::catalog::FurnitureKind;
+use crate::model::geometric::AreaMap;
+use crate::model::predictor::MAP_MAX_M;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -64,6 +67,30 @@ pub struct AreaSpec {
     pub capture: Option<CaptureSpec>,
     /// Where the area is, for RViz markers (optional).
     pub pose: Option<PoseSpec>,
+    /// The map's extent of the area, m: along the robot's view and across it. With
+    /// `reach`, required by models that read the map (`train --map-features`).
+    pub size: Option<[f64; 2]>,
+    /// Free height above the surface, m (the board above a shelf level, a drawer's
+    /// opening); omitted: open above.
+    pub clearance: Option<f64>,
+    /// Distance of the area's centre beyond the furniture's front edge, m.
+    pub reach: Option<f64>,
+}
+
+impl AreaSpec {
+    /// The area's map entry, when the file gives its size and reach and its furniture
+    /// is a kind the models know (table, drawer, desk, shelf).
+    pub fn map(&self) -> Option<AreaMap> {
+        let furniture = FurnitureKind::ALL
+            .into_iter()
+            .find(|k| k.name().eq_ignore_ascii_case(self.furniture.trim()))?;
+        Some(AreaMap {
+            furniture,
+            size_m: self.size?,
+            clearance_m: self.clearance.unwrap_or(f64::INFINITY),
+            reach_depth_m: self.reach?,
+        })
+    }
 }
 
 /// The centre of an area's surface in a fixed frame.
@@ -138,6 +165,30 @@ impl AreasFile {
                 return Err(err(
                     key("target_height"),
                     format!("{h} m is outside [0, 3] m"),
+                ));
+            }
+            if let Some(size) = a.size
+                && !size.iter().all(|v| *v > 0.0 && *v <= MAP_MAX_M)
+            {
+                return Err(err(
+                    key("size"),
+                    format!("{size:?} m: each extent must be in (0, {MAP_MAX_M}] m"),
+                ));
+            }
+            if let Some(c) = a.clearance
+                && !(c.is_finite() && c > 0.0 && c <= MAP_MAX_M)
+            {
+                return Err(err(
+                    key("clearance"),
+                    format!("{c} m is outside (0, {MAP_MAX_M}] m (omit it for open above)"),
+                ));
+            }
+            if let Some(r) = a.reach
+                && !(r.is_finite() && (0.0..=MAP_MAX_M).contains(&r))
+            {
+                return Err(err(
+                    key("reach"),
+                    format!("{r} m is outside [0, {MAP_MAX_M}] m"),
                 ));
             }
             if a.observation.is_none() && a.capture.is_none() {
@@ -220,6 +271,39 @@ mod tests {
     }
 
     #[test]
+    fn the_map_entry_needs_size_reach_and_a_known_kind() {
+        let area = |furniture: &str, extra: &str| {
+            load(&format!(
+                "[[area]]\nid = \"t\"\nfurniture = \"{furniture}\"\ntarget_height = 0.7\n{extra}\
+                 capture = {{ head_pan = 0.0, head_tilt = 0.0 }}\n"
+            ))
+            .unwrap()
+            .areas
+            .remove(0)
+        };
+        let m = area(
+            "Shelf",
+            "size = [0.3, 0.8]\nclearance = 0.35\nreach = 0.15\n",
+        )
+        .map()
+        .unwrap();
+        assert_eq!(m.furniture, FurnitureKind::Shelf);
+        assert_eq!(m.size_m, [0.3, 0.8]);
+        assert_eq!(m.clearance_m, 0.35);
+        // Open above when no clearance is given.
+        let m = area("table", "size = [0.5, 0.6]\nreach = 0.25\n")
+            .map()
+            .unwrap();
+        assert!(m.clearance_m.is_infinite());
+        assert!(area("table", "size = [0.5, 0.6]\n").map().is_none());
+        assert!(
+            area("counter", "size = [0.5, 0.6]\nreach = 0.25\n")
+                .map()
+                .is_none()
+        );
+    }
+
+    #[test]
     fn errors_name_the_key() {
         let cases = [
             (
@@ -244,6 +328,18 @@ mod tests {
                 "[[area]]\nid = \"t\"\nfurniture = \"a\"\ntarget_height = 0.7\ncapture = { head_pan = 0.0, head_tilt = 0.0 }\n\
                  [[area]]\nid = \"t\"\nfurniture = \"a\"\ntarget_height = 0.7\ncapture = { head_pan = 0.0, head_tilt = 0.0 }\n",
                 "earlier area",
+            ),
+            (
+                "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.7\nsize = [0.5, -1.0]\ncapture = { head_pan = 0.0, head_tilt = 0.0 }\n",
+                "area[0] (t).size",
+            ),
+            (
+                "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.7\nclearance = 0.0\ncapture = { head_pan = 0.0, head_tilt = 0.0 }\n",
+                "area[0] (t).clearance",
+            ),
+            (
+                "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.7\nreach = nan\ncapture = { head_pan = 0.0, head_tilt = 0.0 }\n",
+                "area[0] (t).reach",
             ),
         ];
         for (text, want) in cases {

@@ -197,6 +197,16 @@ impl Core {
         };
         let mut out = Vec::new();
         for (i, spec) in areas.areas.into_iter().enumerate() {
+            // A model that reads the map cannot score an area the map does not describe;
+            // say so at start-up, not at the first capture.
+            if predictor.needs_map() && spec.map().is_none() {
+                return Err(format!(
+                    "areas file {}: area[{i}] ({}): these models read the area's map entry: give size = [along, across] and reach (m), and furniture one of table, drawer, desk, shelf (got {:?})",
+                    areas_file.display(),
+                    spec.id,
+                    spec.furniture
+                ));
+            }
             let observation = match &spec.observation {
                 None => None,
                 Some(o) => {
@@ -230,7 +240,7 @@ impl Core {
                         camera_angle_rad: o.camera_angle,
                     };
                     let feature = predictor
-                        .area_feature(&metres, meta)
+                        .area_feature(&metres, meta, spec.map().as_ref())
                         .map_err(|e| at(e.to_string()))?;
                     Some(Observation {
                         feature,
@@ -569,7 +579,7 @@ impl Core {
         };
         let feature = self
             .predictor
-            .area_feature(&frame.metres, meta)
+            .area_feature(&frame.metres, meta, self.areas[i].spec.map().as_ref())
             .map_err(|e| e.to_string())?;
         let first = self.areas[i].observation.as_ref().is_none_or(|o| !o.live);
         let obs = Observation {
