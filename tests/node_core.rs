@@ -363,7 +363,9 @@ fn an_area_without_its_map_entry_stops_start_up_by_name() {
     let predictor = Predictor::load(&root().join("models")).unwrap();
     assert!(predictor.needs_map());
     let f = AreasFile::load(&p).unwrap();
-    let err = Core::new(predictor, p.clone(), f, Settings::default()).unwrap_err();
+    let Err(err) = Core::new(predictor, p.clone(), f, Settings::default()) else {
+        panic!("an area without its map entry was accepted");
+    };
     assert!(
         err.contains("area[1] (bare)") && err.contains("size") && err.contains("reach"),
         "{err}"

@@ -15,7 +15,12 @@ against A3+A4):
     facts with the map-free plane features, the metadata and the true kind in view:
     the most an image-only model could make of free space as measured there.
 
-    python3 benches/reference/x_real_learners.py /tmp/feat [--sizes] [--data DIR] [--plane CSV]
+  - with --data, the language heads of `train --language-heads` (logistic
+    regressions on the raw sentence vectors, fitted on train) in place of the sentence
+    blocks, and with --map CSV (`mmcgan geometric --map-features-out CSV`) the map
+    features of `train --map-features` beside x_v.
+
+    python3 benches/reference/x_real_learners.py /tmp/feat [--sizes] [--data DIR] [--plane CSV] [--map CSV]
 """
 
 import argparse
@@ -88,9 +93,10 @@ def main():
     ap.add_argument("--sizes", action="store_true")
     ap.add_argument("--data")
     ap.add_argument("--plane")
+    ap.add_argument("--map")
     a = ap.parse_args()
-    if a.plane and not a.data:
-        ap.error("--plane needs --data (the true language facts and kind)")
+    if (a.plane or a.map) and not a.data:
+        ap.error("--plane and --map need --data (the true facts and the records)")
     x, y, idx, ids, layout = load(a.features)
     xs = StandardScaler().fit(x[idx["train"]]).transform(x)
     i_end, c_end = layout[0], layout[0] + layout[1]
@@ -142,6 +148,51 @@ def main():
                 y,
                 idx,
             )
+        # What `train --language-heads` does: linear heads on the raw sentence vectors,
+        # fitted on train, their probabilities (and the object's expected size) as D's
+        # sentence block.
+        heads = language_heads(x, layout, rows, idx)
+        xv_raw = xs[:, c_end : c_end + 200]  # E's x_v without map features
+        report("language heads + x_v", gbm(), np.hstack([heads, xv_raw]), y, idx)
+        report("language heads + x_inst + x_c + x_v", gbm(), np.hstack([heads, xs]), y, idx)
+        report("language heads + true vision facts", gbm(), np.hstack([heads, vis]), y, idx)
+        if a.map:
+            # `mmcgan geometric --map-features-out CSV`: the map entry and the free space
+            # inside the area's extent.
+            m = {}
+            for line in open(a.map):
+                cells = line.strip().split(",")
+                m[cells[0]] = [float(v) for v in cells[1:]]
+            mp = np.array([m[i] for i in ids])
+            report("language heads + x_v + map features", gbm(), np.hstack([heads, xv_raw, mp]), y, idx)
+            report("true language + x_v + map features", gbm(), np.hstack([lang, xv_raw, mp]), y, idx)
+
+
+
+def language_heads(x, layout, rows, idx):
+    """Logistic-regression heads on the raw PV-DM vectors (the first 200 values of each
+    sentence block), fitted on the training split."""
+    dim = 200
+    xi, xc = x[:, :dim], x[:, layout[0] : layout[0] + dim]
+    tr = idx["train"]
+    objects = sorted({r["facts"]["object"] for r in rows})
+    size = {r["facts"]["object"]: r["facts"]["object_size_m"] for r in rows}
+    targets = [
+        (xi, [KIND[r["facts"]["instruction_furniture"]] + 1 for r in rows]),
+        (xi, [1 if r["facts"]["instruction_type"] == "I_Y" else 0 for r in rows]),
+        (xi, [objects.index(r["facts"]["object"]) for r in rows]),
+        (xc, [CONTEXT[r["facts"]["context_type"]] for r in rows]),
+        (xc, [KIND[r["facts"]["context_furniture"]] + 1 for r in rows]),
+    ]
+    out = []
+    for block, t in targets:
+        t = np.array(t)
+        sc = StandardScaler().fit(block[tr])
+        m = LogisticRegression(max_iter=2000).fit(sc.transform(block[tr]), t[tr])
+        out.append(m.predict_proba(sc.transform(block)))
+    sizes = np.array([size[o] for o in objects])
+    out.append(out[2] @ sizes)
+    return np.hstack(out)
 
 
 if __name__ == "__main__":
