@@ -346,7 +346,8 @@ pub struct ProbeArgs {
     #[arg(long)]
     pub infer_epochs: Option<usize>,
     /// Also write x_real of every sample for outside learners: PATH.f32 (rows of
-    /// [x_inst, x_c, x_v], little-endian f32) and PATH.json (dimensions, labels,
+    /// [x_inst, x_c, x_v] as PV-DM and E give them, without language heads or map
+    /// features, little-endian f32) and PATH.json (dimensions, labels,
     /// splits, sample ids), as benches/reference/x_real_learners.py reads them.
     #[arg(long)]
     pub features_out: Option<PathBuf>,

@@ -40,8 +40,11 @@ def load(path):
     meta = json.load(open(path + ".json"))
     x = np.fromfile(path + ".f32", dtype="<f4").reshape(meta["rows"], meta["columns"])
     idx = {k: np.array(meta[k]) for k in ("train", "valid", "test")}
-    # Block widths: three equal blocks unless the model has language heads.
+    # `mmcgan probe --features-out` writes the raw blocks (PV-DM's vectors and E's x_v)
+    # whatever the model's D takes; older files have no layout entry.
     layout = meta.get("layout", [meta["columns"] // 3] * 3)
+    if layout[0] != meta["block"] or layout[1] != meta["block"]:
+        raise SystemExit(f"{path}: sentence blocks of {layout[:2]}, not raw {meta['block']}-d vectors")
     return x, np.array(meta["labels"]), idx, meta["ids"], layout
 
 
@@ -190,7 +193,9 @@ def language_heads(x, layout, rows, idx):
         sc = StandardScaler().fit(block[tr])
         m = LogisticRegression(max_iter=2000).fit(sc.transform(block[tr]), t[tr])
         out.append(m.predict_proba(sc.transform(block)))
-    sizes = np.array([size[o] for o in objects])
+        if len(out) == 3:
+            # Only the objects seen in training have a column.
+            sizes = np.array([size[objects[k]] for k in m.classes_])
     out.append(out[2] @ sizes)
     return np.hstack(out)
 

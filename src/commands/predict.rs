@@ -7,7 +7,7 @@ use mmcgan::dataset::catalog::FurnitureKind;
 use mmcgan::depth::DepthImage;
 use mmcgan::model::extractor::Meta;
 use mmcgan::model::geometric::AreaMap;
-use mmcgan::model::predictor::Predictor;
+use mmcgan::model::predictor::{Predictor, check_map};
 use mmcgan::node::config::AreasFile;
 
 pub fn run(a: PredictArgs) -> anyhow::Result<()> {
@@ -31,12 +31,14 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
                 .into_iter()
                 .find(|k| k.name().eq_ignore_ascii_case(f.trim()))
                 .with_context(|| format!("--furniture {f:?}: one of table, drawer, desk, shelf"))?;
-            Some(AreaMap {
+            let map = AreaMap {
                 furniture,
                 size_m: [size[0], size[1]],
                 clearance_m: a.clearance.unwrap_or(f64::INFINITY),
                 reach_depth_m: reach,
-            })
+            };
+            check_map(&map).context("--area-size, --clearance or --reach")?;
+            Some(map)
         }
         _ => bail!(
             "the area's map entry needs --furniture, --area-size and --reach together (--clearance optional)"

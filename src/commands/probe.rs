@@ -5,9 +5,8 @@ use anyhow::Context;
 use crate::cli::ProbeArgs;
 use mmcgan::dataset::format::{Dataset, Split};
 use mmcgan::model::extractor::Extractor;
-use mmcgan::model::heads::LanguageHeads;
 use mmcgan::model::pipeline::{self, Splitting};
-use mmcgan::model::predictor::{EXTRACTOR_FILE, HEADS_FILE, ModelManifest, PVDM_FILE};
+use mmcgan::model::predictor::{EXTRACTOR_FILE, PVDM_FILE};
 use mmcgan::model::probe::{self, Block, Target};
 use mmcgan::text::pvdm::Pvdm;
 
@@ -30,30 +29,11 @@ pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
     let visual =
         pipeline::visual_inputs(&ds, &e.config).context("preprocessing the depth images")?;
     let sv = pipeline::sentence_vectors(&pvdm, &ds);
-    // x_real as D of these models takes it: with their language heads when they have
-    // them (the probes below read only the raw vectors of each block).
-    let manifest = ModelManifest::read(&a.models).ok();
-    let heads = match &manifest {
-        Some(m) if m.language_heads.is_some() => Some(
-            LanguageHeads::load(&a.models.join(HEADS_FILE))
-                .with_context(|| format!("loading the language heads of {}", a.models.display()))?,
-        ),
-        _ => None,
-    };
-    let maps = if manifest.as_ref().is_some_and(|m| m.map_features) {
-        Some(pipeline::map_rows(&ds)?)
-    } else {
-        None
-    };
-    let f = pipeline::features(
-        &sv,
-        heads.as_ref(),
-        maps.as_deref(),
-        &e,
-        &ds,
-        &visual,
-        splitting,
-    )?;
+    // The raw blocks [PV-DM(instruction), PV-DM(context), E's x_v], whatever these
+    // models' D takes (language heads, map features): the probes measure PV-DM and E,
+    // and x_real_learners.py fits the heads itself and reads the map features from
+    // `mmcgan geometric --map-features-out`.
+    let f = pipeline::features(&sv, None, None, &e, &ds, &visual, splitting)?;
     if let Some(path) = &a.features_out {
         write_features(path, &ds, &f, sv.dim)?;
     }

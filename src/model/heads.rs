@@ -415,8 +415,17 @@ impl LanguageHeads {
             kind: HEADS_KIND,
             message,
         };
-        if config.dim == 0 || config.dim > 4096 || config.objects == 0 || config.objects > 4096 {
+        if config.dim == 0 || config.dim > 4096 {
             return Err(bad(format!("implausible config {config:?}")));
+        }
+        // The object head's classes are the catalogue's objects, by index: a file made
+        // with another catalogue would weigh the wrong sizes and name the wrong objects.
+        if config.objects != CARRIED.len() {
+            return Err(bad(format!(
+                "its object head has {} classes, this build's catalogue {} objects",
+                config.objects,
+                CARRIED.len()
+            )));
         }
         let mut set = ParamSet::new();
         let shapes = Self::shapes(config);

@@ -446,21 +446,27 @@ pub const MAP_MAX_M: f64 = 5.0;
 /// A map entry's values are finite and plausible: extents in (0, [`MAP_MAX_M`]], head
 /// room positive (infinite: open above), reach in [0, [`MAP_MAX_M`]].
 pub fn check_map(map: &AreaMap) -> Result<(), ModelError> {
-    let bad = |what: &str, v: f64| {
-        ModelError::BadInput(format!(
-            "the area's {what} {v} m is not in the accepted range (extent and reach up to {MAP_MAX_M} m)"
-        ))
+    let bad = |what: &str, v: f64, range: &str| {
+        ModelError::BadInput(format!("the area's {what} {v} m is not {range}"))
     };
     for v in map.size_m {
         if !(v > 0.0 && v <= MAP_MAX_M) {
-            return Err(bad("size", v));
+            return Err(bad("size", v, &format!("in (0, {MAP_MAX_M}] m")));
         }
     }
     if map.clearance_m.is_nan() || map.clearance_m <= 0.0 {
-        return Err(bad("head room", map.clearance_m));
+        return Err(bad(
+            "head room",
+            map.clearance_m,
+            "positive (infinite: open above)",
+        ));
     }
     if !(0.0..=MAP_MAX_M).contains(&map.reach_depth_m) {
-        return Err(bad("reach depth", map.reach_depth_m));
+        return Err(bad(
+            "reach depth",
+            map.reach_depth_m,
+            &format!("in [0, {MAP_MAX_M}] m"),
+        ));
     }
     Ok(())
 }
