@@ -130,11 +130,7 @@ def main():
         report("true language + true vision facts", gbm(), np.hstack([lang, vis]), y, idx)
         report("true language facts + x_v + true free square", gbm(), np.hstack([lang, xv, vis[:, [2]]]), y, idx)
         if a.plane:
-            plane = {}
-            for line in open(a.plane):
-                cells = line.strip().split(",")
-                plane[cells[0]] = [float(v) for v in cells[1:]]
-            p = np.array([plane[i] for i in ids])
+            p = read_csv(a.plane, ids)
             # How well the features measure the free square, with the kind in view.
             xk = np.hstack([p, vis[:, [0]]])
             reg = HistGradientBoostingRegressor(random_state=1).fit(xk[idx["train"]], vis[idx["train"], 2])
@@ -162,14 +158,20 @@ def main():
         if a.map:
             # `mmcgan geometric --map-features-out CSV`: the map entry and the free space
             # inside the area's extent.
-            m = {}
-            for line in open(a.map):
-                cells = line.strip().split(",")
-                m[cells[0]] = [float(v) for v in cells[1:]]
-            mp = np.array([m[i] for i in ids])
+            mp = read_csv(a.map, ids)
             report("language heads + x_v + map features", gbm(), np.hstack([heads, xv_raw, mp]), y, idx)
             report("true language + x_v + map features", gbm(), np.hstack([lang, xv_raw, mp]), y, idx)
 
+
+
+def read_csv(path, ids):
+    """Rows of `mmcgan geometric --plane-features-out / --map-features-out` (id, then
+    values), in the order of `ids`."""
+    rows = {}
+    for line in open(path):
+        cells = line.strip().split(",")
+        rows[cells[0]] = [float(v) for v in cells[1:]]
+    return np.array([rows[i] for i in ids])
 
 
 def language_heads(x, layout, rows, idx):

@@ -5,7 +5,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::cli::GeometricArgs;
-use mmcgan::dataset::format::{Dataset, Split};
+use mmcgan::dataset::format::{Dataset, SampleRecord, Split};
+use mmcgan::depth::Metres;
 use mmcgan::model::geometric::{classify, map_features, plane_features};
 use mmcgan::model::pipeline::{self, Splitting, meta_of};
 
@@ -44,47 +45,44 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if let Some(path) = &a.plane_features_out {
-        let rows: Vec<anyhow::Result<String>> = ds
-            .samples
-            .par_iter()
-            .map(|r| {
-                let frame = ds
-                    .load_depth(r)
-                    .with_context(|| format!("sample {}", r.id))?
-                    .to_metres();
-                let f = plane_features(&frame, meta_of(r));
-                let values: Vec<String> = f.iter().map(|v| format!("{v:.4}")).collect();
-                Ok(format!("{},{}\n", r.id, values.join(",")))
-            })
-            .collect();
-        let mut csv = String::new();
-        for row in rows {
-            csv.push_str(&row?);
-        }
-        std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
+        write_per_sample(&ds, path, |frame, r| {
+            Ok(plane_features(frame, meta_of(r)).to_vec())
+        })?;
     }
     if let Some(path) = &a.map_features_out {
-        let rows: Vec<anyhow::Result<String>> = ds
-            .samples
-            .par_iter()
-            .map(|r| {
-                let map = pipeline::area_map(&ds, r)?;
-                let frame = ds
-                    .load_depth(r)
-                    .with_context(|| format!("sample {}", r.id))?
-                    .to_metres();
-                let f = map_features(&frame, meta_of(r), &map);
-                let values: Vec<String> = f.iter().map(|v| format!("{v:.4}")).collect();
-                Ok(format!("{},{}\n", r.id, values.join(",")))
-            })
-            .collect();
-        let mut csv = String::new();
-        for row in rows {
-            csv.push_str(&row?);
-        }
-        std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
+        write_per_sample(&ds, path, |frame, r| {
+            Ok(map_features(frame, meta_of(r), &pipeline::area_map(&ds, r)?).to_vec())
+        })?;
     }
     Ok(())
+}
+
+/// A CSV of every sample: its id, then what `values` makes of its depth frame.
+fn write_per_sample(
+    ds: &Dataset,
+    path: &std::path::Path,
+    values: impl Fn(&Metres, &SampleRecord) -> anyhow::Result<Vec<f32>> + Sync,
+) -> anyhow::Result<()> {
+    let rows: Vec<anyhow::Result<String>> = ds
+        .samples
+        .par_iter()
+        .map(|r| {
+            let frame = ds
+                .load_depth(r)
+                .with_context(|| format!("sample {}", r.id))?
+                .to_metres();
+            let v: Vec<String> = values(&frame, r)?
+                .iter()
+                .map(|v| format!("{v:.4}"))
+                .collect();
+            Ok(format!("{},{}\n", r.id, v.join(",")))
+        })
+        .collect();
+    let mut csv = String::new();
+    for row in rows {
+        csv.push_str(&row?);
+    }
+    std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))
 }
 
 /// The baseline on the validation and test splits of `ds`.
