@@ -414,14 +414,53 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
         text(&o)
     );
 
-    // The geometric baseline: both splits reported.
-    let o = run(&["geometric", "--data", data]);
+    // The geometric baseline: both splits reported; the per-sample feature files have
+    // a row per sample, its id and the values (12 each).
+    let plane = tmp.path().join("plane.csv");
+    let map = tmp.path().join("map.csv");
+    let samples = std::fs::read_to_string(small_dataset().join("samples.jsonl"))
+        .expect("samples")
+        .lines()
+        .count();
+    let o = run(&[
+        "geometric",
+        "--data",
+        data,
+        "--plane-features-out",
+        plane.to_str().expect("utf-8"),
+        "--map-features-out",
+        map.to_str().expect("utf-8"),
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     let out = text(&o);
     assert!(
         out.contains("geometric baseline, valid") && out.contains("geometric baseline, test"),
         "{out}"
     );
+    for csv in [&plane, &map] {
+        let text = std::fs::read_to_string(csv).expect("csv");
+        let rows: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
+        assert_eq!(rows.len(), samples, "{}", csv.display());
+        assert!(rows.iter().all(|r| r.len() == 13 && r[0].starts_with('s')));
+        // Every value parses and is finite and small (one-hots, shares, sides / 0.6 m,
+        // extents and reach in m).
+        assert!(
+            rows.iter()
+                .flat_map(|r| &r[1..])
+                .all(|v| { v.parse::<f32>().is_ok_and(|x| (0.0..=2.0).contains(&x)) })
+        );
+    }
+    // The map entry's one-hot names the kind in view.
+    let first = std::fs::read_to_string(&map).expect("csv");
+    let cells: Vec<f32> = first
+        .lines()
+        .next()
+        .expect("row")
+        .split(',')
+        .skip(1)
+        .map(|v| v.parse().expect("number"))
+        .collect();
+    assert_eq!(cells[..4].iter().sum::<f32>(), 1.0);
 }
 
 #[test]
