@@ -343,23 +343,24 @@ fn an_areas_file_with_nothing_valid() {
     );
 }
 
+/// Area "t": the default table observation with its map entry, then `extra` lines.
+fn fixed_table(extra: &str) -> String {
+    let obs = root().join("config/observations/table-1-near-left.png");
+    format!(
+        "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
+         observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n{extra}"
+    )
+}
+
 #[test]
 fn an_area_without_its_map_entry_stops_start_up_by_name() {
     // The shipped models read the area's map entry; an area without size and reach
     // cannot be scored, and start-up says which and what to add.
     let dir = tempfile::tempdir().unwrap();
-    let obs = root().join("config/observations/table-1-near-left.png");
     let p = dir.path().join("areas.toml");
-    std::fs::write(
-        &p,
-        format!(
-            "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.53]\nreach = 0.22\n\
-             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
-             [[area]]\nid = \"bare\"\nfurniture = \"table\"\ntarget_height = 0.74\n\
-             capture = {{ head_pan = 0.5, head_tilt = -0.5 }}\n"
-        ),
-    )
-    .unwrap();
+    let bare = "[[area]]\nid = \"bare\"\nfurniture = \"table\"\ntarget_height = 0.74\n\
+                capture = { head_pan = 0.5, head_tilt = -0.5 }\n";
+    std::fs::write(&p, fixed_table("") + bare).unwrap();
     let predictor = Predictor::load(&root().join("models")).unwrap();
     assert!(predictor.needs_map());
     let f = AreasFile::load(&p).unwrap();
@@ -376,17 +377,12 @@ fn an_area_without_its_map_entry_stops_start_up_by_name() {
 fn markers_for_areas_with_a_pose() {
     use mmcgan::ros::msgs::Marker;
     let dir = tempfile::tempdir().unwrap();
-    let obs = root().join("config/observations/table-1-near-left.png");
     let p = dir.path().join("areas.toml");
+    let live = "[[area]]\nid = \"live\"\nfurniture = \"desk\"\ntarget_height = 0.74\nsize = [0.45, 0.55]\nreach = 0.22\n\
+                capture = { head_pan = 0.5, head_tilt = -0.5 }\npose = { frame = \"odom\", x = 0.0, y = 1.0, z = 0.74 }\n";
     std::fs::write(
         &p,
-        format!(
-            "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
-             pose = {{ x = 1.0, y = 2.0, z = 0.72 }}\n\
-             [[area]]\nid = \"live\"\nfurniture = \"desk\"\ntarget_height = 0.74\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             capture = {{ head_pan = 0.5, head_tilt = -0.5 }}\npose = {{ frame = \"odom\", x = 0.0, y = 1.0, z = 0.74 }}\n"
-        ),
+        fixed_table("pose = { x = 1.0, y = 2.0, z = 0.72 }\n") + live,
     )
     .unwrap();
     let mut core = core_with(&p);
