@@ -20,6 +20,10 @@ against A3+A4):
     blocks, and with --map CSV (`mmcgan geometric --map-features-out CSV`) the map
     features of `train --map-features` beside x_v.
 
+  - with --data of a data set that records `free_square_in_view_m`, the true facts
+    with the free square replaced by what a noise-free frame shows of it (bounds
+    with unseen cells occupied and free): the ceiling of any model reading the image.
+
     python3 benches/reference/x_real_learners.py /tmp/feat [--sizes] [--data DIR] [--plane CSV] [--map CSV]
 """
 
@@ -129,6 +133,13 @@ def main():
         report("x_inst + x_c + true vision facts", gbm(), np.hstack([xl, xc, vis]), y, idx)
         report("true language + true vision facts", gbm(), np.hstack([lang, vis]), y, idx)
         report("true language facts + x_v + true free square", gbm(), np.hstack([lang, xv, vis[:, [2]]]), y, idx)
+        if all(r["facts"].get("free_square_in_view_m") for r in rows):
+            # The ceiling of any model that reads the image: the true facts, but the
+            # free square only as a noise-free frame bounds it (`dataset synth` records
+            # it with unseen cells counted occupied, and free).
+            bounds = np.array([r["facts"]["free_square_in_view_m"] for r in rows])
+            in_view = np.hstack([lang, np.delete(vis, 2, axis=1), bounds])
+            report("true facts, free square as the frame shows it", gbm(), in_view, y, idx)
         if a.plane:
             p = read_csv(a.plane, ids)
             # How well the features measure the free square, with the kind in view.

@@ -50,6 +50,11 @@ pub struct SampleFacts {
     pub object: String,
     pub object_size_m: [f64; 3],
     pub free_square_m: f64,
+    /// What the frame shows of the free square: its side with unseen cells counted
+    /// occupied, and counted free (m). Absent in data sets written before it was
+    /// recorded; nothing trains on it (it bounds what an image-based model can know).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub free_square_in_view_m: Option<[f64; 2]>,
     pub space_needed_m: f64,
     pub space_ratio: f64,
     pub occupied_fraction: f64,

@@ -36,7 +36,7 @@ use super::format::{
 };
 use super::label::{Class, Facts, NoiseKind, NoiseModel, Verdict, noisy_label, reach_limits, rule};
 use super::language::{self, ContextType, InstructionType, LanguageSpec};
-use super::render::{Renderer, area_visible_fraction};
+use super::render::{Renderer, area_visible_fraction, free_square_in_view};
 use super::scene::{Layout, Scene, sample_obstacles, sample_robot};
 use super::sensor::{XtionModel, capture};
 use crate::error::DatasetError;
@@ -176,6 +176,9 @@ pub struct Planned {
     pub instruction: String,
     pub context: String,
     pub facts: Facts,
+    /// [`free_square_in_view`]: the free square an ideal observer of the frame can
+    /// bound (unseen cells occupied, unseen cells free).
+    pub free_square_in_view: [f64; 2],
     pub verdict: Verdict,
     pub label: Class,
     pub noise: NoiseKind,
@@ -439,6 +442,8 @@ fn plan_one(
     }
     // 400 attempts always leave a candidate: the loop runs at least once.
     let (scene, spec, facts, verdict, label, noise) = last.expect("at least one attempt");
+    let renderer = Renderer::new(cat, &scene, opts.sensor.intrinsics, opts.sensor.baseline_m);
+    let free_square_in_view = free_square_in_view(cat, &scene, &renderer);
     let mut text_rng = Rng::for_stream(opts.seed, &[0x7E87, index as u64]);
     let instruction = language::instruction(&spec, &mut text_rng);
     let context = language::context(&spec, &mut text_rng);
@@ -449,6 +454,7 @@ fn plan_one(
         instruction,
         context,
         facts,
+        free_square_in_view,
         verdict,
         label,
         noise,
@@ -633,6 +639,7 @@ pub fn record(cat: &Catalog, p: &Planned) -> SampleRecord {
             object: CARRIED[p.spec.object].key.to_string(),
             object_size_m: p.facts.object_size_m,
             free_square_m: round6(p.facts.free_square_m),
+            free_square_in_view_m: Some(p.free_square_in_view.map(round6)),
             space_needed_m: round6(p.verdict.space_needed_m),
             space_ratio: round6(p.verdict.space_ratio),
             occupied_fraction: round6(p.scene.occupied_fraction(cat)),

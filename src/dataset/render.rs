@@ -434,6 +434,69 @@ pub fn area_visible_fraction(cat: &Catalog, scene: &Scene, r: &Renderer) -> f64 
     seen as f64 / total.max(1) as f64
 }
 
+/// What an ideal observer of this frame could know of the free square: its side (m)
+/// with every cell the camera does not see counted occupied, and with every unseen
+/// cell counted free (only obstacles whose top is seen block). The label's
+/// `largest_free_square` lies between the two; where they differ, the frame does not
+/// show the answer. Same cells and margin as the label, the visibility test of
+/// [`area_visible_fraction`]. Recorded for the ceiling of image-based models; no
+/// input or label reads it.
+pub fn free_square_in_view(cat: &Catalog, scene: &Scene, r: &Renderer) -> [f64; 2] {
+    use super::scene::{CELL, EDGE_MARGIN};
+    let a = &cat.areas[scene.area];
+    let (sx, sy) = a.size();
+    let (nx, ny) = ((sx / CELL).floor() as usize, (sy / CELL).floor() as usize);
+    let margin = (EDGE_MARGIN / CELL).round() as usize;
+    let on: Vec<_> = scene.obstacles.iter().filter(|o| o.on_area).collect();
+    // Per cell: covered by an obstacle, and seen (the top of what stands there is the
+    // first thing its pixel's ray meets).
+    let mut covered = vec![false; nx * ny];
+    let mut seen = vec![false; nx * ny];
+    for i in 0..nx {
+        for j in 0..ny {
+            let x = a.x0 + (i as f64 + 0.5) * CELL;
+            let y = a.y0 + (j as f64 + 0.5) * CELL;
+            let mut top = a.height;
+            for o in &on {
+                if o.covers(x, y) {
+                    covered[i * ny + j] = true;
+                    top = top.max(o.z + o.size[2]);
+                }
+            }
+            let p = scene.to_world(cat, x, y, top);
+            let Some((u, v, z)) = r.camera.project(&r.k, &p) else {
+                continue;
+            };
+            if u < 0.0 || v < 0.0 || u >= f64::from(r.k.width) || v >= f64::from(r.k.height) {
+                continue;
+            }
+            seen[i * ny + j] = r.cast(u, v, None).is_some_and(|hit| hit.z >= z - 0.01);
+        }
+    }
+    let square = |free: &dyn Fn(usize) -> bool| {
+        let mut best = 0usize;
+        let mut prev = vec![0usize; ny + 1];
+        let mut cur = vec![0usize; ny + 1];
+        for i in 0..nx {
+            for j in 0..ny {
+                let border = i < margin || j < margin || i + margin >= nx || j + margin >= ny;
+                cur[j + 1] = if !border && free(i * ny + j) {
+                    1 + prev[j + 1].min(cur[j]).min(prev[j])
+                } else {
+                    0
+                };
+                best = best.max(cur[j + 1]);
+            }
+            std::mem::swap(&mut prev, &mut cur);
+        }
+        best as f64 * CELL
+    };
+    [
+        square(&|c| seen[c] && !covered[c]),
+        square(&|c| !(seen[c] && covered[c])),
+    ]
+}
+
 /// Conservative pixel bounds of a solid and its nearest corner depth; unbounded when
 /// any corner is behind the camera.
 fn screen_bounds(s: &Solid, cam: &CameraPose, k: &Intrinsics) -> ([f64; 4], f64) {

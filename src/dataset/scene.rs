@@ -224,7 +224,9 @@ pub fn sample_robot(cat: &Catalog, area: &Area, rng: &mut Rng) -> RobotPose {
         _ => 0.69 * (area.height - 0.35) / 1.1 + 0.08 * rng.normal(),
     }
     .clamp(hsr::ARM_LIFT_MIN, hsr::ARM_LIFT_MAX);
-    let ahead = standoff + 0.5 * (area.x1 - area.x0);
+    // Aim at the area's centre: on a table's far row it lies beyond the near row
+    // (x0 > 0), not half the area's depth past the front edge.
+    let ahead = standoff + area.centre().0;
     // Aim: the camera height depends on the tilt, so iterate to a fixed point.
     let mut tilt = -0.6;
     for _ in 0..4 {

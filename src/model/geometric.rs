@@ -18,8 +18,14 @@ use crate::model::extractor::Meta;
 
 /// Grid cell on the target plane, m.
 const CELL_M: f64 = 0.02;
-/// Points this close to the target height are the surface.
-const SURFACE_BAND_M: f64 = 0.02;
+/// Points this close to the target height are the surface. 1 cm keeps the 2-3 cm flat
+/// clutter (plates, laptops, keyboards) out of the surface; validation of the baseline
+/// on a 6,000-sample large set: 83.7 % against 82.7 % with 2 cm.
+const SURFACE_BAND_M: f64 = 0.01;
+/// How far before the expected front edge [`PlaneGrid::build`] looks for it, m.
+const EDGE_SEARCH_M: f64 = 0.25;
+/// The largest correction of the aim point the front edge may make, m.
+const EDGE_SHIFT_MAX_M: f64 = 0.2;
 /// Points between the surface band and this height above it are obstacles.
 const OBSTACLE_TOP_M: f64 = 0.6;
 
@@ -113,7 +119,21 @@ impl PlaneGrid {
     /// axis meets the target plane. Points within [`SURFACE_BAND_M`] of the target
     /// height are surface; points above it and below `top_m` block their cell. None
     /// when the camera does not look down at the plane.
-    fn build(frame: &Metres, meta: Meta, size_m: [f64; 2], top_m: f64) -> Option<Self> {
+    ///
+    /// With `front` (the area's centre beyond the furniture's front edge, m) the grid
+    /// is moved along the view so that the front edge seen in the frame lies where
+    /// the map puts it: the head's aim is off by the controller's tilt error (0.04
+    /// rad is 5-10 cm on the table), and a window that misses the area by that much
+    /// counts the neighbouring table top as free. The edge is the nearest 1 % of the
+    /// surface points ahead of the camera; where those lie on the image's bottom rows
+    /// the edge is outside the view and the aim is kept.
+    fn build(
+        frame: &Metres,
+        meta: Meta,
+        size_m: [f64; 2],
+        top_m: f64,
+        front: Option<f64>,
+    ) -> Option<Self> {
         let k = Intrinsics::XTION;
         let h = meta.camera_height_m;
         let target = meta.target_height_m;
@@ -125,7 +145,38 @@ impl PlaneGrid {
             return None;
         }
         let t = (target - h) / pose.forward.z;
-        let centre = pose.position + pose.forward * t;
+        let mut centre = pose.position + pose.forward * t;
+        let point = |u: u32, v: u32| -> Option<Vec3> {
+            let z = frame.data[(v * frame.width + u) as usize];
+            z.is_finite().then(|| {
+                pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z)
+            })
+        };
+        if let Some(reach) = front {
+            let expected = centre.x - reach;
+            let mut near: Vec<(f64, u32)> = Vec::new();
+            for v in (0..frame.height).step_by(2) {
+                for u in (0..frame.width).step_by(2) {
+                    let Some(p) = point(u, v) else { continue };
+                    if (p.z - target).abs() <= SURFACE_BAND_M
+                        && (p.y - centre.y).abs() <= size_m[1] / 2.0
+                        && p.x > expected - EDGE_SEARCH_M
+                        && p.x < centre.x
+                    {
+                        near.push((p.x, v));
+                    }
+                }
+            }
+            if near.len() >= 50 {
+                near.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let q = near.len() / 100 + 1;
+                let cut = near[..q].iter().filter(|p| p.1 + 8 >= frame.height).count();
+                if cut * 2 < q {
+                    centre.x +=
+                        (near[q - 1].0 - expected).clamp(-EDGE_SHIFT_MAX_M, EDGE_SHIFT_MAX_M);
+                }
+            }
+        }
         let (nx, ny) = (
             ((size_m[0] / CELL_M).round() as usize).max(1),
             ((size_m[1] / CELL_M).round() as usize).max(1),
@@ -135,12 +186,7 @@ impl PlaneGrid {
         let mut blocked = vec![false; nx * ny];
         for v in (0..frame.height).step_by(2) {
             for u in (0..frame.width).step_by(2) {
-                let z = frame.data[(v * frame.width + u) as usize];
-                if !z.is_finite() {
-                    continue;
-                }
-                let p =
-                    pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z);
+                let Some(p) = point(u, v) else { continue };
                 let rel = p.z - target;
                 let (cx, cy) = ((p.x - x0) / CELL_M, (p.y - y0) / CELL_M);
                 if !(cx >= 0.0 && cy >= 0.0 && cx < nx as f64 && cy < ny as f64) {
@@ -197,6 +243,16 @@ impl PlaneGrid {
     }
 }
 
+/// The front edge [`PlaneGrid::build`] aligns the grid to: tables and desks, whose top
+/// starts at the edge seen in the frame. A drawer's floor starts behind its front
+/// wall, which hides it, and a shelf board's edge is often above the view; their aim
+/// is kept. With the edge, the baseline's validation accuracy on a 6,000-sample large
+/// set rose from 79.0 % to 83.7 % (free square's error against what a noise-free frame
+/// shows: 3.3 -> 2.7 cm).
+fn front_edge(map: &AreaMap) -> Option<f64> {
+    matches!(map.furniture, FurnitureKind::Table | FurnitureKind::Desk).then_some(map.reach_depth_m)
+}
+
 /// Largest free square (side, m) and the share of the window observed, from the depth
 /// frame back-projected onto the plane at the target height.
 pub fn free_square(frame: &Metres, meta: Meta, map: &AreaMap) -> (f64, f64) {
@@ -206,7 +262,7 @@ pub fn free_square(frame: &Metres, meta: Meta, map: &AreaMap) -> (f64, f64) {
     // (paper preset 69.8 % against 78.3 %, a 6,000-sample large set 74.6 % against
     // 77.8 %), because the Xtion's holes lie mostly on edges and dark or shiny
     // surfaces, not on free table top.
-    PlaneGrid::build(frame, meta, map.size_m, top)
+    PlaneGrid::build(frame, meta, map.size_m, top, front_edge(map))
         .map_or((0.0, 0.0), |g| g.free_square(map.size_m, false))
 }
 
@@ -232,7 +288,7 @@ pub const PLANE_FEATURES: usize = 3 * PLANE_WINDOWS_M.len();
 /// down at the target plane.
 pub fn plane_features(frame: &Metres, meta: Meta) -> [f32; PLANE_FEATURES] {
     let mut out = [0.0f32; PLANE_FEATURES];
-    let Some(grid) = PlaneGrid::build(frame, meta, PLANE_GRID_M, PLANE_TOP_M) else {
+    let Some(grid) = PlaneGrid::build(frame, meta, PLANE_GRID_M, PLANE_TOP_M, None) else {
         return out;
     };
     let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
@@ -277,7 +333,7 @@ pub fn map_features(frame: &Metres, meta: Meta, map: &AreaMap) -> [f32; MAP_FEAT
     out[7] = f32::from(u8::from(open));
     out[8] = (map.reach_depth_m / MAP_SCALE_M) as f32;
     let top = OBSTACLE_TOP_M.min(map.clearance_m);
-    if let Some(grid) = PlaneGrid::build(frame, meta, map.size_m, top) {
+    if let Some(grid) = PlaneGrid::build(frame, meta, map.size_m, top, front_edge(map)) {
         let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
         let (open_side, visible) = grid.free_square(map.size_m, false);
         let (seen_side, _) = grid.free_square(map.size_m, true);
@@ -368,7 +424,38 @@ mod tests {
         };
         let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, 1.1), 0.0, -0.6);
         let t = (0.72 - 1.1) / pose.forward.z;
-        let centre = pose.position + pose.forward * t;
+        let mut centre = pose.position + pose.forward * t;
+        let point = |u: u32, v: u32| -> Option<Vec3> {
+            let z = frame.data[(v * frame.width + u) as usize];
+            z.is_finite().then(|| {
+                pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z)
+            })
+        };
+        if let Some(reach) = front {
+            let expected = centre.x - reach;
+            let mut near: Vec<(f64, u32)> = Vec::new();
+            for v in (0..frame.height).step_by(2) {
+                for u in (0..frame.width).step_by(2) {
+                    let Some(p) = point(u, v) else { continue };
+                    if (p.z - target).abs() <= SURFACE_BAND_M
+                        && (p.y - centre.y).abs() <= size_m[1] / 2.0
+                        && p.x > expected - EDGE_SEARCH_M
+                        && p.x < centre.x
+                    {
+                        near.push((p.x, v));
+                    }
+                }
+            }
+            if near.len() >= 50 {
+                near.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let q = near.len() / 100 + 1;
+                let cut = near[..q].iter().filter(|p| p.1 + 8 >= frame.height).count();
+                if cut * 2 < q {
+                    centre.x +=
+                        (near[q - 1].0 - expected).clamp(-EDGE_SHIFT_MAX_M, EDGE_SHIFT_MAX_M);
+                }
+            }
+        }
         let render = |with_box: bool| {
             let mut data = vec![f32::NAN; (k.width * k.height) as usize];
             for v in 0..k.height {
