@@ -766,6 +766,17 @@ mod tests {
             area_visible_fraction(&cat, &empty, &r0) >= seen,
             "the box hides some"
         );
+        // What the frame shows brackets the label's free square; the tall box hides
+        // cells behind it, so the bounds differ.
+        let [lo, hi] = free_square_in_view(&cat, &scene, &r);
+        let truth = scene.largest_free_square(&cat);
+        assert!(lo <= truth && truth <= hi, "{lo} <= {truth} <= {hi}");
+        assert!(lo < hi, "{lo} {hi}");
+        let [lo0, hi0] = free_square_in_view(&cat, &empty, &r0);
+        assert!(
+            lo0 <= hi0 && hi0 == empty.largest_free_square(&cat),
+            "{lo0} {hi0}"
+        );
     }
 
     #[test]
