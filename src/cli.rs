@@ -273,6 +273,13 @@ pub struct TrainArgs {
     /// configuration.
     #[arg(long)]
     pub map_features: bool,
+    /// After x_v: the labelling rule's factors evaluated on the measured area and the
+    /// language heads' readings (free space against the expected object, head room,
+    /// reach, a named furniture of another kind, the object's source) and the
+    /// geometric baseline's class; needs the language heads and --map-features. Off
+    /// in the paper's configuration.
+    #[arg(long)]
+    pub rule_features: bool,
     /// What E is trained on: label (the paper) or vision (the rule's class without
     /// the sentences' furniture, from the training samples' recorded facts).
     #[arg(long, default_value = "label")]
@@ -322,6 +329,11 @@ pub struct GeometricArgs {
     /// model::geometric::map_features (the area's map entry and free space inside it).
     #[arg(long)]
     pub map_features_out: Option<PathBuf>,
+    /// Write a CSV of every sample: id, then the baseline's verdict (class index 0-3,
+    /// free square m, share visible, object index into the catalogue or -1, named
+    /// furniture index in FurnitureKind::ALL or -1, context furniture likewise).
+    #[arg(long)]
+    pub verdicts_out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

@@ -34,6 +34,7 @@ pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
         &sv,
         p.heads.as_ref(),
         maps.as_deref(),
+        p.manifest.rule_features,
         &p.extractor,
         &ds,
         &visual,

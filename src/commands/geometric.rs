@@ -54,6 +54,28 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
             Ok(map_features(frame, meta_of(r), &pipeline::area_map(&ds, r)?).to_vec())
         })?;
     }
+    if let Some(path) = &a.verdicts_out {
+        let kind = |k: Option<mmcgan::dataset::catalog::FurnitureKind>| {
+            k.and_then(|k| {
+                mmcgan::dataset::catalog::FurnitureKind::ALL
+                    .iter()
+                    .position(|x| *x == k)
+            })
+            .map_or(-1.0, |i| i as f32)
+        };
+        write_per_sample(&ds, path, |frame, r| {
+            let map = pipeline::area_map(&ds, r)?;
+            let v = classify(frame, meta_of(r), &map, &r.instruction, &r.context);
+            Ok(vec![
+                v.class.index() as f32,
+                v.free_square_m as f32,
+                v.visible_fraction as f32,
+                v.object.map_or(-1.0, |i| i as f32),
+                kind(v.named),
+                kind(v.source),
+            ])
+        })?;
+    }
     Ok(())
 }
 

@@ -33,7 +33,7 @@ pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
     // models' D takes (language heads, map features): the probes measure PV-DM and E,
     // and x_real_learners.py fits the heads itself and reads the map features from
     // `mmcgan geometric --map-features-out`.
-    let f = pipeline::features(&sv, None, None, &e, &ds, &visual, splitting)?;
+    let f = pipeline::features(&sv, None, None, false, &e, &ds, &visual, splitting)?;
     if let Some(path) = &a.features_out {
         write_features(path, &ds, &f, sv.dim)?;
     }

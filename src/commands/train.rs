@@ -112,6 +112,8 @@ pub struct Variant {
     pub heads_only: bool,
     /// The area's map entry and the free space inside its extent, after x_v.
     pub map_features: bool,
+    /// The labelling rule's factors, after the map features.
+    pub rule_features: bool,
 }
 
 impl Variant {
@@ -127,6 +129,7 @@ impl Variant {
             language_heads: false,
             heads_only: false,
             map_features: false,
+            rule_features: false,
         }
     }
 }
@@ -173,6 +176,8 @@ pub struct Front {
     pub heads: Option<(LanguageHeads, HeadsPart)>,
     /// Whether x_v ends with the areas' map features.
     pub map_features: bool,
+    /// Whether x_real ends with the rule features.
+    pub rule_features: bool,
     pub features: FeatureSet,
 }
 
@@ -400,10 +405,18 @@ pub fn front(
     } else {
         None
     };
+    let rule_features =
+        variant.rule_features || reused.as_ref().is_some_and(|(_, m)| m.rule_features);
+    if rule_features && (heads.is_none() || !map_features) {
+        anyhow::bail!(
+            "--rule-features reads the language heads and the map features: add --heads-only (or --language-heads) and --map-features"
+        );
+    }
     let features = pipeline::features(
         &sv,
         heads.as_ref().map(|h| &h.0),
         maps.as_deref(),
+        rule_features,
         &e,
         ds,
         &visual,
@@ -417,6 +430,7 @@ pub fn front(
         extractor_history: history,
         heads,
         map_features,
+        rule_features,
         features,
     })
 }
@@ -484,6 +498,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             language_heads: a.language_heads,
             heads_only: a.heads_only,
             map_features: a.map_features,
+            rule_features: a.rule_features,
         },
         a.quiet,
     )?;
@@ -574,6 +589,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         calibration: Some(calibration),
         language_heads: f.heads.as_ref().map(|h| h.1.clone()),
         map_features: f.map_features,
+        rule_features: f.rule_features,
         files,
     };
     let path = a.out.join(MANIFEST);

@@ -98,12 +98,13 @@ impl Inputs {
             instruction: i,
             context: c,
             visual: v,
+            rule: r,
         } = layout;
         match self {
             Inputs::I => 0..i,
             Inputs::IC => 0..i + c,
             Inputs::V => i + c..i + c + v,
-            Inputs::ICV => 0..i + c + v,
+            Inputs::ICV => 0..i + c + v + r,
         }
     }
 
@@ -350,6 +351,9 @@ pub struct Layout {
     pub instruction: usize,
     pub context: usize,
     pub visual: usize,
+    /// The labelling rule's factors (`model::rule_features`), after x_v; only I+C+V
+    /// reads them (they mix language and vision). 0 for the paper's x_real.
+    pub rule: usize,
 }
 
 impl Layout {
@@ -359,12 +363,13 @@ impl Layout {
             instruction: block,
             context: block,
             visual: block,
+            rule: 0,
         }
     }
 
     /// Columns of a whole row.
     pub fn width(self) -> usize {
-        self.instruction + self.context + self.visual
+        self.instruction + self.context + self.visual + self.rule
     }
 }
 

@@ -171,9 +171,13 @@ impl PlaneGrid {
                 near.sort_by(|a, b| a.0.total_cmp(&b.0));
                 let q = near.len() / 100 + 1;
                 let cut = near[..q].iter().filter(|p| p.1 + 8 >= frame.height).count();
+                let shift = near[q - 1].0 - expected;
                 if cut * 2 < q {
-                    centre.x +=
-                        (near[q - 1].0 - expected).clamp(-EDGE_SHIFT_MAX_M, EDGE_SHIFT_MAX_M);
+                    centre.x += shift.clamp(-EDGE_SHIFT_MAX_M, EDGE_SHIFT_MAX_M);
+                } else if shift < 0.0 {
+                    // The edge is below the view, but the surface seen there reaches
+                    // nearer than the map's edge: the edge is at least that near.
+                    centre.x += shift.max(-EDGE_SHIFT_MAX_M);
                 }
             }
         }
@@ -258,17 +262,50 @@ fn front_edge(map: &AreaMap) -> Option<f64> {
     .then_some(map.reach_depth_m)
 }
 
+/// What the depth frame shows of an area inside the extent its map entry gives, with
+/// the map entry and the target height: the facts of the labelling rule that do not
+/// come from language, as the robot measures them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredArea {
+    pub map: AreaMap,
+    pub target_height_m: f64,
+    /// Largest free square, unseen cells counted free, m.
+    pub free_open_m: f64,
+    /// Largest free square, unseen cells counted occupied, m.
+    pub free_seen_m: f64,
+    /// Share of the area's cells observed.
+    pub visible_fraction: f64,
+}
+
+/// Measures an area: the depth frame back-projected onto the plane at the target
+/// height, the largest free squares and the share observed inside the map's extent
+/// (all zero when the camera does not look down at the plane).
+pub fn measure(frame: &Metres, meta: Meta, map: &AreaMap) -> MeasuredArea {
+    let top = OBSTACLE_TOP_M.min(map.clearance_m);
+    let (mut open, mut seen, mut visible) = (0.0, 0.0, 0.0);
+    if let Some(grid) = PlaneGrid::build(frame, meta, map.size_m, top, front_edge(map)) {
+        (open, visible) = grid.free_square(map.size_m, false);
+        seen = grid.free_square(map.size_m, true).0;
+    }
+    MeasuredArea {
+        map: *map,
+        target_height_m: meta.target_height_m,
+        free_open_m: open,
+        free_seen_m: seen,
+        visible_fraction: visible,
+    }
+}
+
 /// Largest free square (side, m) and the share of the window observed, from the depth
 /// frame back-projected onto the plane at the target height.
 pub fn free_square(frame: &Metres, meta: Meta, map: &AreaMap) -> (f64, f64) {
-    let top = OBSTACLE_TOP_M.min(map.clearance_m);
     // Cells with no point at all (sensor holes, the shadow behind an obstacle) count
     // as free: requiring the surface to be seen in every cell was worse on validation
     // (paper preset 69.8 % against 78.3 %, a 6,000-sample large set 74.6 % against
     // 77.8 %), because the Xtion's holes lie mostly on edges and dark or shiny
     // surfaces, not on free table top.
-    PlaneGrid::build(frame, meta, map.size_m, top, front_edge(map))
-        .map_or((0.0, 0.0), |g| g.free_square(map.size_m, false))
+    let m = measure(frame, meta, map);
+    (m.free_open_m, m.visible_fraction)
 }
 
 /// Windows (along the view, across it; m) centred on the aim point in which
@@ -323,6 +360,12 @@ const MAP_SCALE_M: f64 = 1.0;
 /// area observed. The map-free [`plane_features`] cannot know where an area ends on a
 /// longer board; the map can, and the node's area list states it.
 pub fn map_features(frame: &Metres, meta: Meta, map: &AreaMap) -> [f32; MAP_FEATURES] {
+    map_features_of(&measure(frame, meta, map))
+}
+
+/// [`map_features`] of an area already measured.
+pub fn map_features_of(m: &MeasuredArea) -> [f32; MAP_FEATURES] {
+    let map = &m.map;
     let mut out = [0.0f32; MAP_FEATURES];
     for (i, k) in FurnitureKind::ALL.iter().enumerate() {
         out[i] = f32::from(u8::from(*k == map.furniture));
@@ -337,15 +380,10 @@ pub fn map_features(frame: &Metres, meta: Meta, map: &AreaMap) -> [f32; MAP_FEAT
     };
     out[7] = f32::from(u8::from(open));
     out[8] = (map.reach_depth_m / MAP_SCALE_M) as f32;
-    let top = OBSTACLE_TOP_M.min(map.clearance_m);
-    if let Some(grid) = PlaneGrid::build(frame, meta, map.size_m, top, front_edge(map)) {
-        let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
-        let (open_side, visible) = grid.free_square(map.size_m, false);
-        let (seen_side, _) = grid.free_square(map.size_m, true);
-        out[9] = (open_side / scale).min(1.0) as f32;
-        out[10] = (seen_side / scale).min(1.0) as f32;
-        out[11] = visible as f32;
-    }
+    let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
+    out[9] = (m.free_open_m / scale).min(1.0) as f32;
+    out[10] = (m.free_seen_m / scale).min(1.0) as f32;
+    out[11] = m.visible_fraction as f32;
     out
 }
 
@@ -357,21 +395,25 @@ pub fn classify(
     instruction: &str,
     context: &str,
 ) -> GeometricVerdict {
+    classify_measured(&measure(frame, meta, map), instruction, context)
+}
+
+/// [`classify`] of an area already measured.
+pub fn classify_measured(m: &MeasuredArea, instruction: &str, context: &str) -> GeometricVerdict {
     let object = find_object(instruction).or_else(|| find_object(context));
     let size = object.map_or(UNKNOWN_OBJECT, |i| CARRIED[i].size);
     let named = find_furniture(instruction);
     // A context that names a furniture says where the object is (its source): the
     // grammar's holding and elsewhere forms name none.
     let source = find_furniture(context);
-    let (free, visible) = free_square(frame, meta, map);
     let facts = Facts {
-        furniture: map.furniture,
-        target_height_m: meta.target_height_m,
-        reach_depth_m: map.reach_depth_m,
-        free_square_m: free,
+        furniture: m.map.furniture,
+        target_height_m: m.target_height_m,
+        reach_depth_m: m.map.reach_depth_m,
+        free_square_m: m.free_open_m,
         object_size_m: size,
-        clearance_m: map.clearance_m,
-        visible_fraction: visible,
+        clearance_m: m.map.clearance_m,
+        visible_fraction: m.visible_fraction,
         language: LanguageSpec {
             object: object.unwrap_or(0),
             instruction: if named.is_some() {
@@ -390,8 +432,8 @@ pub fn classify(
     };
     GeometricVerdict {
         class: rule(&facts).class,
-        free_square_m: free,
-        visible_fraction: visible,
+        free_square_m: m.free_open_m,
+        visible_fraction: m.visible_fraction,
         object,
         named,
         source,

@@ -118,6 +118,11 @@ impl LanguageHeads {
         }
     }
 
+    /// Size (m, three sides) of each class of the object head.
+    pub fn object_sizes(&self) -> &[[f32; 3]] {
+        &self.object_sizes
+    }
+
     /// Width of D's instruction block: PV-DM's vector when kept, then the heads' values.
     pub fn instruction_width(&self) -> usize {
         self.kept() + self.instruction_len()

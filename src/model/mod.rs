@@ -14,3 +14,4 @@ pub mod plot;
 pub mod predictor;
 pub mod probe;
 pub mod protocol;
+pub mod rule_features;

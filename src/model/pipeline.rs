@@ -6,7 +6,8 @@ use serde::{Deserialize, Serialize};
 
 use super::extractor::{Extractor, ExtractorConfig, Meta, VisualInput};
 use super::gan::{FeatureSet, Layout};
-use super::geometric::{AreaMap, MAP_FEATURES, map_features};
+use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
+use super::rule_features::{RULE_FEATURES, rule_features};
 use super::heads::LanguageHeads;
 use crate::dataset::format::{Dataset, SampleRecord, Split};
 use crate::dataset::language;
@@ -167,26 +168,28 @@ pub fn fit_heads(
     )
 }
 
-/// The map features of every sample (its area's map entry from the manifest and the
-/// free space inside the area's extent), record order.
-pub fn map_rows(ds: &Dataset) -> Result<Vec<[f32; MAP_FEATURES]>, ModelError> {
+/// Every sample's area measured (its area's map entry from the manifest and the free
+/// space inside the area's extent), record order.
+pub fn map_rows(ds: &Dataset) -> Result<Vec<MeasuredArea>, ModelError> {
     ds.samples
         .par_iter()
         .map(|rec| {
             let map = area_map(ds, rec)?;
             let frame = ds.load_depth(rec)?.to_metres();
-            Ok(map_features(&frame, meta_of(rec), &map))
+            Ok(measure(&frame, meta_of(rec), &map))
         })
         .collect()
 }
 
 /// x_real of every sample: [x_inst, x_c, x_v], the sentence blocks as `heads` (when
-/// given) make them, x_v followed by the map features when given.
+/// given) make them, x_v followed by the map features when `maps` are given, and
+/// with `rule` the labelling rule's factors ([`rule_features`], which need both).
 #[allow(clippy::too_many_arguments)]
 pub fn features(
     sv: &SentenceVectors,
     heads: Option<&LanguageHeads>,
-    maps: Option<&[[f32; MAP_FEATURES]]>,
+    maps: Option<&[MeasuredArea]>,
+    rule: bool,
     extractor: &Extractor,
     ds: &Dataset,
     visual: &[VisualInput],
@@ -213,12 +216,18 @@ pub fn features(
             maps.map_or(0, <[_]>::len)
         )));
     }
+    if rule && (heads.is_none() || maps.is_none()) {
+        return Err(ModelError::BadInput(
+            "the rule features read the language heads and the areas' map entries; both are needed".into(),
+        ));
+    }
     let refs: Vec<&VisualInput> = visual.iter().collect();
     let (xv, _) = extractor.features(&refs)?;
     let layout = Layout {
         instruction: heads.map_or(block, LanguageHeads::instruction_width),
         context: heads.map_or(block, LanguageHeads::context_width),
         visual: block + maps.map_or(0, |_| MAP_FEATURES),
+        rule: if rule { RULE_FEATURES } else { 0 },
     };
     let mut x = Vec::with_capacity(n * layout.width());
     for i in 0..n {
@@ -226,10 +235,14 @@ pub fn features(
             &sv.instruction[i * block..(i + 1) * block],
             &sv.context[i * block..(i + 1) * block],
         );
+        let mut values = None;
         match heads {
             Some(h) => {
-                x.extend(h.instruction_block(xi)?.0);
-                x.extend(h.context_block(xc)?.0);
+                let (bi, vi) = h.instruction_block(xi)?;
+                let (bc, vc) = h.context_block(xc)?;
+                x.extend(bi);
+                x.extend(bc);
+                values = Some((vi, vc, h));
             }
             None => {
                 x.extend_from_slice(xi);
@@ -238,7 +251,18 @@ pub fn features(
         }
         x.extend_from_slice(&xv[i * block..(i + 1) * block]);
         if let Some(m) = maps {
-            x.extend_from_slice(&m[i]);
+            x.extend_from_slice(&map_features_of(&m[i]));
+            if rule && let Some((vi, vc, h)) = &values {
+                let r = &ds.samples[i];
+                x.extend(rule_features(
+                    &m[i],
+                    vi,
+                    vc,
+                    h.object_sizes(),
+                    &r.instruction,
+                    &r.context,
+                )?);
+            }
         }
     }
     Ok(FeatureSet {

@@ -14,7 +14,8 @@ use super::extractor::{
 };
 use super::frozen::FrozenExtractor;
 use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Layout, Method};
-use super::geometric::{AreaMap, MAP_FEATURES, map_features};
+use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
+use super::rule_features::{RULE_FEATURES, rule_features};
 use super::heads::LanguageHeads;
 use crate::dataset::generate::hex;
 use crate::depth::Metres;
@@ -127,6 +128,11 @@ pub struct ModelManifest {
     /// the extent); every observation then needs its area's [`AreaMap`].
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub map_features: bool,
+    /// Whether x_real ends with the labelling rule's factors
+    /// (`model::rule_features`), computed per instruction and area from the language
+    /// heads' values and the measured area; needs the heads and the map features.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub rule_features: bool,
     pub files: BTreeMap<String, FileEntry>,
 }
 
@@ -203,6 +209,10 @@ impl ModelManifest {
 #[derive(Debug, Clone, PartialEq)]
 pub struct AreaFeature {
     pub x_v: Vec<f32>,
+    /// The area as measured in the frame, for models that read the map
+    /// ([`Predictor::needs_map`]); the rule features are computed from it per
+    /// instruction.
+    pub measured: Option<MeasuredArea>,
     /// E's own class probabilities (diagnostic; D decides).
     pub extractor_probs: [f32; 4],
 }
@@ -289,7 +299,18 @@ impl Predictor {
                 } else {
                     0
                 },
+            rule: if manifest.rule_features {
+                RULE_FEATURES
+            } else {
+                0
+            },
         };
+        if manifest.rule_features && (heads.is_none() || !manifest.map_features) {
+            return Err(mismatch(
+                "the manifest has rule features without the language heads and map features they read"
+                    .into(),
+            ));
+        }
         let c = &discriminator.config;
         if c.input_dim != c.inputs.dim(layout) {
             return Err(mismatch(format!(
@@ -340,6 +361,7 @@ impl Predictor {
     ) -> Result<AreaFeature, ModelError> {
         let input = VisualInput::new(&self.extractor.config, frame, meta)?;
         let (mut x_v, extractor_probs) = self.frozen.features(&input)?;
+        let mut measured = None;
         if self.manifest.map_features {
             let map = map.ok_or_else(|| {
                 ModelError::BadInput(
@@ -348,10 +370,13 @@ impl Predictor {
                 )
             })?;
             check_map(map)?;
-            x_v.extend(map_features(frame, meta, map));
+            let m = measure(frame, meta, map);
+            x_v.extend(map_features_of(&m));
+            measured = Some(m);
         }
         Ok(AreaFeature {
             x_v,
+            measured,
             extractor_probs,
         })
     }
@@ -400,13 +425,14 @@ impl Predictor {
         let range = self.discriminator.config.inputs.range(self.layout);
         // The sentence blocks as D was trained on them: PV-DM's vector and/or what the
         // language heads read from it.
-        let (x_inst, x_c, language) = match &self.heads {
+        let (x_inst, x_c, language, values) = match &self.heads {
             Some(h) => {
                 let (bi, vi) = h.instruction_block(&xi.vector)?;
                 let (bc, vc) = h.context_block(&xc.vector)?;
-                (bi, bc, h.reading(&vi, &vc))
+                let reading = h.reading(&vi, &vc);
+                (bi, bc, reading, Some((vi, vc, h)))
             }
-            None => (xi.vector.clone(), xc.vector.clone(), Vec::new()),
+            None => (xi.vector.clone(), xc.vector.clone(), Vec::new(), None),
         };
         let mut x: Vec<f32> = Vec::with_capacity(areas.len() * range.len());
         for a in areas {
@@ -416,8 +442,25 @@ impl Predictor {
                     a.x_v.len()
                 )));
             }
-            // The columns D takes of [x_inst, x_c, x_v], without building the row.
-            let row = x_inst.iter().chain(&x_c).chain(&a.x_v);
+            let mut rule = Vec::new();
+            if self.layout.rule > 0 {
+                let (Some(m), Some((vi, vc, h))) = (&a.measured, &values) else {
+                    return Err(ModelError::BadInput(
+                        "these models read the rule features and the area feature has no measured area (captured without its map entry?)"
+                            .into(),
+                    ));
+                };
+                rule.extend(rule_features(
+                    m,
+                    vi,
+                    vc,
+                    h.object_sizes(),
+                    instruction,
+                    context,
+                )?);
+            }
+            // The columns D takes of [x_inst, x_c, x_v, rule], without building the row.
+            let row = x_inst.iter().chain(&x_c).chain(&a.x_v).chain(&rule);
             x.extend(row.skip(range.start).take(range.len()).copied());
         }
         let probs = if areas.is_empty() {
