@@ -128,12 +128,9 @@ pub fn reach_limits(target_height: f64, reach_depth: f64) -> (Class, Class) {
     (height, depth)
 }
 
-/// The noise-free rule.
-pub fn rule(f: &Facts) -> Verdict {
-    let need = space_needed(f.object_size_m);
-    let ratio = f.free_square_m / need;
-    let mut limits: Vec<(Class, Reason)> = Vec::new();
-    let space = if ratio >= 1.6 {
+/// The free-space factor: the class of a free square's side over the space needed.
+pub fn space_class(ratio: f64) -> Class {
+    if ratio >= 1.6 {
         Class::A1
     } else if ratio >= 1.25 {
         Class::A2
@@ -141,7 +138,15 @@ pub fn rule(f: &Facts) -> Verdict {
         Class::A3
     } else {
         Class::A4
-    };
+    }
+}
+
+/// The noise-free rule.
+pub fn rule(f: &Facts) -> Verdict {
+    let need = space_needed(f.object_size_m);
+    let ratio = f.free_square_m / need;
+    let mut limits: Vec<(Class, Reason)> = Vec::new();
+    let space = space_class(ratio);
     // Free space the camera cannot see cannot be judged from the inputs: a surface
     // out of view is at best unlikely, whatever lies on it.
     if f.visible_fraction < MIN_VISIBLE {

@@ -7,8 +7,8 @@ use serde::{Deserialize, Serialize};
 use super::extractor::{Extractor, ExtractorConfig, Meta, VisualInput};
 use super::gan::{FeatureSet, Layout};
 use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
-use super::rule_features::{RULE_FEATURES, rule_features};
 use super::heads::LanguageHeads;
+use super::rule_features::{RULE_FEATURES, rule_features};
 use crate::dataset::format::{Dataset, SampleRecord, Split};
 use crate::dataset::language;
 use crate::error::ModelError;
@@ -218,7 +218,8 @@ pub fn features(
     }
     if rule && (heads.is_none() || maps.is_none()) {
         return Err(ModelError::BadInput(
-            "the rule features read the language heads and the areas' map entries; both are needed".into(),
+            "the rule features read the language heads and the areas' map entries; both are needed"
+                .into(),
         ));
     }
     let refs: Vec<&VisualInput> = visual.iter().collect();

@@ -15,8 +15,8 @@ use super::extractor::{
 use super::frozen::FrozenExtractor;
 use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Layout, Method};
 use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
-use super::rule_features::{RULE_FEATURES, rule_features};
 use super::heads::LanguageHeads;
+use super::rule_features::{RULE_FEATURES, rule_features};
 use crate::dataset::generate::hex;
 use crate::depth::Metres;
 use crate::error::ModelError;

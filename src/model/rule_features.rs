@@ -17,7 +17,7 @@
 use super::geometric::{MeasuredArea, classify_measured};
 use crate::dataset::catalog::FurnitureKind;
 use crate::dataset::label::{
-    Class, Facts, HEAD_ROOM, MIN_VISIBLE, reach_limits, rule, space_needed,
+    Class, Facts, HEAD_ROOM, MIN_VISIBLE, reach_limits, rule, space_class, space_needed,
 };
 use crate::dataset::language::{ContextType, InstructionType, LanguageSpec};
 use crate::error::ModelError;
@@ -36,7 +36,10 @@ fn one_hot(c: Class, out: &mut [f32]) {
 fn argmax(p: &[f32]) -> usize {
     p.iter()
         .enumerate()
-        .fold((0, f32::NEG_INFINITY), |b, (k, v)| if *v > b.1 { (k, *v) } else { b })
+        .fold(
+            (0, f32::NEG_INFINITY),
+            |b, (k, v)| if *v > b.1 { (k, *v) } else { b },
+        )
         .0
 }
 
@@ -48,17 +51,8 @@ fn kind_of(class: usize) -> Option<FurnitureKind> {
 }
 
 /// The space factor's class for a free square against the space needed.
-fn space_class(free_m: f64, need_m: f64) -> Class {
-    let ratio = free_m / need_m;
-    if ratio >= 1.6 {
-        Class::A1
-    } else if ratio >= 1.25 {
-        Class::A2
-    } else if ratio >= 1.0 {
-        Class::A3
-    } else {
-        Class::A4
-    }
+fn space_of(free_m: f64, need_m: f64) -> Class {
+    space_class(free_m / need_m)
 }
 
 /// The rule's factors for one area and one instruction/context pair.
@@ -102,6 +96,14 @@ pub fn rule_features(
             3 + kinds
         )));
     }
+    // f64::max drops a NaN, so a NaN size would pass through the sums unseen.
+    if instruction.iter().chain(context).any(|v| !v.is_finite())
+        || sizes.iter().flatten().any(|v| !v.is_finite())
+    {
+        return Err(ModelError::BadInput(
+            "rule features from language head values or object sizes that are not finite".into(),
+        ));
+    }
     let named = &instruction[..kinds];
     let itype = &instruction[kinds..kinds + 2];
     let objects = &instruction[kinds + 2..kinds + 2 + n];
@@ -114,8 +116,8 @@ pub fn rule_features(
     let unseen = area.visible_fraction < MIN_VISIBLE;
     for (p, s) in objects.iter().zip(sizes) {
         let need = need(s);
-        let open = space_class(area.free_open_m, need);
-        let seen = space_class(area.free_seen_m, need);
+        let open = space_of(area.free_open_m, need);
+        let seen = space_of(area.free_seen_m, need);
         out[open.index()] += p;
         out[4 + seen.index()] += p;
         if map.clearance_m - f64::from(s[2]) < HEAD_ROOM {
@@ -184,8 +186,7 @@ pub fn rule_features(
     out[27] = (area.free_seen_m / need).clamp(0.0, RATIO_MAX) as f32;
     if out.iter().any(|v| !v.is_finite()) {
         return Err(ModelError::BadInput(
-            "rule features are not finite (NaN in the heads' values or the measured area)"
-                .into(),
+            "rule features are not finite (NaN or infinity in the measured area)".into(),
         ));
     }
     Ok(out)
@@ -215,12 +216,11 @@ mod tests {
     /// Heads' values that are certain: `named` (None or a kind), I_Y when named, the
     /// object `object`, context "holding".
     fn certain(named: Option<FurnitureKind>, object: usize) -> (Vec<f32>, Vec<f32>, Vec<[f32; 3]>) {
-        let sizes: Vec<[f32; 3]> = CARRIED
-            .iter()
-            .map(|o| o.size.map(|v| v as f32))
-            .collect();
+        let sizes: Vec<[f32; 3]> = CARRIED.iter().map(|o| o.size.map(|v| v as f32)).collect();
         let mut inst = vec![0.0f32; 5 + 2 + sizes.len() + 3];
-        let k = named.map_or(0, |n| FurnitureKind::ALL.iter().position(|x| *x == n).unwrap() + 1);
+        let k = named.map_or(0, |n| {
+            FurnitureKind::ALL.iter().position(|x| *x == n).unwrap() + 1
+        });
         inst[k] = 1.0;
         inst[5 + usize::from(named.is_some())] = 1.0;
         inst[7 + object] = 1.0;
@@ -235,20 +235,37 @@ mod tests {
     fn factors_follow_the_free_space_and_the_named_kind() {
         let (inst, ctx, sizes) = certain(None, 0);
         let need = space_needed(CARRIED[0].size);
-        let clear = rule_features(&table(2.0 * need), &inst, &ctx, &sizes, "put away the milk", "")
-            .unwrap();
-        assert_eq!(clear[0], 1.0, "a square twice the need is A1 space: {clear:?}");
+        let clear = rule_features(
+            &table(2.0 * need),
+            &inst,
+            &ctx,
+            &sizes,
+            "put away the milk",
+            "",
+        )
+        .unwrap();
+        assert_eq!(
+            clear[0], 1.0,
+            "a square twice the need is A1 space: {clear:?}"
+        );
         assert_eq!(clear[17], 1.0, "and the rule's class A1");
         let tight = rule_features(&table(1.1 * need), &inst, &ctx, &sizes, "", "").unwrap();
         assert_eq!(tight[2], 1.0, "1.1 times the need is A3 space: {tight:?}");
         assert_eq!(tight[19], 1.0);
         let (inst, ctx, sizes) = certain(Some(FurnitureKind::Shelf), 0);
         let shelf = rule_features(&table(2.0 * need), &inst, &ctx, &sizes, "", "").unwrap();
-        assert_eq!(shelf[14], 1.0, "a shelf named over a table is a mismatch: {shelf:?}");
+        assert_eq!(
+            shelf[14], 1.0,
+            "a shelf named over a table is a mismatch: {shelf:?}"
+        );
         assert_eq!(shelf[20], 1.0, "and the rule's class A4");
         let (inst, ctx, sizes) = certain(Some(FurnitureKind::Desk), 0);
         let desk = rule_features(&table(2.0 * need), &inst, &ctx, &sizes, "", "").unwrap();
-        assert_eq!((desk[14], desk[15]), (0.0, 1.0), "a desk named over a table is a mix-up");
+        assert_eq!(
+            (desk[14], desk[15]),
+            (0.0, 1.0),
+            "a desk named over a table is a mix-up"
+        );
         assert_eq!(desk[19], 1.0, "A3");
     }
 
@@ -264,7 +281,10 @@ mod tests {
             "The robot is holding the milk.",
         )
         .unwrap();
-        assert_eq!(f[24], 1.0, "the keywords find the shelf: A4 on a table {f:?}");
+        assert_eq!(
+            f[24], 1.0,
+            "the keywords find the shelf: A4 on a table {f:?}"
+        );
         assert_eq!(f[25], 1.0, "and the milk");
     }
 
@@ -275,5 +295,11 @@ mod tests {
         let mut bad = inst.clone();
         bad[7 + sizes.len()] = f32::NAN;
         assert!(rule_features(&table(0.3), &bad, &ctx, &sizes, "", "").is_err());
+        let mut bad = inst.clone();
+        bad[7] = f32::NAN;
+        assert!(rule_features(&table(0.3), &bad, &ctx, &sizes, "", "").is_err());
+        let mut area = table(0.3);
+        area.free_open_m = f64::NAN;
+        assert!(rule_features(&area, &inst, &ctx, &sizes, "", "").is_err());
     }
 }
