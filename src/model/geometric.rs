@@ -18,8 +18,14 @@ use crate::model::extractor::Meta;
 
 /// Grid cell on the target plane, m.
 const CELL_M: f64 = 0.02;
-/// Points this close to the target height are the surface.
-const SURFACE_BAND_M: f64 = 0.02;
+/// Points this close to the target height are the surface. 1 cm keeps the 2-3 cm flat
+/// clutter (plates, laptops, keyboards) out of the surface; validation of the baseline
+/// on a 6,000-sample large set: 83.7 % against 82.7 % with 2 cm.
+const SURFACE_BAND_M: f64 = 0.01;
+/// How far before the expected front edge [`PlaneGrid::build`] looks for it, m.
+const EDGE_SEARCH_M: f64 = 0.25;
+/// The largest correction of the aim point the front edge may make, m.
+const EDGE_SHIFT_MAX_M: f64 = 0.2;
 /// Points between the surface band and this height above it are obstacles.
 const OBSTACLE_TOP_M: f64 = 0.6;
 
@@ -113,7 +119,21 @@ impl PlaneGrid {
     /// axis meets the target plane. Points within [`SURFACE_BAND_M`] of the target
     /// height are surface; points above it and below `top_m` block their cell. None
     /// when the camera does not look down at the plane.
-    fn build(frame: &Metres, meta: Meta, size_m: [f64; 2], top_m: f64) -> Option<Self> {
+    ///
+    /// With `front` (the area's centre beyond the furniture's front edge, m) the grid
+    /// is moved along the view so that the front edge seen in the frame lies where
+    /// the map puts it: the head's aim is off by the controller's tilt error (0.04
+    /// rad is 5-10 cm on the table), and a window that misses the area by that much
+    /// counts the neighbouring table top as free. The edge is the nearest 1 % of the
+    /// surface points ahead of the camera; where those lie on the image's bottom rows
+    /// the edge is outside the view and the aim is kept.
+    fn build(
+        frame: &Metres,
+        meta: Meta,
+        size_m: [f64; 2],
+        top_m: f64,
+        front: Option<f64>,
+    ) -> Option<Self> {
         let k = Intrinsics::XTION;
         let h = meta.camera_height_m;
         let target = meta.target_height_m;
@@ -125,7 +145,42 @@ impl PlaneGrid {
             return None;
         }
         let t = (target - h) / pose.forward.z;
-        let centre = pose.position + pose.forward * t;
+        let mut centre = pose.position + pose.forward * t;
+        let point = |u: u32, v: u32| -> Option<Vec3> {
+            let z = frame.data[(v * frame.width + u) as usize];
+            z.is_finite().then(|| {
+                pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z)
+            })
+        };
+        if let Some(reach) = front {
+            let expected = centre.x - reach;
+            let mut near: Vec<(f64, u32)> = Vec::new();
+            for v in (0..frame.height).step_by(2) {
+                for u in (0..frame.width).step_by(2) {
+                    let Some(p) = point(u, v) else { continue };
+                    if (p.z - target).abs() <= SURFACE_BAND_M
+                        && (p.y - centre.y).abs() <= size_m[1] / 2.0
+                        && p.x > expected - EDGE_SEARCH_M
+                        && p.x < centre.x
+                    {
+                        near.push((p.x, v));
+                    }
+                }
+            }
+            if near.len() >= 50 {
+                near.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let q = near.len() / 100 + 1;
+                let cut = near[..q].iter().filter(|p| p.1 + 8 >= frame.height).count();
+                let shift = near[q - 1].0 - expected;
+                if cut * 2 < q {
+                    centre.x += shift.clamp(-EDGE_SHIFT_MAX_M, EDGE_SHIFT_MAX_M);
+                } else if shift < 0.0 {
+                    // The edge is below the view, but the surface seen there reaches
+                    // nearer than the map's edge: the edge is at least that near.
+                    centre.x += shift.max(-EDGE_SHIFT_MAX_M);
+                }
+            }
+        }
         let (nx, ny) = (
             ((size_m[0] / CELL_M).round() as usize).max(1),
             ((size_m[1] / CELL_M).round() as usize).max(1),
@@ -135,12 +190,7 @@ impl PlaneGrid {
         let mut blocked = vec![false; nx * ny];
         for v in (0..frame.height).step_by(2) {
             for u in (0..frame.width).step_by(2) {
-                let z = frame.data[(v * frame.width + u) as usize];
-                if !z.is_finite() {
-                    continue;
-                }
-                let p =
-                    pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z);
+                let Some(p) = point(u, v) else { continue };
                 let rel = p.z - target;
                 let (cx, cy) = ((p.x - x0) / CELL_M, (p.y - y0) / CELL_M);
                 if !(cx >= 0.0 && cy >= 0.0 && cx < nx as f64 && cy < ny as f64) {
@@ -197,17 +247,65 @@ impl PlaneGrid {
     }
 }
 
+/// The front edge [`PlaneGrid::build`] aligns the grid to: tables, desks and shelf
+/// levels, whose top starts at the edge seen in the frame (a level above the camera
+/// builds no grid). A drawer's floor starts behind its front wall, which hides it;
+/// its aim is kept. On a 6,000-sample large set the baseline's validation accuracy
+/// rose from 79.0 % to 83.7 % with the edge on tables and desks, 83.9 % with shelves
+/// too (the free square's mean error against what a noise-free frame shows: 3.3 ->
+/// 2.5 cm; shelves 4.5 -> 3.7 cm).
+fn front_edge(map: &AreaMap) -> Option<f64> {
+    matches!(
+        map.furniture,
+        FurnitureKind::Table | FurnitureKind::Desk | FurnitureKind::Shelf
+    )
+    .then_some(map.reach_depth_m)
+}
+
+/// What the depth frame shows of an area inside the extent its map entry gives, with
+/// the map entry and the target height: the facts of the labelling rule that do not
+/// come from language, as the robot measures them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredArea {
+    pub map: AreaMap,
+    pub target_height_m: f64,
+    /// Largest free square, unseen cells counted free, m.
+    pub free_open_m: f64,
+    /// Largest free square, unseen cells counted occupied, m.
+    pub free_seen_m: f64,
+    /// Share of the area's cells observed.
+    pub visible_fraction: f64,
+}
+
+/// Measures an area: the depth frame back-projected onto the plane at the target
+/// height, the largest free squares and the share observed inside the map's extent
+/// (all zero when the camera does not look down at the plane).
+pub fn measure(frame: &Metres, meta: Meta, map: &AreaMap) -> MeasuredArea {
+    let top = OBSTACLE_TOP_M.min(map.clearance_m);
+    let (mut open, mut seen, mut visible) = (0.0, 0.0, 0.0);
+    if let Some(grid) = PlaneGrid::build(frame, meta, map.size_m, top, front_edge(map)) {
+        (open, visible) = grid.free_square(map.size_m, false);
+        seen = grid.free_square(map.size_m, true).0;
+    }
+    MeasuredArea {
+        map: *map,
+        target_height_m: meta.target_height_m,
+        free_open_m: open,
+        free_seen_m: seen,
+        visible_fraction: visible,
+    }
+}
+
 /// Largest free square (side, m) and the share of the window observed, from the depth
 /// frame back-projected onto the plane at the target height.
 pub fn free_square(frame: &Metres, meta: Meta, map: &AreaMap) -> (f64, f64) {
-    let top = OBSTACLE_TOP_M.min(map.clearance_m);
     // Cells with no point at all (sensor holes, the shadow behind an obstacle) count
     // as free: requiring the surface to be seen in every cell was worse on validation
     // (paper preset 69.8 % against 78.3 %, a 6,000-sample large set 74.6 % against
     // 77.8 %), because the Xtion's holes lie mostly on edges and dark or shiny
     // surfaces, not on free table top.
-    PlaneGrid::build(frame, meta, map.size_m, top)
-        .map_or((0.0, 0.0), |g| g.free_square(map.size_m, false))
+    let m = measure(frame, meta, map);
+    (m.free_open_m, m.visible_fraction)
 }
 
 /// Windows (along the view, across it; m) centred on the aim point in which
@@ -232,7 +330,7 @@ pub const PLANE_FEATURES: usize = 3 * PLANE_WINDOWS_M.len();
 /// down at the target plane.
 pub fn plane_features(frame: &Metres, meta: Meta) -> [f32; PLANE_FEATURES] {
     let mut out = [0.0f32; PLANE_FEATURES];
-    let Some(grid) = PlaneGrid::build(frame, meta, PLANE_GRID_M, PLANE_TOP_M) else {
+    let Some(grid) = PlaneGrid::build(frame, meta, PLANE_GRID_M, PLANE_TOP_M, None) else {
         return out;
     };
     let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
@@ -262,6 +360,12 @@ const MAP_SCALE_M: f64 = 1.0;
 /// area observed. The map-free [`plane_features`] cannot know where an area ends on a
 /// longer board; the map can, and the node's area list states it.
 pub fn map_features(frame: &Metres, meta: Meta, map: &AreaMap) -> [f32; MAP_FEATURES] {
+    map_features_of(&measure(frame, meta, map))
+}
+
+/// [`map_features`] of an area already measured.
+pub fn map_features_of(m: &MeasuredArea) -> [f32; MAP_FEATURES] {
+    let map = &m.map;
     let mut out = [0.0f32; MAP_FEATURES];
     for (i, k) in FurnitureKind::ALL.iter().enumerate() {
         out[i] = f32::from(u8::from(*k == map.furniture));
@@ -276,15 +380,10 @@ pub fn map_features(frame: &Metres, meta: Meta, map: &AreaMap) -> [f32; MAP_FEAT
     };
     out[7] = f32::from(u8::from(open));
     out[8] = (map.reach_depth_m / MAP_SCALE_M) as f32;
-    let top = OBSTACLE_TOP_M.min(map.clearance_m);
-    if let Some(grid) = PlaneGrid::build(frame, meta, map.size_m, top) {
-        let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
-        let (open_side, visible) = grid.free_square(map.size_m, false);
-        let (seen_side, _) = grid.free_square(map.size_m, true);
-        out[9] = (open_side / scale).min(1.0) as f32;
-        out[10] = (seen_side / scale).min(1.0) as f32;
-        out[11] = visible as f32;
-    }
+    let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
+    out[9] = (m.free_open_m / scale).min(1.0) as f32;
+    out[10] = (m.free_seen_m / scale).min(1.0) as f32;
+    out[11] = m.visible_fraction as f32;
     out
 }
 
@@ -296,21 +395,25 @@ pub fn classify(
     instruction: &str,
     context: &str,
 ) -> GeometricVerdict {
+    classify_measured(&measure(frame, meta, map), instruction, context)
+}
+
+/// [`classify`] of an area already measured.
+pub fn classify_measured(m: &MeasuredArea, instruction: &str, context: &str) -> GeometricVerdict {
     let object = find_object(instruction).or_else(|| find_object(context));
     let size = object.map_or(UNKNOWN_OBJECT, |i| CARRIED[i].size);
     let named = find_furniture(instruction);
     // A context that names a furniture says where the object is (its source): the
     // grammar's holding and elsewhere forms name none.
     let source = find_furniture(context);
-    let (free, visible) = free_square(frame, meta, map);
     let facts = Facts {
-        furniture: map.furniture,
-        target_height_m: meta.target_height_m,
-        reach_depth_m: map.reach_depth_m,
-        free_square_m: free,
+        furniture: m.map.furniture,
+        target_height_m: m.target_height_m,
+        reach_depth_m: m.map.reach_depth_m,
+        free_square_m: m.free_open_m,
         object_size_m: size,
-        clearance_m: map.clearance_m,
-        visible_fraction: visible,
+        clearance_m: m.map.clearance_m,
+        visible_fraction: m.visible_fraction,
         language: LanguageSpec {
             object: object.unwrap_or(0),
             instruction: if named.is_some() {
@@ -329,8 +432,8 @@ pub fn classify(
     };
     GeometricVerdict {
         class: rule(&facts).class,
-        free_square_m: free,
-        visible_fraction: visible,
+        free_square_m: m.free_open_m,
+        visible_fraction: m.visible_fraction,
         object,
         named,
         source,
@@ -355,6 +458,61 @@ mod tests {
         let w = find_object("bring the water bottle").unwrap();
         assert_eq!(CARRIED[w].key, "water");
         assert_eq!(find_object("move it"), None);
+    }
+
+    #[test]
+    fn the_grid_follows_the_front_edge_seen_on_a_table() {
+        // The head aims 8 cm short of the area's centre (a tilt error): the table top
+        // starts 8 cm beyond where the map puts its front edge; the floor is below.
+        let k = Intrinsics::XTION;
+        let meta = Meta {
+            camera_height_m: 1.1,
+            target_height_m: 0.72,
+            camera_angle_rad: -0.6,
+        };
+        let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, 1.1), 0.0, -0.6);
+        let aim = pose.position + pose.forward * ((0.72 - 1.1) / pose.forward.z);
+        // The area starts at the front edge: its centre is half its 0.4 m depth beyond.
+        let reach = 0.2;
+        let edge = aim.x - reach + 0.08;
+        let mut data = vec![f32::NAN; (k.width * k.height) as usize];
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+                if d.z >= 0.0 {
+                    continue;
+                }
+                let top = (0.72 - 1.1) / d.z;
+                let z = if (pose.position + d * top).x >= edge {
+                    top
+                } else {
+                    -1.1 / d.z
+                };
+                data[(v * k.width + u) as usize] = z as f32;
+            }
+        }
+        let frame = Metres {
+            width: k.width,
+            height: k.height,
+            data,
+        };
+        let table = AreaMap {
+            furniture: FurnitureKind::Table,
+            size_m: [0.4, 0.5],
+            clearance_m: f64::INFINITY,
+            reach_depth_m: reach,
+        };
+        // Counting unseen cells occupied: on the table the grid moves onto the top and
+        // finds the whole area free (0.4 m less the 2 cm margins); as a drawer (whose
+        // edge is not read) the window keeps 8 cm of floor.
+        let seen = |map: &AreaMap| f64::from(map_features(&frame, meta, map)[10]) * 0.6;
+        let on_table = seen(&table);
+        let as_drawer = seen(&AreaMap {
+            furniture: FurnitureKind::Drawer,
+            ..table
+        });
+        assert!(on_table >= 0.34, "{on_table}");
+        assert!(as_drawer <= 0.30, "{as_drawer}");
     }
 
     #[test]
