@@ -334,6 +334,13 @@ pub struct GeometricArgs {
     /// furniture index in FurnitureKind::ALL or -1, context furniture likewise).
     #[arg(long)]
     pub verdicts_out: Option<PathBuf>,
+    /// Score the labeling rule on recorded facts instead of the measurement, for the
+    /// ceilings of what the inputs allow: `true-facts` (the label before noise),
+    /// `in-view-free` / `in-view-occupied` (the true facts with the free square a
+    /// noise-free frame shows, unseen cells counted free / occupied). Needs a data set
+    /// that records `free_square_in_view_m` for the last two.
+    #[arg(long)]
+    pub oracle: Option<String>,
 }
 
 #[derive(Debug, Args)]

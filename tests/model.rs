@@ -461,6 +461,51 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
         .map(|v| v.parse().expect("number"))
         .collect();
     assert_eq!(cells[..4].iter().sum::<f32>(), 1.0);
+
+    // The rule on the true facts scores exactly the share of labels the noise left
+    // alone, split by split; the verdicts file has a row of six values per sample.
+    let json = tmp.path().join("oracle.json");
+    let verdicts = tmp.path().join("verdicts.csv");
+    let o = run(&[
+        "geometric",
+        "--data",
+        data,
+        "--oracle",
+        "true-facts",
+        "--json",
+        json.to_str().expect("utf-8"),
+        "--verdicts-out",
+        verdicts.to_str().expect("utf-8"),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("parse");
+    let records: Vec<serde_json::Value> =
+        std::fs::read_to_string(small_dataset().join("samples.jsonl"))
+            .expect("samples")
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("record"))
+            .collect();
+    for r in results.as_array().expect("splits") {
+        let split = r["split"].as_str().expect("split");
+        let (clean, n) = records
+            .iter()
+            .filter(|s| s["split"] == split)
+            .fold((0, 0), |(c, n), s| {
+                (c + usize::from(s["label"] == s["label_clean"]), n + 1)
+            });
+        assert_eq!(r["samples"], n, "{split}");
+        let acc = r["accuracy"].as_f64().expect("accuracy");
+        assert!(
+            (acc - clean as f64 / n as f64).abs() < 1e-9,
+            "{split}: {acc} against {clean} of {n} clean labels"
+        );
+    }
+    let rows = std::fs::read_to_string(&verdicts).expect("csv");
+    assert_eq!(rows.lines().count(), samples);
+    assert!(rows.lines().all(|l| l.split(',').count() == 7), "{rows}");
+    let o = run(&["geometric", "--data", data, "--oracle", "perfect"]);
+    assert!(!o.status.success() && text(&o).contains("unknown --oracle 'perfect'"));
 }
 
 #[test]

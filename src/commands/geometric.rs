@@ -28,11 +28,24 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
             a.splitting
         )
     })?;
+    let oracle = a
+        .oracle
+        .as_deref()
+        .map(|o| {
+            Oracle::parse(o).with_context(|| {
+                format!("unknown --oracle '{o}' (true-facts, in-view-free or in-view-occupied)")
+            })
+        })
+        .transpose()?;
     let ds = Dataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
-    let results = evaluate(&ds, splitting)?;
+    let results = match oracle {
+        None => evaluate(&ds, splitting)?,
+        Some(o) => evaluate_oracle(&ds, splitting, o)?,
+    };
+    let what = oracle.map_or("geometric baseline", Oracle::describe);
     for r in &results {
         println!(
-            "geometric baseline, {} ({} samples): 4-class {:.1} %, binarised {:.1} %, confusion {:?}",
+            "{what}, {} ({} samples): 4-class {:.1} %, binarised {:.1} %, confusion {:?}",
             r.split,
             r.samples,
             100.0 * r.accuracy,
@@ -107,8 +120,77 @@ fn write_per_sample(
     std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))
 }
 
+/// Which recorded facts `--oracle` hands the rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Oracle {
+    TrueFacts,
+    InViewFree,
+    InViewOccupied,
+}
+
+impl Oracle {
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "true-facts" => Some(Self::TrueFacts),
+            "in-view-free" => Some(Self::InViewFree),
+            "in-view-occupied" => Some(Self::InViewOccupied),
+            _ => None,
+        }
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            Self::TrueFacts => "the rule on the true facts",
+            Self::InViewFree => "the rule on the frame's free square (unseen free)",
+            Self::InViewOccupied => "the rule on the frame's free square (unseen occupied)",
+        }
+    }
+
+    /// The rule's class of one sample with this oracle's facts.
+    fn class(self, r: &SampleRecord) -> anyhow::Result<usize> {
+        let mut f = r.rule_facts();
+        if self != Self::TrueFacts {
+            let [occupied, free] = r.facts.free_square_in_view_m.with_context(|| {
+                format!(
+                    "sample {} records no free_square_in_view_m (synthesise the set again)",
+                    r.id
+                )
+            })?;
+            f.free_square_m = if self == Self::InViewFree {
+                free
+            } else {
+                occupied
+            };
+        }
+        Ok(mmcgan::dataset::label::rule(&f).class.index())
+    }
+}
+
 /// The baseline on the validation and test splits of `ds`.
 pub fn evaluate(ds: &Dataset, splitting: Splitting) -> anyhow::Result<Vec<SplitResult>> {
+    score_splits(ds, splitting, |r| {
+        let map = pipeline::area_map(ds, r)?;
+        let frame = ds.load_depth(r)?.to_metres();
+        let v = classify(&frame, meta_of(r), &map, &r.instruction, &r.context);
+        Ok(v.class.index())
+    })
+}
+
+/// The labeling rule on recorded facts, on the same splits and against the same
+/// (noisy) labels as [`evaluate`].
+pub fn evaluate_oracle(
+    ds: &Dataset,
+    splitting: Splitting,
+    oracle: Oracle,
+) -> anyhow::Result<Vec<SplitResult>> {
+    score_splits(ds, splitting, |r| oracle.class(r))
+}
+
+fn score_splits(
+    ds: &Dataset,
+    splitting: Splitting,
+    predict: impl Fn(&SampleRecord) -> anyhow::Result<usize> + Sync,
+) -> anyhow::Result<Vec<SplitResult>> {
     let mut out = Vec::new();
     for (split, name) in [(Split::Valid, "valid"), (Split::Test, "test")] {
         let idx = pipeline::indices(ds, splitting, split);
@@ -116,10 +198,7 @@ pub fn evaluate(ds: &Dataset, splitting: Splitting) -> anyhow::Result<Vec<SplitR
             .par_iter()
             .map(|&i| {
                 let r = &ds.samples[i];
-                let map = pipeline::area_map(ds, r)?;
-                let frame = ds.load_depth(r)?.to_metres();
-                let v = classify(&frame, meta_of(r), &map, &r.instruction, &r.context);
-                Ok((r.label.index(), v.class.index()))
+                Ok((r.label.index(), predict(r)?))
             })
             .collect();
         let mut confusion = [[0usize; 4]; 4];
