@@ -5,6 +5,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::cli::GeometricArgs;
+use mmcgan::dataset::catalog::FurnitureKind;
 use mmcgan::dataset::format::{Dataset, SampleRecord, Split};
 use mmcgan::depth::Metres;
 use mmcgan::model::geometric::{classify, map_features, plane_features};
@@ -19,6 +20,8 @@ pub struct SplitResult {
     pub binarised: f64,
     /// Rows true A1..A4, columns predicted.
     pub confusion: [[usize; 4]; 4],
+    /// Per furniture kind in view: (kind, samples, 4-class accuracy).
+    pub per_kind: Vec<(String, usize, f64)>,
 }
 
 pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
@@ -52,6 +55,12 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
             100.0 * r.binarised,
             r.confusion
         );
+        let kinds: Vec<String> = r
+            .per_kind
+            .iter()
+            .map(|(k, n, acc)| format!("{k} {:.1} % of {n}", 100.0 * acc))
+            .collect();
+        println!("  per kind in view: {}", kinds.join(", "));
     }
     if let Some(path) = &a.json {
         std::fs::write(path, serde_json::to_string_pretty(&results)?)
@@ -68,13 +77,9 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
         })?;
     }
     if let Some(path) = &a.verdicts_out {
-        let kind = |k: Option<mmcgan::dataset::catalog::FurnitureKind>| {
-            k.and_then(|k| {
-                mmcgan::dataset::catalog::FurnitureKind::ALL
-                    .iter()
-                    .position(|x| *x == k)
-            })
-            .map_or(-1.0, |i| i as f32)
+        let kind = |k: Option<FurnitureKind>| {
+            k.and_then(|k| FurnitureKind::ALL.iter().position(|x| *x == k))
+                .map_or(-1.0, |i| i as f32)
         };
         write_per_sample(&ds, path, |frame, r| {
             let map = pipeline::area_map(&ds, r)?;
@@ -202,10 +207,23 @@ fn score_splits(
             })
             .collect();
         let mut confusion = [[0usize; 4]; 4];
-        for p in preds {
+        let mut kinds = [(0usize, 0usize); FurnitureKind::ALL.len()];
+        for (p, &i) in preds.into_iter().zip(&idx) {
             let (t, q) = p?;
             confusion[t][q] += 1;
+            let k = FurnitureKind::ALL
+                .iter()
+                .position(|k| *k == ds.samples[i].furniture)
+                .unwrap_or(0);
+            kinds[k].0 += 1;
+            kinds[k].1 += usize::from(t == q);
         }
+        let per_kind = FurnitureKind::ALL
+            .iter()
+            .zip(kinds)
+            .filter(|(_, (n, _))| *n > 0)
+            .map(|(k, (n, right))| (k.name().to_string(), n, right as f64 / n as f64))
+            .collect();
         let n: usize = confusion.iter().flatten().sum();
         let right: usize = (0..4).map(|i| confusion[i][i]).sum();
         let bin: usize = (0..4)
@@ -219,6 +237,7 @@ fn score_splits(
             accuracy: right as f64 / n.max(1) as f64,
             binarised: bin as f64 / n.max(1) as f64,
             confusion,
+            per_kind,
         });
     }
     Ok(out)
