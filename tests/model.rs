@@ -606,3 +606,116 @@ fn the_improved_extractor_trains_and_answers() {
         text(&o)
     );
 }
+
+#[test]
+fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
+    // The rule features are assembled twice: by the training pipeline over the data
+    // set and by the predictor per area and instruction. If the two differed (order,
+    // context, sizes), the frozen D would answer the test split otherwise than it
+    // scored in training: the predictor's classes must give the manifest's test
+    // confusion, and its calibrated probabilities the manifest's validation NLL.
+    use mmcgan::dataset::format::{Dataset, Split};
+    use mmcgan::model::pipeline::{self, Splitting};
+    use mmcgan::model::predictor::Predictor;
+
+    let tmp = tempfile::tempdir().expect("tmp");
+    let data = tmp.path().join("ds");
+    let o = run(&[
+        "dataset",
+        "synth",
+        "--out",
+        data.to_str().expect("utf-8"),
+        "--seed",
+        "5",
+        "--samples",
+        "160",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = tmp.path().join("m");
+    let o = run(&[
+        "train",
+        "--data",
+        data.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--corpus-sentences",
+        "3000",
+        "--extractor-epochs",
+        "1",
+        "--epochs",
+        "15",
+        "--trials",
+        "1",
+        "--heads-only",
+        "--map-features",
+        "--rule-features",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m = manifest(&out);
+    assert_eq!(m["rule_features"], true, "{m}");
+    let want: Vec<Vec<u64>> = m["discriminator"]["test_confusion"]
+        .as_array()
+        .expect("confusion")
+        .iter()
+        .map(|row| {
+            row.as_array()
+                .expect("row")
+                .iter()
+                .map(|v| v.as_u64().expect("count"))
+                .collect()
+        })
+        .collect();
+
+    let p = Predictor::load(&out).expect("load");
+    let ds = Dataset::open(&data).expect("open");
+    let mut got = vec![vec![0u64; 4]; 4];
+    for i in pipeline::indices(&ds, Splitting::Standard, Split::Test) {
+        let r = &ds.samples[i];
+        let frame = ds.load_depth(r).expect("depth").to_metres();
+        let map = pipeline::area_map(&ds, r).expect("map");
+        let area = p
+            .area_feature(&frame, pipeline::meta_of(r), Some(&map))
+            .expect("area");
+        let s = p
+            .score(&r.instruction, &r.context, &[&area])
+            .expect("score");
+        let q = (0..4)
+            .max_by(|a, b| s.probs[0][*a].total_cmp(&s.probs[0][*b]))
+            .expect("class");
+        got[r.label.index()][q] += 1;
+    }
+    assert!(
+        got.iter().flatten().sum::<u64>() >= 10,
+        "too few test samples"
+    );
+    assert_eq!(
+        got, want,
+        "the predictor's test confusion against the manifest's"
+    );
+
+    let valid = pipeline::indices(&ds, Splitting::Standard, Split::Valid);
+    let mut nll = 0.0f64;
+    for &i in &valid {
+        let r = &ds.samples[i];
+        let frame = ds.load_depth(r).expect("depth").to_metres();
+        let map = pipeline::area_map(&ds, r).expect("map");
+        let area = p
+            .area_feature(&frame, pipeline::meta_of(r), Some(&map))
+            .expect("area");
+        let s = p
+            .score(&r.instruction, &r.context, &[&area])
+            .expect("score");
+        nll -= f64::from(s.probs[0][r.label.index()]).ln();
+    }
+    nll /= valid.len() as f64;
+    let want = m["calibration"]["valid_nll_after"]
+        .as_f64()
+        .expect("valid NLL");
+    assert!(
+        (nll - want).abs() < 1e-4 * want.max(1.0),
+        "the predictor's validation NLL {nll} against the manifest's {want} (differ by {})",
+        nll - want
+    );
+}

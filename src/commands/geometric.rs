@@ -20,8 +20,16 @@ pub struct SplitResult {
     pub binarised: f64,
     /// Rows true A1..A4, columns predicted.
     pub confusion: [[usize; 4]; 4],
-    /// Per furniture kind in view: (kind, samples, 4-class accuracy).
-    pub per_kind: Vec<(String, usize, f64)>,
+    /// Per furniture kind in view.
+    pub per_kind: Vec<KindResult>,
+}
+
+/// Accuracy on the samples of one furniture kind in view.
+#[derive(Debug, Clone, Serialize)]
+pub struct KindResult {
+    pub kind: String,
+    pub samples: usize,
+    pub accuracy: f64,
 }
 
 pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
@@ -58,7 +66,7 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
         let kinds: Vec<String> = r
             .per_kind
             .iter()
-            .map(|(k, n, acc)| format!("{k} {:.1} % of {n}", 100.0 * acc))
+            .map(|k| format!("{} {:.1} % of {}", k.kind, 100.0 * k.accuracy, k.samples))
             .collect();
         println!("  per kind in view: {}", kinds.join(", "));
     }
@@ -222,7 +230,11 @@ fn score_splits(
             .iter()
             .zip(kinds)
             .filter(|(_, (n, _))| *n > 0)
-            .map(|(k, (n, right))| (k.name().to_string(), n, right as f64 / n as f64))
+            .map(|(k, (n, right))| KindResult {
+                kind: k.name().to_string(),
+                samples: n,
+                accuracy: right as f64 / n as f64,
+            })
             .collect();
         let n: usize = confusion.iter().flatten().sum();
         let right: usize = (0..4).map(|i| confusion[i][i]).sum();

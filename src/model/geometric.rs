@@ -126,7 +126,9 @@ impl PlaneGrid {
     /// rad is 5-10 cm on the table), and a window that misses the area by that much
     /// counts the neighbouring table top as free. The edge is the nearest 1 % of the
     /// surface points ahead of the camera; where those lie on the image's bottom rows
-    /// the edge is outside the view and the aim is kept.
+    /// the edge is outside the view: the aim is kept, unless the surface seen there
+    /// already reaches nearer than the map's edge (then the edge is at least that near,
+    /// and the grid moves towards the robot by that much, within the same bound).
     fn build(
         frame: &Metres,
         meta: Meta,

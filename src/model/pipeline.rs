@@ -253,7 +253,13 @@ pub fn features(
         x.extend_from_slice(&xv[i * block..(i + 1) * block]);
         if let Some(m) = maps {
             x.extend_from_slice(&map_features_of(&m[i]));
-            if rule && let Some((vi, vc, h)) = &values {
+            if rule {
+                // Checked above: rule features come with heads, so values is set.
+                let Some((vi, vc, h)) = &values else {
+                    return Err(ModelError::BadInput(
+                        "the rule features need the language heads' values".into(),
+                    ));
+                };
                 let r = &ds.samples[i];
                 x.extend(rule_features(
                     &m[i],

@@ -307,7 +307,7 @@ impl Predictor {
         };
         if manifest.rule_features && (heads.is_none() || !manifest.map_features) {
             return Err(mismatch(
-                "the manifest has rule features without the language heads and map features they read"
+                "the manifest has rule features without the language heads and map features they read: retrain with --heads-only (or --language-heads) --map-features --rule-features"
                     .into(),
             ));
         }
