@@ -670,21 +670,25 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
 
     let p = Predictor::load(&out).expect("load");
     let ds = Dataset::open(&data).expect("open");
-    let mut got = vec![vec![0u64; 4]; 4];
-    for i in pipeline::indices(&ds, Splitting::Standard, Split::Test) {
+    // The predictor's calibrated p(A1)..p(A4) of one sample, as the node computes them.
+    let probs = |i: usize| {
         let r = &ds.samples[i];
         let frame = ds.load_depth(r).expect("depth").to_metres();
         let map = pipeline::area_map(&ds, r).expect("map");
         let area = p
             .area_feature(&frame, pipeline::meta_of(r), Some(&map))
             .expect("area");
-        let s = p
-            .score(&r.instruction, &r.context, &[&area])
-            .expect("score");
+        p.score(&r.instruction, &r.context, &[&area])
+            .expect("score")
+            .probs[0]
+    };
+    let mut got = vec![vec![0u64; 4]; 4];
+    for i in pipeline::indices(&ds, Splitting::Standard, Split::Test) {
+        let pr = probs(i);
         let q = (0..4)
-            .max_by(|a, b| s.probs[0][*a].total_cmp(&s.probs[0][*b]))
+            .max_by(|a, b| pr[*a].total_cmp(&pr[*b]))
             .expect("class");
-        got[r.label.index()][q] += 1;
+        got[ds.samples[i].label.index()][q] += 1;
     }
     assert!(
         got.iter().flatten().sum::<u64>() >= 10,
@@ -698,16 +702,7 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
     let valid = pipeline::indices(&ds, Splitting::Standard, Split::Valid);
     let mut nll = 0.0f64;
     for &i in &valid {
-        let r = &ds.samples[i];
-        let frame = ds.load_depth(r).expect("depth").to_metres();
-        let map = pipeline::area_map(&ds, r).expect("map");
-        let area = p
-            .area_feature(&frame, pipeline::meta_of(r), Some(&map))
-            .expect("area");
-        let s = p
-            .score(&r.instruction, &r.context, &[&area])
-            .expect("score");
-        nll -= f64::from(s.probs[0][r.label.index()]).ln();
+        nll -= f64::from(probs(i)[ds.samples[i].label.index()]).ln();
     }
     nll /= valid.len() as f64;
     let want = m["calibration"]["valid_nll_after"]
