@@ -9,10 +9,14 @@ use mmcgan::dataset::language::{coverage, read_alfred_goals};
 fn grammar_covers_how_people_phrase_placing_commands() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/data/instructions/alfred/alfred_goals.tsv");
-    let Ok(tsv) = std::fs::read_to_string(&path) else {
-        eprintln!("SKIPPED: {} not found", path.display());
-        return;
-    };
+    // The data is part of the test's contract (CI has it beside the clone): a missing
+    // file is a failure that names it, never a silent pass.
+    let tsv = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+        panic!(
+            "{} cannot be read ({e}): this test needs ../shared/data beside the repository",
+            path.display()
+        )
+    });
     let real = read_alfred_goals(&tsv);
     assert!(real.len() > 5000, "{} goals", real.len());
     let c = coverage(&real);

@@ -274,7 +274,7 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
         (zeros, "valid"),
         (nan, "valid"),
         (small, "320x240"),
-        (absurd, "size"),
+        (absurd, "1073741824x480"),
     ];
     for (img, want) in cases {
         core.on_depth(&img, 1.0);
@@ -446,4 +446,105 @@ fn frozen_extractor_equals_candle_on_the_shipped_model() {
             a.id
         );
     }
+}
+
+/// Issue 12: one absurd but finite joint reading (arm lift 1e16 m) used to size the
+/// support-plane histogram from the derived camera height and abort the node. Joints
+/// outside the HSR's ranges are refused where they enter; the head pose kept is the
+/// last good one.
+#[test]
+fn absurd_joint_readings_are_refused_where_they_enter() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut core = core_with(&live_config(dir.path()));
+    let tilt = -0.515294;
+    core.on_joint_states(&joints(0.5, tilt, Some(0.2)), 1.0);
+    for (pan, tilt, lift, name) in [
+        (0.5, tilt, Some(1e16), "arm_lift_joint"),
+        (0.5, tilt, Some(-0.5), "arm_lift_joint"),
+        (100.0, tilt, Some(0.2), "head_pan_joint"),
+        (0.5, -3.0, Some(0.2), "head_tilt_joint"),
+    ] {
+        core.on_joint_states(&joints(pan, tilt, lift), 1.05);
+        let d = core.diagnostics("n", 1.05, "");
+        let j = d
+            .status
+            .iter()
+            .find(|s| s.name.ends_with("joint states"))
+            .unwrap();
+        assert!(
+            j.message.contains(name) && j.message.contains("outside"),
+            "{name}: {}",
+            j.message
+        );
+    }
+    // The frame is captured with the last good reading (arm lift 0.2 m), and the
+    // area whose height is estimated gets a plane fit, not an abort.
+    core.on_depth(&depth_msg("desk-3-left.png", 1.2), 1.2);
+    let a = ask(&mut core, "Put the book on the desk.", 1.3);
+    let d = a
+        .areas
+        .iter()
+        .find(|t| t.area_id == "live-desk")
+        .expect("captured with the good reading");
+    let want = mmcgan::geometry::hsr::camera_height(0.2, tilt);
+    assert!((d.camera_height - want).abs() < 1e-9, "{}", d.camera_height);
+    assert_eq!(d.target_height_source, Tal::SOURCE_ESTIMATED);
+    assert!(core.on_capture(Ok("live-desk".into()), 1.3).is_ok());
+}
+
+/// Issue 12: what a peer sends is bounded before it is repeated. A huge instruction
+/// gets its one error answer with a clipped echo; a huge context is refused (the
+/// answers say which context they used); a capture request naming an area without a
+/// capture pose is refused, and the area keeps its pre-collected observation.
+#[test]
+fn huge_strings_and_pose_less_captures_are_refused_with_a_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut core = core_with(&live_config(dir.path()));
+    let huge = "put the cup on the table ".repeat(400_000);
+    let a = core.on_instruction(Ok(huge.clone()), 1.0, Instant::now());
+    assert_eq!(a.status, Answer::STATUS_ERROR);
+    assert!(a.message.contains("bytes"), "{}", a.message);
+    assert!(
+        a.instruction.len() < 300,
+        "{} bytes echoed",
+        a.instruction.len()
+    );
+    assert!(a.instruction.contains(&format!("({} bytes)", huge.len())));
+    // Multi-byte characters are clipped at a boundary.
+    let wide = "é".repeat(10_000);
+    let a = core.on_instruction(Ok(wide), 1.0, Instant::now());
+    assert!(a.instruction.starts_with('é') && a.instruction.len() < 300);
+
+    core.on_context(Ok("The robot is holding the cup.".into()), 1.1);
+    core.on_context(Ok(huge.clone()), 1.2);
+    let a = ask(&mut core, "Put the cup on the table.", 1.3);
+    assert_eq!(a.context, "The robot is holding the cup.");
+    let d = core.diagnostics("n", 1.3, "");
+    let instr = d
+        .status
+        .iter()
+        .find(|s| s.name.ends_with("instructions"))
+        .unwrap();
+    assert!(
+        instr
+            .values
+            .iter()
+            .any(|kv| kv.key == "contexts_rejected" && kv.value == "1")
+    );
+
+    let e = core.on_capture(Ok("fixed".into()), 1.4).unwrap_err();
+    assert!(e.contains("no capture pose"), "{e}");
+    let e = core.on_capture(Ok(huge), 1.4).unwrap_err();
+    assert!(e.contains("no area") && e.len() < 600, "{} bytes", e.len());
+    let a = ask(&mut core, "Put the cup on the table.", 1.5);
+    assert!(
+        a.areas
+            .iter()
+            .any(|t| t.area_id == "fixed" && !t.live_capture)
+    );
+    let logs = core.drain_logs();
+    assert!(
+        logs.iter().all(|(_, m)| m.len() < 1000),
+        "a log line repeats a huge input"
+    );
 }

@@ -412,6 +412,12 @@ fn sim_time_parameters_and_rosout() {
         "TargetAreaLikelihoodArray",
         COMMANDS,
     );
+    let diags = peer.subscription::<DiagnosticArray>(
+        "/diagnostics",
+        "diagnostic_msgs",
+        "DiagnosticArray",
+        COMMANDS,
+    );
     let rosout = peer.subscription::<ros2_client::Log>(
         "/rosout",
         "rcl_interfaces",
@@ -529,11 +535,64 @@ fn sim_time_parameters_and_rosout() {
             assert_eq!(a.sequence, 2);
             assert_eq!(a.context, "The robot is holding the bottle.");
 
+            // use_sim_time and the diagnostics period apply at once (both used to be
+            // accepted and ignored): off sim time, answers carry the system clock.
+            let sim = Parameter {
+                name: "use_sim_time".into(),
+                value: ParameterValue::Boolean(false),
+            };
+            let r = call(
+                node_ref,
+                &set,
+                SetParametersRequest {
+                    parameter: vec![sim.into()],
+                },
+            )
+            .await;
+            assert!(r.results[0].successful, "{}", r.results[0].reason);
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            instr
+                .async_publish("Put the cup on the table.".into())
+                .await
+                .unwrap();
+            let (a, _) = got.next().await.unwrap().unwrap();
+            assert_eq!(a.sequence, 3);
+            assert!(a.header.stamp.sec > 1_600_000_000, "{:?}", a.header.stamp);
+            let fast = Parameter {
+                name: "diagnostics_period_s".into(),
+                value: ParameterValue::Double(0.1),
+            };
+            let r = call(
+                node_ref,
+                &set,
+                SetParametersRequest {
+                    parameter: vec![fast.into()],
+                },
+            )
+            .await;
+            assert!(r.results[0].successful, "{}", r.results[0].reason);
+            // At the default 1 s period, 1.5 s hold one or two; at 0.1 s, many.
+            let mut dstream = std::pin::pin!(diags.async_stream());
+            tokio::time::sleep(Duration::from_millis(300)).await;
+            let t0 = Instant::now();
+            let mut n = 0;
+            while t0.elapsed() < Duration::from_millis(1500) {
+                if let Ok(Some(Ok(_))) =
+                    tokio::time::timeout(Duration::from_millis(200), dstream.next()).await
+                {
+                    n += 1;
+                }
+            }
+            assert!(
+                n >= 5,
+                "{n} diagnostics in 1.5 s after diagnostics_period_s = 0.1"
+            );
+
             // The node's log reaches /rosout.
             let mut logs = std::pin::pin!(rosout.async_stream());
             loop {
                 let (l, _) = logs.next().await.unwrap().unwrap();
-                if l.name() == "target_area_node" && l.get_msg().contains("instruction #2") {
+                if l.name() == "target_area_node" && l.get_msg().contains("instruction #3") {
                     break;
                 }
             }
@@ -545,4 +604,6 @@ fn sim_time_parameters_and_rosout() {
     assert!(clean, "{log}");
     assert!(log.contains("use_sim_time: following /clock"), "{log}");
     assert!(log.contains("parameter default_context"), "{log}");
+    assert!(log.contains("parameter use_sim_time = false"), "{log}");
+    assert!(log.contains("parameter diagnostics_period_s"), "{log}");
 }

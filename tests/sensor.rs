@@ -6,19 +6,21 @@ use std::path::PathBuf;
 use mmcgan::dataset::calibration::{self, FrameStats, comparison_table, frame_stats, summary};
 use mmcgan::dataset::generate::{self, GenOptions, Preset};
 
-fn reference_dir() -> Option<PathBuf> {
+/// The reference frames; the test fails, naming the directory, when they are missing:
+/// a comparison without its reference must not pass.
+fn reference_dir() -> PathBuf {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/depth-reference");
-    p.is_dir().then_some(p)
+    assert!(
+        p.is_dir(),
+        "{} not found: this test needs ../shared/data beside the repository",
+        p.display()
+    );
+    p
 }
 
 #[test]
 fn synthetic_frames_match_the_real_sensor_statistics() {
-    let Some(dir) = reference_dir() else {
-        // Without the reference data there is nothing to compare against; the rest of
-        // the suite still runs. Say so loudly rather than pass silently.
-        eprintln!("SKIPPED: ../shared/data/depth-reference not found");
-        return;
-    };
+    let dir = reference_dir();
     let real = calibration::load_reference(&dir).expect("reference frames");
     assert!(real.len() >= 5, "found {} reference frames", real.len());
     let real_stats: Vec<FrameStats> = calibration::reference_stats(&real)

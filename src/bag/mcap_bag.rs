@@ -129,6 +129,16 @@ impl BagWriter {
 
     /// As [`Self::create`] with chunks of about `chunk_bytes` (uncompressed).
     pub fn create_with_chunks(dir: &Path, chunk_bytes: u64) -> Result<Self, BagError> {
+        Self::create_compressed(dir, chunk_bytes, Some(mcap::Compression::Zstd))
+    }
+
+    /// As [`Self::create_with_chunks`] with another chunk compression (rosbag2 writes
+    /// zstd, lz4 or none).
+    pub fn create_compressed(
+        dir: &Path,
+        chunk_bytes: u64,
+        compression: Option<mcap::Compression>,
+    ) -> Result<Self, BagError> {
         if dir.exists() {
             return Err(BagError::Usage {
                 path: dir.to_path_buf(),
@@ -148,7 +158,7 @@ impl BagWriter {
         let writer = mcap::WriteOptions::new()
             .profile("ros2")
             .library(format!("mmcgan {}", env!("CARGO_PKG_VERSION")))
-            .compression(Some(mcap::Compression::Zstd))
+            .compression(compression)
             .chunk_size(Some(chunk_bytes.max(1024)))
             .create(BufWriter::new(f))
             .map_err(|e| BagError::Mcap {

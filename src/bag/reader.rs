@@ -52,7 +52,33 @@ impl ReadSummary {
 /// A bag directory, its metadata read and checked; the messages are read on demand.
 pub struct BagReader {
     pub info: BagInfo,
+    pub limits: ReadLimits,
 }
+
+/// What one read may hold in memory: a bag is input like any other, so its claimed
+/// sizes are checked before they size an allocation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadLimits {
+    /// A chunk claiming more bytes uncompressed is refused (damage).
+    pub max_chunk_bytes: u64,
+    /// The reorder buffer holds at most this many message bytes; past it the oldest
+    /// are released before their order is proven (counted; an error when strict).
+    pub max_reorder_bytes: u64,
+}
+
+impl Default for ReadLimits {
+    /// 256 MiB chunks (rosbag2 writes 768 KiB, our bags 64 MiB) and 1 GiB of
+    /// reordering: a few chunks of depth frames.
+    fn default() -> Self {
+        Self {
+            max_chunk_bytes: 256 << 20,
+            max_reorder_bytes: 1 << 30,
+        }
+    }
+}
+
+/// metadata.yaml larger than this is not a bag's (a 1000-topic bag's is under 1 MiB).
+const MAX_METADATA_BYTES: u64 = 16 << 20;
 
 const MCAP_MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
@@ -64,10 +90,17 @@ impl BagReader {
             path: dir.to_path_buf(),
             why,
         };
-        let text = std::fs::read_to_string(&mpath).map_err(|e| BagError::Io {
+        let io = |e: std::io::Error| BagError::Io {
             path: mpath.clone(),
             why: e.to_string(),
-        })?;
+        };
+        let size = std::fs::metadata(&mpath).map_err(io)?.len();
+        if size > MAX_METADATA_BYTES {
+            return Err(bad(format!(
+                "metadata.yaml is {size} bytes, more than {MAX_METADATA_BYTES}: not a rosbag2 metadata file"
+            )));
+        }
+        let text = std::fs::read_to_string(&mpath).map_err(io)?;
         let docs = YamlLoader::load_from_str(&text).map_err(|e| bad(e.to_string()))?;
         let root = docs
             .first()
@@ -190,6 +223,7 @@ impl BagReader {
                 ros_distro: root["ros_distro"].as_str().unwrap_or("").to_string(),
                 custom_data,
             },
+            limits: ReadLimits::default(),
         })
     }
 
@@ -225,7 +259,14 @@ impl BagReader {
             let mut damage = Vec::new();
             match self.info.storage.as_str() {
                 "sqlite3" => read_sqlite(&path, &self.info.topics, &mut emit)?,
-                _ => read_mcap(&path, &self.info.topics, on_damage, &mut damage, &mut emit)?,
+                _ => read_mcap(
+                    &path,
+                    &self.info.topics,
+                    self.limits,
+                    on_damage,
+                    &mut damage,
+                    &mut emit,
+                )?,
             }
             summary.damage.extend(damage);
         }
@@ -310,6 +351,10 @@ struct McapWalk<'a> {
     topics: &'a [TopicInfo],
     channels: HashMap<u16, usize>,
     heap: BinaryHeap<Reverse<Pending>>,
+    /// Message bytes in `heap`.
+    held: u64,
+    /// Messages released early by [`ReadLimits::max_reorder_bytes`].
+    forced: u64,
     order: u64,
     read: u64,
 }
@@ -339,6 +384,29 @@ impl McapWalk<'_> {
                 break;
             };
             self.read += 1;
+            self.held -= p.msg.data.len() as u64;
+            f(p.msg)?;
+        }
+        Ok(())
+    }
+
+    /// Releases the oldest messages while the buffer holds more than `max` bytes
+    /// (down to half of it, so that a long run of them does not release one by one).
+    fn release_over<E>(
+        &mut self,
+        max: u64,
+        f: &mut impl FnMut(RawMessage) -> Result<(), E>,
+    ) -> Result<(), E> {
+        if self.held <= max {
+            return Ok(());
+        }
+        while self.held > max / 2 {
+            let Some(Reverse(p)) = self.heap.pop() else {
+                break;
+            };
+            self.read += 1;
+            self.forced += 1;
+            self.held -= p.msg.data.len() as u64;
             f(p.msg)?;
         }
         Ok(())
@@ -378,6 +446,7 @@ impl McapWalk<'_> {
                     format!("{at}: message on channel {channel}, which no channel record defined")
                 })?;
                 self.order += 1;
+                self.held += (body.len() - 22) as u64;
                 self.heap.push(Reverse(Pending {
                     log_time,
                     order: self.order,
@@ -450,14 +519,19 @@ fn op_name(op: u8) -> String {
     format!("{n} (0x{op:02x})")
 }
 
-fn decompress_chunk(h: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
-    const MAX: u64 = 1 << 32;
-    if h.uncompressed_size > MAX {
+fn decompress_chunk(
+    h: &mcap::records::ChunkHeader,
+    data: &[u8],
+    max: u64,
+) -> Result<Vec<u8>, String> {
+    if h.uncompressed_size > max {
         return Err(format!(
-            "claims {} bytes uncompressed (over 4 GiB)",
+            "claims {} bytes uncompressed, more than the reader's cap of {max}",
             h.uncompressed_size
         ));
     }
+    // Both decoders stop at the size the header claims (checked above): a chunk that
+    // inflates further is caught below without having been held.
     let out = match h.compression.as_str() {
         "" => data.to_vec(),
         "zstd" => zstd::bulk::decompress(data, h.uncompressed_size as usize)
@@ -465,7 +539,7 @@ fn decompress_chunk(h: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u
         "lz4" => {
             let mut out = Vec::with_capacity(h.uncompressed_size as usize);
             lz4::Decoder::new(data)
-                .and_then(|mut d| d.read_to_end(&mut out))
+                .and_then(|d| d.take(h.uncompressed_size + 1).read_to_end(&mut out))
                 .map_err(|e| format!("lz4: {e}"))?;
             out
         }
@@ -493,6 +567,7 @@ fn decompress_chunk(h: &mcap::records::ChunkHeader, data: &[u8]) -> Result<Vec<u
 fn read_mcap<E: From<BagError>>(
     path: &Path,
     topics: &[TopicInfo],
+    limits: ReadLimits,
     on_damage: OnDamage,
     damage: &mut Vec<String>,
     f: &mut impl FnMut(RawMessage) -> Result<(), E>,
@@ -536,6 +611,8 @@ fn read_mcap<E: From<BagError>>(
         topics,
         channels: HashMap::new(),
         heap: BinaryHeap::new(),
+        held: 0,
+        forced: 0,
         order: 0,
         read: 0,
     };
@@ -570,13 +647,14 @@ fn read_mcap<E: From<BagError>>(
                         user_err = Some(e);
                         return Ok(());
                     }
-                    let inner = decompress_chunk(&h, &data).map_err(|e| {
-                        format!(
-                            "{at} (log times {:.3} to {:.3} s): {e}",
-                            h.message_start_time as f64 * 1e-9,
-                            h.message_end_time as f64 * 1e-9
-                        )
-                    })?;
+                    let inner =
+                        decompress_chunk(&h, &data, limits.max_chunk_bytes).map_err(|e| {
+                            format!(
+                                "{at} (log times {:.3} to {:.3} s): {e}",
+                                h.message_start_time as f64 * 1e-9,
+                                h.message_end_time as f64 * 1e-9
+                            )
+                        })?;
                     records(&inner, 0, |op, body, p| {
                         w.record(op, body, &format!("inner {} at {p}", op_name(op)))
                             .map(|()| true)
@@ -603,6 +681,19 @@ fn read_mcap<E: From<BagError>>(
             }
             _ => w.record(op, body, &at),
         };
+        // A chunk header whose start time lies (0, say) would hold every later
+        // message back; memory stays bounded, and strict reads stop.
+        if w.held > limits.max_reorder_bytes {
+            if on_damage == OnDamage::Stop {
+                return Err(format!(
+                    "{at}: more than {} bytes of messages wait for an earlier chunk (a chunk header's start time is wrong?)",
+                    limits.max_reorder_bytes
+                ));
+            }
+            if let Err(e) = w.release_over(limits.max_reorder_bytes, f) {
+                user_err = Some(e);
+            }
+        }
         if user_err.is_some() {
             return Ok(false);
         }
@@ -651,6 +742,14 @@ fn read_mcap<E: From<BagError>>(
             return Err(w.err(e).into());
         }
         damage.push(format!("{}: {e}", path.display()));
+    }
+    if w.forced > 0 {
+        damage.push(format!(
+            "{}: {} messages released before their log-time order was proven (over {} bytes waited for an earlier chunk; a chunk header's start time is wrong?)",
+            path.display(),
+            w.forced,
+            limits.max_reorder_bytes
+        ));
     }
     w.release(None, f)
 }
@@ -858,6 +957,81 @@ mod tests {
         std::fs::write(&file, b"hello, this is not a bag").unwrap();
         let e = read(&p, OnDamage::Skip).unwrap_err().to_string();
         assert!(e.contains("not an MCAP file"), "{e}");
+    }
+
+    /// Issue 12: a chunk's claimed size is capped before it sizes an allocation; an
+    /// lz4 chunk that inflates past its claim is stopped there, not read to its end;
+    /// a chunk header whose start time lies cannot make the reorder buffer hold the
+    /// whole file.
+    #[test]
+    fn claimed_sizes_and_start_times_are_bounded() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = bag(dir.path(), 60);
+        let mut r = BagReader::open(&p).unwrap();
+        r.limits.max_chunk_bytes = 100;
+        let e = r.messages().unwrap_err().to_string();
+        assert!(e.contains("more than the reader's cap of 100"), "{e}");
+
+        // The last chunk claims to start at time 0: every earlier message waits for it.
+        let file = p.join("b_0.mcap");
+        let mut buf = std::fs::read(&file).unwrap();
+        let last = layout(&buf)
+            .into_iter()
+            .rev()
+            .find(|(_, op)| *op == 0x06)
+            .map(|(pos, _)| pos)
+            .unwrap();
+        buf[last + 9..last + 17].copy_from_slice(&0u64.to_le_bytes());
+        std::fs::write(&file, &buf).unwrap();
+        // Within the default limits that is only a delay: all of it, in order.
+        let (times, s) = read(&p, OnDamage::Stop).unwrap();
+        assert_eq!(times.len(), 60);
+        assert!(times.windows(2).all(|w| w[0] <= w[1]) && s.complete());
+        let mut r = BagReader::open(&p).unwrap();
+        r.limits.max_reorder_bytes = 300;
+        let e = r.messages().unwrap_err().to_string();
+        assert!(e.contains("wait for an earlier chunk"), "{e}");
+        let mut n = 0;
+        let s = r
+            .for_each(OnDamage::Skip, |_| {
+                n += 1;
+                Ok::<(), BagError>(())
+            })
+            .unwrap();
+        assert_eq!(n, 60);
+        assert!(
+            s.damage.iter().any(|d| d.contains("released before")),
+            "{:?}",
+            s.damage
+        );
+
+        // lz4: 100 kB of one repeated letter in one chunk, whose header then claims 100
+        // bytes uncompressed.
+        let q = dir.path().join("z");
+        let mut w =
+            BagWriter::create_compressed(&q, 1 << 20, Some(mcap::Compression::Lz4)).unwrap();
+        let t = w.add_topic("/s", "std_msgs/msg/String", "[]").unwrap();
+        w.write(t, 1, &cdr::encode(&"a".repeat(100_000)).unwrap())
+            .unwrap();
+        w.finish().unwrap();
+        let file = q.join("z_0.mcap");
+        let mut buf = std::fs::read(&file).unwrap();
+        let chunk = layout(&buf)
+            .into_iter()
+            .find(|(_, op)| *op == 0x06)
+            .unwrap()
+            .0;
+        buf[chunk + 9 + 16..chunk + 9 + 24].copy_from_slice(&100u64.to_le_bytes());
+        std::fs::write(&file, &buf).unwrap();
+        let e = BagReader::open(&q)
+            .unwrap()
+            .messages()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("decompressed to 101 bytes, the header says 100"),
+            "{e}"
+        );
     }
 
     /// A Humble-style bag: metadata.yaml version 5 and a .db3 with rosbag2's tables.

@@ -24,6 +24,10 @@ use mmcgan::ros::msgs::{
 use crate::cli::NodeArgs;
 
 pub const DEFAULT_NODE_NAME: &str = "target_area_node";
+/// On Ctrl-C the queued inputs are handled for at most this long.
+const SHUTDOWN_DRAIN: Duration = Duration::from_secs(3);
+/// After [`SHUTDOWN_DRAIN`], at most this many more queued inputs are looked at.
+const SHUTDOWN_MAX_LEFT: usize = 10_000;
 /// The HSR's registered depth image (../shared/FIELD-NOTES.md).
 pub use mmcgan::ros::dds::DEPTH_TOPIC;
 
@@ -395,17 +399,17 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             |m| Event::Instruction(Ok(m), Instant::now()),
             |e| Event::Instruction(Err(format!("{e:?}")), Instant::now())
         );
-        if use_sim_time {
-            let n = t_clock.clone();
-            subscribe!(
-                Clock,
-                &t_clock,
-                dds::clock_type(),
-                dds::CLOCK,
-                |m| Event::Clock(secs_of(&m.clock)),
-                |e| undecodable(&n, &e)
-            );
-        }
+        // Always: use_sim_time may be set at run time (ros2-client keeps it; the
+        // loop reads it), and then the time must already be known.
+        let n = t_clock.clone();
+        subscribe!(
+            Clock,
+            &t_clock,
+            dds::clock_type(),
+            dds::CLOCK,
+            |m| Event::Clock(secs_of(&m.clock)),
+            |e| undecodable(&n, &e)
+        );
     }
     let answer_topic = make(&mut node, &t_answer, dds::answer_type(), &dds::COMMANDS)?;
     let answers: Publisher<TargetAreaLikelihoodArray> = node
@@ -525,8 +529,9 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
 
     let mut core = core;
     let mut sim_now = 0.0;
-    let now = |sim_now: f64| if use_sim_time { sim_now } else { wall_now() };
-    let period = Duration::from_secs_f64(diag_period);
+    let mut use_sim_time = use_sim_time;
+    let now = |sim: bool, sim_now: f64| if sim { sim_now } else { wall_now() };
+    let mut period = Duration::from_secs_f64(diag_period);
     let mut next_diag = Instant::now() + period;
     let mut shutting_down = false;
     loop {
@@ -535,7 +540,24 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             Err(mpsc::RecvTimeoutError::Timeout) => None,
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
         };
-        let t = now(sim_now);
+        // ros2-client answers `ros2 param set use_sim_time` itself (no set action
+        // reaches us): read it here so that a set applies at once.
+        let sim = matches!(
+            node.get_parameter("use_sim_time"),
+            Some(ParameterValue::Boolean(true))
+        );
+        if sim != use_sim_time {
+            use_sim_time = sim;
+            logger.log(
+                Level::Info,
+                now(sim, sim_now),
+                &format!(
+                    "parameter use_sim_time = {sim}: the node's clock is now {}",
+                    if sim { "/clock" } else { "the system clock" }
+                ),
+            );
+        }
+        let t = now(use_sim_time, sim_now);
         match ev {
             None => {}
             Some(Event::Shutdown) => {
@@ -581,6 +603,12 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
                         t,
                         &format!("{name} changed; it takes effect when the node restarts"),
                     );
+                } else if name == "diagnostics_period_s" {
+                    if let ParameterValue::Double(d) = v {
+                        period = Duration::from_secs_f64(d);
+                        next_diag = Instant::now() + period;
+                    }
+                    logger.log(Level::Info, t, &format!("parameter {name} = {v:?}"));
                 } else {
                     apply_setting(&mut core.settings, &name, &v);
                     logger.log(Level::Info, t, &format!("parameter {name} = {v:?}"));
@@ -602,16 +630,63 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             next_diag = Instant::now() + period;
         }
         if shutting_down {
-            // Answer what is already queued, then stop.
+            // Answer what is already queued, in order, with the inputs queued before
+            // it (a context sent before an instruction applies to it); bounded in time,
+            // since peers may keep publishing.
+            let deadline = Instant::now() + SHUTDOWN_DRAIN;
+            let mut left = 0usize;
             while let Ok(ev) = rx.try_recv() {
-                if let Event::Instruction(text, received) = ev {
-                    let ans = core.on_instruction(text, now(sim_now), received);
-                    let _ = answers.publish(ans);
+                let t = now(use_sim_time, sim_now);
+                if Instant::now() >= deadline {
+                    left += 1;
+                    if let Event::Instruction(text, received) = ev {
+                        // Still exactly one answer each, without the work.
+                        let ans = core.refuse_instruction(
+                            text,
+                            t,
+                            received,
+                            "not scored: the node is shutting down",
+                        );
+                        let _ = answers.publish(ans);
+                    }
+                    if left > SHUTDOWN_MAX_LEFT {
+                        break;
+                    }
+                    continue;
                 }
+                match ev {
+                    Event::Instruction(text, received) => {
+                        let ans = core.on_instruction(text, t, received);
+                        let _ = answers.publish(ans);
+                    }
+                    Event::Context(c) => core.on_context(c, t),
+                    Event::Capture(c) => {
+                        let _ = core.on_capture(c, t);
+                    }
+                    Event::Depth(img) => core.on_depth(&img, t),
+                    Event::Joints(js) => core.on_joint_states(&js, t),
+                    Event::CameraHeight(h) => core.on_camera_height(h, t),
+                    Event::Clock(c) => sim_now = c,
+                    Event::Undecodable(topic, e) => core.on_undecodable(&topic, &e, t),
+                    Event::Param(..) | Event::Shutdown => {}
+                }
+            }
+            for (level, msg) in core.drain_logs() {
+                logger.log(level, now(use_sim_time, sim_now), &msg);
+            }
+            if left > 0 {
+                logger.log(
+                    Level::Warn,
+                    now(use_sim_time, sim_now),
+                    &format!(
+                        "shutdown: {left} input(s) arrived after {} s of draining; their instructions were answered unscored",
+                        SHUTDOWN_DRAIN.as_secs_f64()
+                    ),
+                );
             }
             logger.log(
                 Level::Info,
-                now(sim_now),
+                now(use_sim_time, sim_now),
                 &format!(
                     "shutting down after {} instruction(s)",
                     core.instructions_answered()

@@ -10,7 +10,7 @@ use std::time::Instant;
 use crate::depth::{DepthImage, Metres};
 use crate::geometry::{Intrinsics, hsr};
 use crate::model::extractor::Meta;
-use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, Predictor};
+use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, MAX_SENTENCE_BYTES, Predictor};
 use crate::ros::msgs::{
     DiagnosticArray, DiagnosticStatus, Header, Image, JointState, KeyValue,
     TargetAreaLikelihood as Tal, TargetAreaLikelihoodArray as Answer, Time, UnscoredArea,
@@ -157,10 +157,31 @@ struct Stats {
     latencies: VecDeque<f64>,
     captures: u64,
     capture_last_error: Option<String>,
+    captures_rejected: u64,
+    contexts_rejected: u64,
     undecodable: u64,
 }
 
 const LATENCY_WINDOW: usize = 200;
+/// How much of a refused over-long text an answer or a log line repeats, bytes.
+const ECHO_BYTES: usize = 200;
+
+/// `text` as a log line or an answer may carry it: whole up to `max` bytes, else its
+/// first `max` bytes (at a character boundary) and its length, so a peer's 100 MB
+/// string costs the node's answers and logs 200 bytes.
+pub fn clip(text: &str, max: usize) -> String {
+    if text.len() <= max {
+        return text.to_string();
+    }
+    let mut end = max;
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    format!("{}... ({} bytes)", &text[..end], text.len())
+}
+
+/// Camera heights above this (m), measured or derived, are refused.
+pub const MAX_CAMERA_HEIGHT_M: f64 = 3.0;
 /// Repeated input errors are logged at most this often (s); diagnostics count all.
 const LOG_THROTTLE_S: f64 = 5.0;
 
@@ -288,12 +309,17 @@ impl Core {
 
     /// Logs a repeated input error once per [`LOG_THROTTLE_S`] per kind.
     fn log_throttled(&mut self, kind: &str, now: f64, msg: String) {
+        self.log_throttled_at(Level::Warn, kind, now, msg);
+    }
+
+    /// [`Self::log_throttled`] at another level.
+    fn log_throttled_at(&mut self, level: Level, kind: &str, now: f64, msg: String) {
         match self.throttle.iter_mut().find(|(k, _)| k == kind) {
             Some((_, last)) if (now - *last).abs() < LOG_THROTTLE_S => return,
             Some((_, last)) => *last = now,
             None => self.throttle.push((kind.to_string(), now)),
         }
-        self.log(Level::Warn, msg);
+        self.log(level, msg);
     }
 
     pub fn instructions_answered(&self) -> u64 {
@@ -304,26 +330,25 @@ impl Core {
     /// out; the last good frame stays.
     pub fn on_depth(&mut self, img: &Image, now: f64) {
         self.stats.depth.tick(now);
-        let decoded = Metres::from_image_msg(
-            &img.encoding,
-            img.width,
-            img.height,
-            img.step,
-            img.is_bigendian != 0,
-            &img.data,
-        )
-        .map_err(|e| e.to_string())
-        .and_then(|m| {
-            let (w, h) = (self.intrinsics.width, self.intrinsics.height);
-            if m.width != w || m.height != h {
-                Err(format!(
-                    "frame is {}x{}, the extractor takes {w}x{h}",
-                    m.width, m.height
-                ))
-            } else {
-                Ok(m)
-            }
-        });
+        // The size the extractor takes is checked before any decoding work: a frame of
+        // another size costs a comparison, not a conversion.
+        let (w, h) = (self.intrinsics.width, self.intrinsics.height);
+        let decoded = if img.width != w || img.height != h {
+            Err(format!(
+                "frame is {}x{}, the extractor takes {w}x{h}",
+                img.width, img.height
+            ))
+        } else {
+            Metres::from_image_msg(
+                &img.encoding,
+                img.width,
+                img.height,
+                img.step,
+                img.is_bigendian != 0,
+                &img.data,
+            )
+            .map_err(|e| e.to_string())
+        };
         match decoded {
             Ok(metres) => {
                 self.frame = Some(Frame {
@@ -381,6 +406,24 @@ impl Core {
             self.stats.joints_last_error = Some(msg);
             return;
         }
+        // Finite is not enough: the camera height, and the plane fit's histogram, are
+        // sized from these, so a reading the robot cannot give is refused here.
+        let outside = [
+            ("head_pan_joint", pan, hsr::HEAD_PAN_RAD, "rad"),
+            ("head_tilt_joint", tilt, hsr::HEAD_TILT_RAD, "rad"),
+            ("arm_lift_joint", lift, hsr::ARM_LIFT_M, "m"),
+        ]
+        .into_iter()
+        .find(|(_, v, r, _)| v.is_some_and(|v| !hsr::joint_reading_ok(v, *r)));
+        if let Some((name, Some(v), (lo, hi), unit)) = outside {
+            self.stats.joints_rejected += 1;
+            let msg = format!(
+                "joint states rejected: {name} is {v} {unit}, outside the HSR's range {lo}..{hi} {unit}"
+            );
+            self.log_throttled("joints", now, msg.clone());
+            self.stats.joints_last_error = Some(msg);
+            return;
+        }
         let prev = self.head;
         let (Some(pan), Some(tilt)) = (pan.or(prev.map(|h| h.pan)), tilt.or(prev.map(|h| h.tilt)))
         else {
@@ -411,12 +454,12 @@ impl Core {
     /// Camera height in metres from a topic (preferred over the kinematics while fresh).
     pub fn on_camera_height(&mut self, metres: f64, now: f64) {
         self.stats.camera_height.tick(now);
-        if !(metres.is_finite() && (0.0..=3.0).contains(&metres)) {
+        if !(metres.is_finite() && (0.0..=MAX_CAMERA_HEIGHT_M).contains(&metres)) {
             self.stats.camera_height_rejected += 1;
             self.log_throttled(
                 "camera_height",
                 now,
-                format!("camera height {metres} m rejected: outside [0, 3] m"),
+                format!("camera height {metres} m rejected: outside [0, {MAX_CAMERA_HEIGHT_M}] m"),
             );
             return;
         }
@@ -430,7 +473,10 @@ impl Core {
         self.log_throttled(
             topic,
             now,
-            format!("message on {topic} could not be decoded: {error}"),
+            format!(
+                "message on {topic} could not be decoded: {}",
+                clip(error, ECHO_BYTES)
+            ),
         );
     }
 
@@ -444,8 +490,29 @@ impl Core {
                     format!("context cleared; using {:?}", self.settings.default_context),
                 );
             }
+            Ok(t) if t.len() > MAX_SENTENCE_BYTES => {
+                // Kept out, like an instruction that long: the answers say which
+                // context they used.
+                self.stats.contexts_rejected += 1;
+                self.log_throttled(
+                    "context",
+                    now,
+                    format!(
+                        "context rejected: {} bytes, more than {MAX_SENTENCE_BYTES}; keeping {:?}",
+                        t.len(),
+                        self.context
+                            .as_deref()
+                            .unwrap_or(&self.settings.default_context)
+                    ),
+                );
+            }
             Ok(t) => {
-                self.log(Level::Info, format!("context: {t:?}"));
+                self.log_throttled_at(
+                    Level::Info,
+                    "context ok",
+                    now,
+                    format!("context: {:?}", clip(&t, ECHO_BYTES)),
+                );
                 self.context = Some(t);
             }
             Err(e) => {
@@ -453,7 +520,10 @@ impl Core {
                 self.log_throttled(
                     "context",
                     now,
-                    format!("context message could not be decoded: {e}"),
+                    format!(
+                        "context message could not be decoded: {}",
+                        clip(&e, ECHO_BYTES)
+                    ),
                 );
             }
         }
@@ -462,31 +532,43 @@ impl Core {
     /// An explicit capture request naming an area: the current frame becomes its
     /// observation.
     pub fn on_capture(&mut self, text: Result<String, String>, now: f64) -> Result<(), String> {
-        let id = text.map_err(|e| format!("capture message could not be decoded: {e}"))?;
-        let id = id.trim();
-        let r = match self.areas.iter().position(|a| a.spec.id == id) {
-            None => Err(format!(
-                "capture: no area {id:?} (known: {})",
-                self.areas
-                    .iter()
-                    .map(|a| a.spec.id.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
+        let r = match text {
+            Err(e) => Err(format!(
+                "capture message could not be decoded: {}",
+                clip(&e, ECHO_BYTES)
             )),
-            Some(i) => {
-                let r = self.capture(i, now);
-                if let Err(e) = &r {
-                    self.areas[i].last_error = Some(e.clone());
+            Ok(id) => {
+                let id = id.trim();
+                match self.areas.iter().position(|a| a.spec.id == id) {
+                    None => Err(format!(
+                        "capture: no area {:?} (known: {})",
+                        clip(id, ECHO_BYTES),
+                        self.areas
+                            .iter()
+                            .map(|a| a.spec.id.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )),
+                    // Without a capture pose nothing says the head looks at the area:
+                    // its pre-collected observation stays.
+                    Some(i) if self.areas[i].spec.capture.is_none() => Err(format!(
+                        "capture: area {id:?} has no capture pose in {}; its observation is the pre-collected one (add capture = {{ head_pan = .., head_tilt = .. }} to capture it live)",
+                        self.areas_file.display()
+                    )),
+                    Some(i) => {
+                        let r = self.capture(i, now);
+                        if let Err(e) = &r {
+                            self.areas[i].last_error = Some(e.clone());
+                        }
+                        r
+                    }
                 }
-                r
             }
         };
-        match &r {
-            Ok(()) => {}
-            Err(e) => {
-                self.stats.capture_last_error = Some(e.clone());
-                self.log(Level::Warn, e.clone());
-            }
+        if let Err(e) = &r {
+            self.stats.captures_rejected += 1;
+            self.stats.capture_last_error = Some(e.clone());
+            self.log_throttled("capture request", now, e.clone());
         }
         r
     }
@@ -534,7 +616,17 @@ impl Core {
             return Ok((h, Tal::SOURCE_MEASURED));
         }
         match head.lift {
-            Some(lift) => Ok((hsr::camera_height(lift, head.tilt), Tal::SOURCE_DERIVED)),
+            Some(lift) => {
+                let h = hsr::camera_height(lift, head.tilt);
+                // Derived values are checked like measured ones.
+                if !(h.is_finite() && (0.0..=MAX_CAMERA_HEIGHT_M).contains(&h)) {
+                    return Err(format!(
+                        "camera height {h} m from the kinematics (arm lift {lift} m, tilt {} rad) is outside [0, {MAX_CAMERA_HEIGHT_M}] m",
+                        head.tilt
+                    ));
+                }
+                Ok((h, Tal::SOURCE_DERIVED))
+            }
             None => Err(
                 "no camera height: no fresh camera height message, and arm_lift_joint is not in /joint_states"
                     .into(),
@@ -618,6 +710,28 @@ impl Core {
         now: f64,
         received: Instant,
     ) -> Answer {
+        self.answer(text, now, received, None)
+    }
+
+    /// The error answer to an instruction that is not scored (`reason` says why):
+    /// counted and numbered like every other, so each still gets exactly one answer.
+    pub fn refuse_instruction(
+        &mut self,
+        text: Result<String, String>,
+        now: f64,
+        received: Instant,
+        reason: &str,
+    ) -> Answer {
+        self.answer(text, now, received, Some(reason))
+    }
+
+    fn answer(
+        &mut self,
+        text: Result<String, String>,
+        now: f64,
+        received: Instant,
+        refuse: Option<&str>,
+    ) -> Answer {
         self.sequence += 1;
         self.stats.instructions += 1;
         let (context, defaulted) = match &self.context {
@@ -630,14 +744,25 @@ impl Core {
                 frame_id: String::new(),
             },
             sequence: self.sequence,
-            instruction: text.clone().unwrap_or_default(),
+            // Echoed whole only when it is within what the models take; a longer one is
+            // answered with an error, and its echo is clipped.
+            instruction: text.as_deref().map_or(String::new(), |t| {
+                if t.len() > MAX_SENTENCE_BYTES {
+                    clip(t, ECHO_BYTES)
+                } else {
+                    t.to_string()
+                }
+            }),
             context: context.clone(),
             context_defaulted: defaulted,
             ..Answer::default()
         };
         let result = text
-            .map_err(|e| format!("instruction could not be decoded: {e}"))
-            .and_then(|t| self.score(&t, &context, &mut ans));
+            .map_err(|e| format!("instruction could not be decoded: {}", clip(&e, ECHO_BYTES)))
+            .and_then(|t| match refuse {
+                Some(why) => Err(why.to_string()),
+                None => self.score(&t, &context, &mut ans),
+            });
         match result {
             Ok(()) => {}
             Err(e) => {
@@ -911,6 +1036,7 @@ impl Core {
             vec![
                 kv("file", self.areas_file.display().to_string()),
                 kv("captures", s.captures.to_string()),
+                kv("capture_requests_refused", s.captures_rejected.to_string()),
                 kv(
                     "last_capture_error",
                     s.capture_last_error.clone().unwrap_or_default(),
@@ -942,6 +1068,7 @@ impl Core {
                 kv("answered", s.instructions.to_string()),
                 kv("errors", s.instruction_errors.to_string()),
                 kv("undecodable_messages", s.undecodable.to_string()),
+                kv("contexts_rejected", s.contexts_rejected.to_string()),
                 kv("latency_ms_p50", pct(0.5)),
                 kv("latency_ms_p99", pct(0.99)),
                 kv(

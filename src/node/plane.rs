@@ -21,6 +21,8 @@ pub struct PlaneFit {
 
 /// Points below this are floor, not a place to put things.
 const MIN_SURFACE_M: f64 = 0.1;
+/// Camera heights above this are refused (m): the histogram spans 0 to 0.5 m above it.
+const MAX_CAMERA_M: f64 = 3.0;
 /// Height histogram bin.
 const BIN_M: f64 = 0.01;
 /// Inlier band around the histogram peak.
@@ -45,6 +47,19 @@ pub fn estimate_support(
             "frame is {}x{}, the camera model {}x{}",
             frame.width, frame.height, k.width, k.height
         ));
+    }
+    // The height histogram is sized from the camera height: it is checked here, not
+    // only by the callers, so no value can size an allocation.
+    if !(camera_height.is_finite()
+        && camera_height > MIN_SURFACE_M
+        && camera_height <= MAX_CAMERA_M)
+    {
+        return Err(format!(
+            "camera height {camera_height} m is outside ({MIN_SURFACE_M}, {MAX_CAMERA_M}] m"
+        ));
+    }
+    if !(tilt.is_finite() && tilt.abs() <= std::f64::consts::FRAC_PI_2) {
+        return Err(format!("camera tilt {tilt} rad is outside [-pi/2, pi/2]"));
     }
     // The head is aimed at the area, so the surface under the image centre is the
     // one meant; the whole frame is the fallback. On generated frames the centre
@@ -201,5 +216,22 @@ mod tests {
                 .unwrap_err()
                 .contains("4x4")
         );
+        // A camera height no robot has (the kinematics of an absurd arm lift) is an
+        // error, not a histogram of 4e17 bins.
+        let flat = Metres {
+            width: k.width,
+            height: k.height,
+            data: vec![1.0; k.pixels()],
+        };
+        for (h, tilt) in [
+            (1e16, -0.5),
+            (f64::NAN, -0.5),
+            (-1.0, -0.5),
+            (1.0, f64::INFINITY),
+            (1.0, 7.0),
+        ] {
+            let e = estimate_support(&flat, &k, h, tilt).unwrap_err();
+            assert!(e.contains("outside"), "{h} {tilt}: {e}");
+        }
     }
 }
