@@ -322,6 +322,131 @@ fn node_answers_over_dds() {
     );
 }
 
+/// Issue 12: a peer floods the node with frames and joint states, sends joint
+/// readings no HSR gives (arm lift 1e16 m: the node used to abort), a 1 MB context and
+/// a 1 MB instruction. The node stays up; the huge instruction gets one error answer
+/// with a clipped echo, the next one is answered with the default context; the frames
+/// it had no time for are counted on /diagnostics.
+#[test]
+fn a_flooding_peer_cannot_stop_or_starve_the_node() {
+    if std::env::var_os(INNER).is_none() {
+        return in_netns("a_flooding_peer_cannot_stop_or_starve_the_node");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let areas = live_config(dir.path());
+    let node = start_node(&[
+        "--ros-args",
+        "-p",
+        &format!("areas_file:={}", areas.display()),
+        "-p",
+        "diagnostics_period_s:=0.2",
+    ]);
+    let mut peer = Peer::new();
+    let instr: Publisher<String> = peer.publisher("/instruction", "std_msgs", "String", COMMANDS);
+    let context: Publisher<String> = peer.publisher("/context", "std_msgs", "String", COMMANDS);
+    let depth: Publisher<Image> = peer.publisher(
+        "/head_rgbd_sensor/depth_registered/image_rect_raw",
+        "sensor_msgs",
+        "Image",
+        QosProfile::subscription_default(),
+    );
+    let joints: Publisher<JointState> =
+        peer.publisher("/joint_states", "sensor_msgs", "JointState", COMMANDS);
+    let answers = peer.subscription::<Answer>(
+        "/target_area_likelihood",
+        "mmcgan_msgs",
+        "TargetAreaLikelihoodArray",
+        COMMANDS,
+    );
+    let diags = peer.subscription::<DiagnosticArray>(
+        "/diagnostics",
+        "diagnostic_msgs",
+        "DiagnosticArray",
+        COMMANDS,
+    );
+    let node_ref = &peer.node;
+    let result = peer.rt.block_on(async {
+        tokio::time::timeout(Duration::from_secs(90), async {
+            instr.wait_for_subscription(node_ref).await;
+            context.wait_for_subscription(node_ref).await;
+            depth.wait_for_subscription(node_ref).await;
+            joints.wait_for_subscription(node_ref).await;
+            answers.wait_for_publisher(node_ref).await;
+            let mut got = std::pin::pin!(answers.async_stream());
+            let absurd = JointState {
+                name: vec![
+                    "arm_lift_joint".into(),
+                    "head_pan_joint".into(),
+                    "head_tilt_joint".into(),
+                ],
+                position: vec![1e16, 0.5, -0.515],
+                ..JointState::default()
+            };
+            let frame = depth_msg("desk-3-left.png", 50.0);
+            for i in 0..200 {
+                joints.async_publish(absurd.clone()).await.unwrap();
+                if i % 2 == 0 {
+                    depth.async_publish(frame.clone()).await.unwrap();
+                }
+            }
+            context
+                .async_publish("The robot is holding the cup. ".repeat(35_000))
+                .await
+                .unwrap();
+            let huge = "put the cup on the table ".repeat(40_000);
+            instr.async_publish(huge.clone()).await.unwrap();
+            instr
+                .async_publish("Put the cup on the table.".into())
+                .await
+                .unwrap();
+            let (a, _) = got.next().await.unwrap().unwrap();
+            assert_eq!((a.sequence, a.status), (1, Answer::STATUS_ERROR));
+            assert!(
+                a.message.contains(&format!("{} bytes", huge.len())),
+                "{}",
+                a.message
+            );
+            assert!(
+                a.instruction.len() < 300,
+                "{} bytes echoed",
+                a.instruction.len()
+            );
+            let (a, _) = got.next().await.unwrap().unwrap();
+            assert_eq!(a.sequence, 2);
+            assert_ne!(a.status, Answer::STATUS_ERROR, "{}", a.message);
+            assert!(a.context_defaulted, "{}", a.context);
+            // The diagnostics count what the queues dropped and the joints refused.
+            let mut ds = std::pin::pin!(diags.async_stream());
+            loop {
+                let (d, _) = ds.next().await.unwrap().unwrap();
+                let Some(j) = d.status.iter().find(|s| s.name.ends_with("joint states")) else {
+                    continue;
+                };
+                let value = |k: &str| {
+                    j.values
+                        .iter()
+                        .find(|kv| kv.key == k)
+                        .map(|kv| kv.value.clone())
+                };
+                assert!(value("sensor_messages_dropped").is_some());
+                if value("rejected").is_some_and(|v| v != "0") {
+                    assert!(j.message.contains("outside"), "{}", j.message);
+                    break;
+                }
+            }
+        })
+        .await
+    });
+    let (clean, log) = stop(node);
+    assert!(result.is_ok(), "timed out; node log:\n{log}");
+    assert!(clean, "the node did not exit cleanly on SIGINT:\n{log}");
+    assert!(log.contains("context rejected"), "{log}");
+    assert!(
+        log.contains("shutting down after 2 instruction(s)"),
+        "{log}"
+    );
+}
+
 #[test]
 fn bad_configuration_stops_start_up_naming_the_file() {
     // No DDS traffic: the node stops before it creates a participant.

@@ -3,7 +3,7 @@
 //! exactly one answer); it publishes answers, diagnostics and logs.
 
 use std::path::PathBuf;
-use std::sync::mpsc;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, anyhow, bail};
@@ -11,9 +11,10 @@ use futures::StreamExt;
 use ros2_client::ros2::LogLevel;
 use ros2_client::{Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, RosoutRaw};
 
-use mmcgan::model::predictor::Predictor;
+use mmcgan::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
 use mmcgan::node::config::AreasFile;
-use mmcgan::node::core::{Core, Level, Settings};
+use mmcgan::node::core::{Core, ECHO_BYTES, Level, Settings, clip};
+use mmcgan::node::inbox::{Inbox, InboxLimits};
 use mmcgan::ros::args::{ParamValue, RosArgs};
 use mmcgan::ros::dds;
 use mmcgan::ros::msgs::{
@@ -166,17 +167,49 @@ fn apply_setting(s: &mut Settings, name: &str, v: &ParameterValue) {
     }
 }
 
-enum Event {
-    Depth(Box<Image>),
+/// Sensor-lane inputs (bounded, the oldest dropped under a flood).
+enum Sensor {
     Joints(JointState),
     CameraHeight(f64),
+    Clock(f64),
+    Undecodable(String, String),
+}
+
+/// Command-lane inputs (never dropped, in order).
+enum Command {
     Context(Result<String, String>),
     Capture(Result<String, String>),
     Instruction(Result<String, String>, Instant),
-    Clock(f64),
-    Undecodable(String, String),
+    /// An instruction over [`MAX_SENTENCE_BYTES`]: its first bytes and its length, so
+    /// that the queue holds a few hundred bytes for it, whatever was sent.
+    LongInstruction(String, usize, Instant),
     Param(String, ParameterValue),
-    Shutdown,
+}
+
+type NodeInbox = Inbox<Box<Image>, Sensor, Command>;
+
+/// A text from a peer as the command lane holds it: whole up to what the models take,
+/// else clipped (the core refuses it either way, and the clip says how long it was).
+fn bounded(text: String) -> String {
+    if text.len() > MAX_SENTENCE_BYTES {
+        clip(&text, MAX_SENTENCE_BYTES)
+    } else {
+        text
+    }
+}
+
+/// Queues a command, waiting while the lane is full: backpressure on the reliable
+/// DDS reader, never a drop.
+async fn push_command(inbox: &NodeInbox, mut c: Command) {
+    loop {
+        match inbox.try_push_command(c) {
+            Ok(()) => return,
+            Err(back) => {
+                c = back;
+                tokio::time::sleep(Duration::from_millis(1)).await;
+            }
+        }
+    }
 }
 
 /// Terminal and /rosout, in rclcpp's terminal format.
@@ -289,7 +322,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let t_clock = topic("/clock")?;
 
     let ctx = dds::context().map_err(|e| anyhow!(e))?;
-    let (tx, rx) = mpsc::channel::<Event>();
+    let inbox: Arc<NodeInbox> = Arc::new(Inbox::new(InboxLimits::default()));
     let mut options = NodeOptions::new()
         .enable_rosout(!ros.disable_rosout)
         .start_parameter_services(true);
@@ -297,10 +330,12 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
         options = options.declare_parameter(name, current[name].clone());
     }
     options = options.parameter_validator(Box::new(|name, v| check_param(name, v).map(|_| ())));
-    let ptx = tx.clone();
+    let pin = inbox.clone();
     options = options.parameter_set_action(Box::new(move |name, v| {
-        let _ = ptx.send(Event::Param(name.to_string(), v.clone()));
-        Ok(())
+        // Called from a service handler, not async: a full lane refuses the set (the
+        // caller sees why) rather than block the executor.
+        pin.try_push_command(Command::Param(name.to_string(), v.clone()))
+            .map_err(|_| "the node's command queue is full; try again".to_string())
     }));
     let mut node = ctx
         .new_node(
@@ -323,29 +358,35 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
         node.create_topic(&n, ty, qos)
             .map_err(|e| anyhow!("topic {name}: {e:?}"))
     };
+    // Each subscription feeds its lane of the inbox: `$push` is an async block over
+    // the inbox `$q` and the decoded sample or error `$r`.
     macro_rules! subscribe {
-        ($ty:ty, $name:expr, $mt:expr, $qos:expr, |$m:ident| $ok:expr, |$e:ident| $err:expr) => {{
+        ($ty:ty, $name:expr, $mt:expr, $qos:expr, |$q:ident, $r:ident| $push:expr) => {{
             let t = make(&mut node, $name, $mt, &$qos)?;
             let sub = node
                 .create_subscription::<$ty>(&t, Some($qos))
                 .map_err(|e| anyhow!("subscribing to {}: {e:?}", $name))?;
-            let tx = tx.clone();
+            let $q = inbox.clone();
             rt.spawn(async move {
                 let mut s = std::pin::pin!(sub.async_stream());
                 while let Some(r) = s.next().await {
-                    let ev = match r {
-                        Ok(($m, _)) => $ok,
-                        Err($e) => $err,
-                    };
-                    if tx.send(ev).is_err() {
-                        break;
-                    }
+                    let $r = r.map(|(m, _)| m);
+                    $push;
                 }
             });
         }};
     }
     let undecodable = |topic: &str, e: &dyn std::fmt::Debug| {
-        Event::Undecodable(topic.to_string(), format!("{e:?}"))
+        let e = format!("{e:?}");
+        Sensor::Undecodable(topic.to_string(), clip(&e, ECHO_BYTES))
+    };
+    let sensor = move |q: &NodeInbox, topic: &str, r: Result<Sensor, String>| match r {
+        Ok(s) => q.push_sensor(s),
+        Err(e) => q.push_sensor(undecodable(topic, &e)),
+    };
+    let text = |r: Result<String, ros2_client::ReadError>| {
+        r.map(bounded)
+            .map_err(|e| clip(&format!("{e:?}"), ECHO_BYTES))
     };
     {
         let n = t_depth.clone();
@@ -354,8 +395,10 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             &t_depth,
             dds::image_type(),
             dds::SENSOR,
-            |m| Event::Depth(Box::new(m)),
-            |e| undecodable(&n, &e)
+            |q, r| match r {
+                Ok(m) => q.push_frame(Box::new(m)),
+                Err(e) => q.push_sensor(undecodable(&n, &e)),
+            }
         );
         let n = t_joints.clone();
         subscribe!(
@@ -363,8 +406,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             &t_joints,
             dds::joint_state_type(),
             dds::SENSOR,
-            |m| Event::Joints(m),
-            |e| undecodable(&n, &e)
+            |q, r| sensor(&q, &n, r.map(Sensor::Joints).map_err(|e| format!("{e:?}")))
         );
         let n = t_height.clone();
         subscribe!(
@@ -372,44 +414,54 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             &t_height,
             dds::float64_type(),
             dds::SENSOR,
-            |m| Event::CameraHeight(m.data),
-            |e| undecodable(&n, &e)
+            |q, r| sensor(
+                &q,
+                &n,
+                r.map(|m| Sensor::CameraHeight(m.data))
+                    .map_err(|e| format!("{e:?}"))
+            )
         );
         subscribe!(
             String,
             &t_context,
             dds::string_type(),
             dds::COMMANDS,
-            |m| Event::Context(Ok(m)),
-            |e| Event::Context(Err(format!("{e:?}")))
+            |q, r| push_command(&q, Command::Context(text(r))).await
         );
         subscribe!(
             String,
             &t_capture,
             dds::string_type(),
             dds::COMMANDS,
-            |m| Event::Capture(Ok(m)),
-            |e| Event::Capture(Err(format!("{e:?}")))
+            |q, r| push_command(&q, Command::Capture(text(r))).await
         );
         subscribe!(
             String,
             &t_instruction,
             dds::string_type(),
             dds::COMMANDS,
-            |m| Event::Instruction(Ok(m), Instant::now()),
-            |e| Event::Instruction(Err(format!("{e:?}")), Instant::now())
+            |q, r| {
+                let at = Instant::now();
+                let c = match r {
+                    Ok(s) if s.len() > MAX_SENTENCE_BYTES => {
+                        Command::LongInstruction(clip(&s, ECHO_BYTES), s.len(), at)
+                    }
+                    r => Command::Instruction(text(r), at),
+                };
+                push_command(&q, c).await
+            }
         );
         // Always: use_sim_time may be set at run time (ros2-client keeps it; the
         // loop reads it), and then the time must already be known.
         let n = t_clock.clone();
-        subscribe!(
-            Clock,
-            &t_clock,
-            dds::clock_type(),
-            dds::CLOCK,
-            |m| Event::Clock(secs_of(&m.clock)),
-            |e| undecodable(&n, &e)
-        );
+        subscribe!(Clock, &t_clock, dds::clock_type(), dds::CLOCK, |q, r| {
+            sensor(
+                &q,
+                &n,
+                r.map(|m| Sensor::Clock(secs_of(&m.clock)))
+                    .map_err(|e| format!("{e:?}")),
+            )
+        });
     }
     let answer_topic = make(&mut node, &t_answer, dds::answer_type(), &dds::COMMANDS)?;
     let answers: Publisher<TargetAreaLikelihoodArray> = node
@@ -516,16 +568,15 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     }
 
     // Ctrl-C and SIGTERM end the loop after the inputs already queued are answered.
-    let stx = tx.clone();
+    let sin = inbox.clone();
     rt.spawn(async move {
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
         tokio::select! {
             _ = tokio::signal::ctrl_c() => {}
             _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending::<()>().await } } => {}
         }
-        let _ = stx.send(Event::Shutdown);
+        sin.shut_down();
     });
-    drop(tx);
 
     let mut core = core;
     let mut sim_now = 0.0;
@@ -533,13 +584,10 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let now = |sim: bool, sim_now: f64| if sim { sim_now } else { wall_now() };
     let mut period = Duration::from_secs_f64(diag_period);
     let mut next_diag = Instant::now() + period;
-    let mut shutting_down = false;
+    let mut drain_deadline: Option<Instant> = None;
+    let mut left = 0usize;
     loop {
-        let ev = match rx.recv_timeout(next_diag.saturating_duration_since(Instant::now())) {
-            Ok(ev) => Some(ev),
-            Err(mpsc::RecvTimeoutError::Timeout) => None,
-            Err(mpsc::RecvTimeoutError::Disconnected) => break,
-        };
+        let batch = inbox.take(next_diag.saturating_duration_since(Instant::now()));
         // ros2-client answers `ros2 param set use_sim_time` itself (no set action
         // reaches us): read it here so that a set applies at once.
         let sim = matches!(
@@ -557,21 +605,83 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
                 ),
             );
         }
-        let t = now(use_sim_time, sim_now);
-        match ev {
-            None => {}
-            Some(Event::Shutdown) => {
-                shutting_down = true;
+        // On shutdown, what is queued is still handled, in order, for at most
+        // SHUTDOWN_DRAIN (peers may keep publishing); after it, instructions are
+        // answered unscored, so each still gets its one answer.
+        let stopping = batch.shutdown;
+        if stopping && drain_deadline.is_none() {
+            drain_deadline = Some(Instant::now() + SHUTDOWN_DRAIN);
+        }
+        let late = drain_deadline.is_some_and(|d| Instant::now() >= d);
+        let empty = batch.is_empty();
+        for s in batch.sensors {
+            let t = now(use_sim_time, sim_now);
+            match s {
+                Sensor::Joints(js) => core.on_joint_states(&js, t),
+                Sensor::CameraHeight(h) => core.on_camera_height(h, t),
+                Sensor::Clock(c) => sim_now = c,
+                Sensor::Undecodable(topic, e) => core.on_undecodable(&topic, &e, t),
             }
-            Some(Event::Depth(img)) => core.on_depth(&img, t),
-            Some(Event::Joints(js)) => core.on_joint_states(&js, t),
-            Some(Event::CameraHeight(h)) => core.on_camera_height(h, t),
-            Some(Event::Context(c)) => core.on_context(c, t),
-            Some(Event::Capture(c)) => {
-                let _ = core.on_capture(c, t);
+        }
+        if let Some(img) = batch.frame
+            && !late
+        {
+            core.on_depth(&img, now(use_sim_time, sim_now));
+        }
+        for c in batch.commands {
+            let t = now(use_sim_time, sim_now);
+            if late {
+                left += 1;
             }
-            Some(Event::Instruction(text, received)) => {
-                let ans = core.on_instruction(text, t, received);
+            let ans = match c {
+                Command::Context(c) => {
+                    core.on_context(c, t);
+                    None
+                }
+                Command::Capture(c) => {
+                    let _ = core.on_capture(c, t);
+                    None
+                }
+                Command::Instruction(text, received) if late => Some(core.refuse_instruction(
+                    text,
+                    t,
+                    received,
+                    "not scored: the node is shutting down",
+                )),
+                Command::Instruction(text, received) => {
+                    Some(core.on_instruction(text, t, received))
+                }
+                Command::LongInstruction(head, bytes, received) => Some(core.refuse_instruction(
+                    Ok(head),
+                    t,
+                    received,
+                    &format!("instruction is {bytes} bytes, more than {MAX_SENTENCE_BYTES}"),
+                )),
+                // ros2-client calls the set action for the declared values too; only
+                // changes are news.
+                Command::Param(name, v) if current.get(&name) == Some(&v) => None,
+                Command::Param(name, v) => {
+                    current.insert(name.clone(), v.clone());
+                    if name == "models_dir" || name == "areas_file" {
+                        logger.log(
+                            Level::Warn,
+                            t,
+                            &format!("{name} changed; it takes effect when the node restarts"),
+                        );
+                    } else if name == "diagnostics_period_s" {
+                        if let ParameterValue::Double(d) = v {
+                            period = Duration::from_secs_f64(d);
+                            next_diag = Instant::now() + period;
+                        }
+                        logger.log(Level::Info, t, &format!("parameter {name} = {v:?}"));
+                    } else {
+                        apply_setting(&mut core.settings, &name, &v);
+                        logger.log(Level::Info, t, &format!("parameter {name} = {v:?}"));
+                    }
+                    None
+                }
+            };
+            if let Some(ans) = ans {
                 if let (Some(p), Some(m)) =
                     (&markers, mmcgan::node::markers::markers(&ans, &core.areas))
                     && let Err(e) = p.publish(m)
@@ -590,35 +700,13 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
                     );
                 }
             }
-            Some(Event::Clock(c)) => sim_now = c,
-            Some(Event::Undecodable(topic, e)) => core.on_undecodable(&topic, &e, t),
-            // ros2-client calls the set action for the declared values too; only
-            // changes are news.
-            Some(Event::Param(name, v)) if current.get(&name) == Some(&v) => {}
-            Some(Event::Param(name, v)) => {
-                current.insert(name.clone(), v.clone());
-                if name == "models_dir" || name == "areas_file" {
-                    logger.log(
-                        Level::Warn,
-                        t,
-                        &format!("{name} changed; it takes effect when the node restarts"),
-                    );
-                } else if name == "diagnostics_period_s" {
-                    if let ParameterValue::Double(d) = v {
-                        period = Duration::from_secs_f64(d);
-                        next_diag = Instant::now() + period;
-                    }
-                    logger.log(Level::Info, t, &format!("parameter {name} = {v:?}"));
-                } else {
-                    apply_setting(&mut core.settings, &name, &v);
-                    logger.log(Level::Info, t, &format!("parameter {name} = {v:?}"));
-                }
-            }
         }
+        let t = now(use_sim_time, sim_now);
         for (level, msg) in core.drain_logs() {
             logger.log(level, t, &msg);
         }
         if Instant::now() >= next_diag {
+            core.set_input_drops(inbox.dropped());
             let d = core.diagnostics(&logger.name, t, &model_line);
             if let Err(e) = diagnostics.publish(d) {
                 logger.log(
@@ -629,64 +717,21 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             }
             next_diag = Instant::now() + period;
         }
-        if shutting_down {
-            // Answer what is already queued, in order, with the inputs queued before
-            // it (a context sent before an instruction applies to it); bounded in time,
-            // since peers may keep publishing.
-            let deadline = Instant::now() + SHUTDOWN_DRAIN;
-            let mut left = 0usize;
-            while let Ok(ev) = rx.try_recv() {
-                let t = now(use_sim_time, sim_now);
-                if Instant::now() >= deadline {
-                    left += 1;
-                    if let Event::Instruction(text, received) = ev {
-                        // Still exactly one answer each, without the work.
-                        let ans = core.refuse_instruction(
-                            text,
-                            t,
-                            received,
-                            "not scored: the node is shutting down",
-                        );
-                        let _ = answers.publish(ans);
-                    }
-                    if left > SHUTDOWN_MAX_LEFT {
-                        break;
-                    }
-                    continue;
-                }
-                match ev {
-                    Event::Instruction(text, received) => {
-                        let ans = core.on_instruction(text, t, received);
-                        let _ = answers.publish(ans);
-                    }
-                    Event::Context(c) => core.on_context(c, t),
-                    Event::Capture(c) => {
-                        let _ = core.on_capture(c, t);
-                    }
-                    Event::Depth(img) => core.on_depth(&img, t),
-                    Event::Joints(js) => core.on_joint_states(&js, t),
-                    Event::CameraHeight(h) => core.on_camera_height(h, t),
-                    Event::Clock(c) => sim_now = c,
-                    Event::Undecodable(topic, e) => core.on_undecodable(&topic, &e, t),
-                    Event::Param(..) | Event::Shutdown => {}
-                }
-            }
-            for (level, msg) in core.drain_logs() {
-                logger.log(level, now(use_sim_time, sim_now), &msg);
-            }
+        // Stop once the queue is empty, or when draining has gone on far too long.
+        if stopping && (empty || left > SHUTDOWN_MAX_LEFT) {
             if left > 0 {
                 logger.log(
                     Level::Warn,
-                    now(use_sim_time, sim_now),
+                    t,
                     &format!(
-                        "shutdown: {left} input(s) arrived after {} s of draining; their instructions were answered unscored",
+                        "shutdown: {left} instruction(s) and other commands arrived after {} s of draining; the instructions were answered unscored",
                         SHUTDOWN_DRAIN.as_secs_f64()
                     ),
                 );
             }
             logger.log(
                 Level::Info,
-                now(use_sim_time, sim_now),
+                t,
                 &format!(
                     "shutting down after {} instruction(s)",
                     core.instructions_answered()

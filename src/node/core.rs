@@ -160,11 +160,13 @@ struct Stats {
     captures_rejected: u64,
     contexts_rejected: u64,
     undecodable: u64,
+    /// What the node's input queues dropped by their rules (set by the node).
+    input_drops: super::inbox::Dropped,
 }
 
 const LATENCY_WINDOW: usize = 200;
 /// How much of a refused over-long text an answer or a log line repeats, bytes.
-const ECHO_BYTES: usize = 200;
+pub const ECHO_BYTES: usize = 200;
 
 /// `text` as a log line or an answer may carry it: whole up to `max` bytes, else its
 /// first `max` bytes (at a character boundary) and its length, so a peer's 100 MB
@@ -320,6 +322,11 @@ impl Core {
             None => self.throttle.push((kind.to_string(), now)),
         }
         self.log(level, msg);
+    }
+
+    /// The input queues' drop counts, for /diagnostics.
+    pub fn set_input_drops(&mut self, d: super::inbox::Dropped) {
+        self.stats.input_drops = d;
     }
 
     pub fn instructions_answered(&self) -> u64 {
@@ -498,8 +505,8 @@ impl Core {
                     "context",
                     now,
                     format!(
-                        "context rejected: {} bytes, more than {MAX_SENTENCE_BYTES}; keeping {:?}",
-                        t.len(),
+                        "context rejected: more than {MAX_SENTENCE_BYTES} bytes ({:?}); keeping {:?}",
+                        clip(&t, ECHO_BYTES),
                         self.context
                             .as_deref()
                             .unwrap_or(&self.settings.default_context)
@@ -943,6 +950,7 @@ impl Core {
                 kv("rate_hz", format!("{:.1}", s.depth.hz(now))),
                 kv("received", s.depth.total.to_string()),
                 kv("rejected", s.depth_rejected.to_string()),
+                kv("replaced_by_newer", s.input_drops.frames.to_string()),
                 kv(
                     "last_frame_age_s",
                     age(self.frame.as_ref().map(|f| f.received)),
@@ -969,6 +977,7 @@ impl Core {
             vec![
                 kv("rate_hz", format!("{:.1}", s.joints.hz(now))),
                 kv("rejected", s.joints_rejected.to_string()),
+                kv("sensor_messages_dropped", s.input_drops.sensors.to_string()),
                 kv("last_age_s", age(self.head.map(|h| h.received))),
                 kv(
                     "head_pan",
@@ -1069,6 +1078,10 @@ impl Core {
                 kv("errors", s.instruction_errors.to_string()),
                 kv("undecodable_messages", s.undecodable.to_string()),
                 kv("contexts_rejected", s.contexts_rejected.to_string()),
+                kv(
+                    "command_queue_full_waits",
+                    s.input_drops.command_waits.to_string(),
+                ),
                 kv("latency_ms_p50", pct(0.5)),
                 kv("latency_ms_p99", pct(0.99)),
                 kv(
