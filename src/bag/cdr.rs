@@ -25,14 +25,16 @@ pub fn decode<T: DeserializeOwned>(data: &[u8]) -> Result<T, String> {
     r.map(|(v, _)| v).map_err(|e| e.to_string())
 }
 
-/// A CDR body reader for the hand-written decoders below: alignment is relative to
+/// A CDR body reader for the hand-written decoder below: alignment is relative to
 /// the body's start, as in CDR encapsulation.
+#[cfg(test)]
 struct Cursor<'a> {
     body: &'a [u8],
     pos: usize,
     little: bool,
 }
 
+#[cfg(test)]
 impl<'a> Cursor<'a> {
     fn new(data: &'a [u8]) -> Result<Self, String> {
         if data.len() < 4 {
@@ -86,10 +88,11 @@ impl<'a> Cursor<'a> {
     }
 }
 
-/// sensor_msgs/Image, decoded by hand: serde's CDR path visits the pixel bytes one by
-/// one (a 640x480 16-bit frame is 614,400 of them), which made it most of a replay's
-/// time; here they are one copy. Equal to [`decode`] (tested).
-pub fn decode_image(data: &[u8]) -> Result<crate::ros::msgs::Image, String> {
+/// sensor_msgs/Image decoded by hand from the ROS layout: the tests' oracle for the
+/// serde path ([`crate::ros::msgs::Image`], whose `data` is one copy too), which the
+/// node and replay use.
+#[cfg(test)]
+fn decode_image(data: &[u8]) -> Result<crate::ros::msgs::Image, String> {
     use crate::ros::msgs::{Header, Image, Time};
     let mut c = Cursor::new(data)?;
     let sec = c.u32("header.stamp.sec")? as i32;
@@ -163,6 +166,7 @@ mod tests {
         let mut data = vec![0, 0, 0, 0];
         data.extend_from_slice(&be);
         assert_eq!(decode_image(&data).unwrap(), Image::default());
+        assert_eq!(decode::<Image>(&data).unwrap(), Image::default());
     }
 
     #[test]

@@ -12,7 +12,7 @@ use mmcgan::bag::{BagReader, BagWriter, cdr};
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Level, Settings};
-use mmcgan::ros::msgs::{Float64, JointState, TargetAreaLikelihoodArray};
+use mmcgan::ros::msgs::{Float64, Image, JointState, TargetAreaLikelihoodArray};
 
 use super::node::DEPTH_TOPIC;
 use crate::cli::ReplayArgs;
@@ -95,7 +95,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     let summary = reader.for_each(a.on_damage.into(), |m| -> anyhow::Result<()> {
         let now = m.log_time_ns as f64 * 1e-9;
         match inputs[m.topic] {
-            Some(n) if n == DEPTH_TOPIC => match cdr::decode_image(&m.data) {
+            Some(n) if n == DEPTH_TOPIC => match cdr::decode::<Image>(&m.data) {
                 Ok(img) => core.on_depth(&img, now),
                 Err(e) => core.on_undecodable(n, &e, now),
             },

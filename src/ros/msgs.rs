@@ -10,8 +10,61 @@ pub use ros2_interfaces_jazzy::diagnostic_msgs::msg::{
     DiagnosticArray, DiagnosticStatus, KeyValue,
 };
 pub use ros2_interfaces_jazzy::rosgraph_msgs::msg::Clock;
-pub use ros2_interfaces_jazzy::sensor_msgs::msg::{Image, JointState};
+pub use ros2_interfaces_jazzy::sensor_msgs::msg::JointState;
 pub use ros2_interfaces_jazzy::std_msgs::msg::{ColorRGBA, Float64, Header};
+
+/// sensor_msgs/Image, field for field as ros2-interfaces-jazzy's, except that `data`
+/// goes through serde as bytes ([`byte_seq`]): the CDR of `uint8[]` is a length and
+/// the bytes, and the derived `Vec<u8>` path visits a 640x480 16-bit frame's 614,400
+/// bytes one by one (most of a frame's decode time). The node's DDS subscription
+/// and the bag replay both decode with this type, so they are one decoder.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Image {
+    pub header: Header,
+    pub height: u32,
+    pub width: u32,
+    pub encoding: String,
+    pub is_bigendian: u8,
+    pub step: u32,
+    #[serde(with = "byte_seq")]
+    pub data: Vec<u8>,
+}
+
+/// A `uint8[]` field as serde bytes: one copy with the CDR (de)serializer (the same
+/// wire form as a sequence of u8), and still a sequence for formats without bytes.
+pub mod byte_seq {
+    use serde::de::{Error, SeqAccess, Visitor};
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(v)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        struct Bytes;
+        impl<'de> Visitor<'de> for Bytes {
+            type Value = Vec<u8>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a byte sequence")
+            }
+            fn visit_bytes<E: Error>(self, v: &[u8]) -> Result<Vec<u8>, E> {
+                Ok(v.to_vec())
+            }
+            fn visit_byte_buf<E: Error>(self, v: Vec<u8>) -> Result<Vec<u8>, E> {
+                Ok(v)
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut a: A) -> Result<Vec<u8>, A::Error> {
+                // The hint is the peer's claim: capped so it cannot size an allocation.
+                let mut v = Vec::with_capacity(a.size_hint().unwrap_or(0).min(1 << 20));
+                while let Some(b) = a.next_element()? {
+                    v.push(b);
+                }
+                Ok(v)
+            }
+        }
+        d.deserialize_byte_buf(Bytes)
+    }
+}
 pub use ros2_interfaces_jazzy::visualization_msgs::msg::{Marker, MarkerArray};
 
 /// The ROS package the messages belong to (the DDS type name is
