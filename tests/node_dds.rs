@@ -352,6 +352,15 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
     );
     let joints: Publisher<JointState> =
         peer.publisher("/joint_states", "sensor_msgs", "JointState", COMMANDS);
+    let height: Publisher<mmcgan::ros::msgs::Float64> =
+        peer.publisher("/camera_height", "std_msgs", "Float64", COMMANDS);
+    // Wrong types on known names: a String where joint states are read, joint states
+    // where instructions are (the node either does not match them or counts them
+    // undecodable).
+    let wrong_joints: Publisher<String> =
+        peer.publisher("/joint_states", "std_msgs", "String", COMMANDS);
+    let wrong_instr: Publisher<JointState> =
+        peer.publisher("/instruction", "sensor_msgs", "JointState", COMMANDS);
     let answers = peer.subscription::<Answer>(
         "/target_area_likelihood",
         "mmcgan_msgs",
@@ -367,6 +376,28 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
     let node_ref = &peer.node;
     let result = peer.rt.block_on(async {
         tokio::time::timeout(Duration::from_secs(90), async {
+            for v in [f64::NAN, f64::INFINITY, -1e300, 1e300] {
+                height
+                    .async_publish(mmcgan::ros::msgs::Float64 { data: v })
+                    .await
+                    .unwrap();
+            }
+            for _ in 0..50 {
+                wrong_joints
+                    .async_publish("not joints".into())
+                    .await
+                    .unwrap();
+                wrong_instr
+                    .async_publish(JointState::default())
+                    .await
+                    .unwrap();
+            }
+            let mut lying = depth_msg("desk-3-left.png", 40.0);
+            lying.step = u32::MAX;
+            depth.async_publish(lying).await.unwrap();
+            let mut lying = depth_msg("desk-3-left.png", 41.0);
+            lying.height = u32::MAX;
+            depth.async_publish(lying).await.unwrap();
             instr.wait_for_subscription(node_ref).await;
             context.wait_for_subscription(node_ref).await;
             depth.wait_for_subscription(node_ref).await;
@@ -399,8 +430,33 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
                 .async_publish("Put the cup on the table.".into())
                 .await
                 .unwrap();
-            let (a, _) = got.next().await.unwrap().unwrap();
-            assert_eq!((a.sequence, a.status), (1, Answer::STATUS_ERROR));
+            // A burst at about 1 kHz. What the node receives it answers, once each, in
+            // order; whether all 200 reach it is the publisher's QoS (keep last 100
+            // drops unacknowledged samples), so the test checks order and count
+            // rather than that none was lost on the wire.
+            for i in 0..200 {
+                instr
+                    .async_publish(format!("Put the cup {i} on the desk."))
+                    .await
+                    .unwrap();
+                tokio::time::sleep(Duration::from_millis(1)).await;
+            }
+            instr
+                .async_publish("Put the cup on the table.".into())
+                .await
+                .unwrap();
+            // Instructions of the wrong type may be counted as undecodable (an error
+            // answer each) or never matched: their answers, if any, are skipped.
+            let mut next_real = async || {
+                loop {
+                    let (a, _) = got.next().await.unwrap().unwrap();
+                    if !a.message.contains("could not be decoded") {
+                        return a;
+                    }
+                }
+            };
+            let a = next_real().await;
+            assert_eq!(a.status, Answer::STATUS_ERROR);
             assert!(
                 a.message.contains(&format!("{} bytes", huge.len())),
                 "{}",
@@ -411,10 +467,40 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
                 "{} bytes echoed",
                 a.instruction.len()
             );
-            let (a, _) = got.next().await.unwrap().unwrap();
-            assert_eq!(a.sequence, 2);
+            // Sequence numbers only rise (answers to the wrong-typed messages, if
+            // any, take numbers in between).
+            let first = a.sequence;
+            let a = next_real().await;
+            assert!(a.sequence > first);
             assert_ne!(a.status, Answer::STATUS_ERROR, "{}", a.message);
             assert!(a.context_defaulted, "{}", a.context);
+            let mut seq = a.sequence;
+            let mut last_i = None;
+            let mut burst = 0;
+            let a = loop {
+                let a = next_real().await;
+                assert!(a.sequence > seq, "{} after {seq}", a.sequence);
+                seq = a.sequence;
+                let Some(i) = a
+                    .instruction
+                    .strip_prefix("Put the cup ")
+                    .and_then(|r| r.strip_suffix(" on the desk."))
+                    .and_then(|n| n.parse::<u64>().ok())
+                else {
+                    break a;
+                };
+                assert!(last_i.is_none_or(|l| i > l), "{i} after {last_i:?}");
+                last_i = Some(i);
+                burst += 1;
+                assert_ne!(a.status, Answer::STATUS_ERROR, "{}", a.message);
+            };
+            assert!(
+                burst >= 100,
+                "only {burst} of the burst's 200 were answered"
+            );
+            // Alive and right after all of it: the named table ranks first.
+            assert_eq!(a.instruction, "Put the cup on the table.");
+            assert_eq!(a.areas[0].area_id, "fixed", "{:?}", a.areas);
             // The diagnostics count what the queues dropped and the joints refused.
             let mut ds = std::pin::pin!(diags.async_stream());
             loop {
@@ -441,10 +527,7 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
     assert!(result.is_ok(), "timed out; node log:\n{log}");
     assert!(clean, "the node did not exit cleanly on SIGINT:\n{log}");
     assert!(log.contains("context rejected"), "{log}");
-    assert!(
-        log.contains("shutting down after 2 instruction(s)"),
-        "{log}"
-    );
+    assert!(log.contains("shutting down after"), "{log}");
 }
 
 #[test]
