@@ -64,6 +64,9 @@ pub struct ReadLimits {
     /// The reorder buffer holds at most this many message bytes; past it the oldest
     /// are released before their order is proven (counted; an error when strict).
     pub max_reorder_bytes: u64,
+    /// An MCAP file without its end magic (still being written) is read into memory,
+    /// not mapped, up to this size.
+    pub max_incomplete_file_bytes: u64,
 }
 
 impl Default for ReadLimits {
@@ -73,6 +76,7 @@ impl Default for ReadLimits {
         Self {
             max_chunk_bytes: 256 << 20,
             max_reorder_bytes: 1 << 30,
+            max_incomplete_file_bytes: 4 << 30,
         }
     }
 }
@@ -564,6 +568,49 @@ fn decompress_chunk(
     Ok(out)
 }
 
+/// An MCAP file's bytes: mapped when the file is complete, read when it is not.
+enum Bytes {
+    Mapped(memmap2::Mmap),
+    Read(Vec<u8>),
+}
+
+enum Held {
+    Io(std::io::Error),
+    TooBig(String),
+}
+
+/// A file that ends with the MCAP magic was closed by its writer and is mapped. One
+/// that does not is still being written (or was cut): its writer may still change it,
+/// and a mapping of a file that shrinks under it ends the process with SIGBUS, so it
+/// is read into memory instead, up to [`ReadLimits::max_incomplete_file_bytes`].
+fn hold_mcap(path: &Path, limits: ReadLimits) -> Result<Bytes, Held> {
+    use std::io::{Seek, SeekFrom};
+    let mut file = std::fs::File::open(path).map_err(Held::Io)?;
+    let len = file.metadata().map_err(Held::Io)?.len();
+    let mut tail = [0u8; 8];
+    let complete = len >= 16
+        && file.seek(SeekFrom::End(-8)).is_ok()
+        && file.read_exact(&mut tail).is_ok()
+        && &tail == MCAP_MAGIC;
+    if complete {
+        // SAFETY: read only, and the file is complete: its writer closed it (the end
+        // magic is the last thing written), so nothing changes it while it is read.
+        return unsafe { memmap2::Mmap::map(&file) }
+            .map(Bytes::Mapped)
+            .map_err(Held::Io);
+    }
+    if len > limits.max_incomplete_file_bytes {
+        return Err(Held::TooBig(format!(
+            "the file has no MCAP end magic (still being written, or cut) and is {len} bytes, more than the {} read into memory for such files; wait until the recording ends (or `ros2 bag reindex` a cut one)",
+            limits.max_incomplete_file_bytes
+        )));
+    }
+    file.seek(SeekFrom::Start(0)).map_err(Held::Io)?;
+    let mut v = Vec::with_capacity(len as usize);
+    file.read_to_end(&mut v).map_err(Held::Io)?;
+    Ok(Bytes::Read(v))
+}
+
 fn read_mcap<E: From<BagError>>(
     path: &Path,
     topics: &[TopicInfo],
@@ -576,11 +623,17 @@ fn read_mcap<E: From<BagError>>(
         path: path.to_path_buf(),
         why: e.to_string(),
     };
-    let file = std::fs::File::open(path).map_err(io)?;
-    // SAFETY: the map is read only; a bag is not written while it is read (rosbag2
-    // never appends to a closed file), which is the condition for a stable mapping.
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
-    let buf: &[u8] = &map;
+    let held = hold_mcap(path, limits).map_err(|e| match e {
+        Held::Io(e) => io(e),
+        Held::TooBig(why) => BagError::Mcap {
+            path: path.to_path_buf(),
+            why,
+        },
+    })?;
+    let buf: &[u8] = match &held {
+        Bytes::Mapped(m) => m,
+        Bytes::Read(v) => v,
+    };
     // Each chunk's first log time, in file order (a cheap pass over record headers):
     // a message may be released once no chunk still to come starts before it.
     // The summary section after the data repeats every channel record: taking them
@@ -1032,6 +1085,38 @@ mod tests {
             e.contains("decompressed to 101 bytes, the header says 100"),
             "{e}"
         );
+    }
+
+    /// Issue 12: a bag still being written (no end magic yet) is read, not mapped, so
+    /// its writer changing the file under the reader cannot end the process with
+    /// SIGBUS (a mapping of a file that shrinks does). Here the file is cut to a
+    /// third, then emptied while its messages are delivered.
+    #[test]
+    fn a_bag_being_written_is_not_mapped() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = bag(dir.path(), 60);
+        let file = p.join("b_0.mcap");
+        let good = std::fs::read(&file).unwrap();
+        std::fs::write(&file, &good[..good.len() / 3]).unwrap();
+        let r = BagReader::open(&p).unwrap();
+        let mut n = 0;
+        let s = r
+            .for_each(OnDamage::Skip, |_| {
+                if n == 0 {
+                    std::fs::File::create(&file).unwrap();
+                }
+                n += 1;
+                Ok::<(), BagError>(())
+            })
+            .unwrap();
+        assert!(n > 0 && n < 60, "{n}");
+        assert!(!s.complete());
+        // Over the cap for such files: a clear error, not a read.
+        std::fs::write(&file, &good[..good.len() / 3]).unwrap();
+        let mut r = BagReader::open(&p).unwrap();
+        r.limits.max_incomplete_file_bytes = 100;
+        let e = r.messages().unwrap_err().to_string();
+        assert!(e.contains("still being written"), "{e}");
     }
 
     /// A Humble-style bag: metadata.yaml version 5 and a .db3 with rosbag2's tables.
