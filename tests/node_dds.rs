@@ -341,6 +341,7 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
         "-p",
         "diagnostics_period_s:=0.2",
     ]);
+    let pid = node.id();
     let mut peer = Peer::new();
     let instr: Publisher<String> = peer.publisher("/instruction", "std_msgs", "String", COMMANDS);
     let context: Publisher<String> = peer.publisher("/context", "std_msgs", "String", COMMANDS);
@@ -517,6 +518,37 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
                 assert!(value("sensor_messages_dropped").is_some());
                 if value("rejected").is_some_and(|v| v != "0") {
                     assert!(j.message.contains("outside"), "{}", j.message);
+                    break;
+                }
+            }
+            // Ctrl-C while a burst is queued: what was queued is still handled in
+            // order, so the last instruction is answered with the context sent just
+            // before it (the drain used to answer instructions only).
+            for i in 0..100 {
+                instr
+                    .async_publish(format!("Put the box {i} on the shelf."))
+                    .await
+                    .unwrap();
+            }
+            context
+                .async_publish("The robot is holding the box.".into())
+                .await
+                .unwrap();
+            // Two topics are two DDS writers, unordered between them: the context
+            // is given time to arrive first.
+            tokio::time::sleep(Duration::from_millis(50)).await;
+            instr
+                .async_publish("Put the box away.".into())
+                .await
+                .unwrap();
+            tokio::time::sleep(Duration::from_millis(20)).await;
+            let _ = Command::new("kill")
+                .args(["-INT", &pid.to_string()])
+                .status();
+            loop {
+                let a = next_real().await;
+                if a.instruction == "Put the box away." {
+                    assert_eq!(a.context, "The robot is holding the box.");
                     break;
                 }
             }
