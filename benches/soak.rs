@@ -244,7 +244,8 @@ pub fn soak(exe: &Path, seconds: f64, domain: u16) -> SoakReport {
         report.rss_end_mb = rss_mb(pid);
         report.answered_once = seen.values().filter(|n| **n == 1).count();
         report.answered_twice_or_more = seen.values().filter(|n| **n > 1).count();
-        let minutes = (report.seconds / 60.0).ceil().max(1.0) as usize;
+        // Minutes of the load itself (the tail waiting for the last answers is not one).
+        let minutes = (seconds / 60.0).ceil().max(1.0) as usize;
         for m in 0..minutes {
             let mut v: Vec<f64> = lat
                 .iter()
