@@ -240,7 +240,7 @@ pub fn soak(exe: &Path, seconds: f64, domain: u16) -> SoakReport {
             }
         }
         report.seconds = t0.elapsed().as_secs_f64();
-        report.cpu_share = (cpu_ticks(pid) - cpu0) as f64 / 100.0 / report.seconds;
+        report.cpu_share = cpu_ticks(pid).saturating_sub(cpu0) as f64 / 100.0 / report.seconds;
         report.rss_end_mb = rss_mb(pid);
         report.answered_once = seen.values().filter(|n| **n == 1).count();
         report.answered_twice_or_more = seen.values().filter(|n| **n > 1).count();

@@ -45,6 +45,18 @@ pub mod hsr {
     pub const HEAD_TILT_MAX: f64 = 0.52;
     pub const HEAD_PAN_MIN: f64 = -3.84;
     pub const HEAD_PAN_MAX: f64 = 1.75;
+    /// The joints' ranges as (min, max) pairs, for [`joint_reading_ok`].
+    pub const HEAD_PAN_RAD: (f64, f64) = (HEAD_PAN_MIN, HEAD_PAN_MAX);
+    pub const HEAD_TILT_RAD: (f64, f64) = (HEAD_TILT_MIN, HEAD_TILT_MAX);
+    pub const ARM_LIFT_M: (f64, f64) = (ARM_LIFT_MIN, ARM_LIFT_MAX);
+    /// Encoders read a little past the limits (calibration, overshoot); a reading
+    /// further out than this is not a joint position (rad or m).
+    pub const JOINT_TOLERANCE: f64 = 0.05;
+
+    /// Whether `v` is a reading the joint of `range` can give.
+    pub fn joint_reading_ok(v: f64, range: (f64, f64)) -> bool {
+        v >= range.0 - JOINT_TOLERANCE && v <= range.1 + JOINT_TOLERANCE
+    }
 
     /// Height of the head RGB-D sensor above the floor (m) from the arm lift joint
     /// (the torso mimics it at half the rate) and the head tilt: the approximation of
@@ -61,20 +73,6 @@ pub mod hsr {
     /// // Lifting the arm by 0.4 m raises the torso, and so the head, by 0.2 m.
     /// assert!((camera_height(0.4, 0.0) - 1.2).abs() < 1e-9);
     /// ```
-    /// The joints' ranges, (min, max): rad for the head, m for the lift
-    /// (../shared/FIELD-NOTES.md).
-    pub const HEAD_PAN_RAD: (f64, f64) = (-3.84, 1.75);
-    pub const HEAD_TILT_RAD: (f64, f64) = (-1.57, 0.52);
-    pub const ARM_LIFT_M: (f64, f64) = (0.0, 0.69);
-    /// Encoders read a little past the limits (calibration, overshoot); a reading
-    /// further out than this is not a joint position (rad or m).
-    pub const JOINT_TOLERANCE: f64 = 0.05;
-
-    /// Whether `v` is a reading the joint of `range` can give.
-    pub fn joint_reading_ok(v: f64, range: (f64, f64)) -> bool {
-        v >= range.0 - JOINT_TOLERANCE && v <= range.1 + JOINT_TOLERANCE
-    }
-
     pub fn camera_height(arm_lift: f64, head_tilt: f64) -> f64 {
         0.752 + 0.5 * arm_lift + 0.248 * head_tilt.cos() - 0.079 * head_tilt.sin()
     }

@@ -5,7 +5,6 @@
 mod common;
 use common::{INNER, depth_msg, root};
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -113,37 +112,49 @@ fn live_config(dir: &Path) -> PathBuf {
     p
 }
 
-fn start_node(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_mmcgan"))
+/// The node as a process; its log goes to a file, not a pipe, so that a test that
+/// reads the log only at the end cannot fill a pipe and stall the node's logging.
+struct Running {
+    child: Child,
+    log: tempfile::NamedTempFile,
+}
+
+impl Running {
+    fn id(&self) -> u32 {
+        self.child.id()
+    }
+}
+
+fn start_node(args: &[&str]) -> Running {
+    let log = tempfile::NamedTempFile::new().unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_mmcgan"))
         .arg("node")
         .args(args)
         .current_dir(root())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(log.reopen().unwrap())
         .spawn()
-        .unwrap()
+        .unwrap();
+    Running { child, log }
 }
 
-fn stop(mut child: Child) -> (bool, String) {
+fn stop(mut node: Running) -> (bool, String) {
     // SIGINT, as Ctrl-C.
     let _ = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args(["-INT", &node.child.id().to_string()])
         .status();
     let t0 = Instant::now();
     let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
+        if let Some(s) = node.child.try_wait().unwrap() {
             break Some(s);
         }
         if t0.elapsed() > Duration::from_secs(10) {
-            let _ = child.kill();
+            let _ = node.child.kill();
             break None;
         }
         std::thread::sleep(Duration::from_millis(50));
     };
-    let mut log = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        let _ = e.read_to_string(&mut log);
-    }
+    let log = std::fs::read_to_string(node.log.path()).unwrap_or_default();
     (status.is_some_and(|s| s.success()), log)
 }
 
@@ -362,11 +373,16 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
         peer.publisher("/joint_states", "std_msgs", "String", COMMANDS);
     let wrong_instr: Publisher<JointState> =
         peer.publisher("/instruction", "sensor_msgs", "JointState", COMMANDS);
+    // Deep enough for every answer of the run: the test reads them only after it
+    // has sent its bursts.
     let answers = peer.subscription::<Answer>(
         "/target_area_likelihood",
         "mmcgan_msgs",
         "TargetAreaLikelihoodArray",
-        COMMANDS,
+        QosProfile {
+            history: History::KeepLast { depth: 2000 },
+            ..COMMANDS
+        },
     );
     let diags = peer.subscription::<DiagnosticArray>(
         "/diagnostics",
@@ -377,6 +393,15 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
     let node_ref = &peer.node;
     let result = peer.rt.block_on(async {
         tokio::time::timeout(Duration::from_secs(90), async {
+            // Matched first, or the volatile writers drop what they send; a
+            // wrong-typed writer may never match, so its wait is bounded.
+            height.wait_for_subscription(node_ref).await;
+            depth.wait_for_subscription(node_ref).await;
+            let bounded = Duration::from_secs(3);
+            let _ =
+                tokio::time::timeout(bounded, wrong_joints.wait_for_subscription(node_ref)).await;
+            let _ =
+                tokio::time::timeout(bounded, wrong_instr.wait_for_subscription(node_ref)).await;
             for v in [f64::NAN, f64::INFINITY, -1e300, 1e300] {
                 height
                     .async_publish(mmcgan::ros::msgs::Float64 { data: v })
@@ -451,7 +476,8 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
             let mut next_real = async || {
                 loop {
                     let (a, _) = got.next().await.unwrap().unwrap();
-                    if !a.message.contains("could not be decoded") {
+                    // A JointState read as a String decodes as "" (or not at all).
+                    if !a.message.contains("could not be decoded") && !a.instruction.is_empty() {
                         return a;
                     }
                 }
@@ -524,7 +550,11 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
             // Ctrl-C while a burst is queued: what was queued is still handled in
             // order, so the last instruction is answered with the context sent just
             // before it (the drain used to answer instructions only).
-            for i in 0..100 {
+            // 90 instructions (within the writer's keep-last 100, so none is dropped
+            // unacknowledged) keep the node busy for longer than the 200 ms the
+            // context is given to arrive before the last instruction (two topics are
+            // two DDS writers, unordered between them).
+            for i in 0..90 {
                 instr
                     .async_publish(format!("Put the box {i} on the shelf."))
                     .await
@@ -534,14 +564,12 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
                 .async_publish("The robot is holding the box.".into())
                 .await
                 .unwrap();
-            // Two topics are two DDS writers, unordered between them: the context
-            // is given time to arrive first.
-            tokio::time::sleep(Duration::from_millis(50)).await;
+            tokio::time::sleep(Duration::from_millis(200)).await;
             instr
                 .async_publish("Put the box away.".into())
                 .await
                 .unwrap();
-            tokio::time::sleep(Duration::from_millis(20)).await;
+            tokio::time::sleep(Duration::from_millis(100)).await;
             let _ = Command::new("kill")
                 .args(["-INT", &pid.to_string()])
                 .status();

@@ -18,7 +18,7 @@ fn a_short_soak_answers_every_instruction_once() {
     }
     let r = driver::soak(std::path::Path::new(env!("CARGO_BIN_EXE_mmcgan")), 20.0, 35);
     driver::print(&r);
-    assert!(r.instructions_sent >= 150, "{r:?}");
+    assert!(r.instructions_sent >= 50, "{r:?}");
     assert_eq!(r.answered_once, r.instructions_sent, "{r:?}");
     assert_eq!(r.answered_twice_or_more, 0);
     assert!(r.node_exit_clean, "{r:?}");

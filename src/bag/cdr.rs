@@ -167,6 +167,39 @@ mod tests {
         data.extend_from_slice(&be);
         assert_eq!(decode_image(&data).unwrap(), Image::default());
         assert_eq!(decode::<Image>(&data).unwrap(), Image::default());
+        // Byte for byte what the derived sequence<uint8> of ros2-interfaces-jazzy's
+        // Image writes, both byte orders, with odd lengths that need padding.
+        use ros2_interfaces_jazzy::sensor_msgs::msg::Image as Jazzy;
+        let ours = Image {
+            header: Header {
+                stamp: Time { sec: 7, nanosec: 9 },
+                frame_id: "abc".into(),
+            },
+            height: 1,
+            width: 5,
+            encoding: "mono8".into(),
+            is_bigendian: 1,
+            step: 5,
+            data: vec![1, 2, 3, 4, 5],
+        };
+        let theirs = Jazzy {
+            header: ours.header.clone(),
+            height: 1,
+            width: 5,
+            encoding: "mono8".into(),
+            is_bigendian: 1,
+            step: 5,
+            data: vec![1, 2, 3, 4, 5],
+        };
+        assert_eq!(
+            cdr_encoding::to_vec::<Image, BigEndian>(&ours).unwrap(),
+            cdr_encoding::to_vec::<Jazzy, BigEndian>(&theirs).unwrap()
+        );
+        assert_eq!(encode(&ours).unwrap(), encode(&theirs).unwrap());
+        let be = cdr_encoding::to_vec::<Jazzy, BigEndian>(&theirs).unwrap();
+        let mut data = vec![0, 0, 0, 0];
+        data.extend_from_slice(&be);
+        assert_eq!(decode::<Image>(&data).unwrap(), ours);
     }
 
     #[test]

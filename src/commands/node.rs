@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, anyhow, bail};
@@ -27,8 +28,7 @@ use crate::cli::NodeArgs;
 pub const DEFAULT_NODE_NAME: &str = "target_area_node";
 /// On Ctrl-C the queued inputs are handled for at most this long.
 const SHUTDOWN_DRAIN: Duration = Duration::from_secs(3);
-/// After [`SHUTDOWN_DRAIN`], at most this many more queued inputs are looked at.
-const SHUTDOWN_MAX_LEFT: usize = 10_000;
+
 /// The HSR's registered depth image (../shared/FIELD-NOTES.md).
 pub use mmcgan::ros::dds::DEPTH_TOPIC;
 
@@ -119,23 +119,46 @@ fn check_param(name: &str, v: &ParameterValue) -> Result<ParameterValue, String>
         }
         return Err(format!("no parameter {name:?} (declared: {})", names()));
     };
+    // Every double is a time or a tolerance; the bounds keep Duration and Instant
+    // arithmetic from overflowing, and the diagnostics loop from spinning.
+    let (lo, hi) = if name == "diagnostics_period_s" {
+        (0.01, MAX_PARAM)
+    } else {
+        (0.0, MAX_PARAM)
+    };
+    let number = |d: f64| {
+        if d.is_finite() && d > lo && d <= hi {
+            Ok(ParameterValue::Double(d))
+        } else {
+            Err(format!(
+                "{name} must be a positive number{}, at most {hi}",
+                if lo > 0.0 {
+                    format!(" over {lo}")
+                } else {
+                    String::new()
+                }
+            ))
+        }
+    };
     match (default, v) {
+        (ParamValue::String(_), ParameterValue::String(s)) if s.len() > MAX_SENTENCE_BYTES => {
+            Err(format!(
+                "{name} is {} bytes, more than {MAX_SENTENCE_BYTES}",
+                s.len()
+            ))
+        }
         (ParamValue::String(_), ParameterValue::String(s)) if !s.trim().is_empty() => Ok(v.clone()),
         (ParamValue::String(_), ParameterValue::String(_)) => {
             Err(format!("{name} must not be empty"))
         }
-        (ParamValue::Double(_), ParameterValue::Double(d)) if d.is_finite() && *d > 0.0 => {
-            Ok(v.clone())
-        }
-        (ParamValue::Double(_), ParameterValue::Integer(i)) if *i > 0 => {
-            Ok(ParameterValue::Double(*i as f64))
-        }
-        (ParamValue::Double(_), ParameterValue::Double(_) | ParameterValue::Integer(_)) => {
-            Err(format!("{name} must be a positive number"))
-        }
+        (ParamValue::Double(_), ParameterValue::Double(d)) => number(*d),
+        (ParamValue::Double(_), ParameterValue::Integer(i)) => number(*i as f64),
         (d, _) => Err(format!("{name} must be a {}, got {v:?}", d.type_name())),
     }
 }
+
+/// The largest value of a double parameter (s or rad): a day.
+const MAX_PARAM: f64 = 86_400.0;
 
 fn names() -> String {
     declared()
@@ -171,7 +194,6 @@ fn apply_setting(s: &mut Settings, name: &str, v: &ParameterValue) {
 enum Sensor {
     Joints(JointState),
     CameraHeight(f64),
-    Clock(f64),
     Undecodable(String, String),
 }
 
@@ -201,10 +223,15 @@ fn bounded(text: String) -> String {
 /// Queues a command, waiting while the lane is full: backpressure on the reliable
 /// DDS reader, never a drop.
 async fn push_command(inbox: &NodeInbox, mut c: Command) {
+    let mut waited = false;
     loop {
         match inbox.try_push_command(c) {
             Ok(()) => return,
             Err(back) => {
+                if !waited {
+                    inbox.note_command_wait();
+                    waited = true;
+                }
                 c = back;
                 tokio::time::sleep(Duration::from_millis(1)).await;
             }
@@ -323,6 +350,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
 
     let ctx = dds::context().map_err(|e| anyhow!(e))?;
     let inbox: Arc<NodeInbox> = Arc::new(Inbox::new(InboxLimits::default()));
+    let sim_clock = Arc::new(AtomicU64::new(0f64.to_bits()));
     let mut options = NodeOptions::new()
         .enable_rosout(!ros.disable_rosout)
         .start_parameter_services(true);
@@ -452,16 +480,20 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             }
         );
         // Always: use_sim_time may be set at run time (ros2-client keeps it; the
-        // loop reads it), and then the time must already be known.
+        // loop reads it), and then the time must already be known. Only the newest
+        // time matters, so it is a slot, not a queue entry.
         let n = t_clock.clone();
-        subscribe!(Clock, &t_clock, dds::clock_type(), dds::CLOCK, |q, r| {
-            sensor(
-                &q,
-                &n,
-                r.map(|m| Sensor::Clock(secs_of(&m.clock)))
-                    .map_err(|e| format!("{e:?}")),
-            )
-        });
+        let clock = sim_clock.clone();
+        subscribe!(
+            Clock,
+            &t_clock,
+            dds::clock_type(),
+            dds::CLOCK,
+            |q, r| match r {
+                Ok(m) => clock.store(secs_of(&m.clock).to_bits(), Ordering::Relaxed),
+                Err(e) => q.push_sensor(undecodable(&n, &e)),
+            }
+        );
     }
     let answer_topic = make(&mut node, &t_answer, dds::answer_type(), &dds::COMMANDS)?;
     let answers: Publisher<TargetAreaLikelihoodArray> = node
@@ -579,7 +611,6 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     });
 
     let mut core = core;
-    let mut sim_now = 0.0;
     let mut use_sim_time = use_sim_time;
     let now = |sim: bool, sim_now: f64| if sim { sim_now } else { wall_now() };
     let mut period = Duration::from_secs_f64(diag_period);
@@ -588,6 +619,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let mut left = 0usize;
     loop {
         let batch = inbox.take(next_diag.saturating_duration_since(Instant::now()));
+        let sim_now = f64::from_bits(sim_clock.load(Ordering::Relaxed));
         // ros2-client answers `ros2 param set use_sim_time` itself (no set action
         // reaches us): read it here so that a set applies at once.
         let sim = matches!(
@@ -606,20 +638,24 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             );
         }
         // On shutdown, what is queued is still handled, in order, for at most
-        // SHUTDOWN_DRAIN (peers may keep publishing); after it, instructions are
-        // answered unscored, so each still gets its one answer.
+        // SHUTDOWN_DRAIN (peers may keep publishing); then the command lane is closed
+        // and what it still holds (at most its capacity) is answered unscored, so each
+        // instruction received still gets its one answer. Sensors and frames do not
+        // hold the stop back.
         let stopping = batch.shutdown;
         if stopping && drain_deadline.is_none() {
             drain_deadline = Some(Instant::now() + SHUTDOWN_DRAIN);
         }
         let late = drain_deadline.is_some_and(|d| Instant::now() >= d);
-        let empty = batch.is_empty();
+        if late {
+            inbox.close_commands();
+        }
+        let no_commands = batch.commands.is_empty();
         for s in batch.sensors {
             let t = now(use_sim_time, sim_now);
             match s {
                 Sensor::Joints(js) => core.on_joint_states(&js, t),
                 Sensor::CameraHeight(h) => core.on_camera_height(h, t),
-                Sensor::Clock(c) => sim_now = c,
                 Sensor::Undecodable(topic, e) => core.on_undecodable(&topic, &e, t),
             }
         }
@@ -659,8 +695,14 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
                 )),
                 // ros2-client calls the set action for the declared values too; only
                 // changes are news.
-                Command::Param(name, v) if current.get(&name) == Some(&v) => None,
+                Command::Param(name, v)
+                    if check_param(&name, &v).ok().as_ref() == current.get(&name) =>
+                {
+                    None
+                }
                 Command::Param(name, v) => {
+                    // As the validator saw it (an integer for a double becomes one).
+                    let v = check_param(&name, &v).unwrap_or(v);
                     current.insert(name.clone(), v.clone());
                     if name == "models_dir" || name == "areas_file" {
                         logger.log(
@@ -676,7 +718,8 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
                         logger.log(Level::Info, t, &format!("parameter {name} = {v:?}"));
                     } else {
                         apply_setting(&mut core.settings, &name, &v);
-                        logger.log(Level::Info, t, &format!("parameter {name} = {v:?}"));
+                        let shown = clip(&format!("{v:?}"), ECHO_BYTES);
+                        logger.log(Level::Info, t, &format!("parameter {name} = {shown}"));
                     }
                     None
                 }
@@ -717,8 +760,9 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             }
             next_diag = Instant::now() + period;
         }
-        // Stop once the queue is empty, or when draining has gone on far too long.
-        if stopping && (empty || left > SHUTDOWN_MAX_LEFT) {
+        // Stop once the command lane is empty (closed after the deadline, so this
+        // comes).
+        if stopping && no_commands {
             if left > 0 {
                 logger.log(
                     Level::Warn,

@@ -117,10 +117,17 @@ struct Rate {
 }
 
 const RATE_WINDOW_S: f64 = 5.0;
+/// Ticks a rate keeps (1 kHz over the window).
+const RATE_MAX_TICKS: usize = 5000;
 
 impl Rate {
     fn tick(&mut self, now: f64) {
         self.total += 1;
+        // Bounded whatever the clock does (a sim clock that stands still pops nothing
+        // below): the rate saturates at RATE_MAX_TICKS / RATE_WINDOW_S.
+        if self.times.len() >= RATE_MAX_TICKS {
+            self.times.pop_front();
+        }
         self.times.push_back(now);
         while self
             .times
@@ -644,7 +651,8 @@ impl Core {
     fn capture(&mut self, i: usize, now: f64) -> Result<(), String> {
         let frame = self.frame.as_ref().ok_or("no depth frame received yet")?;
         let age = now - frame.received;
-        if age > self.settings.max_frame_age_s {
+        // A negative age (the clock switched to sim time, or went back) is stale too.
+        if !(0.0..=self.settings.max_frame_age_s).contains(&age) {
             return Err(format!(
                 "the last depth frame is {age:.2} s old (max_frame_age_s {})",
                 self.settings.max_frame_age_s
@@ -654,7 +662,7 @@ impl Core {
             .head
             .ok_or("no joint states with the head joints received yet")?;
         let jage = now - head.received;
-        if jage > self.settings.max_joint_age_s {
+        if !(0.0..=self.settings.max_joint_age_s).contains(&jage) {
             return Err(format!(
                 "the last joint states are {jage:.2} s old (max_joint_age_s {})",
                 self.settings.max_joint_age_s

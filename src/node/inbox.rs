@@ -75,6 +75,7 @@ struct Lanes<F, S, C> {
     commands: VecDeque<C>,
     dropped: Dropped,
     shutdown: bool,
+    closed: bool,
 }
 
 pub struct Inbox<F, S, C> {
@@ -93,6 +94,7 @@ impl<F, S, C> Inbox<F, S, C> {
                 commands: VecDeque::new(),
                 dropped: Dropped::default(),
                 shutdown: false,
+                closed: false,
             }),
             wake: Condvar::new(),
         }
@@ -124,18 +126,28 @@ impl<F, S, C> Inbox<F, S, C> {
         self.wake.notify_one();
     }
 
-    /// Queues a command, or hands it back when the lane is full: the caller waits
-    /// and tries again (commands are never dropped).
+    /// Queues a command, or hands it back when the lane is full (the caller waits and
+    /// tries again: commands are never dropped, and [`Self::note_command_wait`] counts
+    /// the wait) or closed (the node is stopping).
     pub fn try_push_command(&self, c: C) -> Result<(), C> {
         let mut l = self.lock();
-        if l.commands.len() >= self.limits.command_cap.max(1) {
-            l.dropped.command_waits += 1;
+        if l.closed || l.commands.len() >= self.limits.command_cap.max(1) {
             return Err(c);
         }
         l.commands.push_back(c);
         drop(l);
         self.wake.notify_one();
         Ok(())
+    }
+
+    /// A producer found the command lane full and waits.
+    pub fn note_command_wait(&self) {
+        self.lock().dropped.command_waits += 1;
+    }
+
+    /// No command enters from now on: what is queued is all that is left to handle.
+    pub fn close_commands(&self) {
+        self.lock().closed = true;
     }
 
     pub fn shut_down(&self) {
@@ -219,10 +231,13 @@ mod tests {
             q.try_push_command(c).unwrap();
         }
         assert_eq!(q.try_push_command(4), Err(4));
-        assert_eq!(q.dropped().command_waits, 1);
         assert_eq!(q.take(Duration::ZERO).commands, [0, 1, 2]);
         q.try_push_command(4).unwrap();
         assert_eq!(q.take(Duration::ZERO).commands, [3, 4]);
+        // Closed (the node is stopping): nothing more enters.
+        q.close_commands();
+        assert_eq!(q.try_push_command(5), Err(5));
+        assert!(q.take(Duration::ZERO).commands.is_empty());
     }
 
     #[test]
@@ -258,10 +273,11 @@ mod tests {
         let sender = {
             let q = q.clone();
             std::thread::spawn(move || {
+                let t0 = Instant::now();
                 for c in 0..500 {
                     let mut c = c;
-                    // Bounded: the consumer below drains until every command is in.
-                    for _ in 0..1_000_000 {
+                    // Bounded in time: the consumer drains until every command is in.
+                    while t0.elapsed() < Duration::from_secs(30) {
                         match q.try_push_command(c) {
                             Ok(()) => break,
                             Err(back) => {
