@@ -76,7 +76,7 @@ impl Default for ReadLimits {
         Self {
             max_chunk_bytes: 256 << 20,
             max_reorder_bytes: 1 << 30,
-            max_incomplete_file_bytes: 4 << 30,
+            max_incomplete_file_bytes: 1 << 30,
         }
     }
 }
@@ -607,7 +607,10 @@ fn hold_mcap(path: &Path, limits: ReadLimits) -> Result<Bytes, Held> {
     }
     file.seek(SeekFrom::Start(0)).map_err(Held::Io)?;
     let mut v = Vec::with_capacity(len as usize);
-    file.read_to_end(&mut v).map_err(Held::Io)?;
+    // The file may still grow while it is read: the cap holds for what is read.
+    file.take(limits.max_incomplete_file_bytes)
+        .read_to_end(&mut v)
+        .map_err(Held::Io)?;
     Ok(Bytes::Read(v))
 }
 
