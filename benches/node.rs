@@ -11,9 +11,11 @@ use std::time::{Duration, Instant};
 
 use futures::StreamExt;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::{
-    Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, Publisher, QosProfile,
-};
+use ros2_client::{Publisher, QosProfile};
+
+#[path = "../tests/common/peer.rs"]
+mod peer;
+use peer::Peer;
 
 use mmcgan::depth::DepthImage;
 use mmcgan::model::predictor::Predictor;
@@ -104,14 +106,7 @@ fn in_process() {
 
     // Live capture: a 16UC1 frame message decoded, preprocessed and through E.
     let img = DepthImage::read_png(&root().join("config/observations/desk-3-left.png")).unwrap();
-    let msg = Image {
-        height: img.height,
-        width: img.width,
-        encoding: "16UC1".into(),
-        step: img.width * 2,
-        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-        ..Image::default()
-    };
+    let msg = Image::depth_16uc1(&img, 0.0);
     let mut v = Vec::new();
     let mut vdecode = Vec::new();
     for i in 0..300 {
@@ -211,53 +206,23 @@ fn over_dds() {
         .spawn()
         .unwrap();
     let pid = node.id();
-    let ctx = Context::with_options(ContextOptions::new().domain_id(31)).unwrap();
-    let mut peer = ctx
-        .new_node(
-            NodeName::new("/", "bench_peer").unwrap(),
-            NodeOptions::new()
-                .enable_rosout(false)
-                .start_parameter_services(false),
-        )
-        .unwrap();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.spawn(peer.spinner().unwrap().spin());
-    let mk = |peer: &mut ros2_client::Node, t: &str, pkg: &str, ty: &str, q: &QosProfile| {
-        peer.create_topic(&Name::parse(t).unwrap(), MessageTypeName::new(pkg, ty), q)
-            .unwrap()
-    };
-    let ti = mk(&mut peer, "/instruction", "std_msgs", "String", &COMMANDS);
-    let ta = mk(
-        &mut peer,
-        "/target_area_likelihood",
-        "mmcgan_msgs",
-        "TargetAreaLikelihoodArray",
-        &COMMANDS,
-    );
-    let td = mk(
-        &mut peer,
+    let mut peer = Peer::new(31, "bench_peer");
+    let instr: Publisher<String> = peer.publisher("/instruction", "std_msgs", "String", COMMANDS);
+    let depth: Publisher<Image> = peer.publisher(
         "/head_rgbd_sensor/depth_registered/image_rect_raw",
         "sensor_msgs",
         "Image",
-        &QosProfile::subscription_default(),
+        QosProfile::subscription_default(),
     );
-    let tj = mk(
-        &mut peer,
-        "/joint_states",
-        "sensor_msgs",
-        "JointState",
-        &COMMANDS,
+    let joints: Publisher<JointState> =
+        peer.publisher("/joint_states", "sensor_msgs", "JointState", COMMANDS);
+    let answers = peer.subscription::<Answer>(
+        "/target_area_likelihood",
+        "mmcgan_msgs",
+        "TargetAreaLikelihoodArray",
+        COMMANDS,
     );
-    let instr: Publisher<String> = peer.create_publisher(&ti, None).unwrap();
-    let depth: Publisher<Image> = peer.create_publisher(&td, None).unwrap();
-    let joints: Publisher<JointState> = peer.create_publisher(&tj, None).unwrap();
-    let answers = peer
-        .create_subscription::<Answer>(&ta, Some(COMMANDS))
-        .unwrap();
+    let Peer { node: peer, rt } = peer;
     let peer_ref = &peer;
     let (mut rtt, mut inside) = rt.block_on(async {
         instr.wait_for_subscription(peer_ref).await;
@@ -298,14 +263,7 @@ fn over_dds() {
     // Depth at 30 Hz for 5 s with the head still (no capture pose configured: every
     // frame is decoded and checked), then the node's memory.
     let img = DepthImage::read_png(&root().join("config/observations/desk-3-left.png")).unwrap();
-    let msg = Image {
-        height: img.height,
-        width: img.width,
-        encoding: "16UC1".into(),
-        step: img.width * 2,
-        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-        ..Image::default()
-    };
+    let msg = Image::depth_16uc1(&img, 0.0);
     let cpu0 = cpu_ticks(pid);
     let t0 = Instant::now();
     rt.block_on(async {

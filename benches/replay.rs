@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use mmcgan::bag::{BagWriter, cdr};
 use mmcgan::depth::DepthImage;
-use mmcgan::ros::msgs::{Header, Image, JointState, time_from_secs};
+use mmcgan::ros::msgs::{Image, JointState};
 
 fn main() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
@@ -27,7 +27,6 @@ fn main() {
     )
     .unwrap();
     let img = DepthImage::read_png(&root.join("config/observations/desk-3-left.png")).unwrap();
-    let data: Vec<u8> = img.data.iter().flat_map(|v| v.to_le_bytes()).collect();
     let bag = dir.path().join("bag");
     let t = Instant::now();
     let mut w = BagWriter::create(&bag).unwrap();
@@ -60,18 +59,7 @@ fn main() {
             ..JointState::default()
         };
         w.write(tj, ns, &cdr::encode(&js).unwrap()).unwrap();
-        let msg = Image {
-            header: Header {
-                stamp: time_from_secs(1000.0 + s),
-                frame_id: "head_rgbd_sensor_rgb_frame".into(),
-            },
-            height: img.height,
-            width: img.width,
-            encoding: "16UC1".into(),
-            is_bigendian: 0,
-            step: img.width * 2,
-            data: data.clone(),
-        };
+        let msg = Image::depth_16uc1(&img, 1000.0 + s);
         w.write(td, ns + 1_000_000, &cdr::encode(&msg).unwrap())
             .unwrap();
         if k % 30 == 15 {

@@ -16,9 +16,11 @@ use std::time::{Duration, Instant};
 
 use futures::StreamExt;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::{
-    Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, Publisher, QosProfile,
-};
+use ros2_client::{Publisher, QosProfile};
+
+#[path = "../tests/common/peer.rs"]
+mod peer;
+use peer::Peer;
 
 use mmcgan::depth::DepthImage;
 use mmcgan::ros::msgs::{Image, JointState, TargetAreaLikelihoodArray as Answer};
@@ -92,63 +94,29 @@ pub fn soak(exe: &Path, seconds: f64, domain: u16) -> SoakReport {
         .spawn()
         .expect("the node binary");
     let pid = node.id();
-    let ctx = Context::with_options(ContextOptions::new().domain_id(domain)).unwrap();
-    let mut peer = ctx
-        .new_node(
-            NodeName::new("/", "soak_peer").unwrap(),
-            NodeOptions::new()
-                .enable_rosout(false)
-                .start_parameter_services(false),
-        )
-        .unwrap();
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    rt.spawn(peer.spinner().unwrap().spin());
-    let mk = |peer: &mut ros2_client::Node, t: &str, pkg: &str, ty: &str, q: &QosProfile| {
-        peer.create_topic(&Name::parse(t).unwrap(), MessageTypeName::new(pkg, ty), q)
-            .unwrap()
-    };
-    let sensor = QosProfile::subscription_default();
-    let ti = mk(&mut peer, "/instruction", "std_msgs", "String", &COMMANDS);
-    let ta = mk(
-        &mut peer,
-        "/target_area_likelihood",
-        "mmcgan_msgs",
-        "TargetAreaLikelihoodArray",
-        &COMMANDS,
-    );
-    let td = mk(
-        &mut peer,
+    let mut peer = Peer::new(domain, "soak_peer");
+    let instr: Publisher<String> = peer.publisher("/instruction", "std_msgs", "String", COMMANDS);
+    let depth: Publisher<Image> = peer.publisher(
         "/head_rgbd_sensor/depth_registered/image_rect_raw",
         "sensor_msgs",
         "Image",
-        &sensor,
+        QosProfile::subscription_default(),
     );
-    let tj = mk(
-        &mut peer,
+    let joints: Publisher<JointState> = peer.publisher(
         "/joint_states",
         "sensor_msgs",
         "JointState",
-        &sensor,
+        QosProfile::subscription_default(),
     );
-    let instr: Publisher<String> = peer.create_publisher(&ti, None).unwrap();
-    let depth: Publisher<Image> = peer.create_publisher(&td, None).unwrap();
-    let joints: Publisher<JointState> = peer.create_publisher(&tj, None).unwrap();
-    let answers = peer
-        .create_subscription::<Answer>(&ta, Some(COMMANDS))
-        .unwrap();
+    let answers = peer.subscription::<Answer>(
+        "/target_area_likelihood",
+        "mmcgan_msgs",
+        "TargetAreaLikelihoodArray",
+        COMMANDS,
+    );
+    let Peer { node: peer, rt } = peer;
     let img = DepthImage::read_png(&root().join("config/observations/desk-3-left.png")).unwrap();
-    let frame = Image {
-        height: img.height,
-        width: img.width,
-        encoding: "16UC1".into(),
-        step: img.width * 2,
-        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-        ..Image::default()
-    };
+    let frame = Image::depth_16uc1(&img, 0.0);
     let js = JointState {
         name: vec![
             "head_pan_joint".into(),

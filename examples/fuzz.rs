@@ -24,7 +24,7 @@ use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
 use mmcgan::rng::Rng;
 use mmcgan::ros::args::RosArgs;
-use mmcgan::ros::msgs::{Clock, Float64, Header, Image, JointState, time_from_secs};
+use mmcgan::ros::msgs::{Clock, Float64, Image, JointState};
 
 const TARGETS: [&str; 9] = [
     "cdr", "image", "mcap", "metadata", "db3", "areas", "params", "png", "core",
@@ -138,18 +138,7 @@ fn peak_rss_kb() -> u64 {
 fn depth_msg() -> Image {
     let img = DepthImage::read_png(&root().join("config/observations/desk-3-left.png"))
         .expect("the shipped observation");
-    Image {
-        header: Header {
-            stamp: time_from_secs(12.5),
-            frame_id: "head_rgbd_sensor_rgb_frame".into(),
-        },
-        height: img.height,
-        width: img.width,
-        encoding: "16UC1".into(),
-        is_bigendian: 0,
-        step: img.width * 2,
-        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-    }
+    Image::depth_16uc1(&img, 12.5)
 }
 
 fn joints() -> JointState {

@@ -3,7 +3,11 @@
 //! test re-runs this binary under `unshare -rn` with lo up; the inner run does the work.
 
 mod common;
+// Not in `common`: benches/soak.rs, which tests/soak.rs includes, takes it by path too.
+#[path = "common/peer.rs"]
+mod peer;
 use common::{INNER, depth_msg, root};
+use peer::Peer;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -11,9 +15,7 @@ use std::time::{Duration, Instant};
 
 use futures::StreamExt;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::{
-    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
-};
+use ros2_client::{Name, Node, Publisher, QosProfile};
 
 use mmcgan::ros::msgs::{
     DiagnosticArray, DiagnosticStatus, Image, JointState, TargetAreaLikelihood as Tal,
@@ -32,68 +34,6 @@ const COMMANDS: QosProfile = QosProfile {
     history: History::KeepLast { depth: 100 },
     ..QosProfile::subscription_default()
 };
-
-struct Peer {
-    node: Node,
-    rt: tokio::runtime::Runtime,
-}
-
-impl Peer {
-    fn new() -> Self {
-        let ctx = Context::with_options(ros2_client::ContextOptions::new().domain_id(17)).unwrap();
-        let mut node = ctx
-            .new_node(
-                NodeName::new("/", "test_peer").unwrap(),
-                NodeOptions::new()
-                    .enable_rosout(false)
-                    .start_parameter_services(false),
-            )
-            .unwrap();
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()
-            .unwrap();
-        rt.spawn(node.spinner().unwrap().spin());
-        Self { node, rt }
-    }
-
-    fn publisher<T: serde::Serialize>(
-        &mut self,
-        topic: &str,
-        pkg: &str,
-        ty: &str,
-        qos: QosProfile,
-    ) -> Publisher<T> {
-        let t = self
-            .node
-            .create_topic(
-                &Name::parse(topic).unwrap(),
-                MessageTypeName::new(pkg, ty),
-                &qos,
-            )
-            .unwrap();
-        self.node.create_publisher(&t, None).unwrap()
-    }
-
-    fn subscription<T: serde::de::DeserializeOwned + 'static>(
-        &mut self,
-        topic: &str,
-        pkg: &str,
-        ty: &str,
-        qos: QosProfile,
-    ) -> ros2_client::Subscription<T> {
-        let t = self
-            .node
-            .create_topic(
-                &Name::parse(topic).unwrap(),
-                MessageTypeName::new(pkg, ty),
-                &qos,
-            )
-            .unwrap();
-        self.node.create_subscription(&t, Some(qos)).unwrap()
-    }
-}
 
 fn live_config(dir: &Path) -> PathBuf {
     let obs = root().join("config/observations/table-1-near-left.png");
@@ -180,7 +120,7 @@ fn node_answers_over_dds() {
         "-p",
         "diagnostics_period_s:=0.2",
     ]);
-    let mut peer = Peer::new();
+    let mut peer = Peer::new(17, "test_peer");
     let instr: Publisher<String> =
         peer.publisher("/speech/instruction", "std_msgs", "String", COMMANDS);
     let depth: Publisher<Image> = peer.publisher(
@@ -353,7 +293,7 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
         "diagnostics_period_s:=0.2",
     ]);
     let pid = node.id();
-    let mut peer = Peer::new();
+    let mut peer = Peer::new(17, "test_peer");
     let instr: Publisher<String> = peer.publisher("/instruction", "std_msgs", "String", COMMANDS);
     let context: Publisher<String> = peer.publisher("/context", "std_msgs", "String", COMMANDS);
     let depth: Publisher<Image> = peer.publisher(
@@ -666,7 +606,7 @@ fn sim_time_parameters_and_rosout() {
     )
     .unwrap();
     let node = start_node(&["--ros-args", "--params-file", params.to_str().unwrap()]);
-    let mut peer = Peer::new();
+    let mut peer = Peer::new(17, "test_peer");
     let instr: Publisher<String> = peer.publisher("/instruction", "std_msgs", "String", COMMANDS);
     let clock: Publisher<mmcgan::ros::msgs::Clock> = peer.publisher(
         "/clock",

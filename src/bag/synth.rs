@@ -33,7 +33,7 @@ use crate::geometry::hsr;
 use crate::model::geometric::AreaMap;
 use crate::rng::{Rng, derive_seed};
 use crate::ros::dds::{COMMANDS, SENSOR};
-use crate::ros::msgs::{Float64, Header, Image, JointState, time_from_secs};
+use crate::ros::msgs::{Float64, Header, Image, JointState, XTION_DEPTH_FRAME, time_from_secs};
 
 /// metadata.yaml `custom_data` key of the expected classes (a JSON list of [`Expected`]).
 pub const EXPECTED_KEY: &str = "mmcgan.expected";
@@ -167,7 +167,7 @@ fn image(frame: &[u8], stamp: f64, encoding: &str) -> Image {
     Image {
         header: Header {
             stamp: time_from_secs(stamp),
-            frame_id: "head_rgbd_sensor_rgb_frame".into(),
+            frame_id: XTION_DEPTH_FRAME.into(),
         },
         height: 480,
         width: 640,

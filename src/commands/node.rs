@@ -14,7 +14,7 @@ use ros2_client::{Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, 
 
 use mmcgan::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
 use mmcgan::node::config::AreasFile;
-use mmcgan::node::core::{Core, ECHO_BYTES, Level, Settings, clip};
+use mmcgan::node::core::{Core, ECHO_BYTES, HeadJoints, Level, Settings, clip};
 use mmcgan::node::inbox::{Inbox, InboxLimits};
 use mmcgan::ros::args::{ParamValue, RosArgs};
 use mmcgan::ros::dds;
@@ -190,11 +190,11 @@ fn apply_setting(s: &mut Settings, name: &str, v: &ParameterValue) {
     }
 }
 
-/// Sensor-lane inputs (bounded, the oldest dropped under a flood).
+/// Sensor-lane inputs (bounded, the oldest dropped under a flood), each a few numbers
+/// whatever the size of the message it came in.
 enum Sensor {
-    Joints(JointState),
+    Joints(Result<HeadJoints, String>),
     CameraHeight(f64),
-    Undecodable(String, String),
 }
 
 /// Command-lane inputs (never dropped, in order).
@@ -404,13 +404,12 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             });
         }};
     }
-    let undecodable = |topic: &str, e: &dyn std::fmt::Debug| {
-        let e = format!("{e:?}");
-        Sensor::Undecodable(topic.to_string(), clip(&e, ECHO_BYTES))
+    let undecodable = |q: &NodeInbox, topic: &str, e: &dyn std::fmt::Debug| {
+        q.note_undecodable(topic, clip(&format!("{e:?}"), ECHO_BYTES))
     };
     let sensor = move |q: &NodeInbox, topic: &str, r: Result<Sensor, String>| match r {
         Ok(s) => q.push_sensor(s),
-        Err(e) => q.push_sensor(undecodable(topic, &e)),
+        Err(e) => undecodable(q, topic, &e),
     };
     let text = |r: Result<String, ros2_client::ReadError>| {
         r.map(bounded)
@@ -425,7 +424,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             dds::SENSOR,
             |q, r| match r {
                 Ok(m) => q.push_frame(Box::new(m)),
-                Err(e) => q.push_sensor(undecodable(&n, &e)),
+                Err(e) => undecodable(&q, &n, &e),
             }
         );
         let n = t_joints.clone();
@@ -434,7 +433,12 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             &t_joints,
             dds::joint_state_type(),
             dds::SENSOR,
-            |q, r| sensor(&q, &n, r.map(Sensor::Joints).map_err(|e| format!("{e:?}")))
+            |q, r| sensor(
+                &q,
+                &n,
+                r.map(|m| Sensor::Joints(HeadJoints::from_msg(&m)))
+                    .map_err(|e| format!("{e:?}"))
+            )
         );
         let n = t_height.clone();
         subscribe!(
@@ -491,7 +495,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             dds::CLOCK,
             |q, r| match r {
                 Ok(m) => clock.store(secs_of(&m.clock).to_bits(), Ordering::Relaxed),
-                Err(e) => q.push_sensor(undecodable(&n, &e)),
+                Err(e) => undecodable(&q, &n, &e),
             }
         );
     }
@@ -651,12 +655,15 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             inbox.close_commands();
         }
         let no_commands = batch.commands.is_empty();
+        for u in batch.undecodable {
+            let t = now(use_sim_time, sim_now);
+            core.on_undecodable_count(&u.topic, &u.last_error, u.count, t);
+        }
         for s in batch.sensors {
             let t = now(use_sim_time, sim_now);
             match s {
-                Sensor::Joints(js) => core.on_joint_states(&js, t),
+                Sensor::Joints(j) => core.on_head_joints(j, t),
                 Sensor::CameraHeight(h) => core.on_camera_height(h, t),
-                Sensor::Undecodable(topic, e) => core.on_undecodable(&topic, &e, t),
             }
         }
         if let Some(img) = batch.frame

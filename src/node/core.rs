@@ -194,6 +194,35 @@ pub const MAX_CAMERA_HEIGHT_M: f64 = 3.0;
 /// Repeated input errors are logged at most this often (s); diagnostics count all.
 const LOG_THROTTLE_S: f64 = 5.0;
 
+/// The three joints of a `sensor_msgs/JointState` that place the head camera; a joint
+/// the message does not name is `None` (the last known value stands).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct HeadJoints {
+    pub pan: Option<f64>,
+    pub tilt: Option<f64>,
+    pub lift: Option<f64>,
+}
+
+impl HeadJoints {
+    /// Reads head pan, head tilt and arm lift by name; a message whose names and
+    /// positions differ in count is refused (which position is which is unknown).
+    pub fn from_msg(js: &JointState) -> Result<Self, String> {
+        if js.name.len() != js.position.len() {
+            return Err(format!(
+                "joint states rejected: {} names but {} positions",
+                js.name.len(),
+                js.position.len()
+            ));
+        }
+        let get = |n: &str| js.name.iter().position(|x| x == n).map(|i| js.position[i]);
+        Ok(Self {
+            pan: get("head_pan_joint"),
+            tilt: get("head_tilt_joint"),
+            lift: get("arm_lift_joint"),
+        })
+    }
+}
+
 pub struct Core {
     pub predictor: Predictor,
     pub areas: Vec<Area>,
@@ -385,24 +414,24 @@ impl Core {
     /// Joint states: head pan and tilt (needed), arm lift (for the camera height).
     /// Messages that carry none of them (other publishers on /joint_states) are fine.
     pub fn on_joint_states(&mut self, js: &JointState, now: f64) {
+        self.on_head_joints(HeadJoints::from_msg(js), now);
+    }
+
+    /// The joints the camera pose needs, as [`HeadJoints::from_msg`] read them from one
+    /// message (the node reads them where the message arrives, so that its queues hold
+    /// three numbers whatever size of message a peer sent).
+    pub fn on_head_joints(&mut self, joints: Result<HeadJoints, String>, now: f64) {
         self.stats.joints.tick(now);
-        if js.name.len() != js.position.len() {
-            self.stats.joints_rejected += 1;
-            let msg = format!(
-                "joint states rejected: {} names but {} positions",
-                js.name.len(),
-                js.position.len()
-            );
-            self.log_throttled("joints", now, msg.clone());
-            self.stats.joints_last_error = Some(msg);
-            return;
-        }
-        let get = |n: &str| js.name.iter().position(|x| x == n).map(|i| js.position[i]);
-        let (pan, tilt, lift) = (
-            get("head_pan_joint"),
-            get("head_tilt_joint"),
-            get("arm_lift_joint"),
-        );
+        let HeadJoints { pan, tilt, lift } = match joints {
+            Ok(j) => j,
+            Err(msg) => {
+                self.stats.joints_rejected += 1;
+                let msg = clip(&msg, ECHO_BYTES);
+                self.log_throttled("joints", now, msg.clone());
+                self.stats.joints_last_error = Some(msg);
+                return;
+            }
+        };
         if pan.is_none() && tilt.is_none() && lift.is_none() {
             return;
         }
@@ -483,7 +512,14 @@ impl Core {
     /// A message on an input topic that could not be decoded (wrong type on the topic,
     /// invalid CDR or UTF-8): counted and logged; instructions get an answer instead.
     pub fn on_undecodable(&mut self, topic: &str, error: &str, now: f64) {
-        self.stats.undecodable += 1;
+        self.on_undecodable_count(topic, error, 1, now);
+    }
+
+    /// `count` undecodable messages on `topic`, `error` the last one's (the node tallies
+    /// them per topic where they arrive, so that a flood of garbage takes no queue room
+    /// from the joint states).
+    pub fn on_undecodable_count(&mut self, topic: &str, error: &str, count: u64, now: f64) {
+        self.stats.undecodable += count;
         self.log_throttled(
             topic,
             now,

@@ -7,9 +7,11 @@
 //! - **frame**: one slot, the newest depth frame wins; replaced frames are counted.
 //!   A capture wants the latest view, and a frame costs a decode and possibly an
 //!   extractor pass, so a burst must not queue.
-//! - **sensors** (joint states, camera height, clock, undecodable messages): a FIFO
-//!   of at most `sensor_cap`, the oldest dropped and counted when full (the QoS depth
-//!   of a sensor topic plays the same role in DDS).
+//! - **sensors** (joint states, camera height): a FIFO of at most `sensor_cap`, the
+//!   oldest dropped and counted when full (the QoS depth of a sensor topic plays the
+//!   same role in DDS).
+//! - **undecodable** messages: a tally per topic (count and the last error), so that
+//!   garbage takes no room from the sensors, whatever its rate.
 //! - **commands** (instructions, contexts, capture requests, parameter sets): a FIFO
 //!   that never drops. When it holds `command_cap` entries a producer is told to wait
 //!   (and retries), which pushes back on the reliable DDS reader instead of growing.
@@ -45,6 +47,8 @@ impl Default for InboxLimits {
 /// What waited, in the order the consumer should handle it.
 #[derive(Debug)]
 pub struct Batch<F, S, C> {
+    /// Per topic: undecodable messages since the last take, and the last one's error.
+    pub undecodable: Vec<Undecodable>,
     pub sensors: Vec<S>,
     pub frame: Option<F>,
     pub commands: Vec<C>,
@@ -54,8 +58,19 @@ pub struct Batch<F, S, C> {
 
 impl<F, S, C> Batch<F, S, C> {
     pub fn is_empty(&self) -> bool {
-        self.sensors.is_empty() && self.frame.is_none() && self.commands.is_empty()
+        self.undecodable.is_empty()
+            && self.sensors.is_empty()
+            && self.frame.is_none()
+            && self.commands.is_empty()
     }
+}
+
+/// Messages on one topic that could not be decoded.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Undecodable {
+    pub topic: String,
+    pub count: u64,
+    pub last_error: String,
 }
 
 /// Counts of inputs the lanes dropped by their rule.
@@ -70,6 +85,8 @@ pub struct Dropped {
 }
 
 struct Lanes<F, S, C> {
+    /// One entry per topic name the node subscribes to (a fixed, small set).
+    undecodable: Vec<Undecodable>,
     frame: Option<F>,
     sensors: VecDeque<S>,
     commands: VecDeque<C>,
@@ -89,6 +106,7 @@ impl<F, S, C> Inbox<F, S, C> {
         Self {
             limits,
             lanes: Mutex::new(Lanes {
+                undecodable: Vec::new(),
                 frame: None,
                 sensors: VecDeque::new(),
                 commands: VecDeque::new(),
@@ -122,6 +140,25 @@ impl<F, S, C> Inbox<F, S, C> {
             l.dropped.sensors += 1;
         }
         l.sensors.push_back(s);
+        drop(l);
+        self.wake.notify_one();
+    }
+
+    /// Counts a message on `topic` that could not be decoded; `error` (clipped by the
+    /// caller) replaces the topic's last error.
+    pub fn note_undecodable(&self, topic: &str, error: String) {
+        let mut l = self.lock();
+        match l.undecodable.iter_mut().find(|u| u.topic == topic) {
+            Some(u) => {
+                u.count += 1;
+                u.last_error = error;
+            }
+            None => l.undecodable.push(Undecodable {
+                topic: topic.to_string(),
+                count: 1,
+                last_error: error,
+            }),
+        }
         drop(l);
         self.wake.notify_one();
     }
@@ -164,8 +201,11 @@ impl<F, S, C> Inbox<F, S, C> {
         let deadline = Instant::now() + timeout;
         let mut l = self.lock();
         loop {
-            let ready =
-                l.frame.is_some() || !l.sensors.is_empty() || !l.commands.is_empty() || l.shutdown;
+            let ready = l.frame.is_some()
+                || !l.undecodable.is_empty()
+                || !l.sensors.is_empty()
+                || !l.commands.is_empty()
+                || l.shutdown;
             let left = deadline.saturating_duration_since(Instant::now());
             if ready || left.is_zero() {
                 break;
@@ -177,6 +217,7 @@ impl<F, S, C> Inbox<F, S, C> {
         }
         let n = l.commands.len().min(self.limits.commands_per_take.max(1));
         Batch {
+            undecodable: std::mem::take(&mut l.undecodable),
             sensors: l.sensors.drain(..).collect(),
             frame: l.frame.take(),
             commands: l.commands.drain(..n).collect(),
@@ -222,6 +263,38 @@ mod tests {
         let b = q.take(Duration::ZERO);
         assert_eq!(b.sensors, (36..100).collect::<Vec<_>>());
         assert_eq!(q.dropped().sensors, 36);
+    }
+
+    /// Garbage is tallied per topic: a flood of it leaves every sensor reading in place.
+    #[test]
+    fn undecodable_messages_take_no_sensor_room() {
+        let q = inbox(4, 4, 4);
+        for s in 0..4 {
+            q.push_sensor(s);
+        }
+        for i in 0..100_000 {
+            q.note_undecodable("/joint_states", format!("bad {i}"));
+        }
+        q.note_undecodable("/depth", "short".to_string());
+        let b = q.take(Duration::ZERO);
+        assert_eq!(b.sensors, [0, 1, 2, 3]);
+        assert_eq!(q.dropped().sensors, 0);
+        assert_eq!(
+            b.undecodable,
+            [
+                Undecodable {
+                    topic: "/joint_states".into(),
+                    count: 100_000,
+                    last_error: "bad 99999".into()
+                },
+                Undecodable {
+                    topic: "/depth".into(),
+                    count: 1,
+                    last_error: "short".into()
+                }
+            ]
+        );
+        assert!(q.take(Duration::ZERO).is_empty());
     }
 
     #[test]

@@ -30,6 +30,28 @@ pub struct Image {
     pub data: Vec<u8>,
 }
 
+/// The optical frame the HSR's head Xtion stamps its registered depth with.
+pub const XTION_DEPTH_FRAME: &str = "head_rgbd_sensor_rgb_frame";
+
+impl Image {
+    /// The `16UC1` message of a depth image (millimetres, little-endian, rows packed),
+    /// stamped `stamp` s in the Xtion's depth frame, as the HSR's driver publishes it.
+    pub fn depth_16uc1(img: &crate::depth::DepthImage, stamp: f64) -> Self {
+        Self {
+            header: Header {
+                stamp: time_from_secs(stamp),
+                frame_id: XTION_DEPTH_FRAME.into(),
+            },
+            height: img.height,
+            width: img.width,
+            encoding: "16UC1".into(),
+            is_bigendian: 0,
+            step: img.width * 2,
+            data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        }
+    }
+}
+
 /// A `uint8[]` field as serde bytes: one copy with the CDR (de)serializer (the same
 /// wire form as a sequence of u8), and still a sequence for formats without bytes.
 pub mod byte_seq {

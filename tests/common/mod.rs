@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use mmcgan::depth::DepthImage;
-use mmcgan::ros::msgs::{Header, Image, time_from_secs};
+use mmcgan::ros::msgs::Image;
 
 pub const SMALL: usize = 24;
 
@@ -85,18 +85,7 @@ pub fn root() -> PathBuf {
 /// A 16UC1 image message of a PNG from config/observations.
 pub fn depth_msg(name: &str, stamp: f64) -> Image {
     let img = DepthImage::read_png(&root().join("config/observations").join(name)).unwrap();
-    Image {
-        header: Header {
-            stamp: time_from_secs(stamp),
-            frame_id: "head_rgbd_sensor_rgb_frame".into(),
-        },
-        height: img.height,
-        width: img.width,
-        encoding: "16UC1".into(),
-        is_bigendian: 0,
-        step: img.width * 2,
-        data: img.data.iter().flat_map(|v| v.to_le_bytes()).collect(),
-    }
+    Image::depth_16uc1(&img, stamp)
 }
 
 /// A folder for PYTHONPATH in which `import` works: the Python already has it, or
