@@ -313,6 +313,17 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
         peer.publisher("/joint_states", "std_msgs", "String", COMMANDS);
     let wrong_instr: Publisher<JointState> =
         peer.publisher("/instruction", "sensor_msgs", "JointState", COMMANDS);
+    let capture: Publisher<String> =
+        peer.publisher("/target_area_node/capture", "std_msgs", "String", COMMANDS);
+    let wrong_capture: Publisher<JointState> = peer.publisher(
+        "/target_area_node/capture",
+        "sensor_msgs",
+        "JointState",
+        COMMANDS,
+    );
+    let clock: Publisher<mmcgan::ros::msgs::Clock> =
+        peer.publisher("/clock", "rosgraph_msgs", "Clock", COMMANDS);
+    let wrong_clock: Publisher<String> = peer.publisher("/clock", "std_msgs", "String", COMMANDS);
     // Deep enough for every answer of the run: the test reads them only after it
     // has sent its bursts.
     let answers = peer.subscription::<Answer>(
@@ -364,6 +375,47 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
             let mut lying = depth_msg("desk-3-left.png", 41.0);
             lying.height = u32::MAX;
             depth.async_publish(lying).await.unwrap();
+            let mut colour = depth_msg("desk-3-left.png", 42.0);
+            colour.encoding = "rgb8".into();
+            depth.async_publish(colour).await.unwrap();
+            let mut cut = depth_msg("desk-3-left.png", 43.0);
+            cut.data.truncate(1000);
+            depth.async_publish(cut).await.unwrap();
+            depth.async_publish(Image::default()).await.unwrap();
+            // Capture requests: an unknown area, 1 MB of name, an area without a
+            // capture pose, the wrong type; /clock: an absurd time, the wrong type.
+            capture.wait_for_subscription(node_ref).await;
+            clock.wait_for_subscription(node_ref).await;
+            let _ =
+                tokio::time::timeout(bounded, wrong_capture.wait_for_subscription(node_ref)).await;
+            let _ =
+                tokio::time::timeout(bounded, wrong_clock.wait_for_subscription(node_ref)).await;
+            for c in [
+                "no-such-area".to_string(),
+                "x".repeat(1 << 20),
+                "fixed".into(),
+            ] {
+                capture.async_publish(c).await.unwrap();
+            }
+            for _ in 0..20 {
+                wrong_capture
+                    .async_publish(JointState::default())
+                    .await
+                    .unwrap();
+                wrong_clock
+                    .async_publish("not a time".into())
+                    .await
+                    .unwrap();
+                clock
+                    .async_publish(mmcgan::ros::msgs::Clock {
+                        clock: mmcgan::ros::msgs::Time {
+                            sec: i32::MIN,
+                            nanosec: u32::MAX,
+                        },
+                    })
+                    .await
+                    .unwrap();
+            }
             instr.wait_for_subscription(node_ref).await;
             context.wait_for_subscription(node_ref).await;
             depth.wait_for_subscription(node_ref).await;
@@ -487,6 +539,19 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
                     break;
                 }
             }
+            // The three capture requests that decoded were refused, each counted.
+            loop {
+                let (d, _) = ds.next().await.unwrap().unwrap();
+                let refused = d
+                    .status
+                    .iter()
+                    .flat_map(|s| &s.values)
+                    .find(|kv| kv.key == "capture_requests_refused")
+                    .and_then(|kv| kv.value.parse::<u64>().ok());
+                if refused.is_some_and(|n| n >= 3) {
+                    break;
+                }
+            }
             // Ctrl-C while a burst is queued: what was queued is still handled in
             // order, so the last instruction is answered with the context sent just
             // before it (the drain used to answer instructions only).
@@ -528,6 +593,12 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
     assert!(clean, "the node did not exit cleanly on SIGINT:\n{log}");
     assert!(log.contains("context rejected"), "{log}");
     assert!(log.contains("shutting down after"), "{log}");
+    assert!(log.contains("capture: no area \"no-such-area\""), "{log}");
+    assert!(log.contains("depth frame rejected"), "{log}");
+    assert!(
+        log.lines().all(|l| l.len() < 2000),
+        "a log line repeats a peer's text in full"
+    );
 }
 
 #[test]
