@@ -49,6 +49,8 @@ pub enum Command {
     Instruct(InstructArgs),
     /// Run the node's logic over a bag without DDS, as fast as the machine allows,
     /// and write its answers (a bag with /target_area_likelihood, and JSON lines).
+    /// The node's topic names follow the ROS arguments after --ros-args as
+    /// `mmcgan node` resolves them (-r __ns:=/ns, -r __node:=name, -r from:=to).
     Replay(ReplayArgs),
     /// rosbag2 bags: info, synth, play, record.
     #[command(subcommand)]

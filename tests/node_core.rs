@@ -548,3 +548,74 @@ fn huge_strings_and_pose_less_captures_are_refused_with_a_reason() {
         "a log line repeats a huge input"
     );
 }
+
+/// The node's shutdown path through the one dispatch it shares with replay: past the
+/// drain, a context still applies in order, an instruction gets one unscored answer
+/// that says why and uses that context, and frames are no longer captured.
+#[test]
+fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
+    use mmcgan::node::dispatch::{self, Event, SHUTTING_DOWN};
+    let dir = tempfile::tempdir().unwrap();
+    let mut core = core_with(&live_config(dir.path()));
+    let now = Instant::now();
+    let first = dispatch::apply(
+        &mut core,
+        Event::instruction(Ok("Put the cup on the table.".into()), now),
+        1.0,
+        false,
+    )
+    .unwrap();
+    assert_ne!(first.status, Answer::STATUS_ERROR, "{}", first.message);
+    // The head on the live desk, settled, then frames while stopping: not captured.
+    dispatch::apply(
+        &mut core,
+        Event::joints(&joints(0.5, -0.515, Some(0.2))),
+        1.0,
+        true,
+    );
+    dispatch::apply(
+        &mut core,
+        Event::joints(&joints(0.5, -0.515, Some(0.2))),
+        3.0,
+        true,
+    );
+    let frame = Event::Frame(Box::new(depth_msg("desk-3-left.png", 3.0)));
+    assert!(dispatch::apply(&mut core, frame, 3.0, true).is_none());
+    let ctx = Event::context(Ok("The robot is holding the book.".into()));
+    assert!(dispatch::apply(&mut core, ctx, 3.1, true).is_none());
+    let late = dispatch::apply(
+        &mut core,
+        Event::instruction(Ok("Put the book on the desk.".into()), now),
+        3.2,
+        true,
+    )
+    .unwrap();
+    assert_eq!(late.status, Answer::STATUS_ERROR);
+    assert_eq!(late.message, SHUTTING_DOWN);
+    assert_eq!(late.context, "The robot is holding the book.");
+    assert_eq!(late.instruction, "Put the book on the desk.");
+    assert_eq!(late.sequence, first.sequence + 1);
+    let before = dispatch::apply(
+        &mut core,
+        Event::instruction(Ok("Put the book on the desk.".into()), now),
+        3.25,
+        false,
+    )
+    .unwrap();
+    assert!(
+        before.unscored.iter().any(|u| u.area_id == "live-desk"),
+        "{before:?}"
+    );
+    // Still running, the same frame is captured: the stop was what kept it out.
+    let frame = Event::Frame(Box::new(depth_msg("desk-3-left.png", 3.3)));
+    dispatch::apply(&mut core, frame, 3.3, false);
+    let a = dispatch::apply(
+        &mut core,
+        Event::instruction(Ok("Put the book on the desk.".into()), now),
+        3.4,
+        false,
+    )
+    .unwrap();
+    let live = a.areas.iter().find(|t| t.area_id == "live-desk");
+    assert!(live.is_some_and(|t| t.live_capture), "{a:?}");
+}

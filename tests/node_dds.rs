@@ -601,6 +601,83 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
     );
 }
 
+/// Two robots on one DDS domain, told apart by namespace only: each node reads its
+/// own instruction topic and answers on its own answer topic.
+#[test]
+fn two_nodes_in_two_namespaces_answer_only_their_own() {
+    if std::env::var_os(INNER).is_none() {
+        return in_netns("two_nodes_in_two_namespaces_answer_only_their_own");
+    }
+    let nodes: Vec<Running> = ["/robot1", "/robot2"]
+        .iter()
+        .map(|ns| start_node(&["--ros-args", "-r", &format!("__ns:={ns}")]))
+        .collect();
+    let mut peer = Peer::new(17, "test_peer");
+    let mut instr = Vec::new();
+    let mut answers = Vec::new();
+    for ns in ["/robot1", "/robot2"] {
+        instr.push(peer.publisher::<String>(
+            &format!("{ns}/instruction"),
+            "std_msgs",
+            "String",
+            COMMANDS,
+        ));
+        answers.push(peer.subscription::<Answer>(
+            &format!("{ns}/target_area_likelihood"),
+            "mmcgan_msgs",
+            "TargetAreaLikelihoodArray",
+            COMMANDS,
+        ));
+    }
+    let node_ref = &peer.node;
+    let sent = ["Put the cup on the table.", "Put the book on the shelf."];
+    let result = peer.rt.block_on(async {
+        tokio::time::timeout(Duration::from_secs(60), async {
+            for (p, a) in instr.iter().zip(&answers) {
+                p.wait_for_subscription(node_ref).await;
+                a.wait_for_publisher(node_ref).await;
+            }
+            for (p, text) in instr.iter().zip(sent) {
+                p.async_publish(text.to_string()).await.unwrap();
+            }
+            let mut got = Vec::new();
+            for a in &answers {
+                let mut st = std::pin::pin!(a.async_stream());
+                let (ans, _) = st.next().await.unwrap().unwrap();
+                got.push(ans);
+            }
+            // Nothing else arrives on either topic: the other robot's instruction
+            // did not reach this node.
+            tokio::time::sleep(Duration::from_millis(500)).await;
+            let mut extra = 0;
+            for a in &answers {
+                let mut st = std::pin::pin!(a.async_stream());
+                while let Ok(Some(_)) =
+                    tokio::time::timeout(Duration::from_millis(100), st.next()).await
+                {
+                    extra += 1;
+                }
+            }
+            (got, extra)
+        })
+        .await
+    });
+    let logs: Vec<String> = nodes.into_iter().map(|n| stop(n).1).collect();
+    let (got, extra) = result.unwrap_or_else(|_| panic!("timed out; logs:\n{logs:?}"));
+    for (ans, text) in got.iter().zip(sent) {
+        assert_eq!(ans.instruction, text);
+        assert_eq!(ans.sequence, 1, "each node answered one instruction");
+        assert_ne!(ans.status, Answer::STATUS_ERROR, "{}", ans.message);
+    }
+    assert_eq!(extra, 0, "an answer arrived on the other robot's topic");
+    assert!(
+        logs[0].contains("/robot1/target_area_likelihood"),
+        "{}",
+        logs[0]
+    );
+    assert!(logs[1].contains("/robot2/instruction"), "{}", logs[1]);
+}
+
 #[test]
 fn bad_configuration_stops_start_up_naming_the_file() {
     // No DDS traffic: the node stops before it creates a participant.

@@ -11,6 +11,11 @@ use mmcgan::bag::{BagReader, BagWriter, cdr};
 use mmcgan::ros::msgs::{JointState, TargetAreaLikelihoodArray as Answer, time_from_secs};
 
 fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
+    scenario_in(dir, "")
+}
+
+/// The scenario with every topic under the namespace `ns` ("" for the root).
+fn scenario_in(dir: &Path, ns: &str) -> (PathBuf, PathBuf) {
     let obs = root().join("config/observations/table-1-near-left.png");
     let areas = dir.join("areas.toml");
     std::fs::write(
@@ -24,23 +29,27 @@ fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
     )
     .unwrap();
     let frame = depth_msg("desk-3-left.png", 0.0);
-    let bag = dir.join("scenario");
+    let bag = dir.join(format!("scenario{}", ns.replace('/', "-")));
     let mut w = BagWriter::create(&bag).unwrap();
     let td = w
         .add_topic(
-            "/head_rgbd_sensor/depth_registered/image_rect_raw",
+            &format!("{ns}/head_rgbd_sensor/depth_registered/image_rect_raw"),
             "sensor_msgs/msg/Image",
             "[]",
         )
         .unwrap();
     let tj = w
-        .add_topic("/joint_states", "sensor_msgs/msg/JointState", "[]")
+        .add_topic(
+            &format!("{ns}/joint_states"),
+            "sensor_msgs/msg/JointState",
+            "[]",
+        )
         .unwrap();
     let ti = w
-        .add_topic("/instruction", "std_msgs/msg/String", "[]")
+        .add_topic(&format!("{ns}/instruction"), "std_msgs/msg/String", "[]")
         .unwrap();
     let tc = w
-        .add_topic("/context", "std_msgs/msg/String", "[]")
+        .add_topic(&format!("{ns}/context"), "std_msgs/msg/String", "[]")
         .unwrap();
     let t0 = 1_000_000_000_000u64;
     let ns = |s: f64| t0 + (s * 1e9) as u64;
@@ -91,16 +100,26 @@ fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
 }
 
 fn replay(bag: &Path, areas: &Path, out: &Path) -> Vec<Answer> {
-    let o = Command::new(env!("CARGO_BIN_EXE_mmcgan"))
-        .arg("replay")
+    replay_with(bag, areas, out, &[])
+}
+
+fn run_replay(bag: &Path, areas: &Path, out: &Path, ros_args: &[&str]) -> std::process::Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_mmcgan"));
+    c.arg("replay")
         .arg(bag)
         .arg("--out")
         .arg(out)
         .arg("--areas")
         .arg(areas)
-        .current_dir(root())
-        .output()
-        .unwrap();
+        .current_dir(root());
+    if !ros_args.is_empty() {
+        c.arg("--ros-args").args(ros_args);
+    }
+    c.output().unwrap()
+}
+
+fn replay_with(bag: &Path, areas: &Path, out: &Path, ros_args: &[&str]) -> Vec<Answer> {
+    let o = run_replay(bag, areas, out, ros_args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -149,4 +168,34 @@ fn replay_answers_like_the_node_and_repeats_itself() {
         x.latency_ms = 0.0;
     }
     assert_eq!(a, b);
+}
+
+/// Replay resolves the node's topics as the node does: a bag recorded from a node in
+/// /robot2 replays the same with `-r __ns:=/robot2`, and not at all without it.
+#[test]
+fn replay_follows_the_node_namespace() {
+    let dir = tempfile::tempdir().unwrap();
+    let (root_bag, areas) = scenario(dir.path());
+    let (ns_bag, _) = scenario_in(dir.path(), "/robot2");
+    let mut a = replay(&root_bag, &areas, &dir.path().join("r-root"));
+    let mut b = replay_with(
+        &ns_bag,
+        &areas,
+        &dir.path().join("r-ns"),
+        &["-r", "__ns:=/robot2"],
+    );
+    for x in a.iter_mut().chain(b.iter_mut()) {
+        x.latency_ms = 0.0;
+    }
+    assert_eq!(a, b);
+    let o = run_replay(&ns_bag, &areas, &dir.path().join("r-none"), &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("0 instruction(s) answered"), "{text}");
+    assert!(text.contains("not read by the node: /robot2/"), "{text}");
+    let answers = BagReader::open(&dir.path().join("r-ns/answers")).unwrap();
+    assert_eq!(
+        answers.info.topics[0].name,
+        "/robot2/target_area_likelihood"
+    );
 }

@@ -25,7 +25,7 @@ pub fn run(a: InstructArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let (t_instruction, t_context, t_answer) = (
         topic("instruction")?,
         topic("context")?,
-        topic("/target_area_likelihood")?,
+        topic(mmcgan::node::dispatch::ANSWER_TOPIC)?,
     );
     let ctx = dds::context().map_err(|e| anyhow!(e))?;
     let mut node = ctx

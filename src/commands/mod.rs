@@ -29,6 +29,6 @@ pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
         Command::Node(a) => node::run(a, ros_args),
         Command::Instruct(a) => instruct::run(a, ros_args),
         Command::Bag(c) => bag::run(c),
-        Command::Replay(a) => replay::run(a),
+        Command::Replay(a) => replay::run(a, ros_args),
     }
 }

@@ -14,7 +14,8 @@ use ros2_client::{Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, 
 
 use mmcgan::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
 use mmcgan::node::config::AreasFile;
-use mmcgan::node::core::{Core, ECHO_BYTES, HeadJoints, Level, Settings, clip};
+use mmcgan::node::core::{Core, ECHO_BYTES, Level, Settings, clip};
+use mmcgan::node::dispatch::{self, Event, Input, Topics};
 use mmcgan::node::inbox::{Inbox, InboxLimits};
 use mmcgan::ros::args::{ParamValue, RosArgs};
 use mmcgan::ros::dds;
@@ -28,9 +29,6 @@ use crate::cli::NodeArgs;
 pub const DEFAULT_NODE_NAME: &str = "target_area_node";
 /// On Ctrl-C the queued inputs are handled for at most this long.
 const SHUTDOWN_DRAIN: Duration = Duration::from_secs(3);
-
-/// The HSR's registered depth image (../shared/FIELD-NOTES.md).
-pub use mmcgan::ros::dds::DEPTH_TOPIC;
 
 /// The node's parameters: name, default, and what it is for (the README's table).
 pub fn declared() -> Vec<(&'static str, ParamValue, &'static str)> {
@@ -190,35 +188,15 @@ fn apply_setting(s: &mut Settings, name: &str, v: &ParameterValue) {
     }
 }
 
-/// Sensor-lane inputs (bounded, the oldest dropped under a flood), each a few numbers
-/// whatever the size of the message it came in.
-enum Sensor {
-    Joints(Result<HeadJoints, String>),
-    CameraHeight(f64),
-}
-
-/// Command-lane inputs (never dropped, in order).
+/// Command-lane entries: the core's commands (never dropped, in order) and the
+/// parameter sets, which the node itself handles.
 enum Command {
-    Context(Result<String, String>),
-    Capture(Result<String, String>),
-    Instruction(Result<String, String>, Instant),
-    /// An instruction over [`MAX_SENTENCE_BYTES`]: its first bytes and its length, so
-    /// that the queue holds a few hundred bytes for it, whatever was sent.
-    LongInstruction(String, usize, Instant),
+    Core(Event),
     Param(String, ParameterValue),
 }
 
-type NodeInbox = Inbox<Box<Image>, Sensor, Command>;
-
-/// A text from a peer as the command lane holds it: whole up to what the models take,
-/// else clipped (the core refuses it either way, and the clip says how long it was).
-fn bounded(text: String) -> String {
-    if text.len() > MAX_SENTENCE_BYTES {
-        clip(&text, MAX_SENTENCE_BYTES)
-    } else {
-        text
-    }
-}
+/// Frames in the slot, joint states and camera heights in the sensor lane.
+type NodeInbox = Inbox<Box<Image>, Event, Command>;
 
 /// Queues a command, waiting while the lane is full: backpressure on the reliable
 /// DDS reader, never a drop.
@@ -336,17 +314,18 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
         _ => unreachable!("diagnostics_period_s is a declared double"),
     };
 
-    let topic = |name: &str| ros.resolve_topic(name, &node_name, &namespace);
-    let t_depth = topic(DEPTH_TOPIC)?;
-    let t_joints = topic("/joint_states")?;
-    let t_height = topic("camera_height")?;
-    let t_instruction = topic("instruction")?;
-    let t_context = topic("context")?;
-    let t_capture = topic("~/capture")?;
-    let t_answer = topic("/target_area_likelihood")?;
-    let t_diag = topic("/diagnostics")?;
-    let t_markers = topic("/target_area_markers")?;
-    let t_clock = topic("/clock")?;
+    let topics = Topics::resolve(&ros, &node_name, &namespace)?;
+    let name = |i: Input| topics.name(i).to_string();
+    let t_depth = name(Input::Depth);
+    let t_joints = name(Input::Joints);
+    let t_height = name(Input::CameraHeight);
+    let t_instruction = name(Input::Instruction);
+    let t_context = name(Input::Context);
+    let t_capture = name(Input::Capture);
+    let t_answer = topics.answer.clone();
+    let t_diag = topics.diagnostics.clone();
+    let t_markers = topics.markers.clone();
+    let t_clock = topics.clock.clone();
 
     let ctx = dds::context().map_err(|e| anyhow!(e))?;
     let inbox: Arc<NodeInbox> = Arc::new(Inbox::new(InboxLimits::default()));
@@ -407,14 +386,11 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let undecodable = |q: &NodeInbox, topic: &str, e: &dyn std::fmt::Debug| {
         q.note_undecodable(topic, clip(&format!("{e:?}"), ECHO_BYTES))
     };
-    let sensor = move |q: &NodeInbox, topic: &str, r: Result<Sensor, String>| match r {
+    let sensor = move |q: &NodeInbox, topic: &str, r: Result<Event, String>| match r {
         Ok(s) => q.push_sensor(s),
         Err(e) => undecodable(q, topic, &e),
     };
-    let text = |r: Result<String, ros2_client::ReadError>| {
-        r.map(bounded)
-            .map_err(|e| clip(&format!("{e:?}"), ECHO_BYTES))
-    };
+    let text = |r: Result<String, ros2_client::ReadError>| r.map_err(|e| format!("{e:?}"));
     {
         let n = t_depth.clone();
         subscribe!(
@@ -436,8 +412,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             |q, r| sensor(
                 &q,
                 &n,
-                r.map(|m| Sensor::Joints(HeadJoints::from_msg(&m)))
-                    .map_err(|e| format!("{e:?}"))
+                r.map(|m| Event::joints(&m)).map_err(|e| format!("{e:?}"))
             )
         );
         let n = t_height.clone();
@@ -449,7 +424,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             |q, r| sensor(
                 &q,
                 &n,
-                r.map(|m| Sensor::CameraHeight(m.data))
+                r.map(|m| Event::CameraHeight(m.data))
                     .map_err(|e| format!("{e:?}"))
             )
         );
@@ -458,14 +433,14 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             &t_context,
             dds::string_type(),
             dds::COMMANDS,
-            |q, r| push_command(&q, Command::Context(text(r))).await
+            |q, r| push_command(&q, Command::Core(Event::context(text(r)))).await
         );
         subscribe!(
             String,
             &t_capture,
             dds::string_type(),
             dds::COMMANDS,
-            |q, r| push_command(&q, Command::Capture(text(r))).await
+            |q, r| push_command(&q, Command::Core(Event::capture(text(r)))).await
         );
         subscribe!(
             String,
@@ -473,14 +448,8 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             dds::string_type(),
             dds::COMMANDS,
             |q, r| {
-                let at = Instant::now();
-                let c = match r {
-                    Ok(s) if s.len() > MAX_SENTENCE_BYTES => {
-                        Command::LongInstruction(clip(&s, ECHO_BYTES), s.len(), at)
-                    }
-                    r => Command::Instruction(text(r), at),
-                };
-                push_command(&q, c).await
+                let c = Event::instruction(text(r), Instant::now());
+                push_command(&q, Command::Core(c)).await
             }
         );
         // Always: use_sim_time may be set at run time (ros2-client keeps it; the
@@ -657,19 +626,23 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
         let no_commands = batch.commands.is_empty();
         for u in batch.undecodable {
             let t = now(use_sim_time, sim_now);
-            core.on_undecodable_count(&u.topic, &u.last_error, u.count, t);
+            let e = Event::Undecodable {
+                topic: u.topic,
+                count: u.count,
+                error: u.last_error,
+            };
+            dispatch::apply(&mut core, e, t, late);
         }
         for s in batch.sensors {
-            let t = now(use_sim_time, sim_now);
-            match s {
-                Sensor::Joints(j) => core.on_head_joints(j, t),
-                Sensor::CameraHeight(h) => core.on_camera_height(h, t),
-            }
+            dispatch::apply(&mut core, s, now(use_sim_time, sim_now), late);
         }
-        if let Some(img) = batch.frame
-            && !late
-        {
-            core.on_depth(&img, now(use_sim_time, sim_now));
+        if let Some(img) = batch.frame {
+            dispatch::apply(
+                &mut core,
+                Event::Frame(img),
+                now(use_sim_time, sim_now),
+                late,
+            );
         }
         for c in batch.commands {
             let t = now(use_sim_time, sim_now);
@@ -677,29 +650,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
                 left += 1;
             }
             let ans = match c {
-                Command::Context(c) => {
-                    core.on_context(c, t);
-                    None
-                }
-                Command::Capture(c) => {
-                    let _ = core.on_capture(c, t);
-                    None
-                }
-                Command::Instruction(text, received) if late => Some(core.refuse_instruction(
-                    text,
-                    t,
-                    received,
-                    "not scored: the node is shutting down",
-                )),
-                Command::Instruction(text, received) => {
-                    Some(core.on_instruction(text, t, received))
-                }
-                Command::LongInstruction(head, bytes, received) => Some(core.refuse_instruction(
-                    Ok(head),
-                    t,
-                    received,
-                    &format!("instruction is {bytes} bytes, more than {MAX_SENTENCE_BYTES}"),
-                )),
+                Command::Core(e) => dispatch::apply(&mut core, e, t, late),
                 // ros2-client calls the set action for the declared values too; only
                 // changes are news.
                 Command::Param(name, v)

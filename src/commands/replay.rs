@@ -12,22 +12,14 @@ use mmcgan::bag::{BagReader, BagWriter, cdr};
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Level, Settings};
-use mmcgan::ros::msgs::{Float64, Image, JointState, TargetAreaLikelihoodArray};
+use mmcgan::node::dispatch::{self, Event, Topics};
+use mmcgan::ros::args::RosArgs;
+use mmcgan::ros::msgs::TargetAreaLikelihoodArray;
 
-use super::node::DEPTH_TOPIC;
+use super::node::DEFAULT_NODE_NAME;
 use crate::cli::ReplayArgs;
 
-/// Input topics (the node's defaults) and the type each must have.
-const INPUTS: [(&str, &str); 6] = [
-    (DEPTH_TOPIC, "sensor_msgs/msg/Image"),
-    ("/joint_states", "sensor_msgs/msg/JointState"),
-    ("/camera_height", "std_msgs/msg/Float64"),
-    ("/instruction", "std_msgs/msg/String"),
-    ("/context", "std_msgs/msg/String"),
-    ("/target_area_node/capture", "std_msgs/msg/String"),
-];
-
-pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
+pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let out = a.out.clone().unwrap_or_else(|| {
         let name = a
             .bag
@@ -45,19 +37,25 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
             bail!("--remap: {from} is not a topic of {}", a.bag.display());
         }
     }
+    // The node's topic names, as `mmcgan node` with the same ROS arguments resolves
+    // them (namespace, node name, remaps).
+    let ros = RosArgs::parse(ros_args)?;
+    let (node_name, namespace) = ros.node_identity(DEFAULT_NODE_NAME, "/")?;
+    let topics = Topics::resolve(&ros, &node_name, &namespace)?;
     let mut inputs = vec![None; reader.info.topics.len()];
     for (i, t) in reader.info.topics.iter().enumerate() {
         let name_in = remaps.get(&t.name).unwrap_or(&t.name);
-        if let Some((name, ty)) = INPUTS.iter().find(|(n, _)| n == name_in) {
-            if *ty != t.type_name {
+        if let Some(input) = topics.input_of(name_in) {
+            if input.type_name() != t.type_name {
                 bail!(
-                    "{}: topic {} is {}, the node reads {ty} on {name}",
+                    "{}: topic {} is {}, the node reads {} on {name_in}",
                     a.bag.display(),
                     t.name,
-                    t.type_name
+                    t.type_name,
+                    input.type_name()
                 );
             }
-            inputs[i] = Some(*name);
+            inputs[i] = Some(input);
         }
     }
     let expected = expected_of(&reader.info)
@@ -84,7 +82,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut bag = BagWriter::create(&out.join("answers"))?;
     let topic = bag.add_topic(
-        "/target_area_likelihood",
+        &topics.answer,
         "mmcgan_msgs/msg/TargetAreaLikelihoodArray",
         &mmcgan::bag::qos::offered_yaml(&mmcgan::ros::dds::COMMANDS),
     )?;
@@ -95,37 +93,24 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     let summary = reader.for_each(a.on_damage.into(), |m| -> anyhow::Result<()> {
         let now = m.log_time_ns as f64 * 1e-9;
         match inputs[m.topic] {
-            Some(n) if n == DEPTH_TOPIC => match cdr::decode::<Image>(&m.data) {
-                Ok(img) => core.on_depth(&img, now),
-                Err(e) => core.on_undecodable(n, &e, now),
-            },
-            Some("/joint_states") => match cdr::decode::<JointState>(&m.data) {
-                Ok(js) => core.on_joint_states(&js, now),
-                Err(e) => core.on_undecodable("/joint_states", &e, now),
-            },
-            Some("/camera_height") => match cdr::decode::<Float64>(&m.data) {
-                Ok(h) => core.on_camera_height(h.data, now),
-                Err(e) => core.on_undecodable("/camera_height", &e, now),
-            },
-            Some("/context") => core.on_context(cdr::decode::<String>(&m.data), now),
-            Some("/target_area_node/capture") => {
-                let _ = core.on_capture(cdr::decode::<String>(&m.data), now);
-            }
-            Some("/instruction") => {
-                let ans = core.on_instruction(cdr::decode::<String>(&m.data), now, Instant::now());
-                counts[usize::from(ans.status.min(2))] += 1;
-                bag.write(
-                    topic,
-                    m.log_time_ns,
-                    &cdr::encode(&ans).map_err(anyhow::Error::msg)?,
-                )?;
-                json += &serde_json::to_string(&ans)?;
-                json.push('\n');
-                if expected.is_some() {
-                    answers.push(ans);
+            Some(input) => {
+                let name = &reader.info.topics[m.topic].name;
+                let event = Event::decode(input, name, &m.data, Instant::now());
+                if let Some(ans) = dispatch::apply(&mut core, event, now, false) {
+                    counts[usize::from(ans.status.min(2))] += 1;
+                    bag.write(
+                        topic,
+                        m.log_time_ns,
+                        &cdr::encode(&ans).map_err(anyhow::Error::msg)?,
+                    )?;
+                    json += &serde_json::to_string(&ans)?;
+                    json.push('\n');
+                    if expected.is_some() {
+                        answers.push(ans);
+                    }
                 }
             }
-            _ => skipped[m.topic] += 1,
+            None => skipped[m.topic] += 1,
         }
         for (level, msg) in core.drain_logs() {
             if level >= Level::Warn {

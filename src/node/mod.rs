@@ -4,6 +4,7 @@
 
 pub mod config;
 pub mod core;
+pub mod dispatch;
 pub mod inbox;
 pub mod markers;
 pub mod plane;

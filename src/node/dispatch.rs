@@ -1,0 +1,341 @@
+//! One path from a topic to the [`Core`], for the live node and `mmcgan replay` (and so
+//! for the bag tests, which replay): which topic plays which role once the node's
+//! name, namespace and remaps are applied, how a message of each role becomes an
+//! [`Event`], and what the core does with it. Only the transport differs: the node
+//! gets messages from its DDS subscriptions (through the bounded lanes of
+//! [`super::inbox`]), replay gets CDR from a bag.
+
+use std::time::Instant;
+
+use super::core::{Core, ECHO_BYTES, HeadJoints, clip};
+use crate::bag::cdr;
+use crate::model::predictor::MAX_SENTENCE_BYTES;
+use crate::ros::args::{RosArgs, RosArgsError};
+use crate::ros::msgs::{Float64, Image, JointState, TargetAreaLikelihoodArray as Answer};
+
+/// What the node reads, by role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Input {
+    Depth,
+    Joints,
+    CameraHeight,
+    Instruction,
+    Context,
+    Capture,
+}
+
+impl Input {
+    pub const ALL: [Input; 6] = [
+        Input::Depth,
+        Input::Joints,
+        Input::CameraHeight,
+        Input::Instruction,
+        Input::Context,
+        Input::Capture,
+    ];
+
+    /// The name in the code: relative names resolve against the node's namespace
+    /// (`~` against the node), so `-r __ns:=/robot2` moves them all; in the root
+    /// namespace they are today's `/head_rgbd_sensor/...`, `/joint_states`, ...
+    pub fn default_name(self) -> &'static str {
+        match self {
+            Input::Depth => "head_rgbd_sensor/depth_registered/image_rect_raw",
+            Input::Joints => "joint_states",
+            Input::CameraHeight => "camera_height",
+            Input::Instruction => "instruction",
+            Input::Context => "context",
+            Input::Capture => "~/capture",
+        }
+    }
+
+    /// The ROS 2 type a topic of this role must have.
+    pub fn type_name(self) -> &'static str {
+        match self {
+            Input::Depth => "sensor_msgs/msg/Image",
+            Input::Joints => "sensor_msgs/msg/JointState",
+            Input::CameraHeight => "std_msgs/msg/Float64",
+            Input::Instruction | Input::Context | Input::Capture => "std_msgs/msg/String",
+        }
+    }
+}
+
+/// Output names in the code, resolved like the inputs'.
+pub const ANSWER_TOPIC: &str = "target_area_likelihood";
+pub const MARKERS_TOPIC: &str = "target_area_markers";
+/// Absolute by ROS convention: one aggregator and one clock per system.
+pub const DIAGNOSTICS_TOPIC: &str = "/diagnostics";
+pub const CLOCK_TOPIC: &str = "/clock";
+
+/// Every topic name of the node, resolved.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Topics {
+    inputs: Vec<(Input, String)>,
+    pub answer: String,
+    pub markers: String,
+    pub diagnostics: String,
+    pub clock: String,
+}
+
+impl Topics {
+    /// The names for the node `node` in `namespace` under the remaps of `ros`.
+    pub fn resolve(ros: &RosArgs, node: &str, namespace: &str) -> Result<Self, RosArgsError> {
+        let r = |n: &str| ros.resolve_topic(n, node, namespace);
+        Ok(Self {
+            inputs: Input::ALL
+                .iter()
+                .map(|&i| Ok((i, r(i.default_name())?)))
+                .collect::<Result<_, RosArgsError>>()?,
+            answer: r(ANSWER_TOPIC)?,
+            markers: r(MARKERS_TOPIC)?,
+            diagnostics: r(DIAGNOSTICS_TOPIC)?,
+            clock: r(CLOCK_TOPIC)?,
+        })
+    }
+
+    pub fn name(&self, input: Input) -> &str {
+        self.inputs
+            .iter()
+            .find(|(i, _)| *i == input)
+            .map(|(_, n)| n.as_str())
+            .expect("every input has a name")
+    }
+
+    /// The role of the resolved topic name `topic`, if the node reads it.
+    pub fn input_of(&self, topic: &str) -> Option<Input> {
+        self.inputs
+            .iter()
+            .find(|(_, n)| n == topic)
+            .map(|(i, _)| *i)
+    }
+}
+
+/// One input as the core takes it. Each holds a bounded amount whatever a peer sent:
+/// joint states are read into three numbers, texts over [`MAX_SENTENCE_BYTES`] are
+/// clipped where they enter (the core refuses them either way).
+#[derive(Debug)]
+pub enum Event {
+    Frame(Box<Image>),
+    Joints(Result<HeadJoints, String>),
+    CameraHeight(f64),
+    /// A message that could not be decoded: `count` of them on `topic`, the last
+    /// one's error.
+    Undecodable {
+        topic: String,
+        count: u64,
+        error: String,
+    },
+    Context(Result<String, String>),
+    Capture(Result<String, String>),
+    Instruction(Result<String, String>, Instant),
+    /// An instruction over [`MAX_SENTENCE_BYTES`]: its first bytes and its length.
+    LongInstruction {
+        head: String,
+        bytes: usize,
+        received: Instant,
+    },
+}
+
+/// A text from a peer as the queues hold it: whole up to what the models take, else
+/// clipped (the clip says how long it was).
+fn bounded(text: String) -> String {
+    if text.len() > MAX_SENTENCE_BYTES {
+        clip(&text, MAX_SENTENCE_BYTES)
+    } else {
+        text
+    }
+}
+
+impl Event {
+    pub fn joints(js: &JointState) -> Self {
+        Event::Joints(HeadJoints::from_msg(js))
+    }
+
+    pub fn undecodable(topic: &str, error: &str) -> Self {
+        Event::Undecodable {
+            topic: topic.to_string(),
+            count: 1,
+            error: clip(error, ECHO_BYTES),
+        }
+    }
+
+    pub fn instruction(text: Result<String, String>, received: Instant) -> Self {
+        match text {
+            Ok(s) if s.len() > MAX_SENTENCE_BYTES => Event::LongInstruction {
+                head: clip(&s, ECHO_BYTES),
+                bytes: s.len(),
+                received,
+            },
+            r => Event::Instruction(r.map_err(|e| clip(&e, ECHO_BYTES)), received),
+        }
+    }
+
+    pub fn context(text: Result<String, String>) -> Self {
+        Event::Context(text.map(bounded).map_err(|e| clip(&e, ECHO_BYTES)))
+    }
+
+    pub fn capture(text: Result<String, String>) -> Self {
+        Event::Capture(text.map(bounded).map_err(|e| clip(&e, ECHO_BYTES)))
+    }
+
+    /// A message of role `input` as CDR (a bag's), received on `topic` at `received`.
+    pub fn decode(input: Input, topic: &str, data: &[u8], received: Instant) -> Self {
+        match input {
+            Input::Depth => match cdr::decode::<Image>(data) {
+                Ok(img) => Event::Frame(Box::new(img)),
+                Err(e) => Event::undecodable(topic, &e),
+            },
+            Input::Joints => match cdr::decode::<JointState>(data) {
+                Ok(js) => Event::joints(&js),
+                Err(e) => Event::undecodable(topic, &e),
+            },
+            Input::CameraHeight => match cdr::decode::<Float64>(data) {
+                Ok(h) => Event::CameraHeight(h.data),
+                Err(e) => Event::undecodable(topic, &e),
+            },
+            Input::Instruction => Event::instruction(cdr::decode::<String>(data), received),
+            Input::Context => Event::context(cdr::decode::<String>(data)),
+            Input::Capture => Event::capture(cdr::decode::<String>(data)),
+        }
+    }
+}
+
+/// Why an instruction received after the shutdown drain is not scored.
+pub const SHUTTING_DOWN: &str = "not scored: the node is shutting down";
+
+/// Hands `event` to the core at time `now`; an instruction gets its answer. With
+/// `stopping` (the node is past its shutdown drain) frames are dropped and
+/// instructions are answered unscored, so that every one still gets its one answer;
+/// contexts and capture requests still apply, in order.
+pub fn apply(core: &mut Core, event: Event, now: f64, stopping: bool) -> Option<Answer> {
+    match event {
+        Event::Frame(img) => {
+            if !stopping {
+                core.on_depth(&img, now);
+            }
+            None
+        }
+        Event::Joints(j) => {
+            core.on_head_joints(j, now);
+            None
+        }
+        Event::CameraHeight(h) => {
+            core.on_camera_height(h, now);
+            None
+        }
+        Event::Undecodable {
+            topic,
+            count,
+            error,
+        } => {
+            core.on_undecodable_count(&topic, &error, count, now);
+            None
+        }
+        Event::Context(c) => {
+            core.on_context(c, now);
+            None
+        }
+        Event::Capture(c) => {
+            // The outcome is logged and counted by the core; nobody waits for it.
+            let _ = core.on_capture(c, now);
+            None
+        }
+        Event::Instruction(text, received) if stopping => {
+            Some(core.refuse_instruction(text, now, received, SHUTTING_DOWN))
+        }
+        Event::Instruction(text, received) => Some(core.on_instruction(text, now, received)),
+        Event::LongInstruction {
+            head,
+            bytes,
+            received,
+        } => Some(core.refuse_instruction(
+            Ok(head),
+            now,
+            received,
+            &format!("instruction is {bytes} bytes, more than {MAX_SENTENCE_BYTES}"),
+        )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn topics(args: &[&str]) -> Topics {
+        let ros = RosArgs::parse(&args.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap();
+        let (node, ns) = ros.node_identity("target_area_node", "/").unwrap();
+        Topics::resolve(&ros, &node, &ns).unwrap()
+    }
+
+    #[test]
+    fn the_root_namespace_keeps_the_names_users_know() {
+        let t = topics(&[]);
+        assert_eq!(
+            t.name(Input::Depth),
+            "/head_rgbd_sensor/depth_registered/image_rect_raw"
+        );
+        assert_eq!(t.name(Input::Joints), "/joint_states");
+        assert_eq!(t.name(Input::Capture), "/target_area_node/capture");
+        assert_eq!(t.answer, "/target_area_likelihood");
+        assert_eq!(t.markers, "/target_area_markers");
+        assert_eq!(t.input_of("/instruction"), Some(Input::Instruction));
+        assert_eq!(t.input_of("/target_area_likelihood"), None);
+    }
+
+    #[test]
+    fn a_namespace_a_node_name_and_remaps_move_every_topic_but_the_global_ones() {
+        let t = topics(&[
+            "-r",
+            "__ns:=/robot2",
+            "-r",
+            "__node:=placer",
+            "-r",
+            "joint_states:=/hsrb/joint_states",
+        ]);
+        assert_eq!(
+            t.name(Input::Depth),
+            "/robot2/head_rgbd_sensor/depth_registered/image_rect_raw"
+        );
+        assert_eq!(t.name(Input::Joints), "/hsrb/joint_states");
+        assert_eq!(t.name(Input::Instruction), "/robot2/instruction");
+        assert_eq!(t.name(Input::Capture), "/robot2/placer/capture");
+        assert_eq!(t.answer, "/robot2/target_area_likelihood");
+        assert_eq!(t.markers, "/robot2/target_area_markers");
+        assert_eq!(t.diagnostics, "/diagnostics");
+        assert_eq!(t.clock, "/clock");
+        assert_eq!(t.input_of("/robot2/placer/capture"), Some(Input::Capture));
+        assert_eq!(t.input_of("/target_area_node/capture"), None);
+    }
+
+    #[test]
+    fn decoding_bounds_what_a_message_holds() {
+        let now = Instant::now();
+        let huge = "put the cup on the table ".repeat(1000);
+        match Event::decode(
+            Input::Instruction,
+            "/instruction",
+            &cdr::encode(&huge).unwrap(),
+            now,
+        ) {
+            Event::LongInstruction { head, bytes, .. } => {
+                assert_eq!(bytes, huge.len());
+                assert!(head.len() < 300);
+            }
+            e => panic!("{e:?}"),
+        }
+        match Event::decode(
+            Input::Context,
+            "/context",
+            &cdr::encode(&huge).unwrap(),
+            now,
+        ) {
+            Event::Context(Ok(c)) => assert!(c.len() < MAX_SENTENCE_BYTES + 100),
+            e => panic!("{e:?}"),
+        }
+        match Event::decode(Input::Joints, "/joint_states", &[1, 2, 3], now) {
+            Event::Undecodable { topic, count, .. } => {
+                assert_eq!((topic.as_str(), count), ("/joint_states", 1));
+            }
+            e => panic!("{e:?}"),
+        }
+    }
+}
