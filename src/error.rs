@@ -153,3 +153,104 @@ impl From<candle_core::Error> for ModelError {
         ModelError::Tensor(e.to_string())
     }
 }
+
+/// Why the node could not take an area's observation (a live capture or a capture
+/// request). [`CaptureError::is_missing_input`] separates "not seen" from "refused
+/// what was seen", which the answer reports as different reasons.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CaptureError {
+    #[error("no depth frame received yet")]
+    NoFrame,
+    #[error("the last depth frame is {age_s:.2} s old (max_frame_age_s {max_s})")]
+    StaleFrame { age_s: f64, max_s: f64 },
+    #[error("no joint states with the head joints received yet")]
+    NoHead,
+    #[error("the last joint states are {age_s:.2} s old (max_joint_age_s {max_s})")]
+    StaleJoints { age_s: f64, max_s: f64 },
+    #[error(
+        "no camera height: no fresh camera height message, and arm_lift_joint is not in /joint_states"
+    )]
+    NoCameraHeight,
+    #[error(
+        "camera height {height_m} m from the kinematics (arm lift {lift_m} m, tilt {tilt_rad} rad) is outside [0, {max_m}] m"
+    )]
+    DerivedCameraHeight {
+        height_m: f64,
+        lift_m: f64,
+        tilt_rad: f64,
+        max_m: f64,
+    },
+    #[error("target height estimate: {0}")]
+    TargetHeight(String),
+    /// The extractor refused the frame or its metadata.
+    #[error("{0}")]
+    Extractor(String),
+    #[error("capture message could not be decoded: {0}")]
+    Undecodable(String),
+    #[error("capture: no area {id:?} (known: {known})")]
+    UnknownArea { id: String, known: String },
+    #[error(
+        "capture: area {id:?} has no capture pose in {areas_file}; its observation is the pre-collected one (add capture = {{ head_pan = .., head_tilt = .. }} to capture it live)"
+    )]
+    NoCapturePose { id: String, areas_file: PathBuf },
+}
+
+impl CaptureError {
+    /// An input the capture needs has not arrived (the area was not seen), as opposed
+    /// to one that arrived and was refused (stale, out of range, no plane, ...).
+    pub fn is_missing_input(&self) -> bool {
+        matches!(
+            self,
+            CaptureError::NoFrame | CaptureError::NoHead | CaptureError::NoCameraHeight
+        )
+    }
+}
+
+/// Why an instruction was answered with an error status; the answer's message is its
+/// text.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum InstructionError {
+    #[error("instruction could not be decoded: {0}")]
+    Undecodable(String),
+    /// Not scored by the node's decision (too long, shutting down); the reason given.
+    #[error("{0}")]
+    Refused(String),
+    #[error("no candidate areas: the areas file {areas_file} names none")]
+    NoAreas { areas_file: PathBuf },
+    #[error("no area has an observation yet ({configured} configured, all live and not captured)")]
+    NoObservation { configured: usize },
+    /// The sentences were refused by the models (empty, too long, no known word...).
+    #[error("{0}")]
+    BadSentence(String),
+    /// The networks failed on valid input (a defect, not the caller's).
+    #[error("scoring failed: {0}")]
+    Model(String),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The answer's unscored reason depends on this split, which used to be read off
+    /// the message's first word.
+    #[test]
+    fn capture_errors_split_not_seen_from_refused() {
+        for e in [
+            CaptureError::NoFrame,
+            CaptureError::NoHead,
+            CaptureError::NoCameraHeight,
+        ] {
+            assert!(e.is_missing_input(), "{e}");
+        }
+        let stale = CaptureError::StaleFrame {
+            age_s: 1.234,
+            max_s: 0.5,
+        };
+        assert!(!stale.is_missing_input());
+        assert_eq!(
+            stale.to_string(),
+            "the last depth frame is 1.23 s old (max_frame_age_s 0.5)"
+        );
+        assert!(!CaptureError::TargetHeight("no plane".into()).is_missing_input());
+    }
+}

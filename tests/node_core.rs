@@ -215,7 +215,10 @@ fn live_capture_follows_the_head() {
 
     // The shelf by explicit request while the head is elsewhere: refused with a stale
     // frame, accepted with a fresh one.
-    let e = core.on_capture(Ok("live-shelf".into()), 10.0).unwrap_err();
+    let e = core
+        .on_capture(Ok("live-shelf".into()), 10.0)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("s old"), "{e}");
     // The answer says why the shelf is not scored.
     let a = ask(&mut core, "Put the book on the desk.", 10.0);
@@ -229,6 +232,7 @@ fn live_capture_follows_the_head() {
     assert!(
         core.on_capture(Ok("nowhere".into()), 10.0)
             .unwrap_err()
+            .to_string()
             .contains("no area")
     );
     core.on_joint_states(&joints(-0.8, 0.195, Some(0.3)), 10.0);
@@ -532,9 +536,12 @@ fn huge_strings_and_pose_less_captures_are_refused_with_a_reason() {
             .any(|kv| kv.key == "contexts_rejected" && kv.value == "1")
     );
 
-    let e = core.on_capture(Ok("fixed".into()), 1.4).unwrap_err();
+    let e = core
+        .on_capture(Ok("fixed".into()), 1.4)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("no capture pose"), "{e}");
-    let e = core.on_capture(Ok(huge), 1.4).unwrap_err();
+    let e = core.on_capture(Ok(huge), 1.4).unwrap_err().to_string();
     assert!(e.contains("no area") && e.len() < 600, "{} bytes", e.len());
     let a = ask(&mut core, "Put the cup on the table.", 1.5);
     assert!(

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::depth::{DepthImage, Metres};
+use crate::error::{CaptureError, InstructionError, ModelError};
 use crate::geometry::{Intrinsics, hsr};
 use crate::model::extractor::Meta;
 use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, MAX_SENTENCE_BYTES, Predictor};
@@ -85,7 +86,7 @@ pub struct Area {
     pub spec: AreaSpec,
     pub observation: Option<Observation>,
     /// Why the last capture attempt failed (cleared by a good one).
-    pub last_error: Option<String>,
+    pub last_error: Option<CaptureError>,
 }
 
 #[derive(Debug, Clone)]
@@ -581,30 +582,33 @@ impl Core {
 
     /// An explicit capture request naming an area: the current frame becomes its
     /// observation.
-    pub fn on_capture(&mut self, text: Result<String, String>, now: f64) -> Result<(), String> {
+    pub fn on_capture(
+        &mut self,
+        text: Result<String, String>,
+        now: f64,
+    ) -> Result<(), CaptureError> {
         let r = match text {
-            Err(e) => Err(format!(
-                "capture message could not be decoded: {}",
-                clip(&e, ECHO_BYTES)
-            )),
+            Err(e) => Err(CaptureError::Undecodable(clip(&e, ECHO_BYTES))),
             Ok(id) => {
                 let id = id.trim();
                 match self.areas.iter().position(|a| a.spec.id == id) {
-                    None => Err(format!(
-                        "capture: no area {:?} (known: {})",
-                        clip(id, ECHO_BYTES),
-                        self.areas
+                    None => Err(CaptureError::UnknownArea {
+                        id: clip(id, ECHO_BYTES),
+                        known: self
+                            .areas
                             .iter()
                             .map(|a| a.spec.id.as_str())
                             .collect::<Vec<_>>()
-                            .join(", ")
-                    )),
+                            .join(", "),
+                    }),
                     // Without a capture pose nothing says the head looks at the area:
                     // its pre-collected observation stays.
-                    Some(i) if self.areas[i].spec.capture.is_none() => Err(format!(
-                        "capture: area {id:?} has no capture pose in {}; its observation is the pre-collected one (add capture = {{ head_pan = .., head_tilt = .. }} to capture it live)",
-                        self.areas_file.display()
-                    )),
+                    Some(i) if self.areas[i].spec.capture.is_none() => {
+                        Err(CaptureError::NoCapturePose {
+                            id: id.to_string(),
+                            areas_file: self.areas_file.clone(),
+                        })
+                    }
                     Some(i) => {
                         let r = self.capture(i, now);
                         if let Err(e) = &r {
@@ -617,8 +621,8 @@ impl Core {
         };
         if let Err(e) = &r {
             self.stats.captures_rejected += 1;
-            self.stats.capture_last_error = Some(e.clone());
-            self.log_throttled("capture request", now, e.clone());
+            self.stats.capture_last_error = Some(e.to_string());
+            self.log_throttled("capture request", now, e.to_string());
         }
         r
     }
@@ -650,7 +654,7 @@ impl Core {
                 && let Err(e) = self.capture(i, now)
             {
                 let msg = format!("live capture of {}: {e}", self.areas[i].spec.id);
-                self.areas[i].last_error = Some(e);
+                self.areas[i].last_error = Some(e.clone());
                 self.stats.capture_last_error = Some(msg.clone());
                 self.log_throttled(&format!("capture {i}"), now, msg);
             }
@@ -658,7 +662,7 @@ impl Core {
     }
 
     /// Camera height now: the topic while fresh, else the HSR kinematics.
-    fn camera_height_now(&self, head: &Head, now: f64) -> Result<(f64, u8), String> {
+    fn camera_height_now(&self, head: &Head, now: f64) -> Result<(f64, u8), CaptureError> {
         if let Some((h, at)) = self.camera_height
             && now - at <= self.settings.max_camera_height_age_s
             && now >= at
@@ -670,39 +674,36 @@ impl Core {
                 let h = hsr::camera_height(lift, head.tilt);
                 // Derived values are checked like measured ones.
                 if !(h.is_finite() && (0.0..=MAX_CAMERA_HEIGHT_M).contains(&h)) {
-                    return Err(format!(
-                        "camera height {h} m from the kinematics (arm lift {lift} m, tilt {} rad) is outside [0, {MAX_CAMERA_HEIGHT_M}] m",
-                        head.tilt
-                    ));
+                    return Err(CaptureError::DerivedCameraHeight {
+                        height_m: h,
+                        lift_m: lift,
+                        tilt_rad: head.tilt,
+                        max_m: MAX_CAMERA_HEIGHT_M,
+                    });
                 }
                 Ok((h, Tal::SOURCE_DERIVED))
             }
-            None => Err(
-                "no camera height: no fresh camera height message, and arm_lift_joint is not in /joint_states"
-                    .into(),
-            ),
+            None => Err(CaptureError::NoCameraHeight),
         }
     }
 
-    fn capture(&mut self, i: usize, now: f64) -> Result<(), String> {
-        let frame = self.frame.as_ref().ok_or("no depth frame received yet")?;
+    fn capture(&mut self, i: usize, now: f64) -> Result<(), CaptureError> {
+        let frame = self.frame.as_ref().ok_or(CaptureError::NoFrame)?;
         let age = now - frame.received;
         // A negative age (the clock switched to sim time, or went back) is stale too.
         if !(0.0..=self.settings.max_frame_age_s).contains(&age) {
-            return Err(format!(
-                "the last depth frame is {age:.2} s old (max_frame_age_s {})",
-                self.settings.max_frame_age_s
-            ));
+            return Err(CaptureError::StaleFrame {
+                age_s: age,
+                max_s: self.settings.max_frame_age_s,
+            });
         }
-        let head = self
-            .head
-            .ok_or("no joint states with the head joints received yet")?;
+        let head = self.head.ok_or(CaptureError::NoHead)?;
         let jage = now - head.received;
         if !(0.0..=self.settings.max_joint_age_s).contains(&jage) {
-            return Err(format!(
-                "the last joint states are {jage:.2} s old (max_joint_age_s {})",
-                self.settings.max_joint_age_s
-            ));
+            return Err(CaptureError::StaleJoints {
+                age_s: jage,
+                max_s: self.settings.max_joint_age_s,
+            });
         }
         let (camera_height, ch_source) = self.camera_height_now(&head, now)?;
         let spec = &self.areas[i].spec;
@@ -711,7 +712,7 @@ impl Core {
             TargetHeight::Estimate => {
                 let fit =
                     estimate_support(&frame.metres, &self.intrinsics, camera_height, head.tilt)
-                        .map_err(|e| format!("target height estimate: {e}"))?;
+                        .map_err(CaptureError::TargetHeight)?;
                 (fit.height_m, Tal::SOURCE_ESTIMATED)
             }
         };
@@ -723,7 +724,7 @@ impl Core {
         let feature = self
             .predictor
             .area_feature(&frame.metres, meta, self.areas[i].spec.map().as_ref())
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| CaptureError::Extractor(e.to_string()))?;
         let first = self.areas[i].observation.as_ref().is_none_or(|o| !o.live);
         let obs = Observation {
             feature,
@@ -809,18 +810,16 @@ impl Core {
             ..Answer::default()
         };
         let result = text
-            .map_err(|e| format!("instruction could not be decoded: {}", clip(&e, ECHO_BYTES)))
+            .map_err(|e| InstructionError::Undecodable(clip(&e, ECHO_BYTES)))
             .and_then(|t| match refuse {
-                Some(why) => Err(why.to_string()),
+                Some(why) => Err(InstructionError::Refused(why.to_string())),
                 None => self.score(&t, &context, &mut ans),
             });
-        match result {
-            Ok(()) => {}
-            Err(e) => {
-                ans.status = Answer::STATUS_ERROR;
-                ans.message = e;
-                ans.areas.clear();
-            }
+        // The one place an error becomes the answer's status and message.
+        if let Err(e) = result {
+            ans.status = Answer::STATUS_ERROR;
+            ans.message = e.to_string();
+            ans.areas.clear();
         }
         if ans.status == Answer::STATUS_ERROR {
             self.stats.instruction_errors += 1;
@@ -855,12 +854,16 @@ impl Core {
         ans
     }
 
-    fn score(&self, instruction: &str, context: &str, ans: &mut Answer) -> Result<(), String> {
+    fn score(
+        &self,
+        instruction: &str,
+        context: &str,
+        ans: &mut Answer,
+    ) -> Result<(), InstructionError> {
         if self.areas.is_empty() {
-            return Err(format!(
-                "no candidate areas: the areas file {} names none",
-                self.areas_file.display()
-            ));
+            return Err(InstructionError::NoAreas {
+                areas_file: self.areas_file.clone(),
+            });
         }
         let scored: Vec<usize> = (0..self.areas.len())
             .filter(|&i| self.areas[i].observation.is_some())
@@ -868,12 +871,10 @@ impl Core {
         for a in &self.areas {
             if a.observation.is_none() {
                 let (reason, message) = match &a.last_error {
-                    // Capture's missing-input errors all start "no ": the area was not
-                    // seen; the others refused what was seen (stale, no plane, ...).
-                    Some(e) if e.starts_with("no ") => {
-                        (UnscoredArea::REASON_NO_OBSERVATION, e.clone())
+                    Some(e) if e.is_missing_input() => {
+                        (UnscoredArea::REASON_NO_OBSERVATION, e.to_string())
                     }
-                    Some(e) => (UnscoredArea::REASON_BAD_OBSERVATION, e.clone()),
+                    Some(e) => (UnscoredArea::REASON_BAD_OBSERVATION, e.to_string()),
                     None => (
                         UnscoredArea::REASON_NO_OBSERVATION,
                         "not captured yet: the head has not looked at it".to_string(),
@@ -896,16 +897,18 @@ impl Core {
         let s = self
             .predictor
             .score(instruction, context, &feats)
-            .map_err(|e| e.to_string().trim_start_matches("bad input: ").to_string())?;
+            .map_err(|e| match e {
+                ModelError::BadInput(why) => InstructionError::BadSentence(why),
+                other => InstructionError::Model(other.to_string()),
+            })?;
         let mut unknown: Vec<String> = s.instruction.unknown.clone();
         unknown.extend(s.context.unknown.iter().cloned());
         unknown.dedup();
         ans.unknown_words = unknown;
         if scored.is_empty() {
-            return Err(format!(
-                "no area has an observation yet ({} configured, all live and not captured)",
-                self.areas.len()
-            ));
+            return Err(InstructionError::NoObservation {
+                configured: self.areas.len(),
+            });
         }
         for (&i, p) in scored.iter().zip(&s.probs) {
             let a = &self.areas[i];
@@ -1047,7 +1050,7 @@ impl Core {
                 DiagnosticStatus::OK,
                 format!("{h:.3} m ({})", source_name(*src)),
             ),
-            Some(Err(e)) => (DiagnosticStatus::WARN, e.clone()),
+            Some(Err(e)) => (DiagnosticStatus::WARN, e.to_string()),
             None => (
                 DiagnosticStatus::WARN,
                 "unknown: no joint states yet".into(),
