@@ -7,7 +7,6 @@ pub mod dataset;
 pub mod eval;
 pub mod geometric;
 pub mod instruct;
-pub mod node;
 pub mod predict;
 pub mod probe;
 pub mod pvdm;
@@ -26,7 +25,9 @@ pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
         Command::Probe(a) => probe::run(a),
         Command::Geometric(a) => geometric::run(a),
         Command::Calibrate(a) => calibrate::run(a),
-        Command::Node(a) => node::run(a, ros_args),
+        // The node's ROS adapter is in the library (src/ros/node.rs): NodeArgs has no
+        // options of its own, everything comes after --ros-args.
+        Command::Node(_) => mmcgan::ros::node::run(ros_args),
         Command::Instruct(a) => instruct::run(a, ros_args),
         Command::Bag(c) => bag::run(c),
         Command::Replay(a) => replay::run(a, ros_args),

@@ -12,11 +12,10 @@ use mmcgan::bag::{BagReader, BagWriter, cdr};
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Level, Settings};
-use mmcgan::node::dispatch::{self, Event, Topics};
+use mmcgan::node::dispatch::{self, DEFAULT_NODE_NAME, Event, Topics};
 use mmcgan::ros::args::RosArgs;
 use mmcgan::ros::msgs::TargetAreaLikelihoodArray;
 
-use super::node::DEFAULT_NODE_NAME;
 use crate::cli::ReplayArgs;
 
 pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {

@@ -13,6 +13,9 @@ use crate::model::predictor::MAX_SENTENCE_BYTES;
 use crate::ros::args::{RosArgs, RosArgsError};
 use crate::ros::msgs::{Float64, Image, JointState, TargetAreaLikelihoodArray as Answer};
 
+/// The node's name unless remapped (`-r __node:=NAME`).
+pub const DEFAULT_NODE_NAME: &str = "target_area_node";
+
 /// What the node reads, by role.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Input {

@@ -1,4 +1,7 @@
-//! `mmcgan node`: the ROS 2 node on the HSR. Subscriptions feed one thread that owns
+//! The ROS 2 node on the HSR (`mmcgan node`): its whole ROS adapter. Parameters
+//! (declared, checked, set at run time), logging to the terminal and /rosout, the
+//! subscriptions into the bounded [`Inbox`], and the loop that hands each input to the
+//! DDS-free core through [`dispatch`], the same path `mmcgan replay` takes. Subscriptions feed one thread that owns
 //! the [`Core`] (so inputs are handled in arrival order and every instruction gets
 //! exactly one answer); it publishes answers, diagnostics and logs.
 
@@ -12,21 +15,19 @@ use futures::StreamExt;
 use ros2_client::ros2::LogLevel;
 use ros2_client::{Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, RosoutRaw};
 
-use mmcgan::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
-use mmcgan::node::config::AreasFile;
-use mmcgan::node::core::{Core, ECHO_BYTES, Level, Settings, clip};
-use mmcgan::node::dispatch::{self, Event, Input, Topics};
-use mmcgan::node::inbox::{Inbox, InboxLimits};
-use mmcgan::ros::args::{ParamValue, RosArgs};
-use mmcgan::ros::dds;
-use mmcgan::ros::msgs::{
+use crate::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
+use crate::node::config::AreasFile;
+use crate::node::core::{Core, ECHO_BYTES, Level, Settings, clip};
+use crate::node::dispatch::{self, Event, Input, Topics};
+use crate::node::inbox::{Inbox, InboxLimits};
+use crate::ros::args::{ParamValue, RosArgs};
+use crate::ros::dds;
+use crate::ros::msgs::{
     Clock, DiagnosticArray, Float64, Image, JointState, MarkerArray, TargetAreaLikelihoodArray,
     secs_of, time_from_secs,
 };
 
-use crate::cli::NodeArgs;
-
-pub const DEFAULT_NODE_NAME: &str = "target_area_node";
+pub use crate::node::dispatch::DEFAULT_NODE_NAME;
 /// On Ctrl-C the queued inputs are handled for at most this long.
 const SHUTDOWN_DRAIN: Duration = Duration::from_secs(3);
 
@@ -265,7 +266,9 @@ fn parse_level(s: &str) -> anyhow::Result<Level> {
     })
 }
 
-pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
+/// Runs the node with the ROS arguments that followed `--ros-args`, until Ctrl-C or
+/// SIGTERM.
+pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     let ros = RosArgs::parse(ros_args)?;
     let (node_name, namespace) = ros.node_identity(DEFAULT_NODE_NAME, "/")?;
     // Parameters: declared defaults, then files and -p in order; each checked.
@@ -539,7 +542,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
     for line in [
         format!(
             "node {} on DDS domain {}{}",
-            mmcgan::ros::args::fully_qualified(&node_name, &namespace),
+            crate::ros::args::fully_qualified(&node_name, &namespace),
             dds::domain_id().unwrap_or(0),
             if use_sim_time {
                 ", use_sim_time: following /clock"
@@ -684,7 +687,7 @@ pub fn run(_a: NodeArgs, ros_args: &[String]) -> anyhow::Result<()> {
             };
             if let Some(ans) = ans {
                 if let (Some(p), Some(m)) =
-                    (&markers, mmcgan::node::markers::markers(&ans, &core.areas))
+                    (&markers, crate::node::markers::markers(&ans, &core.areas))
                     && let Err(e) = p.publish(m)
                 {
                     logger.log(
