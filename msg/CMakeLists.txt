@@ -10,6 +10,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TargetAreaLikelihood.msg"
   "msg/UnscoredArea.msg"
   "msg/TargetAreaLikelihoodArray.msg"
+  "srv/RankAreas.srv"
   DEPENDENCIES builtin_interfaces std_msgs
 )
 

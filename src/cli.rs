@@ -195,9 +195,13 @@ pub struct NodeArgs {}
 pub struct InstructArgs {
     /// The instruction, e.g. "Put away the milk".
     pub instruction: String,
-    /// Context sentence, published on the context topic first.
+    /// Context sentence for this instruction only (the node's own context is kept).
     #[arg(long)]
     pub context: Option<String>,
+    /// The node to ask: its `rank_areas` service is NODE/rank_areas, resolved in this
+    /// command's namespace (`--ros-args -r __ns:=/robot2`).
+    #[arg(long, default_value = "target_area_node")]
+    pub node: String,
     /// Seconds to wait for the node and its answer.
     #[arg(long, default_value_t = 10.0)]
     pub timeout: f64,

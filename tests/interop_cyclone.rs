@@ -88,6 +88,20 @@ fn cyclone_dds_peer_gets_the_ranked_answer() {
     let want = core.on_instruction(Ok(TEXT.into()), 0.0, Instant::now());
     assert_eq!(got["status"], 0);
     assert_eq!(got["sequence"], 1);
+    same_ranking(&got, &want);
+    // The rank_areas service, called as a ROS 2 client calls it (rq/.../rr/ topics),
+    // with a context of the request's own.
+    let svc = &got["service"];
+    let ctx = "The robot is holding the cup.";
+    let want = core.on_request(Ok(TEXT.into()), Some(ctx.into()), 0.0, Instant::now());
+    assert_eq!(svc["status"], 0, "{svc}");
+    assert_eq!(svc["sequence"], 2);
+    assert_eq!(svc["instruction"], TEXT);
+    assert_eq!(svc["context"], ctx);
+    same_ranking(svc, &want);
+}
+
+fn same_ranking(got: &serde_json::Value, want: &mmcgan::ros::msgs::TargetAreaLikelihoodArray) {
     let areas = got["areas"].as_array().unwrap();
     assert_eq!(areas.len(), want.areas.len());
     for (g, w) in areas.iter().zip(&want.areas) {

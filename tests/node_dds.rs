@@ -678,6 +678,121 @@ fn two_nodes_in_two_namespaces_answer_only_their_own() {
     assert!(logs[1].contains("/robot2/instruction"), "{}", logs[1]);
 }
 
+/// The planner's service: two clients call at once, each gets the answer to its own
+/// instruction (with its own context, or the node's), and both answers are also
+/// published on the answer topic.
+#[test]
+fn rank_areas_serves_two_clients_at_once() {
+    use mmcgan::ros::msgs::{RankAreasRequest, RankAreasResponse};
+    use ros2_client::{ServiceMapping, ServiceTypeName};
+    if std::env::var_os(INNER).is_none() {
+        return in_netns("rank_areas_serves_two_clients_at_once");
+    }
+    let node = start_node(&["--ros-args", "-r", "__node:=placer"]);
+    let mut peer = Peer::new(17, "test_peer");
+    let answers = peer.subscription::<Answer>(
+        "/target_area_likelihood",
+        "mmcgan_msgs",
+        "TargetAreaLikelihoodArray",
+        COMMANDS,
+    );
+    let clients: Vec<_> = (0..2)
+        .map(|_| {
+            peer.node
+                .create_client::<RankAreasRequest, RankAreasResponse>(
+                    ServiceMapping::Enhanced,
+                    &Name::new("/placer", "rank_areas").unwrap(),
+                    &ServiceTypeName::new("mmcgan_msgs", "RankAreas"),
+                    COMMANDS,
+                    COMMANDS,
+                )
+                .unwrap()
+        })
+        .collect();
+    let requests = [
+        RankAreasRequest {
+            instruction: "Put the cup on the table.".into(),
+            context: "The robot is holding the cup.".into(),
+        },
+        RankAreasRequest {
+            instruction: "Put the book on the shelf.".into(),
+            context: String::new(),
+        },
+    ];
+    let node_ref = &peer.node;
+    let result = peer.rt.block_on(async {
+        tokio::time::timeout(Duration::from_secs(60), async {
+            for c in &clients {
+                c.wait_for_service(node_ref).await;
+            }
+            answers.wait_for_publisher(node_ref).await;
+            let mut published = std::pin::pin!(answers.async_stream());
+            let (a, b) = futures::join!(
+                clients[0].async_call_service(requests[0].clone()),
+                clients[1].async_call_service(requests[1].clone()),
+            );
+            let mut on_topic = Vec::new();
+            for _ in 0..2 {
+                on_topic.push(published.next().await.unwrap().unwrap().0);
+            }
+            (a.unwrap().answer, b.unwrap().answer, on_topic)
+        })
+        .await
+    });
+    // `mmcgan instruct` is a client of the same service.
+    let out = Command::new(env!("CARGO_BIN_EXE_mmcgan"))
+        .args([
+            "instruct",
+            "Put the cup on the desk.",
+            "--context",
+            "The robot is holding the cup.",
+            "--node",
+            "placer",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let (clean, log) = stop(node);
+    assert!(
+        out.status.success(),
+        "{}\n{log}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let c: Answer = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        (c.instruction.as_str(), c.context.as_str(), c.sequence),
+        (
+            "Put the cup on the desk.",
+            "The robot is holding the cup.",
+            3
+        )
+    );
+    let (a, b, on_topic) = result.unwrap_or_else(|_| panic!("timed out; node log:\n{log}"));
+    assert!(clean, "{log}");
+    assert!(log.contains("serving: /placer/rank_areas"), "{log}");
+    assert_eq!(a.instruction, requests[0].instruction);
+    assert_eq!(a.context, requests[0].context);
+    assert!(!a.context_defaulted);
+    assert_eq!(b.instruction, requests[1].instruction);
+    assert!(b.context_defaulted, "{}", b.context);
+    for x in [&a, &b] {
+        assert_eq!(x.status, Answer::STATUS_OK, "{}", x.message);
+        assert_eq!(x.areas.len(), 6);
+    }
+    let mut seqs = [a.sequence, b.sequence];
+    seqs.sort();
+    assert_eq!(seqs, [1, 2]);
+    // The same answers on the topic, in the node's order.
+    let mut topic_seqs: Vec<u64> = on_topic.iter().map(|x| x.sequence).collect();
+    topic_seqs.sort();
+    assert_eq!(topic_seqs, [1, 2]);
+    for x in &on_topic {
+        let same = if x.sequence == a.sequence { &a } else { &b };
+        assert_eq!(x.instruction, same.instruction);
+        assert_eq!(x.areas, same.areas);
+    }
+}
+
 #[test]
 fn bad_configuration_stops_start_up_naming_the_file() {
     // No DDS traffic: the node stops before it creates a participant.

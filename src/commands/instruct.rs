@@ -1,16 +1,16 @@
-//! `mmcgan instruct`: publish an instruction (and optionally a context) to a running
-//! node, wait for its answer on /target_area_likelihood and print the ranking.
+//! `mmcgan instruct`: ask a running node to rank its areas for one instruction, through
+//! its `rank_areas` service (the answer is its own, whoever else talks to the node),
+//! and print the ranking.
 
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, anyhow, bail};
-use futures::StreamExt;
-use ros2_client::{Name, NodeName, NodeOptions, Publisher};
+use ros2_client::{Name, NodeName, NodeOptions, ServiceMapping, ServiceTypeName};
 
 use mmcgan::node::core::source_name;
 use mmcgan::ros::args::RosArgs;
 use mmcgan::ros::dds;
-use mmcgan::ros::msgs::TargetAreaLikelihoodArray;
+use mmcgan::ros::msgs::{RankAreasRequest, RankAreasResponse, TargetAreaLikelihoodArray};
 
 use crate::cli::InstructArgs;
 
@@ -21,12 +21,7 @@ pub fn run(a: InstructArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let ros = RosArgs::parse(ros_args)?;
     let base = format!("mmcgan_instruct_{}", std::process::id());
     let (name, ns) = ros.node_identity(&base, "/")?;
-    let topic = |t: &str| ros.resolve_topic(t, &name, &ns);
-    let (t_instruction, t_context, t_answer) = (
-        topic("instruction")?,
-        topic("context")?,
-        topic(mmcgan::node::dispatch::ANSWER_TOPIC)?,
-    );
+    let service = ros.resolve_topic(&format!("{}/rank_areas", a.node), &name, &ns)?;
     let ctx = dds::context().map_err(|e| anyhow!(e))?;
     let mut node = ctx
         .new_node(
@@ -36,26 +31,15 @@ pub fn run(a: InstructArgs, ros_args: &[String]) -> anyhow::Result<()> {
                 .start_parameter_services(false),
         )
         .map_err(|e| anyhow!("cannot create a node: {e:?}"))?;
-    let mk = |node: &mut ros2_client::Node, t: &str, ty| {
-        node.create_topic(
-            &Name::parse(t).map_err(|e| anyhow!("{t}: {e:?}"))?,
-            ty,
-            &dds::COMMANDS,
+    let client = node
+        .create_client::<RankAreasRequest, RankAreasResponse>(
+            ServiceMapping::Enhanced,
+            &Name::parse(&service).map_err(|e| anyhow!("service {service}: {e:?}"))?,
+            &ServiceTypeName::new("mmcgan_msgs", "RankAreas"),
+            dds::COMMANDS,
+            dds::COMMANDS,
         )
-        .map_err(|e| anyhow!("{t}: {e:?}"))
-    };
-    let ti = mk(&mut node, &t_instruction, dds::string_type())?;
-    let tc = mk(&mut node, &t_context, dds::string_type())?;
-    let ta = mk(&mut node, &t_answer, dds::answer_type())?;
-    let pub_i: Publisher<String> = node
-        .create_publisher(&ti, None)
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let pub_c: Publisher<String> = node
-        .create_publisher(&tc, None)
-        .map_err(|e| anyhow!("{e:?}"))?;
-    let sub = node
-        .create_subscription::<TargetAreaLikelihoodArray>(&ta, Some(dds::COMMANDS))
-        .map_err(|e| anyhow!("{e:?}"))?;
+        .map_err(|e| anyhow!("calling {service}: {e:?}"))?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
@@ -63,43 +47,28 @@ pub fn run(a: InstructArgs, ros_args: &[String]) -> anyhow::Result<()> {
     rt.spawn(node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
     let deadline = Duration::from_secs_f64(a.timeout);
     let started = Instant::now();
+    let request = RankAreasRequest {
+        instruction: a.instruction.clone(),
+        context: a.context.clone().unwrap_or_default(),
+    };
     let answer = rt.block_on(async {
         tokio::time::timeout(deadline, async {
-            // The node must have matched us both ways, or the instruction is lost.
-            pub_i.wait_for_subscription(&node).await;
-            sub.wait_for_publisher(&node).await;
-            if let Some(c) = &a.context {
-                pub_c.wait_for_subscription(&node).await;
-                pub_c
-                    .async_publish(c.clone())
-                    .await
-                    .map_err(|e| anyhow!("publishing the context: {e:?}"))?;
-                // Context and instruction travel on two topics with no order between
-                // them; give the context a head start.
-                tokio::time::sleep(Duration::from_millis(300)).await;
-            }
-            pub_i
-                .async_publish(a.instruction.clone())
+            client.wait_for_service(&node).await;
+            client
+                .async_call_service(request)
                 .await
-                .map_err(|e| anyhow!("publishing the instruction: {e:?}"))?;
-            let mut s = std::pin::pin!(sub.async_stream());
-            while let Some(r) = s.next().await {
-                match r {
-                    Ok((ans, _)) if ans.instruction == a.instruction => return Ok(ans),
-                    Ok(_) => {}
-                    Err(e) => eprintln!("warning: an answer could not be decoded: {e:?}"),
-                }
-            }
-            Err(anyhow!("the answer stream ended"))
+                .map(|r| r.answer)
+                .map_err(|e| anyhow!("calling {service}: {e:?}"))
         })
         .await
     });
     let ans = match answer {
         Ok(r) => r?,
         Err(_) => bail!(
-            "no answer on {t_answer} within {:.1} s: is `mmcgan node` running on this DDS domain ({}), with {t_instruction} reaching it?",
+            "no answer from {service} within {:.1} s: is `mmcgan node` running on this DDS domain ({}) as {}?",
             a.timeout,
-            dds::domain_id().unwrap_or(0)
+            dds::domain_id().unwrap_or(0),
+            a.node
         ),
     };
     let waited = started.elapsed();

@@ -762,7 +762,20 @@ impl Core {
         now: f64,
         received: Instant,
     ) -> Answer {
-        self.answer(text, now, received, None)
+        self.answer(text, None, now, received, None)
+    }
+
+    /// An instruction with a context of its own (a service request): `context`, when
+    /// given and not blank, is used for this answer only; the node's context stays.
+    pub fn on_request(
+        &mut self,
+        text: Result<String, String>,
+        context: Option<String>,
+        now: f64,
+        received: Instant,
+    ) -> Answer {
+        let context = context.filter(|c| !c.trim().is_empty());
+        self.answer(text, context, now, received, None)
     }
 
     /// The error answer to an instruction that is not scored (`reason` says why):
@@ -774,21 +787,37 @@ impl Core {
         received: Instant,
         reason: &str,
     ) -> Answer {
-        self.answer(text, now, received, Some(reason))
+        self.answer(text, None, now, received, Some(reason))
     }
 
     fn answer(
         &mut self,
         text: Result<String, String>,
+        own_context: Option<String>,
         now: f64,
         received: Instant,
         refuse: Option<&str>,
     ) -> Answer {
         self.sequence += 1;
         self.stats.instructions += 1;
-        let (context, defaulted) = match &self.context {
-            Some(c) => (c.clone(), false),
-            None => (self.settings.default_context.clone(), true),
+        // A request's own context longer than the models take is refused like an
+        // instruction that long; its echo is clipped.
+        let own_too_long = own_context
+            .as_ref()
+            .filter(|c| c.len() > MAX_SENTENCE_BYTES)
+            .map(|c| c.len());
+        let (context, defaulted) = match (own_context, &self.context) {
+            (Some(c), _) if own_too_long.is_some() => (clip(&c, ECHO_BYTES), false),
+            (Some(c), _) => (c, false),
+            (None, Some(c)) => (c.clone(), false),
+            (None, None) => (self.settings.default_context.clone(), true),
+        };
+        let refuse = match (refuse, own_too_long) {
+            (Some(r), _) => Some(r.to_string()),
+            (None, Some(n)) => Some(format!(
+                "context is {n} bytes, more than {MAX_SENTENCE_BYTES}"
+            )),
+            (None, None) => None,
         };
         let mut ans = Answer {
             header: Header {
@@ -812,7 +841,7 @@ impl Core {
         let result = text
             .map_err(|e| InstructionError::Undecodable(clip(&e, ECHO_BYTES)))
             .and_then(|t| match refuse {
-                Some(why) => Err(InstructionError::Refused(why.to_string())),
+                Some(why) => Err(InstructionError::Refused(why)),
                 None => self.score(&t, &context, &mut ans),
             });
         // The one place an error becomes the answer's status and message.

@@ -68,6 +68,8 @@ pub const MARKERS_TOPIC: &str = "target_area_markers";
 /// Absolute by ROS convention: one aggregator and one clock per system.
 pub const DIAGNOSTICS_TOPIC: &str = "/diagnostics";
 pub const CLOCK_TOPIC: &str = "/clock";
+/// The planner's request/response entry (mmcgan_msgs/srv/RankAreas), under the node.
+pub const RANK_AREAS_SERVICE: &str = "~/rank_areas";
 
 /// Every topic name of the node, resolved.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -77,6 +79,7 @@ pub struct Topics {
     pub markers: String,
     pub diagnostics: String,
     pub clock: String,
+    pub rank_areas: String,
 }
 
 impl Topics {
@@ -92,6 +95,7 @@ impl Topics {
             markers: r(MARKERS_TOPIC)?,
             diagnostics: r(DIAGNOSTICS_TOPIC)?,
             clock: r(CLOCK_TOPIC)?,
+            rank_areas: r(RANK_AREAS_SERVICE)?,
         })
     }
 
@@ -130,10 +134,18 @@ pub enum Event {
     Context(Result<String, String>),
     Capture(Result<String, String>),
     Instruction(Result<String, String>, Instant),
-    /// An instruction over [`MAX_SENTENCE_BYTES`]: its first bytes and its length.
-    LongInstruction {
-        head: String,
-        bytes: usize,
+    /// An instruction with its own context (a `rank_areas` service request; an empty
+    /// context means the node's). Made by [`Event::request`], so both fit the models.
+    Request {
+        instruction: String,
+        context: String,
+        received: Instant,
+    },
+    /// An instruction refused where it entered (too long, or its request's context
+    /// is): its clipped echo and the reason, so the queue holds a few hundred bytes.
+    Refused {
+        instruction: String,
+        reason: String,
         received: Instant,
     },
 }
@@ -163,12 +175,41 @@ impl Event {
 
     pub fn instruction(text: Result<String, String>, received: Instant) -> Self {
         match text {
-            Ok(s) if s.len() > MAX_SENTENCE_BYTES => Event::LongInstruction {
-                head: clip(&s, ECHO_BYTES),
-                bytes: s.len(),
-                received,
-            },
+            Ok(s) if s.len() > MAX_SENTENCE_BYTES => Event::too_long(&s, "instruction", received),
             r => Event::Instruction(r.map_err(|e| clip(&e, ECHO_BYTES)), received),
+        }
+    }
+
+    /// A service request: the instruction with its own context.
+    pub fn request(instruction: String, context: String, received: Instant) -> Self {
+        if instruction.len() > MAX_SENTENCE_BYTES {
+            Event::too_long(&instruction, "instruction", received)
+        } else if context.len() > MAX_SENTENCE_BYTES {
+            Event::Refused {
+                reason: format!(
+                    "context is {} bytes, more than {MAX_SENTENCE_BYTES}",
+                    context.len()
+                ),
+                instruction,
+                received,
+            }
+        } else {
+            Event::Request {
+                instruction,
+                context,
+                received,
+            }
+        }
+    }
+
+    fn too_long(text: &str, what: &str, received: Instant) -> Self {
+        Event::Refused {
+            instruction: clip(text, ECHO_BYTES),
+            reason: format!(
+                "{what} is {} bytes, more than {MAX_SENTENCE_BYTES}",
+                text.len()
+            ),
+            received,
         }
     }
 
@@ -246,16 +287,23 @@ pub fn apply(core: &mut Core, event: Event, now: f64, stopping: bool) -> Option<
             Some(core.refuse_instruction(text, now, received, SHUTTING_DOWN))
         }
         Event::Instruction(text, received) => Some(core.on_instruction(text, now, received)),
-        Event::LongInstruction {
-            head,
-            bytes,
+        Event::Request {
+            instruction,
             received,
-        } => Some(core.refuse_instruction(
-            Ok(head),
-            now,
+            ..
+        } if stopping => {
+            Some(core.refuse_instruction(Ok(instruction), now, received, SHUTTING_DOWN))
+        }
+        Event::Request {
+            instruction,
+            context,
             received,
-            &format!("instruction is {bytes} bytes, more than {MAX_SENTENCE_BYTES}"),
-        )),
+        } => Some(core.on_request(Ok(instruction), Some(context), now, received)),
+        Event::Refused {
+            instruction,
+            reason,
+            received,
+        } => Some(core.refuse_instruction(Ok(instruction), now, received, &reason)),
     }
 }
 
@@ -280,6 +328,7 @@ mod tests {
         assert_eq!(t.name(Input::Capture), "/target_area_node/capture");
         assert_eq!(t.answer, "/target_area_likelihood");
         assert_eq!(t.markers, "/target_area_markers");
+        assert_eq!(t.rank_areas, "/target_area_node/rank_areas");
         assert_eq!(t.input_of("/instruction"), Some(Input::Instruction));
         assert_eq!(t.input_of("/target_area_likelihood"), None);
     }
@@ -305,6 +354,7 @@ mod tests {
         assert_eq!(t.markers, "/robot2/target_area_markers");
         assert_eq!(t.diagnostics, "/diagnostics");
         assert_eq!(t.clock, "/clock");
+        assert_eq!(t.rank_areas, "/robot2/placer/rank_areas");
         assert_eq!(t.input_of("/robot2/placer/capture"), Some(Input::Capture));
         assert_eq!(t.input_of("/target_area_node/capture"), None);
     }
@@ -319,9 +369,16 @@ mod tests {
             &cdr::encode(&huge).unwrap(),
             now,
         ) {
-            Event::LongInstruction { head, bytes, .. } => {
-                assert_eq!(bytes, huge.len());
-                assert!(head.len() < 300);
+            Event::Refused {
+                instruction,
+                reason,
+                ..
+            } => {
+                assert!(
+                    reason.contains(&format!("{} bytes", huge.len())),
+                    "{reason}"
+                );
+                assert!(instruction.len() < 300);
             }
             e => panic!("{e:?}"),
         }

@@ -165,6 +165,24 @@ impl TargetAreaLikelihoodArray {
 
 impl ros2_client::Message for TargetAreaLikelihoodArray {}
 
+/// mmcgan_msgs/srv/RankAreas request (`msg/srv/RankAreas.srv`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RankAreasRequest {
+    pub instruction: String,
+    /// For this request only; empty: the node's current context.
+    pub context: String,
+}
+
+impl ros2_client::Message for RankAreasRequest {}
+
+/// mmcgan_msgs/srv/RankAreas response.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RankAreasResponse {
+    pub answer: TargetAreaLikelihoodArray,
+}
+
+impl ros2_client::Message for RankAreasResponse {}
+
 /// A `builtin_interfaces/Time` from seconds (negative or non-finite: zero).
 pub fn time_from_secs(t: f64) -> Time {
     if !t.is_finite() || t <= 0.0 {

@@ -13,7 +13,11 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, anyhow, bail};
 use futures::StreamExt;
 use ros2_client::ros2::LogLevel;
-use ros2_client::{Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, RosoutRaw};
+use ros2_client::service::RmwRequestId;
+use ros2_client::{
+    Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, RosoutRaw, ServiceMapping,
+    ServiceTypeName,
+};
 
 use crate::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
 use crate::node::config::AreasFile;
@@ -23,8 +27,8 @@ use crate::node::inbox::{Inbox, InboxLimits};
 use crate::ros::args::{ParamValue, RosArgs};
 use crate::ros::dds;
 use crate::ros::msgs::{
-    Clock, DiagnosticArray, Float64, Image, JointState, MarkerArray, TargetAreaLikelihoodArray,
-    secs_of, time_from_secs,
+    Clock, DiagnosticArray, Float64, Image, JointState, MarkerArray, RankAreasRequest,
+    RankAreasResponse, TargetAreaLikelihoodArray, secs_of, time_from_secs,
 };
 
 pub use crate::node::dispatch::DEFAULT_NODE_NAME;
@@ -193,6 +197,8 @@ fn apply_setting(s: &mut Settings, name: &str, v: &ParameterValue) {
 /// parameter sets, which the node itself handles.
 enum Command {
     Core(Event),
+    /// A `rank_areas` request: its answer goes back to the caller too.
+    Rank(RmwRequestId, Event),
     Param(String, ParameterValue),
 }
 
@@ -471,6 +477,47 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             }
         );
     }
+    // The planner's service: requests go through the command lane like instructions
+    // (in order, never dropped); the loop hands each answer back through `replies`
+    // to this task, which owns the server.
+    let (replies, mut reply_rx) =
+        tokio::sync::mpsc::unbounded_channel::<(RmwRequestId, RankAreasResponse)>();
+    let t_rank = topics.rank_areas.clone();
+    {
+        let name = Name::parse(&t_rank).map_err(|e| anyhow!("service {t_rank}: {e:?}"))?;
+        let server = node
+            .create_server::<RankAreasRequest, RankAreasResponse>(
+                ServiceMapping::Enhanced,
+                &name,
+                &ServiceTypeName::new("mmcgan_msgs", "RankAreas"),
+                dds::COMMANDS,
+                dds::COMMANDS,
+            )
+            .map_err(|e| anyhow!("serving {t_rank}: {e:?}"))?;
+        let q = inbox.clone();
+        let n = t_rank.clone();
+        rt.spawn(async move {
+            loop {
+                tokio::select! {
+                    r = server.async_receive_request() => match r {
+                        Ok((id, req)) => {
+                            let e = Event::request(req.instruction, req.context, Instant::now());
+                            push_command(&q, Command::Rank(id, e)).await;
+                        }
+                        // No request id, so no reply is possible: counted.
+                        Err(e) => q.note_undecodable(&n, clip(&format!("{e:?}"), ECHO_BYTES)),
+                    },
+                    reply = reply_rx.recv() => match reply {
+                        // A client that has gone is not an error of the node's.
+                        Some((id, resp)) => {
+                            let _ = server.send_response(id, resp);
+                        }
+                        None => break,
+                    },
+                }
+            }
+        });
+    }
     let answer_topic = make(&mut node, &t_answer, dds::answer_type(), &dds::COMMANDS)?;
     let answers: Publisher<TargetAreaLikelihoodArray> = node
         .create_publisher(&answer_topic, None)
@@ -571,6 +618,9 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
                 String::new()
             }
         ),
+        format!(
+            "serving: {t_rank} (mmcgan_msgs/srv/RankAreas: instruction and optional context in, the answer out)"
+        ),
     ] {
         logger.log(Level::Info, start, &line);
     }
@@ -654,6 +704,13 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             }
             let ans = match c {
                 Command::Core(e) => dispatch::apply(&mut core, e, t, late),
+                Command::Rank(id, e) => {
+                    let ans = dispatch::apply(&mut core, e, t, late);
+                    if let Some(a) = &ans {
+                        let _ = replies.send((id, RankAreasResponse { answer: a.clone() }));
+                    }
+                    ans
+                }
                 // ros2-client calls the set action for the declared values too; only
                 // changes are news.
                 Command::Param(name, v)

@@ -4,8 +4,11 @@
 Publishes an instruction as std_msgs/String on /instruction and decodes the node's
 answer on /target_area_likelihood with Python types built at run time from the .msg
 files in msg/ (so a field that differs between msg/ and the Rust structs breaks the
-decoding here). Run inside the private network namespace the Rust test makes, with
-the node already started. Exit 0 and one JSON line on success.
+decoding here). Then calls the node's rank_areas service as a ROS 2 client does on the
+wire: a RankAreas_Request_ (built from msg/srv/RankAreas.srv) on the topic
+rq/target_area_node/rank_areasRequest, the RankAreas_Response_ read from
+rr/target_area_node/rank_areasReply. Run inside the private network namespace the
+Rust test makes, with the node already started. Exit 0 and one JSON line on success.
 """
 
 import json
@@ -56,14 +59,18 @@ class String_(IdlStruct, typename="std_msgs::msg::dds_::String_"):
 KNOWN = {"builtin_interfaces/Time": Time_, "std_msgs/Header": Header_}
 
 
-def msg_type(name, known):
-    """An IdlStruct for msg/msg/<name>.msg, fields in file order: Python source is
-    generated from the file and executed, as rosidl would generate it."""
+def msg_type(name, known, text=None, typename=None):
+    """An IdlStruct for msg/msg/<name>.msg (or the definition `text`), fields in file
+    order: Python source is generated from the file and executed, as rosidl would
+    generate it."""
+    typename = typename or f"mmcgan_msgs::msg::dds_::{name}_"
     lines = [
         "@dataclass",
-        f"class {name}_(IdlStruct, typename=\"mmcgan_msgs::msg::dds_::{name}_\"):",
+        f"class {name}_(IdlStruct, typename=\"{typename}\"):",
     ]
-    for line in (ROOT / "msg" / "msg" / f"{name}.msg").read_text().splitlines():
+    if text is None:
+        text = (ROOT / "msg" / "msg" / f"{name}.msg").read_text()
+    for line in text.splitlines():
         line = line.split("#", 1)[0].strip()
         if not line or "=" in line:
             continue
@@ -108,25 +115,59 @@ def main():
         print("no match with the node within 30 s", file=sys.stderr)
         return 2
     writer.write(String_(data=text))
-    while time.monotonic() < deadline:
+    answer = None
+    while answer is None and time.monotonic() < deadline:
         for s in reader.take(N=10):
             if getattr(s, "instruction", None) == text:
-                print(json.dumps({
-                    "sequence": s.sequence,
-                    "status": s.status,
-                    "message": s.message,
-                    "context": s.context,
-                    "areas": [
-                        {"id": a.area_id, "rank": a.rank, "p": list(a.probabilities),
-                         "binarised": a.binarised_score, "class": a.predicted_class}
-                        for a in s.areas
-                    ],
-                    "unscored": [u.area_id for u in s.unscored],
-                }))
+                answer = summary(s)
+        time.sleep(0.02)
+    if answer is None:
+        print("no answer within 30 s", file=sys.stderr)
+        return 3
+
+    # The service, as ROS 2 names and types it on DDS.
+    known["mmcgan_msgs/TargetAreaLikelihoodArray"] = Answer
+    request_text, response_text = (ROOT / "msg" / "srv" / "RankAreas.srv").read_text().split("---")
+    Request = msg_type("RankAreas_Request", known, request_text,
+                       "mmcgan_msgs::srv::dds_::RankAreas_Request_")
+    Response = msg_type("RankAreas_Response", known, response_text,
+                        "mmcgan_msgs::srv::dds_::RankAreas_Response_")
+    replies = DataReader(dp, Topic(dp, "rr/target_area_node/rank_areasReply", Response), qos=qos)
+    requests = DataWriter(dp, Topic(dp, "rq/target_area_node/rank_areasRequest", Request), qos=qos)
+    while time.monotonic() < deadline:
+        if requests.get_matched_subscriptions() and replies.get_matched_publications():
+            break
+        time.sleep(0.05)
+    else:
+        print("the rank_areas service did not match within 30 s", file=sys.stderr)
+        return 4
+    context = "The robot is holding the cup."
+    requests.write(Request(instruction=text, context=context))
+    while time.monotonic() < deadline:
+        for r in replies.take(N=10):
+            if getattr(r, "answer", None) is not None and r.answer.instruction == text:
+                answer["service"] = summary(r.answer)
+                print(json.dumps(answer))
                 return 0
         time.sleep(0.02)
-    print("no answer within 30 s", file=sys.stderr)
-    return 3
+    print("no reply from rank_areas within 30 s", file=sys.stderr)
+    return 5
+
+
+def summary(s):
+    return {
+        "sequence": s.sequence,
+        "status": s.status,
+        "message": s.message,
+        "instruction": s.instruction,
+        "context": s.context,
+        "areas": [
+            {"id": a.area_id, "rank": a.rank, "p": list(a.probabilities),
+             "binarised": a.binarised_score, "class": a.predicted_class}
+            for a in s.areas
+        ],
+        "unscored": [u.area_id for u in s.unscored],
+    }
 
 
 if __name__ == "__main__":
