@@ -2,7 +2,7 @@
 //! answers, ranking, live capture, metadata sources and bad input.
 
 mod common;
-use common::{depth_msg, root};
+use common::{areas, depth_msg, root};
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -145,21 +145,14 @@ fn every_bad_instruction_gets_one_error_answer() {
 }
 
 fn live_config(dir: &Path) -> PathBuf {
-    let obs = root().join("config/observations/table-1-near-left.png");
-    let p = dir.join("areas.toml");
-    std::fs::write(
-        &p,
-        format!(
-            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
-             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = \"estimate\"\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             capture = {{ head_pan = 0.5, head_tilt = -0.515294 }}\n\
-             [[area]]\nid = \"live-shelf\"\nfurniture = \"shelf\"\ntarget_height = 1.45\nsize = [0.33, 0.9]\nclearance = 0.38\nreach = 0.17\n\
-             capture = {{ head_pan = -0.8, head_tilt = 0.195 }}\n"
-        ),
+    areas::write(
+        dir,
+        &[
+            areas::fixed_table(false),
+            areas::live_desk("\"estimate\""),
+            areas::live_shelf(),
+        ],
     )
-    .unwrap();
-    p
 }
 
 #[test]

@@ -6,7 +6,7 @@ mod common;
 // Not in `common`: benches/soak.rs, which tests/soak.rs includes, takes it by path too.
 #[path = "common/peer.rs"]
 mod peer;
-use common::{INNER, depth_msg, root};
+use common::{INNER, areas, depth_msg, root};
 use peer::Peer;
 
 use std::path::{Path, PathBuf};
@@ -36,20 +36,7 @@ const COMMANDS: QosProfile = QosProfile {
 };
 
 fn live_config(dir: &Path) -> PathBuf {
-    let obs = root().join("config/observations/table-1-near-left.png");
-    let p = dir.join("areas.toml");
-    std::fs::write(
-        &p,
-        format!(
-            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
-             pose = {{ x = 1.5, y = 0.0, z = 0.72 }}\n\
-             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             capture = {{ head_pan = 0.5, head_tilt = -0.515 }}\n"
-        ),
-    )
-    .unwrap();
-    p
+    areas::write(dir, &[areas::fixed_table(true), areas::live_desk("0.74")])
 }
 
 /// The node as a process; its log goes to a file, not a pipe, so that a test that

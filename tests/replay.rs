@@ -2,7 +2,7 @@
 //! in order with their statuses, deterministic across runs.
 
 mod common;
-use common::{depth_msg, root};
+use common::{areas, depth_msg, root};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -16,18 +16,7 @@ fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
 
 /// The scenario with every topic under the namespace `ns` ("" for the root).
 fn scenario_in(dir: &Path, ns: &str) -> (PathBuf, PathBuf) {
-    let obs = root().join("config/observations/table-1-near-left.png");
-    let areas = dir.join("areas.toml");
-    std::fs::write(
-        &areas,
-        format!(
-            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n\
-             [[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             capture = {{ head_pan = 0.5, head_tilt = -0.515 }}\n"
-        ),
-    )
-    .unwrap();
+    let areas = areas::write(dir, &[areas::fixed_table(false), areas::live_desk("0.74")]);
     let frame = depth_msg("desk-3-left.png", 0.0);
     let bag = dir.join(format!("scenario{}", ns.replace('/', "-")));
     let mut w = BagWriter::create(&bag).unwrap();
