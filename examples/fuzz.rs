@@ -22,6 +22,7 @@ use mmcgan::depth::{DepthImage, Metres};
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
+use mmcgan::node::dispatch;
 use mmcgan::rng::Rng;
 use mmcgan::ros::args::RosArgs;
 use mmcgan::ros::msgs::{Clock, Float64, Image, JointState};
@@ -412,7 +413,7 @@ fn target<'a>(name: &str, work: &'a Path, core: &'a mut Option<Core>) -> Step<'a
                                 m = x;
                             }
                         }
-                        c.on_depth(&m, t);
+                        dispatch::on_depth(c, &m, t);
                     }
                     1 => {
                         let mut j = joints();
@@ -429,7 +430,7 @@ fn target<'a>(name: &str, work: &'a Path, core: &'a mut Option<Core>) -> Step<'a
                         if rng.chance(0.3) {
                             j.position.pop();
                         }
-                        c.on_joint_states(&j, t);
+                        dispatch::on_joint_states(c, &j, t);
                     }
                     2 => c.on_camera_height(
                         [f64::NAN, -1.0, 1e308, 1.1, rng.range(-5.0, 5.0)][rng.below(5)],

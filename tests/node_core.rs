@@ -11,6 +11,7 @@ use mmcgan::depth::DepthImage;
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
+use mmcgan::node::dispatch;
 use mmcgan::ros::msgs::{
     DiagnosticStatus, Image, JointState, TargetAreaLikelihood as Tal,
     TargetAreaLikelihoodArray as Answer, UnscoredArea,
@@ -174,12 +175,12 @@ fn live_capture_follows_the_head() {
     // kinematics (arm lift 0.2, tilt -0.515 -> 0.752 + 0.1 + ...).
     let lift = 0.2;
     let tilt = -0.515294;
-    core.on_joint_states(&joints(0.5, tilt, Some(lift)), 2.0);
+    dispatch::on_joint_states(&mut core, &joints(0.5, tilt, Some(lift)), 2.0);
     // A frame 20 ms after the head moved is not taken: it has not settled.
-    core.on_depth(&depth_msg("desk-3-left.png", 2.01), 2.02);
+    dispatch::on_depth(&mut core, &depth_msg("desk-3-left.png", 2.01), 2.02);
     let a = ask(&mut core, "Put the book on the desk.", 2.03);
     assert!(a.unscored.iter().any(|u| u.area_id == "live-desk"), "{a:?}");
-    core.on_depth(&depth_msg("desk-3-left.png", 2.01), 2.12);
+    dispatch::on_depth(&mut core, &depth_msg("desk-3-left.png", 2.01), 2.12);
     let a = ask(&mut core, "Put the book on the desk.", 2.13);
     assert_eq!(a.status, Answer::STATUS_PARTIAL, "{}", a.message);
     let d = a
@@ -198,8 +199,8 @@ fn live_capture_follows_the_head() {
 
     // A camera height topic wins over the kinematics once the area is captured again.
     core.on_camera_height(1.142363, 3.0);
-    core.on_joint_states(&joints(0.5, tilt, Some(lift)), 3.2);
-    core.on_depth(&depth_msg("desk-3-left.png", 3.21), 3.21);
+    dispatch::on_joint_states(&mut core, &joints(0.5, tilt, Some(lift)), 3.2);
+    dispatch::on_depth(&mut core, &depth_msg("desk-3-left.png", 3.21), 3.21);
     let a = ask(&mut core, "Put the book on the desk.", 3.3);
     let d = a.areas.iter().find(|t| t.area_id == "live-desk").unwrap();
     assert_eq!(d.camera_height_source, Tal::SOURCE_MEASURED);
@@ -228,8 +229,8 @@ fn live_capture_follows_the_head() {
             .to_string()
             .contains("no area")
     );
-    core.on_joint_states(&joints(-0.8, 0.195, Some(0.3)), 10.0);
-    core.on_depth(&depth_msg("shelf-2-level-2.png", 10.1), 10.11);
+    dispatch::on_joint_states(&mut core, &joints(-0.8, 0.195, Some(0.3)), 10.0);
+    dispatch::on_depth(&mut core, &depth_msg("shelf-2-level-2.png", 10.1), 10.11);
     let a = ask(&mut core, "Put the book on the desk.", 10.2);
     assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
     assert_eq!(a.areas.len(), 3);
@@ -239,7 +240,7 @@ fn live_capture_follows_the_head() {
 fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
     let dir = tempfile::tempdir().unwrap();
     let mut core = core_with(&live_config(dir.path()));
-    core.on_joint_states(&joints(0.0, -0.5, None), 0.0);
+    dispatch::on_joint_states(&mut core, &joints(0.0, -0.5, None), 0.0);
     let good = depth_msg("desk-3-left.png", 1.0);
     let mut wrong_enc = good.clone();
     wrong_enc.encoding = "rgb8".into();
@@ -274,7 +275,7 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
         (absurd, "1073741824x480"),
     ];
     for (img, want) in cases {
-        core.on_depth(&img, 1.0);
+        dispatch::on_depth(&mut core, &img, 1.0);
         let d = core.diagnostics("n", 1.0, "");
         let depth = d.status.iter().find(|s| s.name.ends_with("depth")).unwrap();
         assert_eq!(depth.level, DiagnosticStatus::ERROR);
@@ -289,12 +290,12 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
     // Joint states whose arrays disagree, or NaN.
     let mut js = joints(0.5, -0.515294, Some(0.2));
     js.position.pop();
-    core.on_joint_states(&js, 1.0);
+    dispatch::on_joint_states(&mut core, &js, 1.0);
     let mut js = joints(0.5, f64::NAN, Some(0.2));
-    core.on_joint_states(&js, 1.0);
+    dispatch::on_joint_states(&mut core, &js, 1.0);
     js.position[1] = -0.515294;
     // No frame was ever good: the head on the desk captures nothing.
-    core.on_joint_states(&js, 1.0);
+    dispatch::on_joint_states(&mut core, &js, 1.0);
     let a = ask(&mut core, "Put the book on the desk.", 1.1);
     let u = a
         .unscored
@@ -303,10 +304,10 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
         .unwrap();
     assert_eq!(u.reason, UnscoredArea::REASON_NO_OBSERVATION);
     // A good frame now, then a bad one: the good one stays and is captured.
-    core.on_depth(&good, 1.2);
+    dispatch::on_depth(&mut core, &good, 1.2);
     let mut wrong = good.clone();
     wrong.encoding = "bgr8".into();
-    core.on_depth(&wrong, 1.25);
+    dispatch::on_depth(&mut core, &wrong, 1.25);
     let a = ask(&mut core, "Put the book on the desk.", 1.3);
     assert!(a.areas.iter().any(|t| t.area_id == "live-desk"), "{a:?}");
     // A camera height that cannot be.
@@ -454,14 +455,14 @@ fn absurd_joint_readings_are_refused_where_they_enter() {
     let dir = tempfile::tempdir().unwrap();
     let mut core = core_with(&live_config(dir.path()));
     let tilt = -0.515294;
-    core.on_joint_states(&joints(0.5, tilt, Some(0.2)), 1.0);
+    dispatch::on_joint_states(&mut core, &joints(0.5, tilt, Some(0.2)), 1.0);
     for (pan, tilt, lift, name) in [
         (0.5, tilt, Some(1e16), "arm_lift_joint"),
         (0.5, tilt, Some(-0.5), "arm_lift_joint"),
         (100.0, tilt, Some(0.2), "head_pan_joint"),
         (0.5, -3.0, Some(0.2), "head_tilt_joint"),
     ] {
-        core.on_joint_states(&joints(pan, tilt, lift), 1.05);
+        dispatch::on_joint_states(&mut core, &joints(pan, tilt, lift), 1.05);
         let d = core.diagnostics("n", 1.05, "");
         let j = d
             .status
@@ -476,7 +477,7 @@ fn absurd_joint_readings_are_refused_where_they_enter() {
     }
     // The frame is captured with the last good reading (arm lift 0.2 m), and the
     // area whose height is estimated gets a plane fit, not an abort.
-    core.on_depth(&depth_msg("desk-3-left.png", 1.2), 1.2);
+    dispatch::on_depth(&mut core, &depth_msg("desk-3-left.png", 1.2), 1.2);
     let a = ask(&mut core, "Put the book on the desk.", 1.3);
     let d = a
         .areas
@@ -554,7 +555,7 @@ fn huge_strings_and_pose_less_captures_are_refused_with_a_reason() {
 /// that says why and uses that context, and frames are no longer captured.
 #[test]
 fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
-    use mmcgan::node::dispatch::{self, Event, SHUTTING_DOWN};
+    use mmcgan::node::dispatch::{Event, SHUTTING_DOWN};
     let dir = tempfile::tempdir().unwrap();
     let mut core = core_with(&live_config(dir.path()));
     let now = Instant::now();

@@ -13,9 +13,8 @@ use crate::geometry::{Intrinsics, hsr};
 use crate::model::extractor::Meta;
 use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, MAX_SENTENCE_BYTES, Predictor};
 use crate::ros::msgs::{
-    DiagnosticArray, DiagnosticStatus, Header, Image, JointState, KeyValue,
-    TargetAreaLikelihood as Tal, TargetAreaLikelihoodArray as Answer, Time, UnscoredArea,
-    time_from_secs,
+    DiagnosticArray, DiagnosticStatus, Header, KeyValue, TargetAreaLikelihood as Tal,
+    TargetAreaLikelihoodArray as Answer, Time, UnscoredArea, time_from_secs,
 };
 
 use super::config::{AreaSpec, AreasFile, TargetHeight};
@@ -195,33 +194,13 @@ pub const MAX_CAMERA_HEIGHT_M: f64 = 3.0;
 /// Repeated input errors are logged at most this often (s); diagnostics count all.
 const LOG_THROTTLE_S: f64 = 5.0;
 
-/// The three joints of a `sensor_msgs/JointState` that place the head camera; a joint
-/// the message does not name is `None` (the last known value stands).
+/// The three joints that place the head camera, as one joint-state message gives them;
+/// a joint the message does not name is `None` (the last known value stands).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct HeadJoints {
     pub pan: Option<f64>,
     pub tilt: Option<f64>,
     pub lift: Option<f64>,
-}
-
-impl HeadJoints {
-    /// Reads head pan, head tilt and arm lift by name; a message whose names and
-    /// positions differ in count is refused (which position is which is unknown).
-    pub fn from_msg(js: &JointState) -> Result<Self, String> {
-        if js.name.len() != js.position.len() {
-            return Err(format!(
-                "joint states rejected: {} names but {} positions",
-                js.name.len(),
-                js.position.len()
-            ));
-        }
-        let get = |n: &str| js.name.iter().position(|x| x == n).map(|i| js.position[i]);
-        Ok(Self {
-            pan: get("head_pan_joint"),
-            tilt: get("head_tilt_joint"),
-            lift: get("arm_lift_joint"),
-        })
-    }
 }
 
 pub struct Core {
@@ -370,34 +349,21 @@ impl Core {
         self.sequence
     }
 
-    /// A depth frame (16UC1 mm or 32FC1 m). Bad frames are counted, logged and kept
-    /// out; the last good frame stays.
-    pub fn on_depth(&mut self, img: &Image, now: f64) {
+    /// The frame size the extractor takes (a frame of another size is refused before
+    /// it is decoded: [`super::dispatch::depth_metres`]).
+    pub fn frame_size(&self) -> (u32, u32) {
+        (self.intrinsics.width, self.intrinsics.height)
+    }
+
+    /// A depth frame in metres, stamped `stamp`, or why it could not be read. Bad
+    /// frames are counted, logged and kept out; the last good frame stays.
+    pub fn on_depth_frame(&mut self, frame: Result<Metres, String>, stamp: Time, now: f64) {
         self.stats.depth.tick(now);
-        // The size the extractor takes is checked before any decoding work: a frame of
-        // another size costs a comparison, not a conversion.
-        let (w, h) = (self.intrinsics.width, self.intrinsics.height);
-        let decoded = if img.width != w || img.height != h {
-            Err(format!(
-                "frame is {}x{}, the extractor takes {w}x{h}",
-                img.width, img.height
-            ))
-        } else {
-            Metres::from_image_msg(
-                &img.encoding,
-                img.width,
-                img.height,
-                img.step,
-                img.is_bigendian != 0,
-                &img.data,
-            )
-            .map_err(|e| e.to_string())
-        };
-        match decoded {
+        match frame {
             Ok(metres) => {
                 self.frame = Some(Frame {
                     metres,
-                    stamp: img.header.stamp.clone(),
+                    stamp,
                     received: now,
                 });
                 self.stats.depth_last_error = None;
@@ -412,13 +378,7 @@ impl Core {
         }
     }
 
-    /// Joint states: head pan and tilt (needed), arm lift (for the camera height).
-    /// Messages that carry none of them (other publishers on /joint_states) are fine.
-    pub fn on_joint_states(&mut self, js: &JointState, now: f64) {
-        self.on_head_joints(HeadJoints::from_msg(js), now);
-    }
-
-    /// The joints the camera pose needs, as [`HeadJoints::from_msg`] read them from one
+    /// The joints the camera pose needs, as [`super::dispatch::head_joints`] reads them from one
     /// message (the node reads them where the message arrives, so that its queues hold
     /// three numbers whatever size of message a peer sent).
     pub fn on_head_joints(&mut self, joints: Result<HeadJoints, String>, now: f64) {

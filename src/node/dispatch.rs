@@ -9,6 +9,7 @@ use std::time::Instant;
 
 use super::core::{Core, ECHO_BYTES, HeadJoints, clip};
 use crate::bag::cdr;
+use crate::depth::Metres;
 use crate::model::predictor::MAX_SENTENCE_BYTES;
 use crate::ros::args::{RosArgs, RosArgsError};
 use crate::ros::msgs::{Float64, Image, JointState, TargetAreaLikelihoodArray as Answer};
@@ -160,9 +161,60 @@ fn bounded(text: String) -> String {
     }
 }
 
+/// Reads head pan, head tilt and arm lift by name; a message whose names and
+/// positions differ in count is refused (which position is which is unknown).
+pub fn head_joints(js: &JointState) -> Result<HeadJoints, String> {
+    if js.name.len() != js.position.len() {
+        return Err(format!(
+            "joint states rejected: {} names but {} positions",
+            js.name.len(),
+            js.position.len()
+        ));
+    }
+    let get = |n: &str| js.name.iter().position(|x| x == n).map(|i| js.position[i]);
+    Ok(HeadJoints {
+        pan: get("head_pan_joint"),
+        tilt: get("head_tilt_joint"),
+        lift: get("arm_lift_joint"),
+    })
+}
+
+/// A depth image message (16UC1 mm or 32FC1 m) in metres. Its size is compared with
+/// `size` (what the extractor takes) before any decoding: a frame of another size
+/// costs a comparison, not a conversion.
+pub fn depth_metres(img: &Image, size: (u32, u32)) -> Result<Metres, String> {
+    let (w, h) = size;
+    if img.width != w || img.height != h {
+        return Err(format!(
+            "frame is {}x{}, the extractor takes {w}x{h}",
+            img.width, img.height
+        ));
+    }
+    Metres::from_image_msg(
+        &img.encoding,
+        img.width,
+        img.height,
+        img.step,
+        img.is_bigendian != 0,
+        &img.data,
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// A depth image message to the core, decoded as the node decodes it.
+pub fn on_depth(core: &mut Core, img: &Image, now: f64) {
+    let frame = depth_metres(img, core.frame_size());
+    core.on_depth_frame(frame, img.header.stamp.clone(), now);
+}
+
+/// A joint state message to the core, read as the node reads it.
+pub fn on_joint_states(core: &mut Core, js: &JointState, now: f64) {
+    core.on_head_joints(head_joints(js), now);
+}
+
 impl Event {
     pub fn joints(js: &JointState) -> Self {
-        Event::Joints(HeadJoints::from_msg(js))
+        Event::Joints(head_joints(js))
     }
 
     pub fn undecodable(topic: &str, error: &str) -> Self {
@@ -254,7 +306,7 @@ pub fn apply(core: &mut Core, event: Event, now: f64, stopping: bool) -> Option<
     match event {
         Event::Frame(img) => {
             if !stopping {
-                core.on_depth(&img, now);
+                on_depth(core, &img, now);
             }
             None
         }
