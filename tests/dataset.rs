@@ -77,8 +77,7 @@ fn format_round_trips() {
     for (line, rec) in raw.lines().zip(&ds.samples) {
         assert_eq!(serde_json::to_string(rec).expect("json"), line);
     }
-    use sha2::Digest;
-    let sha = mmcgan::dataset::generate::hex(&sha2::Sha256::digest(raw.as_bytes()));
+    let sha = mmcgan::digest::sha256_hex(raw.as_bytes());
     assert_eq!(sha, ds.manifest.samples_sha256);
     let counted = mmcgan::dataset::format::count_by_split(&ds.samples, false);
     assert_eq!(counted, ds.manifest.counts);

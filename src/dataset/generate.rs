@@ -25,9 +25,9 @@
 use std::io::Write;
 use std::path::Path;
 
+use crate::digest::sha256_hex;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
-use sha2::{Digest, Sha256};
 
 use super::catalog::{Body, CARRIED, Catalog, FurnitureKind, OBSTACLES};
 use super::format::{
@@ -829,7 +829,7 @@ fn write_into(dir: &Path, opts: &GenOptions) -> Result<Manifest, DatasetError> {
         obstacle_kinds: OBSTACLES.iter().map(|o| o.name.to_string()).collect(),
         sensor: opts.sensor,
         label_noise: opts.noise,
-        samples_sha256: hex(&Sha256::digest(&jsonl)),
+        samples_sha256: sha256_hex(&jsonl),
     };
     let mpath = dir.join(MANIFEST);
     let mut f = std::fs::File::create(&mpath).map_err(|e| DatasetError::io(&mpath, e))?;
@@ -838,10 +838,6 @@ fn write_into(dir: &Path, opts: &GenOptions) -> Result<Manifest, DatasetError> {
     f.write_all(b"\n")
         .map_err(|e| DatasetError::io(&mpath, e))?;
     Ok(manifest)
-}
-
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 #[cfg(test)]

@@ -7,6 +7,8 @@ use std::path::Path;
 
 use image::{Rgb, RgbImage};
 
+use crate::draw::draw_text;
+
 use super::catalog::FurnitureKind;
 use super::format::{Dataset, SampleRecord, count_by_split};
 use super::label::{Class, Reason};
@@ -226,28 +228,6 @@ fn colour(mm: u16) -> Rgb<u8> {
     let (a, b) = (stops[i], stops[i + 1]);
     let mix = |p: f64, q: f64| ((p + (q - p) * f) * 255.0).round() as u8;
     Rgb([mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2)])
-}
-
-/// Writes ASCII text with the 8x8 bitmap font, clipped to the image.
-pub fn draw_text(img: &mut RgbImage, x: u32, y: u32, text: &str, fg: Rgb<u8>) {
-    for (n, ch) in text.chars().enumerate() {
-        let code = ch as usize;
-        let glyph = if code < 128 {
-            font8x8::legacy::BASIC_LEGACY[code]
-        } else {
-            font8x8::legacy::BASIC_LEGACY[b'?' as usize]
-        };
-        for (row, bits) in glyph.iter().enumerate() {
-            for col in 0..8 {
-                if bits >> col & 1 == 1 {
-                    let (px, py) = (x + n as u32 * 8 + col, y + row as u32);
-                    if px < img.width() && py < img.height() {
-                        img.put_pixel(px, py, fg);
-                    }
-                }
-            }
-        }
-    }
 }
 
 fn wrap(text: &str, width: usize) -> Vec<String> {

@@ -11,7 +11,7 @@ use std::path::Path;
 use image::{Rgb, RgbImage};
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::stats::draw_text;
+use crate::draw::draw_text;
 use crate::error::ModelError;
 
 /// Bins of the expected calibration error and the reliability diagram.

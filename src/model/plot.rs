@@ -5,7 +5,7 @@ use std::path::Path;
 
 use image::{Rgb, RgbImage};
 
-use crate::dataset::stats::draw_text;
+use crate::draw::draw_text;
 use crate::error::ModelError;
 
 const WHITE: Rgb<u8> = Rgb([255, 255, 255]);

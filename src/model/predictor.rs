@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use super::extractor::{
     Extractor, ExtractorConfig, ExtractorHistory, ExtractorTraining, Meta, VisualInput,
@@ -17,8 +16,8 @@ use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Layout, Method};
 use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
 use super::heads::LanguageHeads;
 use super::rule_features::{RULE_FEATURES, rule_features};
-use crate::dataset::generate::hex;
 use crate::depth::Metres;
+use crate::digest::sha256_hex;
 use crate::error::ModelError;
 use crate::text::pvdm::{Inference, Pvdm, PvdmConfig};
 
@@ -142,7 +141,7 @@ pub fn sha256_file(path: &Path) -> Result<FileEntry, ModelError> {
         error,
     })?;
     Ok(FileEntry {
-        sha256: hex(&Sha256::digest(&bytes)),
+        sha256: sha256_hex(&bytes),
         bytes: bytes.len() as u64,
     })
 }
