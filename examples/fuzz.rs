@@ -404,7 +404,7 @@ fn target<'a>(name: &str, work: &'a Path, core: &'a mut Option<Core>) -> Step<'a
             let mut t = 0.0;
             Box::new(move |rng, last| {
                 t += 0.01;
-                match rng.below(6) {
+                match rng.below(7) {
                     0 => {
                         let mut m = frame.clone();
                         if rng.chance(0.5) {
@@ -455,6 +455,17 @@ fn target<'a>(name: &str, work: &'a Path, core: &'a mut Option<Core>) -> Step<'a
                         let s = text_of(rng, "The robot is holding the milk.");
                         *last = s.clone().into_bytes();
                         c.on_context(Ok(s), t);
+                    }
+                    5 => {
+                        // A rank_areas request, as the node dispatches it (now and then
+                        // past the shutdown drain): one answer, numbered in order.
+                        let i = text_of(rng, "Put the milk on the shelf.");
+                        let ctx = text_of(rng, "The robot is holding the milk.");
+                        *last = format!("{i}\n{ctx}").into_bytes();
+                        let before = c.instructions_answered();
+                        let e = dispatch::Event::request(i, ctx, Instant::now());
+                        let a = dispatch::apply(c, e, t, rng.chance(0.1));
+                        assert_eq!(a.map(|a| a.sequence), Some(before + 1));
                     }
                     _ => {
                         let s = text_of(rng, "table-4/near-right");
