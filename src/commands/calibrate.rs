@@ -2,7 +2,7 @@
 
 use anyhow::{Context, bail};
 
-use super::train::{RELIABILITY_PNG, calibrate_into};
+use super::front::{RELIABILITY_PNG, calibrate_into};
 use crate::cli::ModelCalibrateArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::pipeline::{self, Splitting};

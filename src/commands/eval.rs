@@ -8,7 +8,7 @@ use std::io::Write as _;
 
 use anyhow::{Context, bail};
 
-use super::train::{Variant, bar, code_version, front, trial_seed};
+use super::front::{Variant, bar, code_version, front, trial_seed};
 use crate::cli::EvalArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::gan::{GanTraining, Inputs, Method, TrialResult, TrialSpec, train_trial};

@@ -5,6 +5,7 @@ pub mod bag_dds;
 pub mod calibrate;
 pub mod dataset;
 pub mod eval;
+pub mod front;
 pub mod geometric;
 pub mod instruct;
 pub mod predict;
