@@ -7,9 +7,9 @@ use candle_core::{DType, Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
 use mmcgan::model::extractor::{Extractor, ExtractorConfig};
 use mmcgan::model::gan::{
-    Discriminator, DiscriminatorConfig, FeatureSet, GanTraining, Inputs, Method, TrialSpec,
-    structure_hidden, train_trial,
+    Discriminator, DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
 };
+use mmcgan::model::gan_training::{FeatureSet, TrialSpec, train_trial};
 use mmcgan::model::layers::{Adam, cross_entropy, uniform};
 use mmcgan::rng::Rng;
 

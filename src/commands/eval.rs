@@ -11,7 +11,8 @@ use anyhow::{Context, bail};
 use super::front::{Variant, bar, code_version, front, trial_seed};
 use crate::cli::EvalArgs;
 use mmcgan::dataset::format::Dataset;
-use mmcgan::model::gan::{GanTraining, Inputs, Method, TrialResult, TrialSpec, train_trial};
+use mmcgan::model::gan::{GanTraining, Inputs, Method};
+use mmcgan::model::gan_training::{TrialResult, TrialSpec, train_trial};
 use mmcgan::model::pipeline::Splitting;
 use mmcgan::model::plot;
 use mmcgan::model::protocol::{self, CellSummary, cell, summarise, welch_t};
@@ -179,7 +180,7 @@ fn run_trials(
     specs: &[TrialSpec],
     splitting: &str,
     training: &GanTraining,
-    features: Option<&mmcgan::model::gan::FeatureSet>,
+    features: Option<&mmcgan::model::gan_training::FeatureSet>,
     journal: &Journal,
     jobs: usize,
     label: &'static str,
@@ -427,7 +428,7 @@ fn comparisons(cells: &Cells, splitting: &str) -> String {
 }
 
 fn curves(dir: &std::path::Path, name: &str, t: &TrialResult) -> anyhow::Result<()> {
-    let col = |f: &dyn Fn(&mmcgan::model::gan::EpochRecord) -> f64| -> Vec<f64> {
+    let col = |f: &dyn Fn(&mmcgan::model::gan_training::EpochRecord) -> f64| -> Vec<f64> {
         t.epochs.iter().map(f).collect()
     };
     let title = format!(

@@ -15,7 +15,8 @@ use mmcgan::model::extractor::{
     self, Extractor, ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput,
     train_extractor,
 };
-use mmcgan::model::gan::{self, FeatureSet, Inputs, Method};
+use mmcgan::model::gan::{self, Inputs, Method};
+use mmcgan::model::gan_training::FeatureSet;
 use mmcgan::model::heads::LanguageHeads;
 use mmcgan::model::pipeline::{self, Splitting};
 use mmcgan::model::predictor::{

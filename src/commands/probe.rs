@@ -67,7 +67,7 @@ pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
 fn write_features(
     path: &std::path::Path,
     ds: &Dataset,
-    f: &mmcgan::model::gan::FeatureSet,
+    f: &mmcgan::model::gan_training::FeatureSet,
     sv_dim: usize,
 ) -> anyhow::Result<()> {
     let with = |ext: &str| {

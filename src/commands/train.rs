@@ -7,11 +7,12 @@ use super::front::{Variant, bar, calibrate_into, code_version, front, trial_seed
 use crate::cli::TrainArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::extractor::ExtractorTarget;
-use mmcgan::model::gan::{self, GanTraining, Inputs, Method, TrialResult, TrialSpec, train_trial};
+use mmcgan::model::gan::{self, GanTraining, Inputs, Method};
+use mmcgan::model::gan_training::{TrainingRecord, TrialResult, TrialSpec, train_trial};
 use mmcgan::model::pipeline::Splitting;
 use mmcgan::model::predictor::{
     DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, HEADS_FILE, MANIFEST,
-    MANIFEST_VERSION, ModelManifest, PVDM_FILE, TrainingRecord, sha256_file,
+    MANIFEST_VERSION, ModelManifest, PVDM_FILE, sha256_file,
 };
 use mmcgan::text::pvdm::PvdmConfig;
 

@@ -5,6 +5,7 @@ pub mod calibration;
 pub mod extractor;
 pub mod frozen;
 pub mod gan;
+pub mod gan_training;
 pub mod geometric;
 pub mod heads;
 pub mod layers;

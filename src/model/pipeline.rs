@@ -5,7 +5,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::extractor::{Extractor, ExtractorConfig, Meta, VisualInput};
-use super::gan::{FeatureSet, Layout};
+use super::gan::Layout;
+use super::gan_training::FeatureSet;
 use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
 use super::heads::LanguageHeads;
 use super::rule_features::{RULE_FEATURES, rule_features};

@@ -8,9 +8,7 @@ use std::path::{Path, PathBuf};
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::extractor::{
-    Extractor, ExtractorConfig, ExtractorHistory, ExtractorTraining, Meta, VisualInput,
-};
+use super::extractor::{Extractor, ExtractorConfig, ExtractorTraining, Meta, VisualInput};
 use super::frozen::FrozenExtractor;
 use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Layout, Method};
 use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
@@ -523,11 +521,4 @@ pub struct RealCorpusRef {
     pub sentences: usize,
     /// Sentences held out (goals and steps of its other splits).
     pub held_out: usize,
-}
-
-/// Everything `mmcgan train` records besides the weights (learning curves).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct TrainingRecord {
-    pub extractor: Option<ExtractorHistory>,
-    pub trials: Vec<super::gan::TrialResult>,
 }

@@ -5,7 +5,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::gan::{CLASSES, Confusion, Inputs, Method, TrialResult};
+use super::gan::{CLASSES, Confusion, Inputs, Method};
+use super::gan_training::TrialResult;
 
 /// Mean and sample standard deviation (n - 1); sd is 0 for one value.
 pub fn mean_sd(v: &[f64]) -> (f64, f64) {

@@ -1,0 +1,511 @@
+//! Training of G and D on x_real (the paper's equations 3, 4, 5 and, for WGAN, 9): the
+//! feature set, one trial of a method, its record and the evaluation; the networks
+//! themselves are in [`super::gan`].
+
+use candle_core::{D, Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::gan::*;
+use super::layers::{Adam, bce_with_logits, cross_entropy};
+use crate::error::ModelError;
+use crate::rng::Rng;
+
+/// x_real of every sample with labels and split membership.
+#[derive(Debug, Clone)]
+pub struct FeatureSet {
+    pub layout: Layout,
+    /// n x layout.width(), row-major, unscaled.
+    pub x: Vec<f32>,
+    pub y: Vec<u32>,
+    pub train: Vec<usize>,
+    pub valid: Vec<usize>,
+    pub test: Vec<usize>,
+}
+
+impl FeatureSet {
+    /// D's class logits for the samples `idx` (the columns of `inputs`).
+    pub fn logits(
+        &self,
+        d: &Discriminator,
+        idx: &[usize],
+    ) -> Result<Vec<[f32; CLASSES]>, ModelError> {
+        if idx.is_empty() {
+            return Ok(Vec::new());
+        }
+        d.class_logits(&self.rows(idx, d.config.inputs)?)
+    }
+
+    /// The labels of the samples `idx`.
+    pub fn labels(&self, idx: &[usize]) -> Vec<u32> {
+        idx.iter().map(|&i| self.y[i]).collect()
+    }
+
+    fn rows(&self, idx: &[usize], inputs: Inputs) -> Result<Tensor, ModelError> {
+        let w = self.layout.width();
+        let r = inputs.range(self.layout);
+        let mut out = Vec::with_capacity(idx.len() * r.len());
+        for &i in idx {
+            out.extend_from_slice(&self.x[i * w..(i + 1) * w][r.clone()]);
+        }
+        Ok(Tensor::from_vec(
+            out,
+            (idx.len(), inputs.dim(self.layout)),
+            &Device::Cpu,
+        )?)
+    }
+
+    /// Per-column 1 / max |x| over the training rows (1 for all-zero columns).
+    pub fn input_scale(&self, inputs: Inputs) -> Vec<f32> {
+        let w = self.layout.width();
+        let mut m = vec![0.0f32; inputs.dim(self.layout)];
+        for &i in &self.train {
+            let row = &self.x[i * w..(i + 1) * w];
+            for (k, &v) in row[inputs.range(self.layout)].iter().enumerate() {
+                m[k] = m[k].max(v.abs());
+            }
+        }
+        m.iter()
+            .map(|&a| if a > 1e-12 { 1.0 / a } else { 1.0 })
+            .collect()
+    }
+}
+
+/// One epoch's record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    /// Means over the epoch's steps; J_S and J_G are 0 for the baseline.
+    pub j_d: f64,
+    pub j_s: f64,
+    pub j_c: f64,
+    pub j_g: f64,
+    /// Mean p(real | x_fake) (GAN, CGAN) or critic value of fakes (WGAN).
+    pub d_fake: f64,
+    pub train_acc: f64,
+    pub valid_acc: f64,
+    pub test_acc: f64,
+}
+
+/// What one trial of one configuration gave.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialResult {
+    pub method: Method,
+    pub inputs: Inputs,
+    pub structure: usize,
+    pub seed: u64,
+    pub epochs: Vec<EpochRecord>,
+    /// The first epoch of best validation accuracy, and the accuracies there.
+    pub best_epoch: usize,
+    pub valid_acc: f64,
+    pub test_acc: f64,
+    /// Test confusion counts at the best epoch, [true][predicted].
+    pub confusion: Confusion,
+    /// Why the trial counts as not converged, if it does (see [`judge`]).
+    pub failure: Option<String>,
+    pub seconds: f64,
+}
+
+impl TrialResult {
+    pub fn converged(&self) -> bool {
+        self.failure.is_none()
+    }
+}
+
+/// One configuration to train.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrialSpec {
+    pub method: Method,
+    pub inputs: Inputs,
+    pub structure: usize,
+    pub seed: u64,
+}
+
+/// Trains D (and G) for one trial; returns the record and D at its best epoch.
+pub fn train_trial(
+    spec: TrialSpec,
+    training: &GanTraining,
+    data: &FeatureSet,
+) -> Result<(TrialResult, Discriminator), ModelError> {
+    let start = std::time::Instant::now();
+    let hidden = structure_hidden(spec.structure).ok_or_else(|| {
+        ModelError::BadInput(format!("no D structure ({}); 1 to 5 exist", spec.structure))
+    })?;
+    let dim = spec.inputs.dim(data.layout);
+    let d = Discriminator::new(
+        DiscriminatorConfig {
+            inputs: spec.inputs,
+            input_dim: dim,
+            structure: spec.structure,
+            hidden: hidden.to_vec(),
+            method: spec.method,
+        },
+        spec.seed,
+    )?;
+    d.set_input_scale(&data.input_scale(spec.inputs))?;
+    let g = Generator::new(dim, spec.method == Method::Cgan, spec.seed)?;
+    let mut adam_d = Adam::new(
+        d.params.trainable(),
+        training.lr,
+        training.beta1,
+        training.beta2,
+    )?;
+    let mut adam_g = Adam::new(
+        g.params.trainable(),
+        training.lr,
+        training.beta1,
+        training.beta2,
+    )?;
+    let mut rng = Rng::for_stream(spec.seed, &[0x7]);
+
+    let train_x = d.scale(&data.rows(&data.train, spec.inputs)?)?;
+    let valid_x = data.rows(&data.valid, spec.inputs)?;
+    let test_x = data.rows(&data.test, spec.inputs)?;
+    let train_y: Vec<u32> = data.train.iter().map(|&i| data.y[i]).collect();
+    let valid_y: Vec<u32> = data.valid.iter().map(|&i| data.y[i]).collect();
+    let test_y: Vec<u32> = data.test.iter().map(|&i| data.y[i]).collect();
+
+    let mut order: Vec<usize> = (0..train_y.len()).collect();
+    let mut epochs = Vec::new();
+    // (epoch, valid accuracy, test accuracy, test confusion, weights)
+    type Best = (usize, f64, f64, Confusion, Vec<Tensor>);
+    let mut best: Option<Best> = None;
+    let mut failure = None;
+    'epochs: for epoch in 0..training.epochs {
+        rng.shuffle(&mut order);
+        let mut sums = [0.0f64; 5];
+        let (mut steps, mut correct, mut seen) = (0usize, 0usize, 0usize);
+        for chunk in order.chunks(training.batch) {
+            // G's batch norm needs two samples at least.
+            if chunk.len() < 2 {
+                continue;
+            }
+            let idx = Tensor::new(
+                chunk
+                    .iter()
+                    .map(|&i| i as u32)
+                    .collect::<Vec<_>>()
+                    .as_slice(),
+                &Device::Cpu,
+            )?;
+            let x = train_x.index_select(&idx, 0)?;
+            let labels: Vec<u32> = chunk.iter().map(|&i| train_y[i]).collect();
+            let y = Tensor::new(labels.as_slice(), &Device::Cpu)?;
+            let n = chunk.len();
+            let (s_real, c_real) = d.forward(&x)?;
+            let j_c = cross_entropy(&c_real, &y)?;
+            let pred: Vec<u32> = c_real.argmax(D::Minus1)?.to_vec1()?;
+            correct += pred.iter().zip(&labels).filter(|(a, b)| a == b).count();
+            seen += n;
+            let (j_s_v, j_g_v, d_fake_v);
+            if let Some(s_real) = s_real {
+                let cond = (spec.method == Method::Cgan).then_some(labels.as_slice());
+                let fake = g.sample(n, cond, &mut rng)?.detach();
+                let (s_fake, _) = d.forward(&fake)?;
+                let s_fake = s_fake.expect("adversarial D has a source head");
+                let j_s = if spec.method == Method::Wgan {
+                    // Equation (9).
+                    ((s_fake.mean_all()? - s_real.mean_all()?)? * 0.5)?
+                } else {
+                    // Equation (3).
+                    ((bce_with_logits(&s_real, &s_real.ones_like()?)?
+                        + bce_with_logits(&s_fake, &s_fake.zeros_like()?)?)?
+                        * 0.5)?
+                };
+                let j_d = (&j_s + (&j_c * training.lambda)?)?;
+                adam_d.backward_step(&j_d)?;
+                if spec.method == Method::Wgan {
+                    let c = training.wgan_clip;
+                    for v in d
+                        .params
+                        .trainable_with_prefix("trunk")
+                        .chain(d.params.trainable_with_prefix("source"))
+                    {
+                        v.set(&v.as_tensor().clamp(-c, c)?)?;
+                    }
+                }
+                // G's step: J_G = -J_S, whose G-dependent part is the fake term.
+                let cond = (spec.method == Method::Cgan).then_some(labels.as_slice());
+                let fake = g.sample(n, cond, &mut rng)?;
+                let (s_fake, _) = d.forward(&fake)?;
+                let s_fake = s_fake.expect("adversarial D has a source head");
+                let j_g = if spec.method == Method::Wgan {
+                    (s_fake.mean_all()? * -0.5)?
+                } else {
+                    (bce_with_logits(&s_fake, &s_fake.zeros_like()?)? * -0.5)?
+                };
+                adam_g.backward_step(&j_g)?;
+                j_s_v = f64::from(j_s.to_scalar::<f32>()?);
+                j_g_v = f64::from(j_g.to_scalar::<f32>()?);
+                d_fake_v = if spec.method == Method::Wgan {
+                    f64::from(s_fake.mean_all()?.to_scalar::<f32>()?)
+                } else {
+                    f64::from(
+                        candle_nn::ops::sigmoid(&s_fake)?
+                            .mean_all()?
+                            .to_scalar::<f32>()?,
+                    )
+                };
+            } else {
+                adam_d.backward_step(&j_c)?;
+                j_s_v = 0.0;
+                j_g_v = 0.0;
+                d_fake_v = 0.0;
+            }
+            let j_c_v = f64::from(j_c.to_scalar::<f32>()?);
+            let j_d_v = if spec.method.adversarial() {
+                j_s_v + training.lambda * j_c_v
+            } else {
+                j_c_v
+            };
+            if ![j_s_v, j_c_v, j_g_v, d_fake_v]
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                failure = Some(format!("non-finite loss at epoch {epoch}"));
+                break 'epochs;
+            }
+            for (s, v) in sums.iter_mut().zip([j_d_v, j_s_v, j_c_v, j_g_v, d_fake_v]) {
+                *s += v;
+            }
+            steps += 1;
+        }
+        let k = steps.max(1) as f64;
+        let (valid_acc, _) = evaluate(&d, &valid_x, &valid_y)?;
+        let (test_acc, confusion) = evaluate(&d, &test_x, &test_y)?;
+        epochs.push(EpochRecord {
+            j_d: sums[0] / k,
+            j_s: sums[1] / k,
+            j_c: sums[2] / k,
+            j_g: sums[3] / k,
+            d_fake: sums[4] / k,
+            train_acc: correct as f64 / seen.max(1) as f64,
+            valid_acc,
+            test_acc,
+        });
+        if best.as_ref().is_none_or(|b| valid_acc > b.1) {
+            best = Some((epoch, valid_acc, test_acc, confusion, d.params.snapshot()?));
+        }
+    }
+    let (best_epoch, valid_acc, test_acc, confusion, weights) = match best {
+        Some(b) => b,
+        None => (0, 0.0, 0.0, [[0; CLASSES]; CLASSES], d.params.snapshot()?),
+    };
+    d.params.restore(&weights)?;
+    let majority = majority_share(&valid_y);
+    let failure = failure.or_else(|| judge(valid_acc, majority));
+    Ok((
+        TrialResult {
+            method: spec.method,
+            inputs: spec.inputs,
+            structure: spec.structure,
+            seed: spec.seed,
+            epochs,
+            best_epoch,
+            valid_acc,
+            test_acc,
+            confusion,
+            failure,
+            seconds: start.elapsed().as_secs_f64(),
+        },
+        d,
+    ))
+}
+
+/// Non-convergence, beyond a non-finite loss: the best validation accuracy is no
+/// better than always answering the validation set's most frequent class, i.e. D
+/// never learned to tell the classes apart.
+pub fn judge(best_valid_acc: f64, majority_share: f64) -> Option<String> {
+    (best_valid_acc <= majority_share + 1e-9).then(|| {
+        format!(
+            "best validation accuracy {:.1} % is no better than the majority class ({:.1} %)",
+            100.0 * best_valid_acc,
+            100.0 * majority_share
+        )
+    })
+}
+
+pub fn majority_share(labels: &[u32]) -> f64 {
+    let mut c = [0usize; CLASSES];
+    for &y in labels {
+        c[y as usize] += 1;
+    }
+    *c.iter().max().unwrap_or(&0) as f64 / labels.len().max(1) as f64
+}
+
+/// Accuracy and confusion counts of D on unscaled features.
+pub fn evaluate(d: &Discriminator, x: &Tensor, y: &[u32]) -> Result<(f64, Confusion), ModelError> {
+    let mut conf = [[0usize; CLASSES]; CLASSES];
+    if y.is_empty() {
+        return Ok((0.0, conf));
+    }
+    let (_, logits) = d.forward(&d.scale(x)?)?;
+    let pred: Vec<u32> = logits.argmax(D::Minus1)?.to_vec1()?;
+    for (p, t) in pred.iter().zip(y) {
+        conf[*t as usize][*p as usize] += 1;
+    }
+    let correct: usize = (0..CLASSES).map(|i| conf[i][i]).sum();
+    Ok((correct as f64 / y.len() as f64, conf))
+}
+
+/// Everything `mmcgan train` records besides the weights (learning curves).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainingRecord {
+    pub extractor: Option<super::extractor::ExtractorHistory>,
+    pub trials: Vec<TrialResult>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Four Gaussian clusters in a 3 x 8 feature space, the class in every block.
+    fn toy(n: usize, seed: u64) -> FeatureSet {
+        let mut rng = Rng::new(seed);
+        let block = 8;
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        for i in 0..n {
+            let c = (i % CLASSES) as u32;
+            for j in 0..3 * block {
+                let centre = if j % CLASSES == c as usize { 2.0 } else { 0.0 };
+                x.push((centre + 0.5 * rng.normal()) as f32);
+            }
+            y.push(c);
+        }
+        let idx: Vec<usize> = (0..n).collect();
+        FeatureSet {
+            layout: Layout::equal(block),
+            x,
+            y,
+            train: idx[..n * 6 / 10].to_vec(),
+            valid: idx[n * 6 / 10..n * 8 / 10].to_vec(),
+            test: idx[n * 8 / 10..].to_vec(),
+        }
+    }
+
+    fn quick() -> GanTraining {
+        GanTraining {
+            epochs: 25,
+            lr: 1e-3,
+            ..GanTraining::paper()
+        }
+    }
+
+    #[test]
+    fn every_method_learns_separable_clusters() {
+        let data = toy(400, 1);
+        for method in Method::ALL {
+            let spec = TrialSpec {
+                method,
+                inputs: Inputs::ICV,
+                structure: 1,
+                seed: 3,
+            };
+            let (r, d) = train_trial(spec, &quick(), &data).expect("train");
+            assert_eq!(r.epochs.len(), 25);
+            assert!(r.converged(), "{method:?}: {:?}", r.failure);
+            assert!(r.test_acc > 0.9, "{method:?}: test {}", r.test_acc);
+            let x = data.rows(&data.test, Inputs::ICV).expect("rows");
+            let (acc, conf) = evaluate(
+                &d,
+                &x,
+                &data.test.iter().map(|&i| data.y[i]).collect::<Vec<_>>(),
+            )
+            .expect("eval");
+            assert_eq!(acc, r.test_acc, "D is restored to its best epoch");
+            assert_eq!(conf.iter().flatten().sum::<usize>(), data.test.len());
+            if method.adversarial() {
+                assert!(
+                    r.epochs
+                        .iter()
+                        .all(|e| e.j_s > 0.0 || method == Method::Wgan)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn trials_repeat_exactly_and_seeds_differ() {
+        let data = toy(120, 2);
+        let spec = TrialSpec {
+            method: Method::Cgan,
+            inputs: Inputs::IC,
+            structure: 2,
+            seed: 11,
+        };
+        let t = GanTraining {
+            epochs: 3,
+            ..quick()
+        };
+        let (a, _) = train_trial(spec, &t, &data).expect("a");
+        let (b, _) = train_trial(spec, &t, &data).expect("b");
+        assert_eq!(a.epochs, b.epochs);
+        let (c, _) = train_trial(TrialSpec { seed: 12, ..spec }, &t, &data).expect("c");
+        assert_ne!(a.epochs, c.epochs);
+    }
+
+    #[test]
+    fn uninformative_inputs_count_as_not_converged() {
+        // Labels independent of the features: nothing beats the majority class.
+        let mut data = toy(200, 3);
+        let mut rng = Rng::new(4);
+        for v in &mut data.x {
+            *v = rng.normal() as f32;
+        }
+        for y in &mut data.y {
+            *y = 0;
+        }
+        data.y[data.valid[0]] = 1;
+        let spec = TrialSpec {
+            method: Method::Baseline,
+            inputs: Inputs::V,
+            structure: 1,
+            seed: 1,
+        };
+        let (r, _) = train_trial(
+            spec,
+            &GanTraining {
+                epochs: 3,
+                ..quick()
+            },
+            &data,
+        )
+        .expect("t");
+        assert!(
+            r.failure.as_deref().is_some_and(|f| f.contains("majority")),
+            "{r:?}"
+        );
+    }
+
+    #[test]
+    fn discriminator_files_round_trip_and_mismatches_are_named() {
+        let data = toy(80, 5);
+        let spec = TrialSpec {
+            method: Method::Cgan,
+            inputs: Inputs::ICV,
+            structure: 4,
+            seed: 2,
+        };
+        let (_, d) = train_trial(
+            spec,
+            &GanTraining {
+                epochs: 1,
+                ..quick()
+            },
+            &data,
+        )
+        .expect("t");
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("d.safetensors");
+        d.save(&path).expect("save");
+        let back = Discriminator::load(&path).expect("load");
+        let x = data.rows(&data.test, Inputs::ICV).expect("rows");
+        assert_eq!(
+            back.probabilities(&x).expect("p"),
+            d.probabilities(&x).expect("p")
+        );
+        let err = crate::model::extractor::Extractor::load(&path)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("mmcgan-discriminator"), "{err}");
+    }
+}
