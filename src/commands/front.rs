@@ -13,8 +13,8 @@ use mmcgan::dataset::format::Dataset;
 use mmcgan::model::calibration::{self, Calibration};
 use mmcgan::model::extractor::{
     self, Extractor, ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput,
-    train_extractor,
 };
+use mmcgan::model::extractor_training::{self, train_extractor};
 use mmcgan::model::gan::{self, Inputs, Method};
 use mmcgan::model::gan_training::FeatureSet;
 use mmcgan::model::heads::LanguageHeads;
@@ -169,7 +169,7 @@ pub struct Front {
     pub pvdm_part: PvdmPart,
     pub extractor: Extractor,
     pub extractor_part: ExtractorPart,
-    pub extractor_history: Option<extractor::ExtractorHistory>,
+    pub extractor_history: Option<extractor_training::ExtractorHistory>,
     /// The language heads (fitted on this splitting's training split) when used.
     pub heads: Option<(LanguageHeads, HeadsPart)>,
     /// Whether x_v ends with the areas' map features.
@@ -308,7 +308,7 @@ pub fn front(
             };
             let b = bar(extractor_epochs as u64, "extractor epochs", quiet);
             // The heads' targets come from the training samples' own records.
-            let aux = extractor::AuxTargets {
+            let aux = extractor_training::AuxTargets {
                 kinds: config.kind_head.then(|| {
                     tr.iter()
                         .map(|&i| {
@@ -351,7 +351,7 @@ pub fn front(
             )
             .context("training the extractor")?;
             b.finish_and_clear();
-            let test_acc = extractor::accuracy(&e, &test_x, &test_y)?;
+            let test_acc = extractor_training::accuracy(&e, &test_x, &test_y)?;
             let part = ExtractorPart {
                 config,
                 training,

@@ -13,7 +13,7 @@ use std::path::Path;
 use candle_core::{D, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::layers::{BatchNorm1d, Conv2x2, Linear, cross_entropy, dropout, max_pool2x2_nhwc};
+use super::layers::{BatchNorm1d, Conv2x2, Linear, dropout, max_pool2x2_nhwc};
 use super::params::{ParamSet, WeightsFile};
 use crate::depth::{Metres, Preprocess};
 use crate::error::ModelError;
@@ -282,8 +282,8 @@ pub struct Extractor {
     bn5: BatchNorm1d,
     fc6: Linear,
     out: Linear,
-    kind: Option<Linear>,
-    space: Option<Linear>,
+    pub(crate) kind: Option<Linear>,
+    pub(crate) space: Option<Linear>,
 }
 
 /// Furniture kinds the kind head names.
@@ -417,7 +417,7 @@ impl Extractor {
         Ok((feats, probs))
     }
 
-    fn batch(&self, inputs: &[&VisualInput]) -> Result<(Tensor, Tensor), ModelError> {
+    pub(crate) fn batch(&self, inputs: &[&VisualInput]) -> Result<(Tensor, Tensor), ModelError> {
         let (h, w) = self.config.input_size();
         let c = self.config.planes();
         let mut planes = Vec::with_capacity(inputs.len() * h * w * c);
@@ -530,135 +530,6 @@ impl ExtractorTraining {
     }
 }
 
-/// Accuracies and loss per epoch, and where the best validation accuracy was.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ExtractorHistory {
-    pub train_loss: Vec<f64>,
-    pub train_acc: Vec<f64>,
-    pub valid_acc: Vec<f64>,
-    pub best_epoch: usize,
-    pub best_valid_acc: f64,
-    pub seconds: f64,
-}
-
-/// Targets of E's optional heads, one per training input.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct AuxTargets {
-    /// Furniture kind in view (0..[`KINDS`]).
-    pub kinds: Option<Vec<u32>>,
-    /// Free square / [`SPACE_HEAD_MAX_M`] clamped to 1, and the share in view.
-    pub spaces: Option<Vec<[f32; 2]>>,
-}
-
-/// Trains E on `train` with cross-entropy, keeping the weights of the epoch with the
-/// best accuracy on `valid` (the first such epoch). `progress` is called after each
-/// epoch with (epoch, train loss, valid accuracy). The heads beside the class head
-/// learn from `aux` (one entry per training input).
-pub fn train_extractor(
-    config: ExtractorConfig,
-    training: ExtractorTraining,
-    train: (&[&VisualInput], &[u32]),
-    aux: &AuxTargets,
-    valid: (&[&VisualInput], &[u32]),
-    mut progress: impl FnMut(usize, f64, f64),
-) -> Result<(Extractor, ExtractorHistory), ModelError> {
-    let n = train.0.len();
-    if config.kind_head && aux.kinds.as_ref().is_none_or(|k| k.len() != n) {
-        return Err(ModelError::BadInput(
-            "an extractor with a kind head needs the kind of every training input".into(),
-        ));
-    }
-    if config.space_head && aux.spaces.as_ref().is_none_or(|k| k.len() != n) {
-        return Err(ModelError::BadInput(
-            "an extractor with a space head needs the free space of every training input".into(),
-        ));
-    }
-    let start = std::time::Instant::now();
-    let e = Extractor::new(config, training.seed)?;
-    let mut adam = super::layers::Adam::new(
-        e.params.trainable(),
-        training.lr,
-        training.beta1,
-        training.beta2,
-    )?;
-    let mut rng = Rng::for_stream(training.seed, &[0xE, 1]);
-    let (xs, ys) = train;
-    let mut order: Vec<usize> = (0..xs.len()).collect();
-    let mut history = ExtractorHistory {
-        train_loss: Vec::new(),
-        train_acc: Vec::new(),
-        valid_acc: Vec::new(),
-        best_epoch: 0,
-        best_valid_acc: -1.0,
-        seconds: 0.0,
-    };
-    let mut best = e.params.snapshot()?;
-    for epoch in 0..training.epochs {
-        rng.shuffle(&mut order);
-        let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
-        for chunk in order.chunks(training.batch) {
-            // A batch of one has no batch statistics for BN.
-            if chunk.len() < 2 {
-                continue;
-            }
-            let inputs: Vec<&VisualInput> = chunk.iter().map(|&i| xs[i]).collect();
-            let labels: Vec<u32> = chunk.iter().map(|&i| ys[i]).collect();
-            let (planes, meta) = e.batch(&inputs)?;
-            let (logits, feature) = e.forward(&planes, &meta, Some(&mut rng))?;
-            let target = Tensor::new(labels.as_slice(), &Device::Cpu)?;
-            let mut loss = cross_entropy(&logits, &target)?;
-            if let (Some(head), Some(kinds)) = (&e.kind, &aux.kinds) {
-                let k: Vec<u32> = chunk.iter().map(|&i| kinds[i]).collect();
-                let kt = Tensor::new(k.as_slice(), &Device::Cpu)?;
-                loss = (loss + cross_entropy(&head.forward(&feature)?, &kt)?)?;
-            }
-            if let (Some(head), Some(spaces)) = (&e.space, &aux.spaces) {
-                let t: Vec<f32> = chunk.iter().flat_map(|&i| spaces[i]).collect();
-                let tt = Tensor::from_vec(t, (chunk.len(), 2), &Device::Cpu)?;
-                let err = (head.forward(&feature)? - tt)?.sqr()?.mean_all()?;
-                loss = (loss + (err * SPACE_HEAD_WEIGHT)?)?;
-            }
-            adam.backward_step(&loss)?;
-            let l = f64::from(loss.to_scalar::<f32>()?);
-            if !l.is_finite() {
-                return Err(ModelError::BadInput(format!(
-                    "extractor training diverged at epoch {epoch} (loss {l})"
-                )));
-            }
-            loss_sum += l * chunk.len() as f64;
-            let pred: Vec<u32> = logits.argmax(D::Minus1)?.to_vec1()?;
-            correct += pred.iter().zip(&labels).filter(|(a, b)| a == b).count();
-            seen += chunk.len();
-        }
-        let acc = accuracy(&e, valid.0, valid.1)?;
-        let loss = loss_sum / seen.max(1) as f64;
-        history.train_loss.push(loss);
-        history.train_acc.push(correct as f64 / seen.max(1) as f64);
-        history.valid_acc.push(acc);
-        if acc > history.best_valid_acc {
-            history.best_valid_acc = acc;
-            history.best_epoch = epoch;
-            best = e.params.snapshot()?;
-        }
-        progress(epoch, loss, acc);
-    }
-    e.params.restore(&best)?;
-    history.seconds = start.elapsed().as_secs_f64();
-    Ok((e, history))
-}
-
-/// Share of `inputs` whose most likely class is the label.
-pub fn accuracy(e: &Extractor, inputs: &[&VisualInput], labels: &[u32]) -> Result<f64, ModelError> {
-    let (_, probs) = e.features(inputs)?;
-    let k = e.config.classes;
-    let correct = probs
-        .chunks(k)
-        .zip(labels)
-        .filter(|(p, y)| argmax(p) == **y as usize)
-        .count();
-    Ok(correct as f64 / labels.len().max(1) as f64)
-}
-
 pub fn argmax(p: &[f32]) -> usize {
     let mut best = 0;
     for (i, v) in p.iter().enumerate() {
@@ -670,10 +541,10 @@ pub fn argmax(p: &[f32]) -> usize {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn tiny() -> ExtractorConfig {
+    pub(crate) fn tiny() -> ExtractorConfig {
         ExtractorConfig {
             preprocess: Preprocess {
                 pool: 4,
@@ -695,7 +566,7 @@ mod tests {
         }
     }
 
-    fn frame(w: u32, h: u32, z: f32) -> Metres {
+    pub(crate) fn frame(w: u32, h: u32, z: f32) -> Metres {
         Metres {
             width: w,
             height: h,
@@ -703,7 +574,7 @@ mod tests {
         }
     }
 
-    const META: Meta = Meta {
+    pub(crate) const META: Meta = Meta {
         camera_height_m: 1.0,
         target_height_m: 0.7,
         camera_angle_rad: -0.5,
@@ -759,43 +630,6 @@ mod tests {
         let old = VisualInput::new(&tiny(), &frame(192, 128, 1.2), META).expect("input");
         let err = e.features(&[&old]).unwrap_err();
         assert!(err.to_string().contains("metadata values"), "{err}");
-    }
-
-    #[test]
-    fn learns_a_separable_toy_problem() {
-        // Depth near or far decides the class: a few epochs must get it right.
-        let c = tiny();
-        let inputs: Vec<VisualInput> = (0..48)
-            .map(|i| {
-                let z = if i % 2 == 0 { 0.8 } else { 3.0 };
-                VisualInput::new(&c, &frame(192, 128, z), META).expect("input")
-            })
-            .collect();
-        let labels: Vec<u32> = (0..48).map(|i| (i % 2) as u32).collect();
-        let refs: Vec<&VisualInput> = inputs.iter().collect();
-        let training = ExtractorTraining {
-            epochs: 30,
-            batch: 16,
-            lr: 3e-3,
-            beta1: 0.9,
-            beta2: 0.999,
-            seed: 5,
-            target: ExtractorTarget::Label,
-        };
-        let (e, h) = train_extractor(
-            c,
-            training,
-            (&refs, &labels),
-            &AuxTargets::default(),
-            (&refs, &labels),
-            |_, _, _| {},
-        )
-        .expect("train");
-        assert_eq!(h.valid_acc.len(), 30);
-        assert!(h.best_valid_acc > 0.95, "{h:?}");
-        assert!(accuracy(&e, &refs, &labels).expect("acc") > 0.95);
-        let first = h.train_loss[0];
-        assert!(*h.train_loss.last().expect("loss") < first);
     }
 
     #[test]

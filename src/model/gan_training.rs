@@ -349,7 +349,7 @@ pub fn evaluate(d: &Discriminator, x: &Tensor, y: &[u32]) -> Result<(f64, Confus
 /// Everything `mmcgan train` records besides the weights (learning curves).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainingRecord {
-    pub extractor: Option<super::extractor::ExtractorHistory>,
+    pub extractor: Option<super::extractor_training::ExtractorHistory>,
     pub trials: Vec<TrialResult>,
 }
 

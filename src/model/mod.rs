@@ -3,6 +3,7 @@
 
 pub mod calibration;
 pub mod extractor;
+pub mod extractor_training;
 pub mod frozen;
 pub mod gan;
 pub mod gan_training;

@@ -1,0 +1,185 @@
+//! Training of the extractor E on the depth images and their metadata (the paper's
+//! "extractor" section): the loop that keeps the best validation epoch, its record,
+//! the targets of E's optional heads, and accuracy; the network is in
+//! [`super::extractor`].
+
+use serde::{Deserialize, Serialize};
+
+use candle_core::{D, Device, Tensor};
+
+use super::extractor::*;
+use super::layers::cross_entropy;
+use crate::error::ModelError;
+use crate::rng::Rng;
+
+/// Accuracies and loss per epoch, and where the best validation accuracy was.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExtractorHistory {
+    pub train_loss: Vec<f64>,
+    pub train_acc: Vec<f64>,
+    pub valid_acc: Vec<f64>,
+    pub best_epoch: usize,
+    pub best_valid_acc: f64,
+    pub seconds: f64,
+}
+
+/// Targets of E's optional heads, one per training input.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct AuxTargets {
+    /// Furniture kind in view (0..[`KINDS`]).
+    pub kinds: Option<Vec<u32>>,
+    /// Free square / [`SPACE_HEAD_MAX_M`] clamped to 1, and the share in view.
+    pub spaces: Option<Vec<[f32; 2]>>,
+}
+
+/// Trains E on `train` with cross-entropy, keeping the weights of the epoch with the
+/// best accuracy on `valid` (the first such epoch). `progress` is called after each
+/// epoch with (epoch, train loss, valid accuracy). The heads beside the class head
+/// learn from `aux` (one entry per training input).
+pub fn train_extractor(
+    config: ExtractorConfig,
+    training: ExtractorTraining,
+    train: (&[&VisualInput], &[u32]),
+    aux: &AuxTargets,
+    valid: (&[&VisualInput], &[u32]),
+    mut progress: impl FnMut(usize, f64, f64),
+) -> Result<(Extractor, ExtractorHistory), ModelError> {
+    let n = train.0.len();
+    if config.kind_head && aux.kinds.as_ref().is_none_or(|k| k.len() != n) {
+        return Err(ModelError::BadInput(
+            "an extractor with a kind head needs the kind of every training input".into(),
+        ));
+    }
+    if config.space_head && aux.spaces.as_ref().is_none_or(|k| k.len() != n) {
+        return Err(ModelError::BadInput(
+            "an extractor with a space head needs the free space of every training input".into(),
+        ));
+    }
+    let start = std::time::Instant::now();
+    let e = Extractor::new(config, training.seed)?;
+    let mut adam = super::layers::Adam::new(
+        e.params.trainable(),
+        training.lr,
+        training.beta1,
+        training.beta2,
+    )?;
+    let mut rng = Rng::for_stream(training.seed, &[0xE, 1]);
+    let (xs, ys) = train;
+    let mut order: Vec<usize> = (0..xs.len()).collect();
+    let mut history = ExtractorHistory {
+        train_loss: Vec::new(),
+        train_acc: Vec::new(),
+        valid_acc: Vec::new(),
+        best_epoch: 0,
+        best_valid_acc: -1.0,
+        seconds: 0.0,
+    };
+    let mut best = e.params.snapshot()?;
+    for epoch in 0..training.epochs {
+        rng.shuffle(&mut order);
+        let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
+        for chunk in order.chunks(training.batch) {
+            // A batch of one has no batch statistics for BN.
+            if chunk.len() < 2 {
+                continue;
+            }
+            let inputs: Vec<&VisualInput> = chunk.iter().map(|&i| xs[i]).collect();
+            let labels: Vec<u32> = chunk.iter().map(|&i| ys[i]).collect();
+            let (planes, meta) = e.batch(&inputs)?;
+            let (logits, feature) = e.forward(&planes, &meta, Some(&mut rng))?;
+            let target = Tensor::new(labels.as_slice(), &Device::Cpu)?;
+            let mut loss = cross_entropy(&logits, &target)?;
+            if let (Some(head), Some(kinds)) = (&e.kind, &aux.kinds) {
+                let k: Vec<u32> = chunk.iter().map(|&i| kinds[i]).collect();
+                let kt = Tensor::new(k.as_slice(), &Device::Cpu)?;
+                loss = (loss + cross_entropy(&head.forward(&feature)?, &kt)?)?;
+            }
+            if let (Some(head), Some(spaces)) = (&e.space, &aux.spaces) {
+                let t: Vec<f32> = chunk.iter().flat_map(|&i| spaces[i]).collect();
+                let tt = Tensor::from_vec(t, (chunk.len(), 2), &Device::Cpu)?;
+                let err = (head.forward(&feature)? - tt)?.sqr()?.mean_all()?;
+                loss = (loss + (err * SPACE_HEAD_WEIGHT)?)?;
+            }
+            adam.backward_step(&loss)?;
+            let l = f64::from(loss.to_scalar::<f32>()?);
+            if !l.is_finite() {
+                return Err(ModelError::BadInput(format!(
+                    "extractor training diverged at epoch {epoch} (loss {l})"
+                )));
+            }
+            loss_sum += l * chunk.len() as f64;
+            let pred: Vec<u32> = logits.argmax(D::Minus1)?.to_vec1()?;
+            correct += pred.iter().zip(&labels).filter(|(a, b)| a == b).count();
+            seen += chunk.len();
+        }
+        let acc = accuracy(&e, valid.0, valid.1)?;
+        let loss = loss_sum / seen.max(1) as f64;
+        history.train_loss.push(loss);
+        history.train_acc.push(correct as f64 / seen.max(1) as f64);
+        history.valid_acc.push(acc);
+        if acc > history.best_valid_acc {
+            history.best_valid_acc = acc;
+            history.best_epoch = epoch;
+            best = e.params.snapshot()?;
+        }
+        progress(epoch, loss, acc);
+    }
+    e.params.restore(&best)?;
+    history.seconds = start.elapsed().as_secs_f64();
+    Ok((e, history))
+}
+
+/// Share of `inputs` whose most likely class is the label.
+pub fn accuracy(e: &Extractor, inputs: &[&VisualInput], labels: &[u32]) -> Result<f64, ModelError> {
+    let (_, probs) = e.features(inputs)?;
+    let k = e.config.classes;
+    let correct = probs
+        .chunks(k)
+        .zip(labels)
+        .filter(|(p, y)| argmax(p) == **y as usize)
+        .count();
+    Ok(correct as f64 / labels.len().max(1) as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::extractor::tests::{META, frame, tiny};
+
+    #[test]
+    fn learns_a_separable_toy_problem() {
+        // Depth near or far decides the class: a few epochs must get it right.
+        let c = tiny();
+        let inputs: Vec<VisualInput> = (0..48)
+            .map(|i| {
+                let z = if i % 2 == 0 { 0.8 } else { 3.0 };
+                VisualInput::new(&c, &frame(192, 128, z), META).expect("input")
+            })
+            .collect();
+        let labels: Vec<u32> = (0..48).map(|i| (i % 2) as u32).collect();
+        let refs: Vec<&VisualInput> = inputs.iter().collect();
+        let training = ExtractorTraining {
+            epochs: 30,
+            batch: 16,
+            lr: 3e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            seed: 5,
+            target: ExtractorTarget::Label,
+        };
+        let (e, h) = train_extractor(
+            c,
+            training,
+            (&refs, &labels),
+            &AuxTargets::default(),
+            (&refs, &labels),
+            |_, _, _| {},
+        )
+        .expect("train");
+        assert_eq!(h.valid_acc.len(), 30);
+        assert!(h.best_valid_acc > 0.95, "{h:?}");
+        assert!(accuracy(&e, &refs, &labels).expect("acc") > 0.95);
+        let first = h.train_loss[0];
+        assert!(*h.train_loss.last().expect("loss") < first);
+    }
+}
