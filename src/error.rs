@@ -222,8 +222,9 @@ pub enum InstructionError {
     /// The sentences were refused by the models (empty, too long, no known word...).
     #[error("{0}")]
     BadSentence(String),
-    /// The networks failed on valid input (a defect, not the caller's).
-    #[error("scoring failed: {0}")]
+    /// The networks failed on valid input (a defect, not the caller's); the models'
+    /// own message.
+    #[error("{0}")]
     Model(String),
 }
 

@@ -596,6 +596,35 @@ fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
     assert_eq!(late.context, "The robot is holding the book.");
     assert_eq!(late.instruction, "Put the book on the desk.");
     assert_eq!(late.sequence, first.sequence + 1);
+    // A service request past the drain: unscored, with its own context.
+    let req = Event::request(
+        "Put the cup on the desk.".into(),
+        "The robot is holding the cup.".into(),
+        now,
+    );
+    let r = dispatch::apply(&mut core, req, 3.22, true).unwrap();
+    assert_eq!(
+        (r.status, r.message.as_str()),
+        (Answer::STATUS_ERROR, SHUTTING_DOWN)
+    );
+    assert_eq!(r.context, "The robot is holding the cup.");
+    // Refused for its context's length: the answer says so and shows the clip.
+    let req = Event::request("Put the cup on the desk.".into(), "c".repeat(5000), now);
+    let r = dispatch::apply(&mut core, req, 3.23, false).unwrap();
+    assert!(r.message.contains("context is 5000 bytes"), "{}", r.message);
+    assert!(r.context.starts_with("ccc") && r.context.len() < 300);
+    // Neither changed the node's context.
+    assert_eq!(
+        dispatch::apply(
+            &mut core,
+            Event::instruction(Ok("Put it away.".into()), now),
+            3.24,
+            true
+        )
+        .unwrap()
+        .context,
+        "The robot is holding the book."
+    );
     let before = dispatch::apply(
         &mut core,
         Event::instruction(Ok("Put the book on the desk.".into()), now),

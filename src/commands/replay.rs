@@ -93,8 +93,8 @@ pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
         let now = m.log_time_ns as f64 * 1e-9;
         match inputs[m.topic] {
             Some(input) => {
-                let name = &reader.info.topics[m.topic].name;
-                let event = Event::decode(input, name, &m.data, Instant::now());
+                // Named as the node names it (after --remap), as the node would log it.
+                let event = Event::decode(input, topics.name(input), &m.data, Instant::now());
                 if let Some(ans) = dispatch::apply(&mut core, event, now, false) {
                     counts[usize::from(ans.status.min(2))] += 1;
                     bag.write(

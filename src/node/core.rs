@@ -750,6 +750,20 @@ impl Core {
         self.answer(text, None, now, received, Some(reason))
     }
 
+    /// [`Self::refuse_instruction`] for a request with its own context (shown in the
+    /// answer; blank: the node's).
+    pub fn refuse_request(
+        &mut self,
+        text: Result<String, String>,
+        context: Option<String>,
+        now: f64,
+        received: Instant,
+        reason: &str,
+    ) -> Answer {
+        let context = context.filter(|c| !c.trim().is_empty());
+        self.answer(text, context, now, received, Some(reason))
+    }
+
     fn answer(
         &mut self,
         text: Result<String, String>,

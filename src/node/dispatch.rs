@@ -146,6 +146,8 @@ pub enum Event {
     /// is): its clipped echo and the reason, so the queue holds a few hundred bytes.
     Refused {
         instruction: String,
+        /// The request's own context, when it had one (clipped when too long).
+        context: Option<String>,
         reason: String,
         received: Instant,
     },
@@ -243,6 +245,7 @@ impl Event {
                     context.len()
                 ),
                 instruction,
+                context: Some(clip(&context, ECHO_BYTES)),
                 received,
             }
         } else {
@@ -257,6 +260,7 @@ impl Event {
     fn too_long(text: &str, what: &str, received: Instant) -> Self {
         Event::Refused {
             instruction: clip(text, ECHO_BYTES),
+            context: None,
             reason: format!(
                 "{what} is {} bytes, more than {MAX_SENTENCE_BYTES}",
                 text.len()
@@ -341,10 +345,10 @@ pub fn apply(core: &mut Core, event: Event, now: f64, stopping: bool) -> Option<
         Event::Instruction(text, received) => Some(core.on_instruction(text, now, received)),
         Event::Request {
             instruction,
+            context,
             received,
-            ..
         } if stopping => {
-            Some(core.refuse_instruction(Ok(instruction), now, received, SHUTTING_DOWN))
+            Some(core.refuse_request(Ok(instruction), Some(context), now, received, SHUTTING_DOWN))
         }
         Event::Request {
             instruction,
@@ -353,9 +357,43 @@ pub fn apply(core: &mut Core, event: Event, now: f64, stopping: bool) -> Option<
         } => Some(core.on_request(Ok(instruction), Some(context), now, received)),
         Event::Refused {
             instruction,
+            context,
             reason,
             received,
-        } => Some(core.refuse_instruction(Ok(instruction), now, received, &reason)),
+        } => Some(core.refuse_request(Ok(instruction), context, now, received, &reason)),
+    }
+}
+
+/// The answer to a request that arrived after the node stopped taking commands (past
+/// its shutdown drain), made where the request arrived since the core takes no more:
+/// an error with [`SHUTTING_DOWN`], sequence 0 (the node's count has ended), so that
+/// a service caller still gets its one answer.
+pub fn answer_after_stop(event: Event, now: f64) -> Answer {
+    let (instruction, context) = match event {
+        Event::Request {
+            instruction,
+            context,
+            ..
+        } => (instruction, context),
+        Event::Refused {
+            instruction,
+            context,
+            ..
+        } => (instruction, context.unwrap_or_default()),
+        Event::Instruction(text, _) => (text.unwrap_or_default(), String::new()),
+        _ => (String::new(), String::new()),
+    };
+    Answer {
+        header: crate::ros::msgs::Header {
+            stamp: crate::ros::msgs::time_from_secs(now),
+            frame_id: String::new(),
+        },
+        instruction: clip(&instruction, ECHO_BYTES),
+        context_defaulted: context.is_empty(),
+        context: clip(&context, ECHO_BYTES),
+        status: Answer::STATUS_ERROR,
+        message: SHUTTING_DOWN.to_string(),
+        ..Answer::default()
     }
 }
 
@@ -409,6 +447,29 @@ mod tests {
         assert_eq!(t.rank_areas, "/robot2/placer/rank_areas");
         assert_eq!(t.input_of("/robot2/placer/capture"), Some(Input::Capture));
         assert_eq!(t.input_of("/target_area_node/capture"), None);
+    }
+
+    #[test]
+    fn a_request_after_the_stop_still_gets_its_answer() {
+        let e = Event::request(
+            "Put the cup on the table.".into(),
+            "The robot is holding the cup.".into(),
+            Instant::now(),
+        );
+        let a = answer_after_stop(e, 12.5);
+        assert_eq!(a.status, Answer::STATUS_ERROR);
+        assert_eq!(a.message, SHUTTING_DOWN);
+        assert_eq!(a.instruction, "Put the cup on the table.");
+        assert_eq!(a.context, "The robot is holding the cup.");
+        assert!(!a.context_defaulted);
+        assert_eq!((a.sequence, a.header.stamp.sec), (0, 12));
+        // A refused one keeps its clipped echo and its own context.
+        let e = Event::request("x".repeat(10_000), "ctx".into(), Instant::now());
+        let a = answer_after_stop(e, 1.0);
+        assert!(a.instruction.len() < 300 && a.context.is_empty());
+        let e = Event::request("Put it away.".into(), "c".repeat(10_000), Instant::now());
+        let a = answer_after_stop(e, 1.0);
+        assert!(a.instruction == "Put it away." && a.context.len() < 300);
     }
 
     #[test]

@@ -177,6 +177,12 @@ impl<F, S, C> Inbox<F, S, C> {
         Ok(())
     }
 
+    /// The lane was closed ([`Self::close_commands`]): a refused push will not succeed
+    /// later, so the producer should stop retrying.
+    pub fn commands_closed(&self) -> bool {
+        self.lock().closed
+    }
+
     /// A producer found the command lane full and waits.
     pub fn note_command_wait(&self) {
         self.lock().dropped.command_waits += 1;
@@ -308,7 +314,9 @@ mod tests {
         q.try_push_command(4).unwrap();
         assert_eq!(q.take(Duration::ZERO).commands, [3, 4]);
         // Closed (the node is stopping): nothing more enters.
+        assert!(!q.commands_closed());
         q.close_commands();
+        assert!(q.commands_closed());
         assert_eq!(q.try_push_command(5), Err(5));
         assert!(q.take(Duration::ZERO).commands.is_empty());
     }

@@ -206,12 +206,14 @@ enum Command {
 type NodeInbox = Inbox<Box<Image>, Event, Command>;
 
 /// Queues a command, waiting while the lane is full: backpressure on the reliable
-/// DDS reader, never a drop.
-async fn push_command(inbox: &NodeInbox, mut c: Command) {
+/// DDS reader, never a drop. Once the node has closed the lane (past its shutdown
+/// drain) nothing more is taken: the command comes back.
+async fn push_command(inbox: &NodeInbox, mut c: Command) -> Result<(), Command> {
     let mut waited = false;
     loop {
         match inbox.try_push_command(c) {
-            Ok(()) => return,
+            Ok(()) => return Ok(()),
+            Err(back) if inbox.commands_closed() => return Err(back),
             Err(back) => {
                 if !waited {
                     inbox.note_command_wait();
@@ -442,14 +444,18 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             &t_context,
             dds::string_type(),
             dds::COMMANDS,
-            |q, r| push_command(&q, Command::Core(Event::context(text(r)))).await
+            |q, r| {
+                let _ = push_command(&q, Command::Core(Event::context(text(r)))).await;
+            }
         );
         subscribe!(
             String,
             &t_capture,
             dds::string_type(),
             dds::COMMANDS,
-            |q, r| push_command(&q, Command::Core(Event::capture(text(r)))).await
+            |q, r| {
+                let _ = push_command(&q, Command::Core(Event::capture(text(r)))).await;
+            }
         );
         subscribe!(
             String,
@@ -458,7 +464,9 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             dds::COMMANDS,
             |q, r| {
                 let c = Event::instruction(text(r), Instant::now());
-                push_command(&q, Command::Core(c)).await
+                // Refused only once the node is stopping: a topic has no way to
+                // answer after that (the answer publisher goes with the node).
+                let _ = push_command(&q, Command::Core(c)).await;
             }
         );
         // Always: use_sim_time may be set at run time (ros2-client keeps it; the
@@ -483,7 +491,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     let (replies, mut reply_rx) =
         tokio::sync::mpsc::unbounded_channel::<(RmwRequestId, RankAreasResponse)>();
     let t_rank = topics.rank_areas.clone();
-    {
+    let rank_task = {
         let name = Name::parse(&t_rank).map_err(|e| anyhow!("service {t_rank}: {e:?}"))?;
         let server = node
             .create_server::<RankAreasRequest, RankAreasResponse>(
@@ -496,17 +504,23 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             .map_err(|e| anyhow!("serving {t_rank}: {e:?}"))?;
         let q = inbox.clone();
         let n = t_rank.clone();
+        // One task owns the server. A request that finds the command lane full is
+        // held and retried on a timer, so replies keep going out meanwhile; one that
+        // finds it closed (the node is stopping) is answered here, unscored.
         rt.spawn(async move {
+            let mut pending: Option<(RmwRequestId, Event)> = None;
+            let mut waited = false;
             loop {
                 tokio::select! {
-                    r = server.async_receive_request() => match r {
+                    r = server.async_receive_request(), if pending.is_none() => match r {
                         Ok((id, req)) => {
                             let e = Event::request(req.instruction, req.context, Instant::now());
-                            push_command(&q, Command::Rank(id, e)).await;
+                            pending = Some((id, e));
                         }
                         // No request id, so no reply is possible: counted.
                         Err(e) => q.note_undecodable(&n, clip(&format!("{e:?}"), ECHO_BYTES)),
                     },
+                    _ = tokio::time::sleep(Duration::from_millis(1)), if pending.is_some() => {}
                     reply = reply_rx.recv() => match reply {
                         // A client that has gone is not an error of the node's.
                         Some((id, resp)) => {
@@ -515,9 +529,26 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
                         None => break,
                     },
                 }
+                if let Some((id, e)) = pending.take() {
+                    match q.try_push_command(Command::Rank(id, e)) {
+                        Ok(()) => waited = false,
+                        Err(Command::Rank(id, e)) if q.commands_closed() => {
+                            let answer = dispatch::answer_after_stop(e, wall_now());
+                            let _ = server.send_response(id, RankAreasResponse { answer });
+                        }
+                        Err(Command::Rank(id, e)) => {
+                            if !waited {
+                                q.note_command_wait();
+                                waited = true;
+                            }
+                            pending = Some((id, e));
+                        }
+                        Err(_) => unreachable!("the lane hands back what it was given"),
+                    }
+                }
             }
-        });
-    }
+        })
+    };
     let answer_topic = make(&mut node, &t_answer, dds::answer_type(), &dds::COMMANDS)?;
     let answers: Publisher<TargetAreaLikelihoodArray> = node
         .create_publisher(&answer_topic, None)
@@ -802,6 +833,9 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             break;
         }
     }
+    // The service task sends the replies still queued, then ends (its channel closes).
+    drop(replies);
+    let _ = rt.block_on(async { tokio::time::timeout(Duration::from_secs(2), rank_task).await });
     node.stop_spinner();
     // Give the last answers time to leave before the participant goes.
     std::thread::sleep(Duration::from_millis(200));
