@@ -10,9 +10,12 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
 
-use mmcgan::bag::{BagWriter, cdr};
 use mmcgan::depth::DepthImage;
-use mmcgan::ros::msgs::{Image, JointState};
+use mmcgan::ros::msgs::Image;
+
+#[path = "../tests/common/bags.rs"]
+mod bags;
+use bags::{BagBuilder, DEPTH, IMAGE, JOINT_STATE, at, hsr_joints};
 
 fn main() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
@@ -29,49 +32,25 @@ fn main() {
     let img = DepthImage::read_png(&root.join("config/observations/desk-3-left.png")).unwrap();
     let bag = dir.path().join("bag");
     let t = Instant::now();
-    let mut w = BagWriter::create(&bag).unwrap();
-    let td = w
-        .add_topic(
-            "/head_rgbd_sensor/depth_registered/image_rect_raw",
-            "sensor_msgs/msg/Image",
-            "[]",
-        )
-        .unwrap();
-    let tj = w
-        .add_topic("/joint_states", "sensor_msgs/msg/JointState", "[]")
-        .unwrap();
-    let ti = w
-        .add_topic("/instruction", "std_msgs/msg/String", "[]")
-        .unwrap();
+    let mut b = BagBuilder::create(&bag);
     let seconds = 20;
     for k in 0..seconds * 30 {
         let s = f64::from(k) / 30.0;
-        let ns = 1_000_000_000_000 + (s * 1e9) as u64;
         // The head alternates between the desk and elsewhere every 2 s.
         let pan = if (k / 60) % 2 == 0 { 0.5 } else { -1.0 };
-        let js = JointState {
-            name: vec![
-                "arm_lift_joint".into(),
-                "head_pan_joint".into(),
-                "head_tilt_joint".into(),
-            ],
-            position: vec![0.2, pan, -0.515],
-            ..JointState::default()
-        };
-        w.write(tj, ns, &cdr::encode(&js).unwrap()).unwrap();
+        b.message(
+            "/joint_states",
+            JOINT_STATE,
+            at(s),
+            &hsr_joints(0.2, pan, -0.515),
+        );
         let msg = Image::depth_16uc1(&img, 1000.0 + s);
-        w.write(td, ns + 1_000_000, &cdr::encode(&msg).unwrap())
-            .unwrap();
+        b.message(DEPTH, IMAGE, at(s + 0.001), &msg);
         if k % 30 == 15 {
-            w.write(
-                ti,
-                ns + 2_000_000,
-                &cdr::encode(&"Put the book on the desk.".to_string()).unwrap(),
-            )
-            .unwrap();
+            b.string("/instruction", at(s + 0.002), "Put the book on the desk.");
         }
     }
-    let info = w.finish().unwrap();
+    let info = b.finish();
     let size: u64 = std::fs::read_dir(&bag)
         .unwrap()
         .map(|e| e.unwrap().metadata().unwrap().len())

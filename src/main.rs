@@ -29,6 +29,18 @@ fn main() -> ExitCode {
         // SAFETY: no other thread exists yet.
         unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
     }
+    if std::env::var_os("MMCGAN_CHECK_ARGS").is_some() {
+        return match commands::check(&args, &ros_args) {
+            Ok(what) => {
+                println!("ok: {what}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        };
+    }
     match commands::run(args, &ros_args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -4,12 +4,13 @@
 //! (MMCGAN_SKIP_INTEROP=1 leaves this test out).
 
 mod common;
+use common::bags::{BagBuilder, DEPTH, IMAGE, JOINT_STATE};
 use common::python_deps;
 
 use std::path::PathBuf;
 use std::process::Command;
 
-use mmcgan::bag::{BagReader, BagWriter, cdr};
+use mmcgan::bag::{BagReader, cdr};
 use mmcgan::ros::msgs::{
     Clock, Header, Image, JointState, TargetAreaLikelihood, TargetAreaLikelihoodArray,
     UnscoredArea, time_from_secs,
@@ -40,37 +41,9 @@ fn rosbags_reads_our_bag() {
     }
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("ours");
-    let mut w = BagWriter::create(&bag).unwrap();
-    let ti = w
-        .add_topic("/instruction", "std_msgs/msg/String", "[]")
-        .unwrap();
-    let td = w
-        .add_topic(
-            "/head_rgbd_sensor/depth_registered/image_rect_raw",
-            "sensor_msgs/msg/Image",
-            "[]",
-        )
-        .unwrap();
-    let tj = w
-        .add_topic("/joint_states", "sensor_msgs/msg/JointState", "[]")
-        .unwrap();
-    let tc = w
-        .add_topic("/clock", "rosgraph_msgs/msg/Clock", "[]")
-        .unwrap();
-    let ta = w
-        .add_topic(
-            "/target_area_likelihood",
-            "mmcgan_msgs/msg/TargetAreaLikelihoodArray",
-            "[]",
-        )
-        .unwrap();
+    let mut b = BagBuilder::create(&bag);
     let t0 = 1_700_000_000_000_000_000u64;
-    w.write(
-        ti,
-        t0,
-        &cdr::encode(&"Put the milk away.".to_string()).unwrap(),
-    )
-    .unwrap();
+    b.string("/instruction", t0, "Put the milk away.");
     let img = Image {
         header: Header {
             stamp: time_from_secs(1.5),
@@ -83,22 +56,17 @@ fn rosbags_reads_our_bag() {
         step: 6,
         data: vec![1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12],
     };
-    w.write(td, t0 + 1, &cdr::encode(&img).unwrap()).unwrap();
+    b.message(DEPTH, IMAGE, t0 + 1, &img);
     let js = JointState {
         name: vec!["head_tilt_joint".into()],
         position: vec![-0.5],
         ..JointState::default()
     };
-    w.write(tj, t0 + 2, &cdr::encode(&js).unwrap()).unwrap();
-    w.write(
-        tc,
-        t0 + 3,
-        &cdr::encode(&Clock {
-            clock: time_from_secs(12.25),
-        })
-        .unwrap(),
-    )
-    .unwrap();
+    b.message("/joint_states", JOINT_STATE, t0 + 2, &js);
+    let clock = Clock {
+        clock: time_from_secs(12.25),
+    };
+    b.message("/clock", "rosgraph_msgs/msg/Clock", t0 + 3, &clock);
     let ans = TargetAreaLikelihoodArray {
         sequence: 3,
         status: TargetAreaLikelihoodArray::STATUS_PARTIAL,
@@ -115,8 +83,9 @@ fn rosbags_reads_our_bag() {
         }],
         ..TargetAreaLikelihoodArray::default()
     };
-    w.write(ta, t0 + 4, &cdr::encode(&ans).unwrap()).unwrap();
-    w.finish().unwrap();
+    let answer_type = "mmcgan_msgs/msg/TargetAreaLikelihoodArray";
+    b.message("/target_area_likelihood", answer_type, t0 + 4, &ans);
+    b.finish();
 
     let lines: Vec<serde_json::Value> = script(&["read", bag.to_str().unwrap()])
         .lines()

@@ -4,6 +4,7 @@
 //! the independent `rosbags` library writes (MCAP and SQLite3) replay the same.
 
 mod common;
+use common::bags::BagBuilder;
 use common::{INNER, python_deps, root};
 
 use std::path::{Path, PathBuf};
@@ -336,21 +337,15 @@ fn damaged_bags_say_where_and_how_much_was_read() {
 
     // A topic of a type the node does not know is carried along and reported.
     let b = dir.path().join("unknown");
-    let mut w = BagWriter::create(&b).unwrap();
-    let t1 = w
-        .add_topic_any("/odom_custom", "foo_msgs/msg/Bar", "[]")
-        .unwrap();
-    let t2 = w
-        .add_topic("/instruction", "std_msgs/msg/String", "[]")
-        .unwrap();
-    w.write(t1, 10, &[0, 1, 0, 0, 1, 2, 3, 4]).unwrap();
-    w.write(
-        t2,
-        20,
-        &cdr::encode(&"Put the cup on the table.".to_string()).unwrap(),
+    let mut w = BagBuilder::create(&b);
+    w.raw(
+        "/odom_custom",
+        "foo_msgs/msg/Bar",
+        10,
+        &[0, 1, 0, 0, 1, 2, 3, 4],
     )
-    .unwrap();
-    w.finish().unwrap();
+    .string("/instruction", 20, "Put the cup on the table.");
+    w.finish();
     let (answers, t) = replay(&b, &areas, &dir.path().join("r4"), &[]);
     assert!(
         t.contains("not read by the node: /odom_custom (foo_msgs/msg/Bar, 1)"),
@@ -531,29 +526,17 @@ fn play_rate_topics_and_loop() {
     }
     let dir = tempfile::tempdir().unwrap();
     let b = dir.path().join("strings");
-    let mut w = BagWriter::create(&b).unwrap();
     let qos = mmcgan::bag::qos::offered_yaml(&mmcgan::ros::dds::COMMANDS);
-    let ti = w
-        .add_topic("/instruction", "std_msgs/msg/String", &qos)
-        .unwrap();
-    let tc = w
-        .add_topic("/context", "std_msgs/msg/String", &qos)
-        .unwrap();
-    // A topic the recorder has no type for: it must find it in discovery.
-    let th = w
-        .add_topic("/chatter", "std_msgs/msg/String", &qos)
-        .unwrap();
-    // Ten instructions 100 ms apart, a context and a chatter line beside each.
+    let mut w = BagBuilder::create(&b).offering(qos);
+    // Ten instructions 100 ms apart, a context and a chatter line beside each (the
+    // recorder has no type for /chatter: it must find it in discovery).
     for i in 0..10u64 {
         let t = 1_000_000_000 + i * 100_000_000;
-        w.write(ti, t, &cdr::encode(&format!("instruction {i}")).unwrap())
-            .unwrap();
-        w.write(tc, t + 1, &cdr::encode(&format!("context {i}")).unwrap())
-            .unwrap();
-        w.write(th, t + 2, &cdr::encode(&format!("chatter {i}")).unwrap())
-            .unwrap();
+        w.string("/instruction", t, &format!("instruction {i}"))
+            .string("/context", t + 1, &format!("context {i}"))
+            .string("/chatter", t + 2, &format!("chatter {i}"));
     }
-    w.finish().unwrap();
+    w.finish();
     let rec = dir.path().join("rec");
     let recorder = spawn(&[
         "bag".as_ref(),

@@ -7,8 +7,9 @@ use common::{areas, depth_msg, root};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use mmcgan::bag::{BagReader, BagWriter, cdr};
-use mmcgan::ros::msgs::{JointState, TargetAreaLikelihoodArray as Answer, time_from_secs};
+use common::bags::{BagBuilder, DEPTH, IMAGE, JOINT_STATE, at, hsr_joints};
+use mmcgan::bag::{BagReader, cdr};
+use mmcgan::ros::msgs::{TargetAreaLikelihoodArray as Answer, time_from_secs};
 
 fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
     scenario_in(dir, "")
@@ -19,72 +20,26 @@ fn scenario_in(dir: &Path, ns: &str) -> (PathBuf, PathBuf) {
     let areas = areas::write(dir, &[areas::fixed_table(false), areas::live_desk("0.74")]);
     let frame = depth_msg("desk-3-left.png", 0.0);
     let bag = dir.join(format!("scenario{}", ns.replace('/', "-")));
-    let mut w = BagWriter::create(&bag).unwrap();
-    let td = w
-        .add_topic(
-            &format!("{ns}/head_rgbd_sensor/depth_registered/image_rect_raw"),
-            "sensor_msgs/msg/Image",
-            "[]",
-        )
-        .unwrap();
-    let tj = w
-        .add_topic(
-            &format!("{ns}/joint_states"),
-            "sensor_msgs/msg/JointState",
-            "[]",
-        )
-        .unwrap();
-    let ti = w
-        .add_topic(&format!("{ns}/instruction"), "std_msgs/msg/String", "[]")
-        .unwrap();
-    let tc = w
-        .add_topic(&format!("{ns}/context"), "std_msgs/msg/String", "[]")
-        .unwrap();
-    let t0 = 1_000_000_000_000u64;
-    let ns = |s: f64| t0 + (s * 1e9) as u64;
+    let mut b = BagBuilder::create(&bag);
+    let (depth, joints) = (format!("{ns}{DEPTH}"), format!("{ns}/joint_states"));
+    let (instruction, context) = (format!("{ns}/instruction"), format!("{ns}/context"));
     // The head is turned away for the first second, then on the desk.
     for k in 0..60 {
         let s = f64::from(k) / 30.0;
         let pan = if s < 1.0 { -1.0 } else { 0.5 };
-        let js = JointState {
-            name: vec![
-                "arm_lift_joint".into(),
-                "head_pan_joint".into(),
-                "head_tilt_joint".into(),
-            ],
-            position: vec![0.2, pan, -0.515],
-            ..JointState::default()
-        };
-        w.write(tj, ns(s), &cdr::encode(&js).unwrap()).unwrap();
+        b.message(&joints, JOINT_STATE, at(s), &hsr_joints(0.2, pan, -0.515));
         let mut msg = frame.clone();
         msg.header.stamp = time_from_secs(1000.0 + s);
         if k == 40 {
             msg.encoding = "rgb8".into(); // a fault in the stream
         }
-        w.write(td, ns(s + 0.005), &cdr::encode(&msg).unwrap())
-            .unwrap();
+        b.message(&depth, IMAGE, at(s + 0.005), &msg);
     }
-    w.write(
-        ti,
-        ns(0.5),
-        &cdr::encode(&"Put the book on the desk.".to_string()).unwrap(),
-    )
-    .unwrap();
-    w.write(
-        tc,
-        ns(1.4),
-        &cdr::encode(&"The robot is holding the book.".to_string()).unwrap(),
-    )
-    .unwrap();
-    w.write(
-        ti,
-        ns(1.5),
-        &cdr::encode(&"Put the book on the desk.".to_string()).unwrap(),
-    )
-    .unwrap();
-    w.write(ti, ns(1.6), &cdr::encode(&String::new()).unwrap())
-        .unwrap();
-    w.finish().unwrap();
+    b.string(&instruction, at(0.5), "Put the book on the desk.")
+        .string(&context, at(1.4), "The robot is holding the book.")
+        .string(&instruction, at(1.5), "Put the book on the desk.")
+        .string(&instruction, at(1.6), "");
+    b.finish();
     (bag, areas)
 }
 

@@ -416,21 +416,40 @@ fn write_timing(
 }
 
 /// Types and QoS of the topics this project knows, so recording them needs no
-/// discovery.
+/// discovery: the node's names in any namespace (`/robot2/instruction`, a node's
+/// `.../capture`), from the node's own role table.
 fn known(topic: &str) -> Option<(&'static str, QosProfile)> {
-    Some(match topic {
-        "/target_area_likelihood" => ("mmcgan_msgs/msg/TargetAreaLikelihoodArray", COMMANDS),
-        "/instruction" | "/context" | "/target_area_node/capture" => {
-            ("std_msgs/msg/String", COMMANDS)
-        }
-        dds::DEPTH_TOPIC => ("sensor_msgs/msg/Image", SENSOR),
-        "/joint_states" => ("sensor_msgs/msg/JointState", SENSOR),
-        "/camera_height" => ("std_msgs/msg/Float64", SENSOR),
-        "/diagnostics" => ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS),
-        "/target_area_markers" => ("visualization_msgs/msg/MarkerArray", DIAGNOSTICS),
-        "/clock" => ("rosgraph_msgs/msg/Clock", CLOCK),
-        _ => return None,
-    })
+    use mmcgan::node::dispatch::{
+        ANSWER_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, Input, MARKERS_TOPIC,
+    };
+    // A relative name in the code matches itself under any namespace.
+    let under_ns = |relative: &str| {
+        let relative = relative.trim_start_matches('~');
+        let relative = relative.trim_start_matches('/');
+        topic
+            .strip_suffix(relative)
+            .is_some_and(|ns| ns.ends_with('/'))
+    };
+    if topic == CLOCK_TOPIC {
+        return Some(("rosgraph_msgs/msg/Clock", CLOCK));
+    }
+    if topic == DIAGNOSTICS_TOPIC {
+        return Some(("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS));
+    }
+    if under_ns(ANSWER_TOPIC) {
+        return Some(("mmcgan_msgs/msg/TargetAreaLikelihoodArray", COMMANDS));
+    }
+    if under_ns(MARKERS_TOPIC) {
+        return Some(("visualization_msgs/msg/MarkerArray", DIAGNOSTICS));
+    }
+    let input = Input::ALL
+        .into_iter()
+        .find(|i| under_ns(i.default_name()))?;
+    let qos = match input {
+        Input::Depth | Input::Joints | Input::CameraHeight => SENSOR,
+        Input::Instruction | Input::Context | Input::Capture => COMMANDS,
+    };
+    Some((input.type_name(), qos))
 }
 
 /// `pkg::msg::dds_::Type_` back to `pkg/msg/Type`.
@@ -578,4 +597,36 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn known_topics_are_found_in_any_namespace() {
+        let ty = |t: &str| known(t).map(|(ty, _)| ty);
+        assert_eq!(ty("/instruction"), Some("std_msgs/msg/String"));
+        assert_eq!(ty("/robot2/instruction"), Some("std_msgs/msg/String"));
+        assert_eq!(
+            ty("/robot2/head_rgbd_sensor/depth_registered/image_rect_raw"),
+            Some("sensor_msgs/msg/Image")
+        );
+        assert_eq!(ty("/a/b/joint_states"), Some("sensor_msgs/msg/JointState"));
+        assert_eq!(
+            ty("/robot2/target_area_node/capture"),
+            Some("std_msgs/msg/String")
+        );
+        assert_eq!(
+            ty("/robot2/target_area_likelihood"),
+            Some("mmcgan_msgs/msg/TargetAreaLikelihoodArray")
+        );
+        assert_eq!(ty("/clock"), Some("rosgraph_msgs/msg/Clock"));
+        // A suffix that is not a whole name, and absolute names moved, are not known.
+        assert_eq!(ty("/myinstruction"), None);
+        assert_eq!(ty("/robot2/clock"), None);
+        assert_eq!(ty("/odom"), None);
+        let (_, qos) = known("/robot2/joint_states").unwrap();
+        assert_eq!(qos, SENSOR);
+    }
 }

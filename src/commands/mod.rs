@@ -34,3 +34,23 @@ pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
         Command::Replay(a) => replay::run(a, ros_args),
     }
 }
+
+/// Parses a command line as `run` would and checks what can be checked without doing
+/// the work: the verb and its flags (clap, before this), and for the ROS-facing verbs
+/// the ROS arguments (names, remaps, parameter files and values). Used by the
+/// documentation check (`tests/docs.rs`) through `MMCGAN_CHECK_ARGS=1`.
+pub fn check(cli: &Cli, ros_args: &[String]) -> anyhow::Result<String> {
+    use mmcgan::ros::args::RosArgs;
+    let verb = format!("{:?}", cli.command);
+    let verb = verb.split(['(', ' ', '{']).next().unwrap_or("").to_string();
+    match &cli.command {
+        Command::Node(_) => mmcgan::ros::node::check_args(ros_args),
+        Command::Instruct(_) | Command::Replay(_) => {
+            let ros = RosArgs::parse(ros_args)?;
+            let (node, ns) = ros.node_identity(mmcgan::node::dispatch::DEFAULT_NODE_NAME, "/")?;
+            Ok(format!("{verb}: node {node} in {ns}"))
+        }
+        _ if !ros_args.is_empty() => anyhow::bail!("{verb} takes no --ros-args"),
+        _ => Ok(verb),
+    }
+}

@@ -276,7 +276,20 @@ fn parse_level(s: &str) -> anyhow::Result<Level> {
 
 /// Runs the node with the ROS arguments that followed `--ros-args`, until Ctrl-C or
 /// SIGTERM.
-pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
+/// What the ROS arguments and parameter files make of the node before any model is
+/// loaded or socket opened: checked names, parameters and topics.
+struct Startup {
+    ros: RosArgs,
+    node_name: String,
+    namespace: String,
+    /// Every declared parameter's value after files and `-p`.
+    current: std::collections::HashMap<String, ParameterValue>,
+    min_level: Level,
+    use_sim_time: bool,
+    topics: Topics,
+}
+
+fn startup(ros_args: &[String]) -> anyhow::Result<Startup> {
     let ros = RosArgs::parse(ros_args)?;
     let (node_name, namespace) = ros.node_identity(DEFAULT_NODE_NAME, "/")?;
     // Parameters: declared defaults, then files and -p in order; each checked.
@@ -295,10 +308,6 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             *slot = v.clone();
         }
     }
-    let text = |name: &str| match current.get(name) {
-        Some(ParameterValue::String(s)) => s.clone(),
-        _ => unreachable!("{name} is a declared string"),
-    };
     let min_level = parse_level(ros.log_level.as_deref().unwrap_or("info"))?;
     let use_sim_time = values
         .iter()
@@ -306,6 +315,52 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         .find(|(n, _)| n == "use_sim_time")
         .is_some_and(|(_, v)| *v == ParameterValue::Boolean(true));
 
+    let topics = Topics::resolve(&ros, &node_name, &namespace)?;
+    Ok(Startup {
+        ros,
+        node_name,
+        namespace,
+        current,
+        min_level,
+        use_sim_time,
+        topics,
+    })
+}
+
+/// Checks the node's ROS arguments as start-up would (names, remaps, parameter files
+/// and values) without loading models or opening DDS; returns the resolved names.
+/// The documentation check runs every `mmcgan node` command line through this.
+pub fn check_args(ros_args: &[String]) -> anyhow::Result<String> {
+    let s = startup(ros_args)?;
+    let text = |name: &str| match s.current.get(name) {
+        Some(ParameterValue::String(v)) => v.clone(),
+        _ => String::new(),
+    };
+    Ok(format!(
+        "node {} in {}; instruction {}, answer {}; models_dir {}, areas_file {}",
+        s.node_name,
+        s.namespace,
+        s.topics.name(Input::Instruction),
+        s.topics.answer,
+        text("models_dir"),
+        text("areas_file"),
+    ))
+}
+
+pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
+    let Startup {
+        ros,
+        node_name,
+        namespace,
+        mut current,
+        min_level,
+        use_sim_time,
+        topics,
+    } = startup(ros_args)?;
+    let text = |name: &str| match current.get(name) {
+        Some(ParameterValue::String(s)) => s.clone(),
+        _ => unreachable!("{name} is a declared string"),
+    };
     let models_dir = PathBuf::from(text("models_dir"));
     let areas_path = PathBuf::from(text("areas_file"));
     let predictor = Predictor::load(&models_dir).with_context(|| {
@@ -325,7 +380,6 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         _ => unreachable!("diagnostics_period_s is a declared double"),
     };
 
-    let topics = Topics::resolve(&ros, &node_name, &namespace)?;
     let name = |i: Input| topics.name(i).to_string();
     let t_depth = name(Input::Depth);
     let t_joints = name(Input::Joints);

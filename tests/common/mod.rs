@@ -157,6 +157,8 @@ pub fn in_netns(test: &str, domain: &str, env: &[(&str, &std::ffi::OsStr)]) {
 }
 
 /// Area fixtures for the node tests, as `[[area]]` entries of an areas file.
+pub mod bags;
+
 pub mod areas {
     use std::path::{Path, PathBuf};
 
