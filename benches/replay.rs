@@ -13,6 +13,8 @@ use std::time::Instant;
 use mmcgan::depth::DepthImage;
 use mmcgan::ros::msgs::Image;
 
+#[path = "../tests/common/areas.rs"]
+mod areas;
 #[path = "../tests/common/bags.rs"]
 mod bags;
 use bags::{BagBuilder, DEPTH, IMAGE, JOINT_STATE, at, hsr_joints};
@@ -22,13 +24,7 @@ fn main() {
     let exe = root.join("target/release/mmcgan");
     assert!(exe.is_file(), "build first: cargo build --release");
     let dir = tempfile::tempdir().unwrap();
-    let areas = dir.path().join("areas.toml");
-    std::fs::write(
-        &areas,
-        "[[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = 0.74\nsize = [0.45, 0.55]\nreach = 0.22\n\
-         capture = { head_pan = 0.5, head_tilt = -0.515 }\n",
-    )
-    .unwrap();
+    let areas = areas::write(dir.path(), &[areas::live_desk("0.74")]);
     let img = DepthImage::read_png(&root.join("config/observations/desk-3-left.png")).unwrap();
     let bag = dir.path().join("bag");
     let t = Instant::now();

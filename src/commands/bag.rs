@@ -5,6 +5,7 @@ use anyhow::Context as _;
 use crate::cli::{BagCommand, DamageArg};
 use mmcgan::bag::synth::{SynthOptions, synth};
 use mmcgan::bag::{BagError, BagReader};
+use mmcgan::ros::bag_dds;
 
 pub fn run(c: BagCommand) -> anyhow::Result<()> {
     match c {
@@ -33,8 +34,23 @@ pub fn run(c: BagCommand) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        BagCommand::Play(a) => super::bag_dds::play(a),
-        BagCommand::Record(a) => super::bag_dds::record(a),
+        BagCommand::Play(a) => bag_dds::play(bag_dds::PlayArgs {
+            bag: a.bag,
+            rate: a.rate,
+            clock: a.clock,
+            loop_: a.loop_,
+            topics: a.topics,
+            delay: a.delay,
+            on_damage: a.on_damage.into(),
+            timing: a.timing,
+            remap: a.remap,
+        }),
+        BagCommand::Record(a) => bag_dds::record(bag_dds::RecordArgs {
+            out: a.out,
+            topics: a.topics,
+            duration: a.duration,
+            max_messages: a.max_messages,
+        }),
     }
 }
 

@@ -2,87 +2,40 @@
 //! its `rank_areas` service (the answer is its own, whoever else talks to the node),
 //! and print the ranking.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use anyhow::{Context as _, anyhow, bail};
-use ros2_client::{Name, NodeName, NodeOptions, ServiceMapping, ServiceTypeName};
+use anyhow::{Context as _, bail};
 
 use mmcgan::node::core::source_name;
-use mmcgan::ros::args::RosArgs;
-use mmcgan::ros::dds;
-use mmcgan::ros::msgs::{RankAreasRequest, RankAreasResponse, TargetAreaLikelihoodArray};
+use mmcgan::ros::client::{Ranked, rank_areas};
+use mmcgan::ros::msgs::{RankAreasRequest, TargetAreaLikelihoodArray};
 
 use crate::cli::InstructArgs;
 
 pub fn run(a: InstructArgs, ros_args: &[String]) -> anyhow::Result<()> {
-    if !(a.timeout.is_finite() && a.timeout > 0.0) {
-        bail!("--timeout must be a positive number of seconds");
+    if !(a.timeout.is_finite() && a.timeout > 0.0 && a.timeout <= 86_400.0) {
+        bail!("--timeout must be a positive number of seconds, at most 86400");
     }
-    let ros = RosArgs::parse(ros_args)?;
-    let base = format!("mmcgan_instruct_{}", std::process::id());
-    let (name, ns) = ros.node_identity(&base, "/")?;
-    let service = ros.resolve_topic(&format!("{}/rank_areas", a.node), &name, &ns)?;
-    let ctx = dds::context().map_err(|e| anyhow!(e))?;
-    let mut node = ctx
-        .new_node(
-            NodeName::new(&ns, &name).map_err(|e| anyhow!("{e:?}"))?,
-            NodeOptions::new()
-                .enable_rosout(false)
-                .start_parameter_services(false),
-        )
-        .map_err(|e| anyhow!("cannot create a node: {e:?}"))?;
-    let client = node
-        .create_client::<RankAreasRequest, RankAreasResponse>(
-            ServiceMapping::Enhanced,
-            &Name::parse(&service).map_err(|e| anyhow!("service {service}: {e:?}"))?,
-            &ServiceTypeName::new("mmcgan_msgs", "RankAreas"),
-            dds::COMMANDS,
-            dds::COMMANDS,
-        )
-        .map_err(|e| anyhow!("calling {service}: {e:?}"))?;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()?;
-    rt.spawn(node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
-    let deadline = Duration::from_secs_f64(a.timeout);
-    let started = Instant::now();
     let request = RankAreasRequest {
         instruction: a.instruction.clone(),
         context: a.context.clone().unwrap_or_default(),
     };
-    let answer = rt.block_on(async {
-        tokio::time::timeout(deadline, async {
-            client.wait_for_service(&node).await;
-            client
-                .async_call_service(request)
-                .await
-                .map(|r| r.answer)
-                .map_err(|e| anyhow!("calling {service}: {e:?}"))
-        })
-        .await
-    });
-    let ans = match answer {
-        Ok(r) => r?,
-        Err(_) => bail!(
-            "no answer from {service} within {:.1} s: is `mmcgan node` running on this DDS domain ({}) as {}?",
-            a.timeout,
-            dds::domain_id().unwrap_or(0),
-            a.node
-        ),
-    };
-    let waited = started.elapsed();
+    let Ranked { answer, waited } = rank_areas(
+        ros_args,
+        Some(&a.node),
+        request,
+        Duration::from_secs_f64(a.timeout),
+    )?;
     if a.json {
         println!(
             "{}",
-            serde_json::to_string_pretty(&ans).context("encoding the answer")?
+            serde_json::to_string_pretty(&answer).context("encoding the answer")?
         );
     } else {
-        print_table(&ans, waited);
+        print_table(&answer, waited);
     }
-    drop(rt);
-    if ans.status == TargetAreaLikelihoodArray::STATUS_ERROR {
-        bail!("the node answered with an error: {}", ans.message);
+    if answer.status == TargetAreaLikelihoodArray::STATUS_ERROR {
+        bail!("the node answered with an error: {}", answer.message);
     }
     Ok(())
 }

@@ -1,7 +1,6 @@
 //! One module per verb; each exposes `run(args)`.
 
 pub mod bag;
-pub mod bag_dds;
 pub mod calibrate;
 pub mod dataset;
 pub mod eval;

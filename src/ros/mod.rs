@@ -1,8 +1,11 @@
 //! ROS 2 without a ROS install: argument parsing as rclcpp does it, the node's
-//! message types, the DDS wiring (QoS, types), and the node's ROS adapter
-//! ([`node`]); the node's logic itself is DDS-free, in [`crate::node`].
+//! message types, the DDS wiring (QoS, types), the node's ROS adapter ([`node`]),
+//! the planner's client of its service ([`client`]), and bags over DDS
+//! ([`bag_dds`]). The node's logic itself is DDS-free, in [`crate::node`].
 
 pub mod args;
+pub mod bag_dds;
+pub mod client;
 pub mod dds;
 pub mod msgs;
 pub mod node;

@@ -159,43 +159,4 @@ pub fn in_netns(test: &str, domain: &str, env: &[(&str, &std::ffi::OsStr)]) {
 /// Area fixtures for the node tests, as `[[area]]` entries of an areas file.
 pub mod bags;
 
-pub mod areas {
-    use std::path::{Path, PathBuf};
-
-    /// "fixed": a table with the pre-collected observation table-1-near-left.png;
-    /// with `pose`, a map pose too (so the node publishes markers).
-    pub fn fixed_table(pose: bool) -> String {
-        let obs = super::root().join("config/observations/table-1-near-left.png");
-        let mut a = format!(
-            "[[area]]\nid = \"fixed\"\nfurniture = \"table\"\ntarget_height = 0.72\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             observation = {{ depth = {obs:?}, camera_height = 1.108915, camera_angle = -0.525594 }}\n"
-        );
-        if pose {
-            a += "pose = { x = 1.5, y = 0.0, z = 0.72 }\n";
-        }
-        a
-    }
-
-    /// "live-desk": captured live with the head at pan 0.5, tilt -0.515 (where
-    /// desk-3-left.png was taken); `target_height` is TOML (`0.74`, `"estimate"`).
-    pub fn live_desk(target_height: &str) -> String {
-        format!(
-            "[[area]]\nid = \"live-desk\"\nfurniture = \"desk\"\ntarget_height = {target_height}\nsize = [0.45, 0.55]\nreach = 0.22\n\
-             capture = {{ head_pan = 0.5, head_tilt = -0.515294 }}\n"
-        )
-    }
-
-    /// "live-shelf": captured live with the head at pan -0.8, tilt 0.195.
-    pub fn live_shelf() -> String {
-        "[[area]]\nid = \"live-shelf\"\nfurniture = \"shelf\"\ntarget_height = 1.45\nsize = [0.33, 0.9]\nclearance = 0.38\nreach = 0.17\n\
-         capture = { head_pan = -0.8, head_tilt = 0.195 }\n"
-            .to_string()
-    }
-
-    /// `dir/areas.toml` holding `areas`.
-    pub fn write(dir: &Path, areas: &[String]) -> PathBuf {
-        let p = dir.join("areas.toml");
-        std::fs::write(&p, areas.concat()).unwrap();
-        p
-    }
-}
+pub mod areas;

@@ -1,4 +1,4 @@
-//! `mmcgan bag play` and `mmcgan bag record`: bags over DDS. Messages travel as raw
+//! Bags over DDS (`mmcgan bag play` and `mmcgan bag record`). Messages travel as raw
 //! CDR (RustDDS writers and readers with a pass-through adapter), so any type in a
 //! bag can be played and any type on the wire recorded, byte for byte, without
 //! decoding.
@@ -14,10 +14,40 @@ use futures::StreamExt;
 use ros2_client::{MessageTypeName, QosProfile};
 use rustdds::{QosPolicies, RepresentationIdentifier, TopicKind};
 
-use crate::cli::{PlayArgs, RecordArgs};
-use mmcgan::bag::{BagError, BagReader, BagWriter, qos};
-use mmcgan::ros::dds::{self, CLOCK, COMMANDS, DIAGNOSTICS, SENSOR};
-use mmcgan::ros::msgs::{Clock, time_from_secs};
+use crate::bag::{BagError, BagReader, BagWriter, OnDamage, qos};
+use crate::ros::dds::{self, CLOCK, COMMANDS, DIAGNOSTICS, SENSOR};
+use crate::ros::msgs::{Clock, time_from_secs};
+
+/// What `play` does (the flags of `mmcgan bag play`).
+#[derive(Debug, Clone)]
+pub struct PlayArgs {
+    pub bag: std::path::PathBuf,
+    /// Speed factor: 2 plays twice as fast.
+    pub rate: f64,
+    /// Publish /clock at this rate (Hz) from the bag's time.
+    pub clock: Option<f64>,
+    /// Repeat until stopped.
+    pub loop_: bool,
+    /// Play only these topics (all when empty).
+    pub topics: Vec<String>,
+    /// Seconds to wait for discovery before the first message.
+    pub delay: f64,
+    pub on_damage: OnDamage,
+    /// Write every message's scheduled and actual send time here.
+    pub timing: Option<std::path::PathBuf>,
+    /// `FROM:=TO` topic renames.
+    pub remap: Vec<String>,
+}
+
+/// What `record` does (the flags of `mmcgan bag record`).
+#[derive(Debug, Clone)]
+pub struct RecordArgs {
+    pub out: std::path::PathBuf,
+    /// `TOPIC` or `TOPIC:=pkg/msg/Type`.
+    pub topics: Vec<String>,
+    pub duration: Option<f64>,
+    pub max_messages: Option<u64>,
+}
 
 /// A message as CDR bytes: the body after the 4-byte encapsulation header.
 pub struct RawCdr {
@@ -159,7 +189,7 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
     if !(a.delay.is_finite() && (0.0..=3600.0).contains(&a.delay)) {
         bail!("--delay {}: 0 to 3600 s", a.delay);
     }
-    let remaps = mmcgan::bag::parse_remaps(&a.remap).map_err(anyhow::Error::msg)?;
+    let remaps = crate::bag::parse_remaps(&a.remap).map_err(anyhow::Error::msg)?;
     let reader = BagReader::open(&a.bag)?;
     let info = reader.info.clone();
     for from in remaps.keys() {
@@ -264,15 +294,15 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
     let mut sent: Vec<Sent> = Vec::new();
     let mut skipped_be = 0u64;
     let mut loops = 0u64;
-    let on_damage = a.on_damage.into();
+    let on_damage = a.on_damage;
     let started = Instant::now();
     loop {
         loops += 1;
         // Reading runs on its own thread, up to 64 messages ahead, so that
         // decompressing a chunk does not delay the messages around it.
-        let (tx, rx) = std::sync::mpsc::sync_channel::<mmcgan::bag::RawMessage>(64);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<crate::bag::RawMessage>(64);
         let dir = a.bag.clone();
-        let reading = std::thread::spawn(move || -> Result<mmcgan::bag::ReadSummary, BagError> {
+        let reading = std::thread::spawn(move || -> Result<crate::bag::ReadSummary, BagError> {
             let r = BagReader::open(&dir)?;
             r.for_each(on_damage, |m| {
                 // A closed channel means playing stopped: stop reading too.
@@ -359,7 +389,7 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
 
 /// Per topic: how late messages left against their schedule, and the spread of the
 /// intervals between them.
-fn print_jitter(topics: &[mmcgan::bag::TopicInfo], sent: &[Sent]) {
+fn print_jitter(topics: &[crate::bag::TopicInfo], sent: &[Sent]) {
     for (i, t) in topics.iter().enumerate() {
         let mut late: Vec<f64> = sent
             .iter()
@@ -397,7 +427,7 @@ fn print_jitter(topics: &[mmcgan::bag::TopicInfo], sent: &[Sent]) {
 
 fn write_timing(
     path: &Path,
-    topics: &[mmcgan::bag::TopicInfo],
+    topics: &[crate::bag::TopicInfo],
     sent: &[Sent],
 ) -> anyhow::Result<()> {
     let rows: Vec<serde_json::Value> = sent
@@ -419,7 +449,7 @@ fn write_timing(
 /// discovery: the node's names in any namespace (`/robot2/instruction`, a node's
 /// `.../capture`), from the node's own role table.
 fn known(topic: &str) -> Option<(&'static str, QosProfile)> {
-    use mmcgan::node::dispatch::{
+    use crate::node::dispatch::{
         ANSWER_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, Input, MARKERS_TOPIC,
     };
     // A relative name in the code matches itself under any namespace.
@@ -524,7 +554,7 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
             .create_simple_datareader_no_key::<RawCdr, RawAdapter>(&topic, Some(q))
             .map_err(|e| anyhow::anyhow!("DDS reader for {name}: {e:?}"))?;
         readers.push(r);
-        if mmcgan::bag::schemas::schema(ty).is_none() {
+        if crate::bag::schemas::schema(ty).is_none() {
             eprintln!(
                 "{name}: no message definition known for {ty}; the bag's schema for it is empty"
             );

@@ -1,0 +1,83 @@
+//! The planner's side of the node's `rank_areas` service: one request, its own answer,
+//! whoever else talks to the node. `mmcgan instruct` is a thin wrapper; a Rust planner
+//! can call [`rank_areas`] itself.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail};
+use ros2_client::{Name, NodeName, NodeOptions, ServiceMapping, ServiceTypeName};
+
+use crate::node::dispatch::DEFAULT_NODE_NAME;
+use crate::ros::args::RosArgs;
+use crate::ros::dds;
+use crate::ros::msgs::{RankAreasRequest, RankAreasResponse, TargetAreaLikelihoodArray};
+
+/// A service call's answer and how long it took here, discovery included.
+pub struct Ranked {
+    pub answer: TargetAreaLikelihoodArray,
+    pub waited: Duration,
+}
+
+/// Asks the node named `node` (relative to the caller's namespace, which `ros_args`
+/// may set with `-r __ns:=/NS`; default [`DEFAULT_NODE_NAME`]) to rank its areas for
+/// `request`, waiting at most `timeout` for the service to appear and answer.
+pub fn rank_areas(
+    ros_args: &[String],
+    node: Option<&str>,
+    request: RankAreasRequest,
+    timeout: Duration,
+) -> anyhow::Result<Ranked> {
+    if timeout.is_zero() {
+        bail!("the timeout must be positive");
+    }
+    let node_name = node.unwrap_or(DEFAULT_NODE_NAME);
+    let ros = RosArgs::parse(ros_args)?;
+    let base = format!("mmcgan_instruct_{}", std::process::id());
+    let (name, ns) = ros.node_identity(&base, "/")?;
+    let service = ros.resolve_topic(&format!("{node_name}/rank_areas"), &name, &ns)?;
+    let ctx = dds::context().map_err(|e| anyhow!(e))?;
+    let mut dds_node = ctx
+        .new_node(
+            NodeName::new(&ns, &name).map_err(|e| anyhow!("{e:?}"))?,
+            NodeOptions::new()
+                .enable_rosout(false)
+                .start_parameter_services(false),
+        )
+        .map_err(|e| anyhow!("cannot create a node: {e:?}"))?;
+    let client = dds_node
+        .create_client::<RankAreasRequest, RankAreasResponse>(
+            ServiceMapping::Enhanced,
+            &Name::parse(&service).map_err(|e| anyhow!("service {service}: {e:?}"))?,
+            &ServiceTypeName::new("mmcgan_msgs", "RankAreas"),
+            dds::COMMANDS,
+            dds::COMMANDS,
+        )
+        .map_err(|e| anyhow!("calling {service}: {e:?}"))?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()?;
+    rt.spawn(dds_node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
+    let started = Instant::now();
+    let answer = rt.block_on(async {
+        tokio::time::timeout(timeout, async {
+            client.wait_for_service(&dds_node).await;
+            client
+                .async_call_service(request)
+                .await
+                .map(|r| r.answer)
+                .map_err(|e| anyhow!("calling {service}: {e:?}"))
+        })
+        .await
+    });
+    let waited = started.elapsed();
+    drop(rt);
+    match answer {
+        Ok(r) => Ok(Ranked { answer: r?, waited }),
+        Err(_) => bail!(
+            "no answer from {service} within {:.1} s: is `mmcgan node` running on this DDS domain ({}) as {node_name}?",
+            timeout.as_secs_f64(),
+            dds::domain_id().unwrap_or(0),
+        ),
+    }
+}
