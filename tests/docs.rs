@@ -6,7 +6,9 @@
 //!
 //! - `mmcgan` runs the real binary with `MMCGAN_CHECK_ARGS=1`: clap parses the verb and
 //!   its flags, and the ROS-facing verbs check their ROS arguments (names, remaps,
-//!   parameter files and values) as start-up would, without models or sockets;
+//!   parameter files and values) as start-up would, without models or sockets; then
+//!   the quick verbs that need no DDS (`predict`, `bag info`, `replay`) run for real
+//!   on the shipped models and must succeed;
 //! - `cargo run [--release] -- ARGS` is `mmcgan ARGS`; `cargo run --example X`,
 //!   `cargo bench --bench X` and `cargo test --test X` check that X exists;
 //! - `python3 FILE`, `bash FILE` and `sh FILE` check that FILE exists; `unshare` and
@@ -150,7 +152,15 @@ fn inline_commands(text: &str) -> Vec<(usize, String)> {
 }
 
 const STANDINS: &[(&str, &str)] = &[
-    ("mmcgan", r#"MMCGAN_CHECK_ARGS=1 exec "$MMCGAN_BIN" "$@""#),
+    (
+        "mmcgan",
+        r#"MMCGAN_CHECK_ARGS=1 "$MMCGAN_BIN" "$@" || exit
+# The quick verbs that need no DDS and write only under the sandbox run for real.
+case "$1 $2" in
+  "predict "*|"bag info"|"replay "*)
+    echo "$*" >> "$DOCS_RAN"; exec "$MMCGAN_BIN" "$@";;
+esac"#,
+    ),
     (
         "cargo",
         r#"sub=$1; shift
@@ -210,6 +220,7 @@ struct Sandbox {
     bin: PathBuf,
     home: PathBuf,
     skipped: PathBuf,
+    ran: PathBuf,
 }
 
 impl Sandbox {
@@ -242,7 +253,9 @@ impl Sandbox {
             fs::set_permissions(&p, fs::Permissions::from_mode(0o755)).unwrap();
         }
         let skipped = dir.path().join("skipped.txt");
+        let ran = dir.path().join("ran.txt");
         Sandbox {
+            ran,
             _dir: dir,
             work,
             bin,
@@ -277,6 +290,7 @@ impl Sandbox {
             .env("HOME", &self.home)
             .env("MMCGAN_BIN", env!("CARGO_BIN_EXE_mmcgan"))
             .env("DOCS_SKIPPED", &self.skipped)
+            .env("DOCS_RAN", &self.ran)
             .output()
             .unwrap();
         let text = format!(
@@ -314,9 +328,15 @@ fn every_documented_command_runs_as_written() {
         }
     }
     let skipped = fs::read_to_string(&sandbox.skipped).unwrap_or_default();
+    let ran = fs::read_to_string(&sandbox.ran).unwrap_or_default();
     eprintln!(
-        "{checked} documented commands checked; skipped (need ROS 2): {}",
+        "{checked} documented commands checked, {} of them run for real; skipped (need ROS 2): {}",
+        ran.lines().count(),
         skipped.lines().count()
+    );
+    assert!(
+        ran.lines().count() >= 4,
+        "the README's predict, bag info and replay run for real: {ran}"
     );
     assert!(checked >= 30, "only {checked} commands found in the docs");
     assert!(
