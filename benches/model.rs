@@ -1,6 +1,7 @@
 //! Speed of the networks on the CPU: E forward (one observation, as the node computes
 //! x_v once per area), a training step of E (batch 64), D(4) on 37 cached areas (one
-//! instruction's scoring) and one GAN step (D and G, batch 50). Compare with
+//! instruction's scoring) and one CGAN epoch (D and G, batch 50), D and G both on
+//! `model::mlp` (what training and the node run) and in candle (`_candle`). Compare with
 //! benches/reference/networks_torch.py, the same shapes in PyTorch.
 
 use candle_core::{DType, Device, Tensor};
@@ -9,8 +10,9 @@ use mmcgan::model::extractor::{Extractor, ExtractorConfig};
 use mmcgan::model::gan::{
     Discriminator, DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
 };
-use mmcgan::model::gan_training::{FeatureSet, TrialSpec, train_trial};
+use mmcgan::model::gan_training::{FeatureSet, TrialSpec, train_trial, train_trial_candle};
 use mmcgan::model::layers::{Adam, cross_entropy, uniform};
+use mmcgan::model::mlp::FastD;
 use mmcgan::rng::Rng;
 
 #[global_allocator]
@@ -52,8 +54,14 @@ fn bench(c: &mut Criterion) {
     )
     .expect("D");
     let areas = uniform(&mut rng, &[37, 600], 1.0, DType::F32, &dev).expect("x");
-    g.bench_function("discriminator4_37_areas", |b| {
+    g.bench_function("discriminator4_37_areas_candle", |b| {
         b.iter(|| d.probabilities(&areas).expect("p"))
+    });
+    // The same D on model::mlp, as training and the node run it.
+    let mut fast = FastD::from_candle(&d).expect("fast D");
+    let rows: Vec<f32> = areas.flatten_all().expect("x").to_vec1().expect("x");
+    g.bench_function("discriminator4_37_areas", |b| {
+        b.iter(|| fast.class_logits(&rows, 37))
     });
     // One epoch of CGAN training on 1070 random samples = 22 GAN steps of batch 50.
     let n = 1070;
@@ -69,15 +77,24 @@ fn bench(c: &mut Criterion) {
         epochs: 1,
         ..GanTraining::paper()
     };
+    let spec = TrialSpec {
+        method: Method::Cgan,
+        inputs: Inputs::ICV,
+        structure: 4,
+        seed: 1,
+    };
     g.bench_function("cgan4_epoch_22_steps", |b| {
         b.iter(|| {
-            let spec = TrialSpec {
-                method: Method::Cgan,
-                inputs: Inputs::ICV,
-                structure: 4,
-                seed: 1,
-            };
             train_trial(spec, &training, &data)
+                .expect("trial")
+                .0
+                .epochs
+                .len()
+        })
+    });
+    g.bench_function("cgan4_epoch_22_steps_candle", |b| {
+        b.iter(|| {
+            train_trial_candle(spec, &training, &data)
                 .expect("trial")
                 .0
                 .epochs

@@ -40,6 +40,17 @@ impl FeatureSet {
         idx.iter().map(|&i| self.y[i]).collect()
     }
 
+    /// The rows `idx` restricted to the columns of `inputs`, row-major, unscaled.
+    pub fn rows_vec(&self, idx: &[usize], inputs: Inputs) -> Vec<f32> {
+        let w = self.layout.width();
+        let r = inputs.range(self.layout);
+        let mut out = Vec::with_capacity(idx.len() * r.len());
+        for &i in idx {
+            out.extend_from_slice(&self.x[i * w..(i + 1) * w][r.clone()]);
+        }
+        out
+    }
+
     fn rows(&self, idx: &[usize], inputs: Inputs) -> Result<Tensor, ModelError> {
         let w = self.layout.width();
         let r = inputs.range(self.layout);
@@ -120,7 +131,238 @@ pub struct TrialSpec {
 }
 
 /// Trains D (and G) for one trial; returns the record and D at its best epoch.
+///
+/// The networks run on [`super::mlp`] (plain buffers on the `gemm` kernel); the
+/// trial is the same as [`train_trial_candle`]'s, step for step and draw for draw
+/// (a test compares their first epochs), but floats round differently, so the same
+/// seed gives nearby rather than identical records.
 pub fn train_trial(
+    spec: TrialSpec,
+    training: &GanTraining,
+    data: &FeatureSet,
+) -> Result<(TrialResult, Discriminator), ModelError> {
+    use super::mlp::{AdamConfig, FastD, FastG, bce, cross_entropy as ce, mean, mean_sigmoid};
+    let start = std::time::Instant::now();
+    let hidden = structure_hidden(spec.structure).ok_or_else(|| {
+        ModelError::BadInput(format!("no D structure ({}); 1 to 5 exist", spec.structure))
+    })?;
+    let dim = spec.inputs.dim(data.layout);
+    let d = Discriminator::new(
+        DiscriminatorConfig {
+            inputs: spec.inputs,
+            input_dim: dim,
+            structure: spec.structure,
+            hidden: hidden.to_vec(),
+            method: spec.method,
+        },
+        spec.seed,
+    )?;
+    let scale = data.input_scale(spec.inputs);
+    d.set_input_scale(&scale)?;
+    let g = Generator::new(dim, spec.method == Method::Cgan, spec.seed)?;
+    let mut fd = FastD::from_candle(&d)?;
+    let mut fg = FastG::from_candle(&g)?;
+    let mut adam_d = AdamConfig::new(training.lr, training.beta1, training.beta2);
+    let mut adam_g = AdamConfig::new(training.lr, training.beta1, training.beta2);
+    let mut rng = Rng::for_stream(spec.seed, &[0x7]);
+
+    let mut train_x = data.rows_vec(&data.train, spec.inputs);
+    for row in train_x.chunks_exact_mut(dim) {
+        for (v, s) in row.iter_mut().zip(&scale) {
+            *v *= s;
+        }
+    }
+    let valid_x = data.rows_vec(&data.valid, spec.inputs);
+    let test_x = data.rows_vec(&data.test, spec.inputs);
+    let train_y: Vec<u32> = data.train.iter().map(|&i| data.y[i]).collect();
+    let valid_y: Vec<u32> = data.valid.iter().map(|&i| data.y[i]).collect();
+    let test_y: Vec<u32> = data.test.iter().map(|&i| data.y[i]).collect();
+    let evaluate = |fd: &mut FastD, x: &[f32], y: &[u32]| -> (f64, Confusion) {
+        let mut conf = [[0usize; CLASSES]; CLASSES];
+        if y.is_empty() {
+            return (0.0, conf);
+        }
+        for (row, &t) in fd.class_logits(x, y.len()).iter().zip(y) {
+            conf[t as usize][argmax(row)] += 1;
+        }
+        let correct: usize = (0..CLASSES).map(|i| conf[i][i]).sum();
+        (correct as f64 / y.len() as f64, conf)
+    };
+
+    let wgan = spec.method == Method::Wgan;
+    let mut order: Vec<usize> = (0..train_y.len()).collect();
+    let mut epochs = Vec::new();
+    type Best = (usize, f64, f64, Confusion, Vec<Vec<f32>>);
+    let mut best: Option<Best> = None;
+    let mut failure = None;
+    // Buffers of one step, kept across steps.
+    let (mut xb, mut gs, mut gc, mut dfake) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut labels, mut pred) = (Vec::new(), Vec::new());
+    'epochs: for epoch in 0..training.epochs {
+        rng.shuffle(&mut order);
+        let mut sums = [0.0f64; 5];
+        let (mut steps, mut correct, mut seen) = (0usize, 0usize, 0usize);
+        for chunk in order.chunks(training.batch) {
+            // G's batch norm needs two samples at least.
+            if chunk.len() < 2 {
+                continue;
+            }
+            let n = chunk.len();
+            xb.clear();
+            labels.clear();
+            for &i in chunk {
+                xb.extend_from_slice(&train_x[i * dim..(i + 1) * dim]);
+                labels.push(train_y[i]);
+            }
+            let (j_s_v, j_c_v, j_g_v, d_fake_v);
+            if spec.method.adversarial() {
+                let cond = (spec.method == Method::Cgan).then_some(labels.as_slice());
+                // D's step on [real; fake] as one batch of 2n (D has no batch norm,
+                // so this is the sum of the two passes).
+                xb.extend_from_slice(fg.sample(n, cond, &mut rng));
+                let (s, c) = fd.forward(&xb, 2 * n);
+                gc.clear();
+                gc.resize(2 * n * CLASSES, 0.0);
+                gs.clear();
+                gs.resize(2 * n, 0.0);
+                let j_c = ce(
+                    &c[..n * CLASSES],
+                    &labels,
+                    training.lambda as f32,
+                    &mut gc,
+                    &mut pred,
+                );
+                let j_s = if wgan {
+                    // Equation (9).
+                    let v = 0.5 * (mean(&s[n..]) - mean(&s[..n]));
+                    gs[..n].fill(-0.5 / n as f32);
+                    gs[n..].fill(0.5 / n as f32);
+                    v
+                } else {
+                    // Equation (3).
+                    let (a, b) = gs.split_at_mut(n);
+                    0.5 * (bce(&s[..n], 1.0, 0.5, a) + bce(&s[n..], 0.0, 0.5, b))
+                };
+                fd.backward(2 * n, Some(&gs), Some(&gc), true, None);
+                adam_d.step(fd.params_mut());
+                if wgan {
+                    let c = training.wgan_clip as f32;
+                    let clip = |l: &mut super::mlp::Dense| {
+                        for v in l.w.value.iter_mut().chain(l.b.value.iter_mut()) {
+                            *v = v.clamp(-c, c);
+                        }
+                    };
+                    fd.trunk.iter_mut().for_each(clip);
+                    fd.source.iter_mut().for_each(clip);
+                }
+                // G's step: J_G = -J_S, whose G-dependent part is the fake term.
+                let fake = fg.sample(n, cond, &mut rng);
+                let (s_fake, _) = fd.forward(fake, n);
+                gs.clear();
+                gs.resize(n, 0.0);
+                let (j_g, d_fake) = if wgan {
+                    gs.fill(-0.5 / n as f32);
+                    (-0.5 * mean(s_fake), mean(s_fake))
+                } else {
+                    let d_fake = mean_sigmoid(s_fake);
+                    (-0.5 * bce(s_fake, 0.0, -0.5, &mut gs), d_fake)
+                };
+                fd.backward(n, Some(&gs), None, false, Some(&mut dfake));
+                fg.backward(n, &dfake);
+                adam_g.step(fg.params_mut());
+                (j_s_v, j_c_v, j_g_v, d_fake_v) = (
+                    f64::from(j_s),
+                    f64::from(j_c),
+                    f64::from(j_g),
+                    f64::from(d_fake),
+                );
+            } else {
+                let (_, c) = fd.forward(&xb, n);
+                gc.clear();
+                gc.resize(n * CLASSES, 0.0);
+                let j_c = ce(c, &labels, 1.0, &mut gc, &mut pred);
+                fd.backward(n, None, Some(&gc), true, None);
+                adam_d.step(fd.params_mut());
+                (j_s_v, j_c_v, j_g_v, d_fake_v) = (0.0, f64::from(j_c), 0.0, 0.0);
+            }
+            correct += pred.iter().zip(&labels).filter(|(a, b)| a == b).count();
+            seen += n;
+            let j_d_v = if spec.method.adversarial() {
+                j_s_v + training.lambda * j_c_v
+            } else {
+                j_c_v
+            };
+            if ![j_s_v, j_c_v, j_g_v, d_fake_v]
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                failure = Some(format!("non-finite loss at epoch {epoch}"));
+                break 'epochs;
+            }
+            for (s, v) in sums.iter_mut().zip([j_d_v, j_s_v, j_c_v, j_g_v, d_fake_v]) {
+                *s += v;
+            }
+            steps += 1;
+        }
+        let k = steps.max(1) as f64;
+        let (valid_acc, _) = evaluate(&mut fd, &valid_x, &valid_y);
+        let (test_acc, confusion) = evaluate(&mut fd, &test_x, &test_y);
+        epochs.push(EpochRecord {
+            j_d: sums[0] / k,
+            j_s: sums[1] / k,
+            j_c: sums[2] / k,
+            j_g: sums[3] / k,
+            d_fake: sums[4] / k,
+            train_acc: correct as f64 / seen.max(1) as f64,
+            valid_acc,
+            test_acc,
+        });
+        if best.as_ref().is_none_or(|b| valid_acc > b.1) {
+            best = Some((epoch, valid_acc, test_acc, confusion, fd.snapshot()));
+        }
+    }
+    let (best_epoch, valid_acc, test_acc, confusion) = match best {
+        Some((e, v, t, c, weights)) => {
+            fd.restore(&weights);
+            (e, v, t, c)
+        }
+        None => (0, 0.0, 0.0, [[0; CLASSES]; CLASSES]),
+    };
+    fd.write_to(&d)?;
+    let majority = majority_share(&valid_y);
+    let failure = failure.or_else(|| judge(valid_acc, majority));
+    Ok((
+        TrialResult {
+            method: spec.method,
+            inputs: spec.inputs,
+            structure: spec.structure,
+            seed: spec.seed,
+            epochs,
+            best_epoch,
+            valid_acc,
+            test_acc,
+            confusion,
+            failure,
+            seconds: start.elapsed().as_secs_f64(),
+        },
+        d,
+    ))
+}
+
+/// The first index of the largest value.
+fn argmax(row: &[f32; CLASSES]) -> usize {
+    let mut best = 0;
+    for c in 1..CLASSES {
+        if row[c] > row[best] {
+            best = c;
+        }
+    }
+    best
+}
+
+/// [`train_trial`] written in candle tensor ops, as it was before [`super::mlp`]: the
+/// reference the fast trial is compared against in the tests.
+pub fn train_trial_candle(
     spec: TrialSpec,
     training: &GanTraining,
     data: &FeatureSet,
@@ -387,6 +629,52 @@ mod tests {
             epochs: 25,
             lr: 1e-3,
             ..GanTraining::paper()
+        }
+    }
+
+    #[test]
+    fn the_fast_trial_follows_the_candle_trial() {
+        // Same initial weights, batches and draws: the first epoch's means agree to
+        // rounding; later epochs drift apart as rounding compounds, so only the
+        // outcome is compared there.
+        let data = toy(240, 2);
+        let training = GanTraining {
+            epochs: 12,
+            lr: 1e-3,
+            ..GanTraining::paper()
+        };
+        for method in Method::ALL {
+            let spec = TrialSpec {
+                method,
+                inputs: Inputs::ICV,
+                structure: 2,
+                seed: 7,
+            };
+            let (fast, _) = train_trial(spec, &training, &data).expect("fast");
+            let (slow, _) = train_trial_candle(spec, &training, &data).expect("candle");
+            let (a, b) = (&fast.epochs[0], &slow.epochs[0]);
+            for (name, x, y) in [
+                ("j_d", a.j_d, b.j_d),
+                ("j_s", a.j_s, b.j_s),
+                ("j_c", a.j_c, b.j_c),
+                ("j_g", a.j_g, b.j_g),
+                ("d_fake", a.d_fake, b.d_fake),
+            ] {
+                assert!(
+                    (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                    "{method:?} epoch 0 {name}: fast {x}, candle {y}"
+                );
+            }
+            assert_eq!(
+                a.train_acc, b.train_acc,
+                "{method:?} epoch 0 training accuracy"
+            );
+            assert!(
+                (fast.test_acc - slow.test_acc).abs() <= 0.1,
+                "{method:?}: test {} against {}",
+                fast.test_acc,
+                slow.test_acc
+            );
         }
     }
 

@@ -10,6 +10,7 @@ pub mod gan_training;
 pub mod geometric;
 pub mod heads;
 pub mod layers;
+pub mod mlp;
 pub mod params;
 pub mod pipeline;
 pub mod plot;

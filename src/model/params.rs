@@ -69,6 +69,11 @@ impl ParamSet {
         self.trainable.iter().chain(&self.buffers)
     }
 
+    /// The tensor (trainable or buffer) named `name`.
+    pub fn get(&self, name: &str) -> Option<&Var> {
+        self.all().find(|(n, _)| n == name).map(|(_, v)| v)
+    }
+
     /// Copies of every tensor, to go back to the weights of the best epoch.
     pub fn snapshot(&self) -> Result<Vec<Tensor>, ModelError> {
         Ok(self
