@@ -193,6 +193,7 @@ fn run_trials(
         journal.missing(splitting, training.epochs, specs)
     };
     let b = bar(todo as u64, label, quiet);
+    let started = std::time::Instant::now();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let next = std::sync::atomic::AtomicUsize::new(0);
     let slots: Vec<std::sync::Mutex<Option<TrialResult>>> =
@@ -229,7 +230,15 @@ fn run_trials(
                             Ok(r) => {
                                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                                 if b.is_hidden() && !quiet && (n.is_multiple_of(10) || n == todo) {
-                                    eprintln!("{label}: {n}/{todo} trials");
+                                    // Logs (no terminal) get the bar's estimate too: the
+                                    // mean pace so far, over what is left.
+                                    let spent = started.elapsed().as_secs_f64();
+                                    let left = spent / n as f64 * (todo - n) as f64;
+                                    eprintln!(
+                                        "{label}: {n}/{todo} trials, {:.1} min so far, about {:.1} min left",
+                                        spent / 60.0,
+                                        left / 60.0
+                                    );
                                 }
                                 b.inc(1);
                                 Some(r)

@@ -5,7 +5,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::extractor::{Extractor, ExtractorConfig, ExtractorTraining, Meta, VisualInput};
@@ -13,6 +12,7 @@ use super::frozen::FrozenExtractor;
 use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Layout, Method};
 use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
 use super::heads::LanguageHeads;
+use super::mlp::FastD;
 use super::rule_features::{RULE_FEATURES, rule_features};
 use crate::depth::Metres;
 use crate::digest::sha256_hex;
@@ -244,6 +244,9 @@ pub struct Predictor {
     /// The same E without candle, for one observation at a time (captures).
     pub frozen: FrozenExtractor,
     pub discriminator: Discriminator,
+    /// The same D on [`super::mlp`], which answers (its buffers need a lock: `score`
+    /// takes `&self`, and one caller at a time holds it).
+    fast_d: std::sync::Mutex<FastD>,
     pub heads: Option<LanguageHeads>,
     /// The widths of x_real's blocks D was trained on.
     pub layout: Layout,
@@ -327,7 +330,9 @@ impl Predictor {
             }
         }
         let frozen = FrozenExtractor::new(&extractor)?;
+        let fast_d = std::sync::Mutex::new(FastD::from_candle(&discriminator)?);
         Ok(Self {
+            fast_d,
             dir: dir.to_path_buf(),
             manifest,
             pvdm,
@@ -463,10 +468,11 @@ impl Predictor {
         let probs = if areas.is_empty() {
             Vec::new()
         } else {
-            let t = Tensor::from_vec(x, (areas.len(), range.len()), &Device::Cpu)?;
             let temperature = self.manifest.calibration.map_or(1.0, |c| c.temperature);
-            self.discriminator
-                .class_logits(&t)?
+            // A poisoned lock only means another caller panicked mid-pass; the
+            // buffers are rewritten by every pass, so they are still good.
+            let mut d = self.fast_d.lock().unwrap_or_else(|e| e.into_inner());
+            d.class_logits(&x, areas.len())
                 .iter()
                 .map(|l| super::calibration::softmax_t(l, temperature))
                 .collect()
