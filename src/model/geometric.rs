@@ -400,14 +400,41 @@ pub fn classify(
     classify_measured(&measure(frame, meta, map), instruction, context)
 }
 
+/// What the keyword matcher reads from the two sentences: the object, the furniture
+/// the instruction names, and the one the context names (the object's source). It
+/// depends on the texts only, so one reading serves every area of an answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TextReading {
+    pub object: Option<usize>,
+    pub named: Option<FurnitureKind>,
+    pub source: Option<FurnitureKind>,
+}
+
+impl TextReading {
+    pub fn of(instruction: &str, context: &str) -> Self {
+        Self {
+            object: find_object(instruction).or_else(|| find_object(context)),
+            named: find_furniture(instruction),
+            // A context that names a furniture says where the object is (its source):
+            // the grammar's holding and elsewhere forms name none.
+            source: find_furniture(context),
+        }
+    }
+}
+
 /// [`classify`] of an area already measured.
 pub fn classify_measured(m: &MeasuredArea, instruction: &str, context: &str) -> GeometricVerdict {
-    let object = find_object(instruction).or_else(|| find_object(context));
+    classify_read(m, &TextReading::of(instruction, context))
+}
+
+/// [`classify_measured`] with the sentences already read.
+pub fn classify_read(m: &MeasuredArea, text: &TextReading) -> GeometricVerdict {
+    let TextReading {
+        object,
+        named,
+        source,
+    } = *text;
     let size = object.map_or(UNKNOWN_OBJECT, |i| CARRIED[i].size);
-    let named = find_furniture(instruction);
-    // A context that names a furniture says where the object is (its source): the
-    // grammar's holding and elsewhere forms name none.
-    let source = find_furniture(context);
     let facts = Facts {
         furniture: m.map.furniture,
         target_height_m: m.target_height_m,

@@ -10,10 +10,12 @@ use serde::{Deserialize, Serialize};
 use super::extractor::{Extractor, ExtractorConfig, ExtractorTraining, Meta, VisualInput};
 use super::frozen::FrozenExtractor;
 use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Layout, Method};
-use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
+use super::geometric::{
+    AreaMap, MAP_FEATURES, MeasuredArea, TextReading, map_features_of, measure,
+};
 use super::heads::LanguageHeads;
 use super::mlp::FastD;
-use super::rule_features::{RULE_FEATURES, rule_features};
+use super::rule_features::{RULE_FEATURES, rule_features_read};
 use crate::depth::Metres;
 use crate::digest::sha256_hex;
 use crate::error::ModelError;
@@ -437,6 +439,8 @@ impl Predictor {
             None => (xi.vector.clone(), xc.vector.clone(), Vec::new(), None),
         };
         let mut x: Vec<f32> = Vec::with_capacity(areas.len() * range.len());
+        // The keyword reading of the sentences, once for all areas.
+        let text = (self.layout.rule > 0).then(|| TextReading::of(instruction, context));
         for a in areas {
             if a.x_v.len() != block {
                 return Err(ModelError::BadInput(format!(
@@ -452,14 +456,10 @@ impl Predictor {
                             .into(),
                     ));
                 };
-                rule.extend(rule_features(
-                    m,
-                    vi,
-                    vc,
-                    h.object_sizes(),
-                    instruction,
-                    context,
-                )?);
+                let text = text
+                    .as_ref()
+                    .expect("read when the layout has rule features");
+                rule.extend(rule_features_read(m, vi, vc, h.object_sizes(), text)?);
             }
             // The columns D takes of [x_inst, x_c, x_v, rule], without building the row.
             let row = x_inst.iter().chain(&x_c).chain(&a.x_v).chain(&rule);

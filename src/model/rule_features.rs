@@ -14,7 +14,7 @@
 //! from the data. The factors are computed, not learned, from the same inputs the other
 //! blocks carry: no fact the node does not have at answer time.
 
-use super::geometric::{MeasuredArea, classify_measured};
+use super::geometric::{MeasuredArea, TextReading, classify_read};
 use crate::dataset::catalog::FurnitureKind;
 use crate::dataset::label::{
     Class, Facts, HEAD_ROOM, MIN_VISIBLE, reach_limits, rule, space_class, space_needed,
@@ -84,6 +84,19 @@ pub fn rule_features(
     sizes: &[[f32; 3]],
     instruction_text: &str,
     context_text: &str,
+) -> Result<[f32; RULE_FEATURES], ModelError> {
+    let text = TextReading::of(instruction_text, context_text);
+    rule_features_read(area, instruction, context, sizes, &text)
+}
+
+/// [`rule_features`] with the sentences already read by the keyword matcher (one
+/// reading for all the areas of an answer).
+pub fn rule_features_read(
+    area: &MeasuredArea,
+    instruction: &[f32],
+    context: &[f32],
+    sizes: &[[f32; 3]],
+    text: &TextReading,
 ) -> Result<[f32; RULE_FEATURES], ModelError> {
     let kinds = FurnitureKind::ALL.len() + 1;
     let n = sizes.len();
@@ -176,7 +189,7 @@ pub fn rule_features(
         };
         out[17 + rule(&facts).class.index()] += p;
     }
-    let keyword = classify_measured(area, instruction_text, context_text);
+    let keyword = classify_read(area, text);
     one_hot(keyword.class, &mut out[21..25]);
     out[25] = f32::from(u8::from(keyword.object.is_some()));
 
