@@ -6,7 +6,9 @@
   ros__parameters:
     use_sim_time: false          # true when replaying bags with `--clock`
 
-target_area_node:
+# `/**/target_area_node` matches the node in any namespace (-r __ns:=/robot2 too);
+# a bare `target_area_node` would match it only in the root namespace.
+/**/target_area_node:
   ros__parameters:
     models_dir: models           # manifest.json and the safetensors (read at start-up)
     areas_file: config/areas.toml

@@ -11,13 +11,16 @@
 //!   on the shipped models and must succeed;
 //! - `cargo run [--release] -- ARGS` is `mmcgan ARGS`; `cargo run --example X`,
 //!   `cargo bench --bench X` and `cargo test --test X` check that X exists;
-//! - `python3 FILE`, `bash FILE` and `sh FILE` check that FILE exists; `unshare` and
-//!   `nohup` run the rest of the line; `ip` does nothing;
+//! - `python3 FILE`, `bash FILE` and `sh FILE` check that FILE exists; `unshare` runs
+//!   the rest of the line (so its `sh -c` meets the stand-ins too); `ip` does nothing;
+//!   everything else (`nohup`, `time`, `mkdir`, `ln`, `cd`) is the real program, inside
+//!   the sandbox;
 //! - `ros2`, `colcon` and `source` need a ROS install, which the test machines do not
 //!   have: they are skipped and counted.
 //!
 //! So a renamed flag, a removed verb, a moved script, a bad parameters file or a
-//! misspelt remap in the docs fails here. What the commands then compute (hours of
+//! remap that names none of the node's topics fails here. Each command runs in a bash
+//! of its own: `cd` and `export` do not carry from one line to the next. What the commands then compute (hours of
 //! training for some) is tested elsewhere.
 
 use std::collections::BTreeSet;
@@ -315,8 +318,23 @@ fn every_documented_command_runs_as_written() {
         let rel = file.strip_prefix(root()).unwrap().display().to_string();
         let mut cmds = Vec::new();
         for b in fenced_blocks(&text) {
-            if b.info == "sh" {
-                cmds.extend(block_commands(&b));
+            match b.info.as_str() {
+                "sh" => cmds.extend(block_commands(&b)),
+                // Untagged blocks are trees and tables, never commands.
+                "" => assert!(
+                    !b.lines.iter().any(|l| {
+                        let t = l.trim_start();
+                        ["mmcgan ", "cargo ", "python3 ", "target/"]
+                            .iter()
+                            .any(|p| t.starts_with(p))
+                    }),
+                    "{rel}:{}: a command in a block not tagged sh",
+                    b.first_line
+                ),
+                other => panic!(
+                    "{rel}:{}: code block tagged {other:?}: use sh",
+                    b.first_line
+                ),
             }
         }
         cmds.extend(inline_commands(&text));
@@ -361,15 +379,29 @@ fn the_check_catches_a_broken_command() {
         "mmcgan node --ros-args -p max_frame_age_s:=-1",
         "mmcgan node --ros-args --params-file config/no_such_params.yaml",
         "mmcgan node --ros-args -r joint_states",
+        "mmcgan node --ros-args -r joint_state:=/hsrb/joint_states",
+        "mmcgan instruct hello --timeout 0",
+        "mmcgan replay tests/bags/tour --remap no-separator",
         "mmcgan dataset stats out/paper --ros-args -r a:=b",
     ] {
         assert!(sandbox.run(bad).is_err(), "{bad} passed the check");
     }
-    assert!(
-        sandbox
-            .run("mmcgan node --ros-args --params-file config/params.yaml")
-            .is_ok()
-    );
+    // The shipped parameters file reaches the node in any namespace.
+    let given = |ros: &str| {
+        let out = sandbox
+            .run(&format!(
+                "mmcgan node --ros-args {ros} --params-file config/params.yaml"
+            ))
+            .unwrap_or_else(|e| panic!("{ros}: {e}"));
+        out.split("; ")
+            .find_map(|p| p.strip_suffix(" parameter values given"))
+            .unwrap_or_else(|| panic!("{out}"))
+            .parse::<usize>()
+            .unwrap()
+    };
+    let root_ns = given("");
+    assert!(root_ns >= 11, "config/params.yaml gives {root_ns} values");
+    assert_eq!(given("-r __ns:=/robot2"), root_ns);
 }
 
 #[test]

@@ -12,20 +12,21 @@ use mmcgan::ros::msgs::{RankAreasRequest, TargetAreaLikelihoodArray};
 
 use crate::cli::InstructArgs;
 
-pub fn run(a: InstructArgs, ros_args: &[String]) -> anyhow::Result<()> {
+/// The timeout, checked: a positive number of seconds, at most a day.
+pub fn timeout(a: &InstructArgs) -> anyhow::Result<Duration> {
     if !(a.timeout.is_finite() && a.timeout > 0.0 && a.timeout <= 86_400.0) {
         bail!("--timeout must be a positive number of seconds, at most 86400");
     }
+    Ok(Duration::from_secs_f64(a.timeout))
+}
+
+pub fn run(a: InstructArgs, ros_args: &[String]) -> anyhow::Result<()> {
+    let timeout = timeout(&a)?;
     let request = RankAreasRequest {
         instruction: a.instruction.clone(),
         context: a.context.clone().unwrap_or_default(),
     };
-    let Ranked { answer, waited } = rank_areas(
-        ros_args,
-        Some(&a.node),
-        request,
-        Duration::from_secs_f64(a.timeout),
-    )?;
+    let Ranked { answer, waited } = rank_areas(ros_args, Some(&a.node), request, timeout)?;
     if a.json {
         println!(
             "{}",

@@ -15,7 +15,24 @@ pub mod train;
 
 use crate::cli::{Cli, Command};
 
+/// Only the ROS-facing verbs (node, instruct, replay) read `--ros-args`; elsewhere
+/// they would be ignored without a word, so they are refused.
+fn no_ros_args(verb: &str, ros_args: &[String]) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        ros_args.is_empty(),
+        "{verb} takes no --ros-args (only node, instruct and replay do)"
+    );
+    Ok(())
+}
+
 pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
+    if !matches!(
+        cli.command,
+        Command::Node(_) | Command::Instruct(_) | Command::Replay(_)
+    ) {
+        let verb = format!("{:?}", cli.command);
+        no_ros_args(verb.split(['(', ' ', '{']).next().unwrap_or(""), ros_args)?;
+    }
     match cli.command {
         Command::Dataset(cmd) => dataset::run(cmd),
         Command::Pvdm(cmd) => pvdm::run(cmd),
@@ -42,14 +59,29 @@ pub fn check(cli: &Cli, ros_args: &[String]) -> anyhow::Result<String> {
     use mmcgan::ros::args::RosArgs;
     let verb = format!("{:?}", cli.command);
     let verb = verb.split(['(', ' ', '{']).next().unwrap_or("").to_string();
+    use mmcgan::node::dispatch::{DEFAULT_NODE_NAME, Topics};
     match &cli.command {
         Command::Node(_) => mmcgan::ros::node::check_args(ros_args),
-        Command::Instruct(_) | Command::Replay(_) => {
+        Command::Instruct(a) => {
+            let p = mmcgan::ros::client::plan(ros_args, Some(&a.node), instruct::timeout(a)?)?;
+            Ok(format!("{verb}: calls {} as {}", p.service, p.caller))
+        }
+        Command::Replay(a) => {
+            mmcgan::bag::parse_remaps(&a.remap).map_err(anyhow::Error::msg)?;
             let ros = RosArgs::parse(ros_args)?;
-            let (node, ns) = ros.node_identity(mmcgan::node::dispatch::DEFAULT_NODE_NAME, "/")?;
+            let (node, ns) = ros.node_identity(DEFAULT_NODE_NAME, "/")?;
+            Topics::resolve(&ros, &node, &ns)?;
+            let unmatched = Topics::unmatched_remaps(&ros, &node, &ns)?;
+            anyhow::ensure!(
+                unmatched.is_empty(),
+                "remapping {} names none of the node's topics",
+                unmatched.join(", ")
+            );
             Ok(format!("{verb}: node {node} in {ns}"))
         }
-        _ if !ros_args.is_empty() => anyhow::bail!("{verb} takes no --ros-args"),
-        _ => Ok(verb),
+        _ => {
+            no_ros_args(&verb, ros_args)?;
+            Ok(verb)
+        }
     }
 }

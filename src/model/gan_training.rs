@@ -665,9 +665,12 @@ mod tests {
                     "{method:?} epoch 0 {name}: fast {x}, candle {y}"
                 );
             }
-            assert_eq!(
-                a.train_acc, b.train_acc,
-                "{method:?} epoch 0 training accuracy"
+            // One sample of slack: a tie between two classes may round either way.
+            assert!(
+                (a.train_acc - b.train_acc).abs() * data.train.len() as f64 <= 1.0 + 1e-9,
+                "{method:?} epoch 0 training accuracy: {} against {}",
+                a.train_acc,
+                b.train_acc
             );
             assert!(
                 (fast.test_acc - slow.test_acc).abs() <= 0.1,

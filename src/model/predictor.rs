@@ -465,6 +465,14 @@ impl Predictor {
             let row = x_inst.iter().chain(&x_c).chain(&a.x_v).chain(&rule);
             x.extend(row.skip(range.start).take(range.len()).copied());
         }
+        if x.len() != areas.len() * range.len() {
+            return Err(ModelError::BadInput(format!(
+                "{} values for {} areas of {} columns",
+                x.len(),
+                areas.len(),
+                range.len()
+            )));
+        }
         let probs = if areas.is_empty() {
             Vec::new()
         } else {

@@ -100,6 +100,40 @@ impl Topics {
         })
     }
 
+    /// The remapping rules (`-r FROM:=TO`, for this node or all) whose FROM is none
+    /// of the node's names: rclcpp ignores them silently, which hides a misspelt
+    /// name (`joint_state` for `joint_states`), so the node warns and the
+    /// documentation check fails on them.
+    pub fn unmatched_remaps(
+        ros: &RosArgs,
+        node: &str,
+        namespace: &str,
+    ) -> Result<Vec<String>, RosArgsError> {
+        let names: Vec<String> = Input::ALL
+            .iter()
+            .map(|i| i.default_name())
+            .chain([
+                ANSWER_TOPIC,
+                MARKERS_TOPIC,
+                DIAGNOSTICS_TOPIC,
+                CLOCK_TOPIC,
+                RANK_AREAS_SERVICE,
+            ])
+            .map(|n| crate::ros::args::expand(n, node, namespace))
+            .collect::<Result<_, _>>()?;
+        let mut out = Vec::new();
+        for r in &ros.remaps {
+            if r.from.starts_with("__") || r.node.as_deref().is_some_and(|n| n != node) {
+                continue;
+            }
+            let from = crate::ros::args::expand(&r.from, node, namespace)?;
+            if !names.contains(&from) {
+                out.push(format!("{}:={}", r.from, r.to));
+            }
+        }
+        Ok(out)
+    }
+
     pub fn name(&self, input: Input) -> &str {
         self.inputs
             .iter()

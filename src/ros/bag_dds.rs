@@ -454,10 +454,14 @@ fn known(topic: &str) -> Option<(&'static str, QosProfile)> {
     };
     // A relative name in the code matches itself under any namespace.
     let under_ns = |relative: &str| {
-        let relative = relative.trim_start_matches('~');
-        let relative = relative.trim_start_matches('/');
+        // `~/x` is the node's own: `.../target_area_node/x` (a renamed node's topics
+        // are given with their type, or found in discovery).
+        let relative = match relative.strip_prefix("~/") {
+            Some(r) => format!("{}/{r}", crate::node::dispatch::DEFAULT_NODE_NAME),
+            None => relative.to_string(),
+        };
         topic
-            .strip_suffix(relative)
+            .strip_suffix(relative.as_str())
             .is_some_and(|ns| ns.ends_with('/'))
     };
     if topic == CLOCK_TOPIC {
@@ -656,6 +660,8 @@ mod tests {
         assert_eq!(ty("/myinstruction"), None);
         assert_eq!(ty("/robot2/clock"), None);
         assert_eq!(ty("/odom"), None);
+        // Another node's capture topic is not the node's.
+        assert_eq!(ty("/camera/capture"), None);
         let (_, qos) = known("/robot2/joint_states").unwrap();
         assert_eq!(qos, SENSOR);
     }

@@ -12,6 +12,33 @@ use crate::ros::args::RosArgs;
 use crate::ros::dds;
 use crate::ros::msgs::{RankAreasRequest, RankAreasResponse, TargetAreaLikelihoodArray};
 
+/// Where a call goes, from the ROS arguments alone (no DDS): the caller's node name
+/// and namespace, and the service's resolved name.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Plan {
+    pub caller: String,
+    pub namespace: String,
+    pub service: String,
+}
+
+/// Checks a call's arguments as [`rank_areas`] will use them: the ROS arguments, the
+/// node's name (`node`, default [`DEFAULT_NODE_NAME`]) and the timeout.
+pub fn plan(ros_args: &[String], node: Option<&str>, timeout: Duration) -> anyhow::Result<Plan> {
+    if timeout.is_zero() {
+        bail!("the timeout must be positive");
+    }
+    let node_name = node.unwrap_or(DEFAULT_NODE_NAME);
+    let ros = RosArgs::parse(ros_args)?;
+    let base = format!("mmcgan_instruct_{}", std::process::id());
+    let (caller, namespace) = ros.node_identity(&base, "/")?;
+    let service = ros.resolve_topic(&format!("{node_name}/rank_areas"), &caller, &namespace)?;
+    Ok(Plan {
+        caller,
+        namespace,
+        service,
+    })
+}
+
 /// A service call's answer and how long it took here, discovery included.
 pub struct Ranked {
     pub answer: TargetAreaLikelihoodArray,
@@ -27,14 +54,12 @@ pub fn rank_areas(
     request: RankAreasRequest,
     timeout: Duration,
 ) -> anyhow::Result<Ranked> {
-    if timeout.is_zero() {
-        bail!("the timeout must be positive");
-    }
     let node_name = node.unwrap_or(DEFAULT_NODE_NAME);
-    let ros = RosArgs::parse(ros_args)?;
-    let base = format!("mmcgan_instruct_{}", std::process::id());
-    let (name, ns) = ros.node_identity(&base, "/")?;
-    let service = ros.resolve_topic(&format!("{node_name}/rank_areas"), &name, &ns)?;
+    let Plan {
+        caller: name,
+        namespace: ns,
+        service,
+    } = plan(ros_args, node, timeout)?;
     let ctx = dds::context().map_err(|e| anyhow!(e))?;
     let mut dds_node = ctx
         .new_node(

@@ -274,8 +274,6 @@ fn parse_level(s: &str) -> anyhow::Result<Level> {
     })
 }
 
-/// Runs the node with the ROS arguments that followed `--ros-args`, until Ctrl-C or
-/// SIGTERM.
 /// What the ROS arguments and parameter files make of the node before any model is
 /// loaded or socket opened: checked names, parameters and topics.
 struct Startup {
@@ -287,6 +285,8 @@ struct Startup {
     min_level: Level,
     use_sim_time: bool,
     topics: Topics,
+    /// How many values the parameter files and `-p` gave this node.
+    given: usize,
 }
 
 fn startup(ros_args: &[String]) -> anyhow::Result<Startup> {
@@ -316,7 +316,9 @@ fn startup(ros_args: &[String]) -> anyhow::Result<Startup> {
         .is_some_and(|(_, v)| *v == ParameterValue::Boolean(true));
 
     let topics = Topics::resolve(&ros, &node_name, &namespace)?;
+    let given = values.len();
     Ok(Startup {
+        given,
         ros,
         node_name,
         namespace,
@@ -332,14 +334,22 @@ fn startup(ros_args: &[String]) -> anyhow::Result<Startup> {
 /// The documentation check runs every `mmcgan node` command line through this.
 pub fn check_args(ros_args: &[String]) -> anyhow::Result<String> {
     let s = startup(ros_args)?;
+    let unmatched = Topics::unmatched_remaps(&s.ros, &s.node_name, &s.namespace)?;
+    if !unmatched.is_empty() {
+        bail!(
+            "remapping {} names none of the node's topics or services",
+            unmatched.join(", ")
+        );
+    }
     let text = |name: &str| match s.current.get(name) {
         Some(ParameterValue::String(v)) => v.clone(),
         _ => String::new(),
     };
     Ok(format!(
-        "node {} in {}; instruction {}, answer {}; models_dir {}, areas_file {}",
+        "node {} in {}; {} parameter values given; instruction {}, answer {}; models_dir {}, areas_file {}",
         s.node_name,
         s.namespace,
+        s.given,
         s.topics.name(Input::Instruction),
         s.topics.answer,
         text("models_dir"),
@@ -347,6 +357,8 @@ pub fn check_args(ros_args: &[String]) -> anyhow::Result<String> {
     ))
 }
 
+/// Runs the node with the ROS arguments that followed `--ros-args`, until Ctrl-C or
+/// SIGTERM.
 pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     let Startup {
         ros,
@@ -356,6 +368,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         min_level,
         use_sim_time,
         topics,
+        given: _,
     } = startup(ros_args)?;
     let text = |name: &str| match current.get(name) {
         Some(ParameterValue::String(s)) => s.clone(),
@@ -708,6 +721,13 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         ),
     ] {
         logger.log(Level::Info, start, &line);
+    }
+    for r in Topics::unmatched_remaps(&ros, &node_name, &namespace)? {
+        logger.log(
+            Level::Warn,
+            start,
+            &format!("remapping {r} names none of this node's topics or services; ignored"),
+        );
     }
 
     // Ctrl-C and SIGTERM end the loop after the inputs already queued are answered.

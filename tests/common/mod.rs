@@ -156,7 +156,8 @@ pub fn in_netns(test: &str, domain: &str, env: &[(&str, &std::ffi::OsStr)]) {
     assert!(out.status.success() && text.contains("1 passed"), "{text}");
 }
 
-/// Area fixtures for the node tests, as `[[area]]` entries of an areas file.
+/// Bags written in tests.
 pub mod bags;
 
+/// Area fixtures for the node tests, as `[[area]]` entries of an areas file.
 pub mod areas;
