@@ -4,11 +4,13 @@
 use anyhow::{Context, bail};
 
 use super::front::{Variant, bar, calibrate_into, code_version, front, trial_seed};
-use crate::cli::TrainArgs;
+use crate::cli::{TrainArgs, TrainerArg};
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::extractor::ExtractorTarget;
 use mmcgan::model::gan::{self, GanTraining, Inputs, Method};
-use mmcgan::model::gan_training::{TrainingRecord, TrialResult, TrialSpec, train_trial};
+use mmcgan::model::gan_training::{
+    TrainingRecord, TrialResult, TrialSpec, train_trial, train_trial_candle,
+};
 use mmcgan::model::pipeline::Splitting;
 use mmcgan::model::predictor::{
     DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, HEADS_FILE, MANIFEST,
@@ -97,7 +99,10 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             structure: a.structure,
             seed: trial_seed(a.seed, method, inputs, a.structure, t),
         };
-        let (r, d) = train_trial(spec, &training, &f.features)?;
+        let (r, d) = match a.trainer {
+            TrainerArg::Fast => train_trial(spec, &training, &f.features)?,
+            TrainerArg::Candle => train_trial_candle(spec, &training, &f.features)?,
+        };
         b.set_message(format!(
             "D trials: last valid {:.1} % test {:.1} %",
             100.0 * r.valid_acc,
