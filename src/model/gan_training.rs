@@ -130,19 +130,12 @@ pub struct TrialSpec {
     pub seed: u64,
 }
 
-/// Trains D (and G) for one trial; returns the record and D at its best epoch.
-///
-/// The networks run on [`super::mlp`] (plain buffers on the `gemm` kernel); the
-/// trial is the same as [`train_trial_candle`]'s, step for step and draw for draw
-/// (a test compares their first epochs), but floats round differently, so the same
-/// seed gives nearby rather than identical records.
-pub fn train_trial(
+/// A trial's D (with the input scale of the training split) and G, from its seed; and
+/// that scale.
+fn networks(
     spec: TrialSpec,
-    training: &GanTraining,
     data: &FeatureSet,
-) -> Result<(TrialResult, Discriminator), ModelError> {
-    use super::mlp::{AdamConfig, FastD, FastG, bce, cross_entropy as ce, mean, mean_sigmoid};
-    let start = std::time::Instant::now();
+) -> Result<(Discriminator, Generator, Vec<f32>), ModelError> {
     let hidden = structure_hidden(spec.structure).ok_or_else(|| {
         ModelError::BadInput(format!("no D structure ({}); 1 to 5 exist", spec.structure))
     })?;
@@ -160,6 +153,24 @@ pub fn train_trial(
     let scale = data.input_scale(spec.inputs);
     d.set_input_scale(&scale)?;
     let g = Generator::new(dim, spec.method == Method::Cgan, spec.seed)?;
+    Ok((d, g, scale))
+}
+
+/// Trains D (and G) for one trial; returns the record and D at its best epoch.
+///
+/// The networks run on [`super::mlp`] (plain buffers on the `gemm` kernel); the
+/// trial is the same as [`train_trial_candle`]'s, step for step and draw for draw
+/// (a test compares their first epochs), but floats round differently, so the same
+/// seed gives nearby rather than identical records.
+pub fn train_trial(
+    spec: TrialSpec,
+    training: &GanTraining,
+    data: &FeatureSet,
+) -> Result<(TrialResult, Discriminator), ModelError> {
+    use super::mlp::{AdamConfig, FastD, FastG, bce, cross_entropy as ce, mean, mean_sigmoid};
+    let start = std::time::Instant::now();
+    let (d, g, scale) = networks(spec, data)?;
+    let dim = scale.len();
     let mut fd = FastD::from_candle(&d)?;
     let mut fg = FastG::from_candle(&g)?;
     let mut adam_d = AdamConfig::new(training.lr, training.beta1, training.beta2);
@@ -329,24 +340,33 @@ pub fn train_trial(
         None => (0, 0.0, 0.0, [[0; CLASSES]; CLASSES]),
     };
     fd.write_to(&d)?;
-    let majority = majority_share(&valid_y);
-    let failure = failure.or_else(|| judge(valid_acc, majority));
-    Ok((
-        TrialResult {
-            method: spec.method,
-            inputs: spec.inputs,
-            structure: spec.structure,
-            seed: spec.seed,
-            epochs,
-            best_epoch,
-            valid_acc,
-            test_acc,
-            confusion,
-            failure,
-            seconds: start.elapsed().as_secs_f64(),
-        },
-        d,
-    ))
+    let best = (best_epoch, valid_acc, test_acc, confusion);
+    Ok((record(spec, epochs, best, failure, &valid_y, start), d))
+}
+
+/// A trial's record from its epochs and its best one (epoch, validation and test
+/// accuracy, test confusion), judged for convergence.
+fn record(
+    spec: TrialSpec,
+    epochs: Vec<EpochRecord>,
+    (best_epoch, valid_acc, test_acc, confusion): (usize, f64, f64, Confusion),
+    failure: Option<String>,
+    valid_y: &[u32],
+    start: std::time::Instant,
+) -> TrialResult {
+    TrialResult {
+        method: spec.method,
+        inputs: spec.inputs,
+        structure: spec.structure,
+        seed: spec.seed,
+        epochs,
+        best_epoch,
+        valid_acc,
+        test_acc,
+        confusion,
+        failure: failure.or_else(|| judge(valid_acc, majority_share(valid_y))),
+        seconds: start.elapsed().as_secs_f64(),
+    }
 }
 
 /// The first index of the largest value.
@@ -368,22 +388,7 @@ pub fn train_trial_candle(
     data: &FeatureSet,
 ) -> Result<(TrialResult, Discriminator), ModelError> {
     let start = std::time::Instant::now();
-    let hidden = structure_hidden(spec.structure).ok_or_else(|| {
-        ModelError::BadInput(format!("no D structure ({}); 1 to 5 exist", spec.structure))
-    })?;
-    let dim = spec.inputs.dim(data.layout);
-    let d = Discriminator::new(
-        DiscriminatorConfig {
-            inputs: spec.inputs,
-            input_dim: dim,
-            structure: spec.structure,
-            hidden: hidden.to_vec(),
-            method: spec.method,
-        },
-        spec.seed,
-    )?;
-    d.set_input_scale(&data.input_scale(spec.inputs))?;
-    let g = Generator::new(dim, spec.method == Method::Cgan, spec.seed)?;
+    let (d, g, _) = networks(spec, data)?;
     let mut adam_d = Adam::new(
         d.params.trainable(),
         training.lr,
@@ -532,24 +537,8 @@ pub fn train_trial_candle(
         None => (0, 0.0, 0.0, [[0; CLASSES]; CLASSES], d.params.snapshot()?),
     };
     d.params.restore(&weights)?;
-    let majority = majority_share(&valid_y);
-    let failure = failure.or_else(|| judge(valid_acc, majority));
-    Ok((
-        TrialResult {
-            method: spec.method,
-            inputs: spec.inputs,
-            structure: spec.structure,
-            seed: spec.seed,
-            epochs,
-            best_epoch,
-            valid_acc,
-            test_acc,
-            confusion,
-            failure,
-            seconds: start.elapsed().as_secs_f64(),
-        },
-        d,
-    ))
+    let best = (best_epoch, valid_acc, test_acc, confusion);
+    Ok((record(spec, epochs, best, failure, &valid_y, start), d))
 }
 
 /// Non-convergence, beyond a non-finite loss: the best validation accuracy is no
