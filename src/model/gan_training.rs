@@ -211,8 +211,8 @@ pub fn train_trial(
     let (mut labels, mut pred) = (Vec::new(), Vec::new());
     'epochs: for epoch in 0..training.epochs {
         rng.shuffle(&mut order);
-        let mut sums = [0.0f64; 5];
-        let (mut steps, mut correct, mut seen) = (0usize, 0usize, 0usize);
+        let mut tally = Tally::default();
+        let (mut correct, mut seen) = (0usize, 0usize);
         for chunk in order.chunks(training.batch) {
             // G's batch norm needs two samples at least.
             if chunk.len() < 2 {
@@ -298,36 +298,18 @@ pub fn train_trial(
             }
             correct += pred.iter().zip(&labels).filter(|(a, b)| a == b).count();
             seen += n;
-            let j_d_v = if spec.method.adversarial() {
-                j_s_v + training.lambda * j_c_v
-            } else {
-                j_c_v
-            };
-            if ![j_s_v, j_c_v, j_g_v, d_fake_v]
-                .iter()
-                .all(|v| v.is_finite())
-            {
+            if !tally.add(
+                spec.method,
+                training.lambda,
+                [j_s_v, j_c_v, j_g_v, d_fake_v],
+            ) {
                 failure = Some(format!("non-finite loss at epoch {epoch}"));
                 break 'epochs;
             }
-            for (s, v) in sums.iter_mut().zip([j_d_v, j_s_v, j_c_v, j_g_v, d_fake_v]) {
-                *s += v;
-            }
-            steps += 1;
         }
-        let k = steps.max(1) as f64;
         let (valid_acc, _) = evaluate(&mut fd, &valid_x, &valid_y);
         let (test_acc, confusion) = evaluate(&mut fd, &test_x, &test_y);
-        epochs.push(EpochRecord {
-            j_d: sums[0] / k,
-            j_s: sums[1] / k,
-            j_c: sums[2] / k,
-            j_g: sums[3] / k,
-            d_fake: sums[4] / k,
-            train_acc: correct as f64 / seen.max(1) as f64,
-            valid_acc,
-            test_acc,
-        });
+        epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
         if best.as_ref().is_none_or(|b| valid_acc > b.1) {
             best = Some((epoch, valid_acc, test_acc, confusion, fd.snapshot()));
         }
@@ -342,6 +324,48 @@ pub fn train_trial(
     fd.write_to(&d)?;
     let best = (best_epoch, valid_acc, test_acc, confusion);
     Ok((record(spec, epochs, best, failure, &valid_y, start), d))
+}
+
+/// One epoch's step losses, summed for their means.
+#[derive(Debug, Default)]
+struct Tally {
+    /// J_D, J_S, J_C, J_G, D(x_fake).
+    sums: [f64; 5],
+    steps: usize,
+}
+
+impl Tally {
+    /// Adds a step's [J_S, J_C, J_G, D(x_fake)] (J_D follows from them); false, adding
+    /// nothing, when one is not finite.
+    fn add(&mut self, method: Method, lambda: f64, [j_s, j_c, j_g, d_fake]: [f64; 4]) -> bool {
+        if ![j_s, j_c, j_g, d_fake].iter().all(|v| v.is_finite()) {
+            return false;
+        }
+        let j_d = if method.adversarial() {
+            j_s + lambda * j_c
+        } else {
+            j_c
+        };
+        for (s, v) in self.sums.iter_mut().zip([j_d, j_s, j_c, j_g, d_fake]) {
+            *s += v;
+        }
+        self.steps += 1;
+        true
+    }
+
+    fn record(&self, train_acc: f64, valid_acc: f64, test_acc: f64) -> EpochRecord {
+        let k = self.steps.max(1) as f64;
+        EpochRecord {
+            j_d: self.sums[0] / k,
+            j_s: self.sums[1] / k,
+            j_c: self.sums[2] / k,
+            j_g: self.sums[3] / k,
+            d_fake: self.sums[4] / k,
+            train_acc,
+            valid_acc,
+            test_acc,
+        }
+    }
 }
 
 /// A trial's record from its epochs and its best one (epoch, validation and test
@@ -418,8 +442,8 @@ pub fn train_trial_candle(
     let mut failure = None;
     'epochs: for epoch in 0..training.epochs {
         rng.shuffle(&mut order);
-        let mut sums = [0.0f64; 5];
-        let (mut steps, mut correct, mut seen) = (0usize, 0usize, 0usize);
+        let mut tally = Tally::default();
+        let (mut correct, mut seen) = (0usize, 0usize);
         for chunk in order.chunks(training.batch) {
             // G's batch norm needs two samples at least.
             if chunk.len() < 2 {
@@ -498,36 +522,18 @@ pub fn train_trial_candle(
                 d_fake_v = 0.0;
             }
             let j_c_v = f64::from(j_c.to_scalar::<f32>()?);
-            let j_d_v = if spec.method.adversarial() {
-                j_s_v + training.lambda * j_c_v
-            } else {
-                j_c_v
-            };
-            if ![j_s_v, j_c_v, j_g_v, d_fake_v]
-                .iter()
-                .all(|v| v.is_finite())
-            {
+            if !tally.add(
+                spec.method,
+                training.lambda,
+                [j_s_v, j_c_v, j_g_v, d_fake_v],
+            ) {
                 failure = Some(format!("non-finite loss at epoch {epoch}"));
                 break 'epochs;
             }
-            for (s, v) in sums.iter_mut().zip([j_d_v, j_s_v, j_c_v, j_g_v, d_fake_v]) {
-                *s += v;
-            }
-            steps += 1;
         }
-        let k = steps.max(1) as f64;
         let (valid_acc, _) = evaluate(&d, &valid_x, &valid_y)?;
         let (test_acc, confusion) = evaluate(&d, &test_x, &test_y)?;
-        epochs.push(EpochRecord {
-            j_d: sums[0] / k,
-            j_s: sums[1] / k,
-            j_c: sums[2] / k,
-            j_g: sums[3] / k,
-            d_fake: sums[4] / k,
-            train_acc: correct as f64 / seen.max(1) as f64,
-            valid_acc,
-            test_acc,
-        });
+        epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
         if best.as_ref().is_none_or(|b| valid_acc > b.1) {
             best = Some((epoch, valid_acc, test_acc, confusion, d.params.snapshot()?));
         }
