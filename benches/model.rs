@@ -1,18 +1,20 @@
 //! Speed of the networks on the CPU: E forward (one observation, as the node computes
-//! x_v once per area), a training step of E (batch 64), D(4) on 37 cached areas (one
+//! x_v once per area), a training step of E (batch 64; on `model::cnn` as training
+//! runs it, and in candle, `_candle`), D(4) on 37 cached areas (one
 //! instruction's scoring) and one CGAN epoch (D and G, batch 50), D and G both on
 //! `model::mlp` (what training and the node run) and in candle (`_candle`). Compare with
 //! benches/reference/networks_torch.py, the same shapes in PyTorch.
 
 use candle_core::{DType, Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
-use mmcgan::model::extractor::{Extractor, ExtractorConfig};
+use mmcgan::model::cnn::FastE;
+use mmcgan::model::extractor::{Extractor, ExtractorConfig, VisualInput};
 use mmcgan::model::gan::{
     Discriminator, DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
 };
 use mmcgan::model::gan_training::{FeatureSet, TrialSpec, train_trial, train_trial_candle};
 use mmcgan::model::layers::{Adam, cross_entropy, uniform};
-use mmcgan::model::mlp::FastD;
+use mmcgan::model::mlp::{AdamConfig, FastD};
 use mmcgan::rng::Rng;
 
 #[global_allocator]
@@ -33,9 +35,30 @@ fn bench(c: &mut Criterion) {
     g.bench_function("extractor_forward_1", |b| {
         b.iter(|| e.forward(&one, &meta1, None).expect("fwd"))
     });
-    let mut adam = Adam::new(e.params.trainable(), 5e-4, 0.9, 0.999).expect("adam");
+    // The step as training runs it (model::cnn), then on candle's autograd.
+    let xs: Vec<f32> = batch.flatten_all().expect("x").to_vec1().expect("x");
+    let inputs: Vec<VisualInput> = xs
+        .chunks_exact(h * w * 2)
+        .map(|p| VisualInput {
+            planes: p.to_vec(),
+            meta: vec![1.0; 3],
+        })
+        .collect();
+    let refs: Vec<&VisualInput> = inputs.iter().collect();
+    let labels = [1u32; 64];
+    let mut fast = FastE::from_candle(&e).expect("fast E");
+    let mut fast_adam = AdamConfig::new(5e-4, 0.9, 0.999);
     let mut drng = Rng::new(2);
     g.bench_function("extractor_train_step_64", |b| {
+        b.iter(|| {
+            fast.forward(&refs, Some(&mut drng)).expect("fwd");
+            let step = fast.loss_backward(&labels, None, None);
+            fast_adam.step(fast.params_mut());
+            step.loss
+        })
+    });
+    let mut adam = Adam::new(e.params.trainable(), 5e-4, 0.9, 0.999).expect("adam");
+    g.bench_function("extractor_train_step_64_candle", |b| {
         b.iter(|| {
             let (logits, _) = e.forward(&batch, &meta64, Some(&mut drng)).expect("fwd");
             adam.backward_step(&cross_entropy(&logits, &y64).expect("ce"))

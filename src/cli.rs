@@ -210,10 +210,11 @@ pub struct InstructArgs {
     pub json: bool,
 }
 
-/// Which loop trains G and D.
+/// Which loop trains E, G and D.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TrainerArg {
-    /// `model::mlp`: plain buffers on the gemm kernel (about 2.8x faster).
+    /// `model::cnn` and `model::mlp`: plain buffers on the gemm kernel (D and G about
+    /// 2.8x faster).
     Fast,
     /// candle's autograd, as the shipped models were trained: the same steps and
     /// draws, other rounding, so nearby rather than identical results.
@@ -225,7 +226,7 @@ pub struct TrainArgs {
     /// Data set directory (from `mmcgan dataset synth`).
     #[arg(long)]
     pub data: PathBuf,
-    /// D's training loop (`candle` reproduces the shipped models byte for byte).
+    /// E's and D's training loop (`candle` reproduces the shipped models byte for byte).
     #[arg(long, value_enum, default_value = "fast")]
     pub trainer: TrainerArg,
     /// Model directory to write.

@@ -37,6 +37,18 @@ pub fn hash_str(text: &str) -> u64 {
     h
 }
 
+/// A probability as the integer bound of [`Rng::chance_of`]: `uniform() < p` with
+/// `uniform() = a * 2^-53` (a exact, the product exact) holds exactly when the integer
+/// a is below `ceil(p * 2^53)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Chance(u64);
+
+impl Chance {
+    pub fn new(p: f64) -> Self {
+        Self((p.clamp(0.0, 1.0) * (1u64 << 53) as f64).ceil() as u64)
+    }
+}
+
 /// xoshiro256++ (Blackman & Vigna), seeded through SplitMix64.
 #[derive(Debug, Clone)]
 pub struct Rng {
@@ -99,6 +111,12 @@ impl Rng {
         self.uniform() < p
     }
 
+    /// [`Rng::chance`] with `p` as a [`Chance`]: the same draw and the same outcome,
+    /// compared as integers (no conversion to f64), for millions of draws with one p.
+    pub fn chance_of(&mut self, c: Chance) -> bool {
+        (self.next_u64() >> 11) < c.0
+    }
+
     /// Standard normal by Marsaglia's polar method (keeps the second value); no
     /// trigonometry, which matters at several normals per pixel.
     pub fn normal(&mut self) -> f64 {
@@ -153,6 +171,34 @@ mod tests {
         let mut r1 = Rng::for_stream(1, &[0, 1]);
         let mut r2 = Rng::for_stream(1, &[0, 2]);
         assert_ne!(r1.next_u64(), r2.next_u64());
+    }
+
+    #[test]
+    fn chance_of_decides_as_chance() {
+        // Same outcomes draw for draw, for rates that are and are not dyadic, the
+        // ends, and out-of-range or NaN rates.
+        for p in [
+            0.2,
+            0.5,
+            1.0 / 3.0,
+            0.0,
+            1.0,
+            1e-17,
+            1.0 - 1e-16,
+            -0.5,
+            1.5,
+            f64::NAN,
+        ] {
+            let (mut a, mut b) = (Rng::new(3), Rng::new(3));
+            let c = Chance::new(p);
+            for i in 0..20_000 {
+                assert_eq!(a.chance(p), b.chance_of(c), "p {p} draw {i}");
+            }
+        }
+        // At the boundary itself: a draw equal to p in value is not below it.
+        let mut r = Rng::new(5);
+        let x = r.clone().uniform();
+        assert!(!r.chance_of(Chance::new(x)));
     }
 
     #[test]

@@ -112,6 +112,9 @@ pub struct Variant {
     pub map_features: bool,
     /// The labelling rule's factors, after the map features.
     pub rule_features: bool,
+    /// E's training loop on candle's autograd (as the shipped models' E was trained)
+    /// instead of `model::cnn`.
+    pub candle_extractor: bool,
 }
 
 impl Variant {
@@ -128,6 +131,7 @@ impl Variant {
             heads_only: false,
             map_features: false,
             rule_features: false,
+            candle_extractor: false,
         }
     }
 }
@@ -330,25 +334,27 @@ pub fn front(
                         .collect()
                 }),
             };
-            let (e, h) = train_extractor(
-                config,
-                training,
-                (&train_x, &train_y),
-                &aux,
-                (&valid_x, &valid_y),
-                |epoch, loss, acc| {
-                    let msg = format!(
-                        "extractor: epoch {epoch} loss {loss:.3} valid {:.1} %",
-                        100.0 * acc
-                    );
-                    // Without a terminal the bar is hidden: log every tenth epoch.
-                    if b.is_hidden() && !quiet && (epoch + 1).is_multiple_of(10) {
-                        eprintln!("{msg}");
-                    }
-                    b.set_message(msg);
-                    b.inc(1);
-                },
-            )
+            let progress = |epoch: usize, loss: f64, acc: f64| {
+                let msg = format!(
+                    "extractor: epoch {epoch} loss {loss:.3} valid {:.1} %",
+                    100.0 * acc
+                );
+                // Without a terminal the bar is hidden: log every tenth epoch.
+                if b.is_hidden() && !quiet && (epoch + 1).is_multiple_of(10) {
+                    eprintln!("{msg}");
+                }
+                b.set_message(msg);
+                b.inc(1);
+            };
+            let train = (train_x.as_slice(), train_y.as_slice());
+            let valid = (valid_x.as_slice(), valid_y.as_slice());
+            let (e, h) = if variant.candle_extractor {
+                extractor_training::train_extractor_candle(
+                    config, training, train, &aux, valid, progress,
+                )
+            } else {
+                train_extractor(config, training, train, &aux, valid, progress)
+            }
             .context("training the extractor")?;
             b.finish_and_clear();
             let test_acc = extractor_training::accuracy(&e, &test_x, &test_y)?;

@@ -82,6 +82,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             heads_only: a.heads_only,
             map_features: a.map_features,
             rule_features: a.rule_features,
+            candle_extractor: a.trainer == TrainerArg::Candle,
         },
         a.quiet,
     )?;

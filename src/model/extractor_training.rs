@@ -7,8 +7,10 @@ use serde::{Deserialize, Serialize};
 
 use candle_core::{D, Device, Tensor};
 
+use super::cnn::FastE;
 use super::extractor::*;
 use super::layers::cross_entropy;
+use super::mlp::AdamConfig;
 use crate::error::ModelError;
 use crate::rng::Rng;
 
@@ -35,7 +37,9 @@ pub struct AuxTargets {
 /// Trains E on `train` with cross-entropy, keeping the weights of the epoch with the
 /// best accuracy on `valid` (the first such epoch). `progress` is called after each
 /// epoch with (epoch, train loss, valid accuracy). The heads beside the class head
-/// learn from `aux` (one entry per training input).
+/// learn from `aux` (one entry per training input). The steps run on
+/// [`super::cnn::FastE`]; [`train_extractor_candle`] is the same loop on candle's
+/// autograd (the same draws and steps, other rounding).
 pub fn train_extractor(
     config: ExtractorConfig,
     training: ExtractorTraining,
@@ -44,17 +48,75 @@ pub fn train_extractor(
     valid: (&[&VisualInput], &[u32]),
     mut progress: impl FnMut(usize, f64, f64),
 ) -> Result<(Extractor, ExtractorHistory), ModelError> {
-    let n = train.0.len();
-    if config.kind_head && aux.kinds.as_ref().is_none_or(|k| k.len() != n) {
-        return Err(ModelError::BadInput(
-            "an extractor with a kind head needs the kind of every training input".into(),
-        ));
+    check_aux(&config, train.0.len(), aux)?;
+    let start = std::time::Instant::now();
+    let e = Extractor::new(config, training.seed)?;
+    let mut fast = FastE::from_candle(&e)?;
+    let mut adam = AdamConfig::new(training.lr, training.beta1, training.beta2);
+    let mut rng = Rng::for_stream(training.seed, &[0xE, 1]);
+    let (xs, ys) = train;
+    let mut order: Vec<usize> = (0..xs.len()).collect();
+    let mut history = ExtractorHistory::new();
+    let mut best = fast.snapshot();
+    for epoch in 0..training.epochs {
+        rng.shuffle(&mut order);
+        let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
+        for chunk in order.chunks(training.batch) {
+            // A batch of one has no batch statistics for BN.
+            if chunk.len() < 2 {
+                continue;
+            }
+            let inputs: Vec<&VisualInput> = chunk.iter().map(|&i| xs[i]).collect();
+            let labels: Vec<u32> = chunk.iter().map(|&i| ys[i]).collect();
+            let kinds: Option<Vec<u32>> = aux
+                .kinds
+                .as_ref()
+                .filter(|_| config.kind_head)
+                .map(|k| chunk.iter().map(|&i| k[i]).collect());
+            let spaces: Option<Vec<[f32; 2]>> = aux
+                .spaces
+                .as_ref()
+                .filter(|_| config.space_head)
+                .map(|s| chunk.iter().map(|&i| s[i]).collect());
+            fast.forward(&inputs, Some(&mut rng))?;
+            let step = fast.loss_backward(&labels, kinds.as_deref(), spaces.as_deref());
+            let l = f64::from(step.loss);
+            if !l.is_finite() {
+                return Err(diverged(epoch, l));
+            }
+            adam.step(fast.params_mut());
+            loss_sum += l * chunk.len() as f64;
+            correct += step
+                .pred
+                .iter()
+                .zip(&labels)
+                .filter(|(a, b)| a == b)
+                .count();
+            seen += chunk.len();
+        }
+        let (_, probs) = fast.features(valid.0)?;
+        let acc = share_correct(&probs, config.classes, valid.1);
+        if history.record(epoch, loss_sum, correct, seen, acc) {
+            best = fast.snapshot();
+        }
+        progress(epoch, history.train_loss[epoch], acc);
     }
-    if config.space_head && aux.spaces.as_ref().is_none_or(|k| k.len() != n) {
-        return Err(ModelError::BadInput(
-            "an extractor with a space head needs the free space of every training input".into(),
-        ));
-    }
+    fast.restore(&best);
+    fast.write_to(&e)?;
+    history.seconds = start.elapsed().as_secs_f64();
+    Ok((e, history))
+}
+
+/// [`train_extractor`] on candle's autograd, as the shipped models' E was trained.
+pub fn train_extractor_candle(
+    config: ExtractorConfig,
+    training: ExtractorTraining,
+    train: (&[&VisualInput], &[u32]),
+    aux: &AuxTargets,
+    valid: (&[&VisualInput], &[u32]),
+    mut progress: impl FnMut(usize, f64, f64),
+) -> Result<(Extractor, ExtractorHistory), ModelError> {
+    check_aux(&config, train.0.len(), aux)?;
     let start = std::time::Instant::now();
     let e = Extractor::new(config, training.seed)?;
     let mut adam = super::layers::Adam::new(
@@ -66,14 +128,7 @@ pub fn train_extractor(
     let mut rng = Rng::for_stream(training.seed, &[0xE, 1]);
     let (xs, ys) = train;
     let mut order: Vec<usize> = (0..xs.len()).collect();
-    let mut history = ExtractorHistory {
-        train_loss: Vec::new(),
-        train_acc: Vec::new(),
-        valid_acc: Vec::new(),
-        best_epoch: 0,
-        best_valid_acc: -1.0,
-        seconds: 0.0,
-    };
+    let mut history = ExtractorHistory::new();
     let mut best = e.params.snapshot()?;
     for epoch in 0..training.epochs {
         rng.shuffle(&mut order);
@@ -103,9 +158,7 @@ pub fn train_extractor(
             adam.backward_step(&loss)?;
             let l = f64::from(loss.to_scalar::<f32>()?);
             if !l.is_finite() {
-                return Err(ModelError::BadInput(format!(
-                    "extractor training diverged at epoch {epoch} (loss {l})"
-                )));
+                return Err(diverged(epoch, l));
             }
             loss_sum += l * chunk.len() as f64;
             let pred: Vec<u32> = logits.argmax(D::Minus1)?.to_vec1()?;
@@ -113,32 +166,83 @@ pub fn train_extractor(
             seen += chunk.len();
         }
         let acc = accuracy(&e, valid.0, valid.1)?;
-        let loss = loss_sum / seen.max(1) as f64;
-        history.train_loss.push(loss);
-        history.train_acc.push(correct as f64 / seen.max(1) as f64);
-        history.valid_acc.push(acc);
-        if acc > history.best_valid_acc {
-            history.best_valid_acc = acc;
-            history.best_epoch = epoch;
+        if history.record(epoch, loss_sum, correct, seen, acc) {
             best = e.params.snapshot()?;
         }
-        progress(epoch, loss, acc);
+        progress(epoch, history.train_loss[epoch], acc);
     }
     e.params.restore(&best)?;
     history.seconds = start.elapsed().as_secs_f64();
     Ok((e, history))
 }
 
-/// Share of `inputs` whose most likely class is the label.
-pub fn accuracy(e: &Extractor, inputs: &[&VisualInput], labels: &[u32]) -> Result<f64, ModelError> {
-    let (_, probs) = e.features(inputs)?;
-    let k = e.config.classes;
+fn check_aux(config: &ExtractorConfig, n: usize, aux: &AuxTargets) -> Result<(), ModelError> {
+    if config.kind_head && aux.kinds.as_ref().is_none_or(|k| k.len() != n) {
+        return Err(ModelError::BadInput(
+            "an extractor with a kind head needs the kind of every training input".into(),
+        ));
+    }
+    if config.space_head && aux.spaces.as_ref().is_none_or(|k| k.len() != n) {
+        return Err(ModelError::BadInput(
+            "an extractor with a space head needs the free space of every training input".into(),
+        ));
+    }
+    Ok(())
+}
+
+fn diverged(epoch: usize, loss: f64) -> ModelError {
+    ModelError::BadInput(format!(
+        "extractor training diverged at epoch {epoch} (loss {loss})"
+    ))
+}
+
+impl ExtractorHistory {
+    fn new() -> Self {
+        Self {
+            train_loss: Vec::new(),
+            train_acc: Vec::new(),
+            valid_acc: Vec::new(),
+            best_epoch: 0,
+            best_valid_acc: -1.0,
+            seconds: 0.0,
+        }
+    }
+
+    /// Records an epoch's sums; true when its validation accuracy is the best so far.
+    fn record(
+        &mut self,
+        epoch: usize,
+        loss_sum: f64,
+        correct: usize,
+        seen: usize,
+        acc: f64,
+    ) -> bool {
+        self.train_loss.push(loss_sum / seen.max(1) as f64);
+        self.train_acc.push(correct as f64 / seen.max(1) as f64);
+        self.valid_acc.push(acc);
+        let best = acc > self.best_valid_acc;
+        if best {
+            self.best_valid_acc = acc;
+            self.best_epoch = epoch;
+        }
+        best
+    }
+}
+
+/// Share of rows of `probs` (k per row) whose most likely class is the label.
+fn share_correct(probs: &[f32], k: usize, labels: &[u32]) -> f64 {
     let correct = probs
         .chunks(k)
         .zip(labels)
         .filter(|(p, y)| argmax(p) == **y as usize)
         .count();
-    Ok(correct as f64 / labels.len().max(1) as f64)
+    correct as f64 / labels.len().max(1) as f64
+}
+
+/// Share of `inputs` whose most likely class is the label.
+pub fn accuracy(e: &Extractor, inputs: &[&VisualInput], labels: &[u32]) -> Result<f64, ModelError> {
+    let (_, probs) = e.features(inputs)?;
+    Ok(share_correct(&probs, e.config.classes, labels))
 }
 
 #[cfg(test)]
@@ -181,5 +285,69 @@ mod tests {
         assert!(accuracy(&e, &refs, &labels).expect("acc") > 0.95);
         let first = h.train_loss[0];
         assert!(*h.train_loss.last().expect("loss") < first);
+    }
+
+    #[test]
+    fn the_fast_loop_follows_the_candle_loop() {
+        // Same initial weights, batches and dropout masks: the first epoch's loss
+        // agrees to rounding; later ones drift apart as rounding compounds.
+        let c = ExtractorConfig {
+            kind_head: true,
+            space_head: true,
+            ..tiny()
+        };
+        let inputs: Vec<VisualInput> = (0..40)
+            .map(|i| {
+                let z = 0.7 + 0.06 * i as f32;
+                VisualInput::new(&c, &frame(192, 128, z), META).expect("input")
+            })
+            .collect();
+        let labels: Vec<u32> = (0..40).map(|i| (i % 4) as u32).collect();
+        let aux = AuxTargets {
+            kinds: Some((0..40).map(|i| (i / 10) as u32).collect()),
+            spaces: Some((0..40).map(|i| [i as f32 / 40.0, 0.5]).collect()),
+        };
+        let refs: Vec<&VisualInput> = inputs.iter().collect();
+        let training = ExtractorTraining {
+            epochs: 4,
+            batch: 16,
+            lr: 3e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            seed: 8,
+            target: ExtractorTarget::Label,
+        };
+        let run = |fast: bool| {
+            let f = if fast {
+                train_extractor
+            } else {
+                train_extractor_candle
+            };
+            f(
+                c,
+                training,
+                (&refs, &labels),
+                &aux,
+                (&refs, &labels),
+                |_, _, _| {},
+            )
+            .expect("train")
+        };
+        let ((_, a), (_, b)) = (run(true), run(false));
+        assert!(
+            (a.train_loss[0] - b.train_loss[0]).abs() < 1e-4 * (1.0 + b.train_loss[0]),
+            "{a:?} {b:?}"
+        );
+        assert!(
+            (a.train_acc[0] - b.train_acc[0]).abs() * 40.0 <= 1.0 + 1e-9,
+            "{a:?} {b:?}"
+        );
+        assert!(
+            (a.valid_acc[0] - b.valid_acc[0]).abs() * 40.0 <= 1.0 + 1e-9,
+            "{a:?} {b:?}"
+        );
+        for h in [&a, &b] {
+            assert!(h.train_loss[3] < h.train_loss[0], "{h:?}");
+        }
     }
 }

@@ -79,7 +79,7 @@ pub struct Param {
 }
 
 impl Param {
-    fn new(value: Vec<f32>) -> Self {
+    pub(crate) fn new(value: Vec<f32>) -> Self {
         let n = value.len();
         Self {
             value,
@@ -150,7 +150,10 @@ pub struct Dense {
 }
 
 impl Dense {
-    fn from_tensors(w: &candle_core::Tensor, b: &candle_core::Tensor) -> Result<Self, ModelError> {
+    pub(crate) fn from_tensors(
+        w: &candle_core::Tensor,
+        b: &candle_core::Tensor,
+    ) -> Result<Self, ModelError> {
         let (inputs, outputs) = w.dims2()?;
         Ok(Self {
             inputs,
@@ -161,7 +164,7 @@ impl Dense {
     }
 
     /// `y (n x out) = x (n x in) W + b`.
-    fn forward(&self, x: &[f32], n: usize, y: &mut Vec<f32>, par: Parallelism) {
+    pub(crate) fn forward(&self, x: &[f32], n: usize, y: &mut Vec<f32>, par: Parallelism) {
         y.resize(n * self.outputs, 0.0);
         for row in y.chunks_exact_mut(self.outputs) {
             row.copy_from_slice(&self.b.value);
@@ -182,7 +185,7 @@ impl Dense {
     /// gradients (when `params`; added to what is there when `accumulate`) and
     /// `dx = dy W^T` (when given).
     #[allow(clippy::too_many_arguments)]
-    fn backward(
+    pub(crate) fn backward(
         &mut self,
         x: &[f32],
         dy: &[f32],
@@ -228,18 +231,18 @@ impl Dense {
     }
 }
 
-fn relu_in_place(v: &mut [f32]) {
+pub(crate) fn relu_in_place(v: &mut [f32]) {
     for x in v {
         *x = x.max(0.0);
     }
 }
 
 /// `d *= (h > 0)`: ReLU's gradient from its output.
-fn relu_backward(d: &mut [f32], h: &[f32]) {
+pub(crate) fn relu_backward(d: &mut [f32], h: &[f32]) {
+    // A select rather than a conditional store: it vectorises (compare and mask);
+    // the store under a branch did not, and was a fifth of E's backward pass.
     for (d, &h) in d.iter_mut().zip(h) {
-        if h <= 0.0 {
-            *d = 0.0;
-        }
+        *d = if h <= 0.0 { 0.0 } else { *d };
     }
 }
 
@@ -502,7 +505,7 @@ pub struct FastG {
     par: Parallelism,
 }
 
-const BN_EPS: f32 = 1e-5;
+pub(crate) const BN_EPS: f32 = 1e-5;
 
 impl FastG {
     pub fn from_candle(g: &Generator) -> Result<Self, ModelError> {
@@ -568,43 +571,14 @@ impl FastG {
             let (l, gamma, beta) = &self.hidden[k];
             let h = l.outputs;
             l.forward(&self.inputs[k], n, &mut self.pre, par);
-            // Batch statistics over the n rows (biased variance, as in training).
-            let mut mean = vec![0.0f32; h];
-            for row in self.pre.chunks_exact(h) {
-                for (m, v) in mean.iter_mut().zip(row) {
-                    *m += v;
-                }
-            }
-            for m in &mut mean {
-                *m /= n as f32;
-            }
-            let mut var = vec![0.0f32; h];
-            for row in self.pre.chunks_exact(h) {
-                for ((s, v), m) in var.iter_mut().zip(row).zip(&mean) {
-                    *s += (v - m) * (v - m);
-                }
-            }
-            let inv: Vec<f32> = var
-                .iter()
-                .map(|s| 1.0 / (s / n as f32 + BN_EPS).sqrt())
-                .collect();
-            let xhat = &mut self.xhat[k];
-            xhat.clear();
-            xhat.extend(self.pre.chunks_exact(h).flat_map(|row| {
-                row.iter()
-                    .zip(&mean)
-                    .zip(&inv)
-                    .map(|((v, m), i)| (v - m) * i)
-            }));
-            let next = &mut self.inputs[k + 1];
-            next.clear();
-            next.extend(xhat.chunks_exact(h).flat_map(|row| {
-                row.iter()
-                    .zip(&gamma.value)
-                    .zip(&beta.value)
-                    .map(|((x, g), b)| (x * g + b).max(0.0))
-            }));
-            self.inv_std[k] = inv;
+            batch_norm_relu(
+                &self.pre,
+                h,
+                (&gamma.value, &beta.value),
+                &mut self.xhat[k],
+                &mut self.inv_std[k],
+                &mut self.inputs[k + 1],
+            );
         }
         let last = self.hidden.len();
         self.out.forward(&self.inputs[last], n, &mut self.x, par);
@@ -638,32 +612,14 @@ impl FastG {
             // Through ReLU (from its output) and the affine part of batch norm.
             let out = &self.inputs[k + 1];
             relu_backward(&mut self.grad, out);
-            gamma.grad.fill(0.0);
-            beta.grad.fill(0.0);
-            let xhat = &self.xhat[k];
-            for (grow, xrow) in self.grad.chunks_exact(h).zip(xhat.chunks_exact(h)) {
-                for j in 0..h {
-                    gamma.grad[j] += grow[j] * xrow[j];
-                    beta.grad[j] += grow[j];
-                }
-            }
-            // dxhat = dy gamma; d pre = inv / n (n dxhat - sum dxhat - xhat sum(dxhat xhat)).
-            let inv = &self.inv_std[k];
-            let mut sum_d = vec![0.0f32; h];
-            let mut sum_dx = vec![0.0f32; h];
-            for (grow, xrow) in self.grad.chunks_exact_mut(h).zip(xhat.chunks_exact(h)) {
-                for j in 0..h {
-                    grow[j] *= gamma.value[j];
-                    sum_d[j] += grow[j];
-                    sum_dx[j] += grow[j] * xrow[j];
-                }
-            }
-            let nf = n as f32;
-            for (grow, xrow) in self.grad.chunks_exact_mut(h).zip(xhat.chunks_exact(h)) {
-                for j in 0..h {
-                    grow[j] = inv[j] / nf * (nf * grow[j] - sum_d[j] - xrow[j] * sum_dx[j]);
-                }
-            }
+            batch_norm_backward(
+                &mut self.grad,
+                h,
+                &self.xhat[k],
+                &self.inv_std[k],
+                gamma,
+                beta,
+            );
             let want_dx = k > 0;
             l.backward(
                 &self.inputs[k],
@@ -678,6 +634,94 @@ impl FastG {
                 false,
                 par,
             );
+        }
+    }
+}
+
+/// Batch normalisation of `pre` (rows of `h`) by its batch statistics (biased
+/// variance, as in training), then the affine map and ReLU: `xhat` and `inv_std` (1 /
+/// std per feature) are kept for [`batch_norm_backward`], the output goes to `out`.
+/// Returns the batch mean and biased variance, for running statistics.
+pub(crate) fn batch_norm_relu(
+    pre: &[f32],
+    h: usize,
+    (gamma, beta): (&[f32], &[f32]),
+    xhat: &mut Vec<f32>,
+    inv_std: &mut Vec<f32>,
+    out: &mut Vec<f32>,
+) -> (Vec<f32>, Vec<f32>) {
+    let n = pre.len() / h;
+    let mut mean = vec![0.0f32; h];
+    for row in pre.chunks_exact(h) {
+        for (m, v) in mean.iter_mut().zip(row) {
+            *m += v;
+        }
+    }
+    for m in &mut mean {
+        *m /= n as f32;
+    }
+    let mut var = vec![0.0f32; h];
+    for row in pre.chunks_exact(h) {
+        for ((s, v), m) in var.iter_mut().zip(row).zip(&mean) {
+            *s += (v - m) * (v - m);
+        }
+    }
+    for s in &mut var {
+        *s /= n as f32;
+    }
+    inv_std.clear();
+    inv_std.extend(var.iter().map(|s| 1.0 / (s + BN_EPS).sqrt()));
+    xhat.clear();
+    xhat.extend(pre.chunks_exact(h).flat_map(|row| {
+        row.iter()
+            .zip(&mean)
+            .zip(inv_std.iter())
+            .map(|((v, m), i)| (v - m) * i)
+    }));
+    out.clear();
+    out.extend(xhat.chunks_exact(h).flat_map(|row| {
+        row.iter()
+            .zip(gamma)
+            .zip(beta)
+            .map(|((x, g), b)| (x * g + b).max(0.0))
+    }));
+    (mean, var)
+}
+
+/// Back through [`batch_norm_relu`]'s normalisation and affine map: `grad` holds the
+/// gradient at the affine output (ReLU's already applied) and becomes the gradient at
+/// the pre-activation; gamma's and beta's gradients are set.
+pub(crate) fn batch_norm_backward(
+    grad: &mut [f32],
+    h: usize,
+    xhat: &[f32],
+    inv: &[f32],
+    gamma: &mut Param,
+    beta: &mut Param,
+) {
+    let n = xhat.len() / h;
+    gamma.grad.fill(0.0);
+    beta.grad.fill(0.0);
+    for (grow, xrow) in grad.chunks_exact(h).zip(xhat.chunks_exact(h)) {
+        for j in 0..h {
+            gamma.grad[j] += grow[j] * xrow[j];
+            beta.grad[j] += grow[j];
+        }
+    }
+    // dxhat = dy gamma; d pre = inv / n (n dxhat - sum dxhat - xhat sum(dxhat xhat)).
+    let mut sum_d = vec![0.0f32; h];
+    let mut sum_dx = vec![0.0f32; h];
+    for (grow, xrow) in grad.chunks_exact_mut(h).zip(xhat.chunks_exact(h)) {
+        for j in 0..h {
+            grow[j] *= gamma.value[j];
+            sum_d[j] += grow[j];
+            sum_dx[j] += grow[j] * xrow[j];
+        }
+    }
+    let nf = n as f32;
+    for (grow, xrow) in grad.chunks_exact_mut(h).zip(xhat.chunks_exact(h)) {
+        for j in 0..h {
+            grow[j] = inv[j] / nf * (nf * grow[j] - sum_d[j] - xrow[j] * sum_dx[j]);
         }
     }
 }
@@ -700,19 +744,31 @@ pub fn cross_entropy(
     grad: &mut [f32],
     pred: &mut Vec<u32>,
 ) -> f32 {
+    cross_entropy_k(logits, CLASSES, y, weight, grad, pred)
+}
+
+/// [`cross_entropy`] over `k` classes.
+pub fn cross_entropy_k(
+    logits: &[f32],
+    k: usize,
+    y: &[u32],
+    weight: f32,
+    grad: &mut [f32],
+    pred: &mut Vec<u32>,
+) -> f32 {
     let n = y.len();
     let mut loss = 0.0f64;
     pred.clear();
-    for (i, row) in logits.chunks_exact(CLASSES).take(n).enumerate() {
+    for (i, row) in logits.chunks_exact(k).take(n).enumerate() {
         let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let sum: f32 = row.iter().map(|v| (v - max).exp()).sum();
         let lse = max + sum.ln();
         loss += f64::from(lse - row[y[i] as usize]);
         let mut best = 0;
-        for c in 0..CLASSES {
+        for c in 0..k {
             let p = (row[c] - lse).exp();
             let t = if c == y[i] as usize { 1.0 } else { 0.0 };
-            grad[i * CLASSES + c] = weight * (p - t) / n as f32;
+            grad[i * k + c] = weight * (p - t) / n as f32;
             if row[c] > row[best] {
                 best = c;
             }

@@ -2,6 +2,7 @@
 //! CNN, the generator and the discriminators, their training and the inference API.
 
 pub mod calibration;
+pub mod cnn;
 pub mod extractor;
 pub mod extractor_training;
 pub mod frozen;
