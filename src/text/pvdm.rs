@@ -112,6 +112,9 @@ enum Weights<'a> {
     Frozen {
         w_in: &'a [f32],
         w_out: &'a [f32],
+        /// The dot products side by side ([`dots`]); off, one at a time as in
+        /// training (the reference a test compares with).
+        side_by_side: bool,
     },
 }
 
@@ -137,6 +140,33 @@ fn sigmoid(x: f32) -> f32 {
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// `dot(h, row of word)` for each word into `out`, four at a time: each product is
+/// summed in the same order as [`dot`] sums it (so the results are bit-identical),
+/// but four independent chains of additions run side by side where one chain waits
+/// on each addition's latency (one 200-d dot product is 200 dependent additions).
+fn dots(h: &[f32], w: &[f32], words: &[(u32, f32)], out: &mut Vec<f32>) {
+    let dim = h.len();
+    out.clear();
+    let row = |word: u32| &w[word as usize * dim..(word as usize + 1) * dim];
+    let mut groups = words.chunks_exact(4);
+    for g in &mut groups {
+        let (r0, r1, r2, r3) = (row(g[0].0), row(g[1].0), row(g[2].0), row(g[3].0));
+        // -0.0 is where `Iterator::sum` of floats starts.
+        let mut acc = [-0.0f32; 4];
+        for i in 0..dim {
+            let x = h[i];
+            acc[0] += x * r0[i];
+            acc[1] += x * r1[i];
+            acc[2] += x * r2[i];
+            acc[3] += x * r3[i];
+        }
+        out.extend_from_slice(&acc);
+    }
+    for &(word, _) in groups.remainder() {
+        out.push(dot(h, row(word)));
+    }
 }
 
 fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
@@ -224,6 +254,10 @@ impl Pvdm {
     /// The vector of a new sentence, with the word and output weights frozen. The same
     /// text always gives the same vector, in any process on any machine.
     pub fn infer(&self, text: &str) -> Inference {
+        self.infer_with(text, true)
+    }
+
+    fn infer_with(&self, text: &str, side_by_side: bool) -> Inference {
         let cfg = &self.config;
         let mut toks = tokens(text);
         let truncated = toks.len() > cfg.max_tokens;
@@ -257,6 +291,7 @@ impl Pvdm {
             let mut w = Weights::Frozen {
                 w_in: &self.word_vectors,
                 w_out: &self.output_weights,
+                side_by_side,
             };
             self.sentence_pass(&mut w, &mut doc, &kept, alpha, &mut rng, &mut scratch);
         }
@@ -325,6 +360,31 @@ impl Pvdm {
             s.h.iter_mut().for_each(|x| *x *= inv);
             s.err.iter_mut().for_each(|x| *x = 0.0);
             let target = ids[pos];
+            if let Weights::Frozen {
+                w_out,
+                side_by_side: true,
+                ..
+            } = w
+            {
+                // Inference: the output weights do not move within the position, so
+                // the draws can come first and the dot products run side by side.
+                s.words.clear();
+                s.words.push((target, 1.0));
+                for _ in 0..self.config.negative {
+                    let n = self.negative_sample(rng);
+                    if n != target {
+                        s.words.push((n, 0.0));
+                    }
+                }
+                dots(&s.h, w_out, &s.words, &mut s.dots);
+                for (&(word, label), &d) in s.words.iter().zip(&s.dots) {
+                    let row = word as usize * dim..(word as usize + 1) * dim;
+                    let g = (label - sigmoid(d)) * alpha;
+                    axpy(&mut s.err, g, &w_out[row]);
+                }
+                axpy(doc, 1.0, &s.err);
+                continue;
+            }
             for k in 0..=self.config.negative {
                 let (word, label) = if k == 0 {
                     (target, 1.0)
@@ -474,6 +534,9 @@ struct Scratch {
     h: Vec<f32>,
     err: Vec<f32>,
     context: Vec<u32>,
+    /// Inference: (word, label) of the target and the negative samples, their dots.
+    words: Vec<(u32, f32)>,
+    dots: Vec<f32>,
 }
 
 impl Scratch {
@@ -482,6 +545,8 @@ impl Scratch {
             h: vec![0.0; dim],
             err: vec![0.0; dim],
             context: Vec::new(),
+            words: Vec::new(),
+            dots: Vec::new(),
         }
     }
 }
@@ -537,6 +602,31 @@ mod tests {
             .lines()
             .map(str::to_string)
             .collect()
+    }
+
+    #[test]
+    fn side_by_side_dot_products_give_the_same_bits() {
+        let c = corpus(400);
+        let (m, _) = Pvdm::train(&c, small_config()).expect("train");
+        for text in c
+            .iter()
+            .take(60)
+            .chain([&"put the the the cup".to_string()])
+        {
+            let a = m.infer_with(text, true);
+            let b = m.infer_with(text, false);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a.vector), bits(&b.vector), "{text}");
+        }
+        // Groups of four and a remainder, against `dot`.
+        let h: Vec<f32> = (0..32).map(|i| (i as f32 * 0.37).sin()).collect();
+        let words: Vec<(u32, f32)> = (0..7).map(|i| (i * 3 % 11, 0.0)).collect();
+        let mut out = Vec::new();
+        dots(&h, &m.output_weights, &words, &mut out);
+        for (&(w, _), d) in words.iter().zip(&out) {
+            let row = &m.output_weights[w as usize * 32..(w as usize + 1) * 32];
+            assert_eq!(d.to_bits(), dot(&h, row).to_bits());
+        }
     }
 
     #[test]
