@@ -28,7 +28,7 @@ const BN_MOMENTUM: f32 = 0.1;
 /// channels last: one row per output pixel (n, h / 2, w / 2), holding the block's four
 /// pixels in (dy, dx, c) order. An odd last row or column is left out, as the candle
 /// layer narrows it away.
-fn blocks(x: &[f32], shape: (usize, usize, usize, usize), rows: &mut Vec<f32>) {
+pub(crate) fn blocks(x: &[f32], shape: (usize, usize, usize, usize), rows: &mut Vec<f32>) {
     // The first layer's pixels are 2 or 3 values: a copy of a length known at compile
     // time is a few moves, where a call to memcpy per pixel pair was a tenth of a step.
     match shape.3 {

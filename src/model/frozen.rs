@@ -1,13 +1,18 @@
 //! The frozen extractor for inference: E's weights copied out of candle into plain
-//! vectors and run with loops the compiler vectorises. A live capture is one frame,
-//! where candle's per-op allocations and copies cost more than the arithmetic
-//! (about 6.8 M multiply-adds); training and the evaluation protocol keep candle.
+//! vectors, the convolutions as products on the matrix kernel of [`super::mlp`], the
+//! dense layers (one row each) as loops the compiler vectorises. A live capture is
+//! one frame, where candle's per-op allocations and copies cost more than the
+//! arithmetic (about 6.8 M multiply-adds); training runs [`super::cnn`].
 //! Same layers, same order of channels (dy, dx, c) and of flattening (h, w, c);
 //! `tests` compares it with candle's forward.
 
 use candle_core::Var;
 
+use gemm::Parallelism;
+
+use super::cnn::blocks;
 use super::extractor::{Extractor, VisualInput};
+use super::mlp::matmul;
 use crate::error::ModelError;
 
 #[derive(Debug, Clone)]
@@ -122,25 +127,28 @@ impl FrozenExtractor {
             )));
         }
         let mut x = input.planes.clone();
+        let mut rows = Vec::new();
         for d in &self.conv {
             // 2x2 stride-2 convolution, channels last; odd last rows/columns dropped.
+            // The blocks do not overlap, so the layer is one product of the block
+            // rows with the weights.
             let (h2, w2, co) = (h / 2, w / 2, d.outputs);
-            let mut y = vec![0.0f32; h2 * w2 * co];
-            let mut cols = vec![0.0f32; 4 * c];
-            for oy in 0..h2 {
-                for ox in 0..w2 {
-                    for dy in 0..2 {
-                        for dx in 0..2 {
-                            let src = ((2 * oy + dy) * w + 2 * ox + dx) * c;
-                            let dst = (dy * 2 + dx) * c;
-                            cols[dst..dst + c].copy_from_slice(&x[src..src + c]);
-                        }
-                    }
-                    let out = &mut y[(oy * w2 + ox) * co..(oy * w2 + ox + 1) * co];
-                    d.apply(&cols, out);
-                    relu(out);
-                }
+            blocks(&x, (1, h, w, c), &mut rows);
+            let mut y: Vec<f32> = Vec::with_capacity(h2 * w2 * co);
+            for _ in 0..h2 * w2 {
+                y.extend_from_slice(&d.b);
             }
+            matmul(
+                &mut y,
+                &rows,
+                &d.w,
+                (h2 * w2, 4 * c, co),
+                false,
+                false,
+                true,
+                Parallelism::None,
+            );
+            relu(&mut y);
             (x, h, w, c) = (y, h2, w2, co);
         }
         // 2x2 max pool, channels last.

@@ -142,31 +142,37 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// `dot(h, row of word)` for each word into `out`, four at a time: each product is
-/// summed in the same order as [`dot`] sums it (so the results are bit-identical),
-/// but four independent chains of additions run side by side where one chain waits
-/// on each addition's latency (one 200-d dot product is 200 dependent additions).
+/// `dot(h, row of word)` for each word into `out`, four at a time (then three, two or
+/// one): each product is summed in the same order as [`dot`] sums it (so the results
+/// are bit-identical), but independent chains of additions run side by side where one
+/// chain waits on each addition's latency (one 200-d dot product is 200 dependent
+/// additions).
 fn dots(h: &[f32], w: &[f32], words: &[(u32, f32)], out: &mut Vec<f32>) {
     let dim = h.len();
     out.clear();
     let row = |word: u32| &w[word as usize * dim..(word as usize + 1) * dim];
     let mut groups = words.chunks_exact(4);
     for g in &mut groups {
-        let (r0, r1, r2, r3) = (row(g[0].0), row(g[1].0), row(g[2].0), row(g[3].0));
-        // -0.0 is where `Iterator::sum` of floats starts.
-        let mut acc = [-0.0f32; 4];
-        for i in 0..dim {
-            let x = h[i];
-            acc[0] += x * r0[i];
-            acc[1] += x * r1[i];
-            acc[2] += x * r2[i];
-            acc[3] += x * r3[i];
+        out.extend(dots_of::<4>(h, std::array::from_fn(|j| row(g[j].0))));
+    }
+    match groups.remainder() {
+        [a, b, c] => out.extend(dots_of::<3>(h, [row(a.0), row(b.0), row(c.0)])),
+        [a, b] => out.extend(dots_of::<2>(h, [row(a.0), row(b.0)])),
+        [a] => out.push(dot(h, row(a.0))),
+        _ => {}
+    }
+}
+
+fn dots_of<const N: usize>(h: &[f32], rows: [&[f32]; N]) -> [f32; N] {
+    // -0.0 is where `Iterator::sum` of floats starts.
+    let mut acc = [-0.0f32; N];
+    let rows = rows.map(|r| &r[..h.len()]);
+    for (i, &x) in h.iter().enumerate() {
+        for j in 0..N {
+            acc[j] += x * rows[j][i];
         }
-        out.extend_from_slice(&acc);
     }
-    for &(word, _) in groups.remainder() {
-        out.push(dot(h, row(word)));
-    }
+    acc
 }
 
 fn axpy(y: &mut [f32], a: f32, x: &[f32]) {
@@ -620,12 +626,15 @@ mod tests {
         }
         // Groups of four and a remainder, against `dot`.
         let h: Vec<f32> = (0..32).map(|i| (i as f32 * 0.37).sin()).collect();
-        let words: Vec<(u32, f32)> = (0..7).map(|i| (i * 3 % 11, 0.0)).collect();
-        let mut out = Vec::new();
-        dots(&h, &m.output_weights, &words, &mut out);
-        for (&(w, _), d) in words.iter().zip(&out) {
-            let row = &m.output_weights[w as usize * 32..(w as usize + 1) * 32];
-            assert_eq!(d.to_bits(), dot(&h, row).to_bits());
+        for n in 0..10 {
+            let words: Vec<(u32, f32)> = (0..n).map(|i| (i * 3 % 11, 0.0)).collect();
+            let mut out = Vec::new();
+            dots(&h, &m.output_weights, &words, &mut out);
+            assert_eq!(out.len(), words.len());
+            for (&(w, _), d) in words.iter().zip(&out) {
+                let row = &m.output_weights[w as usize * 32..(w as usize + 1) * 32];
+                assert_eq!(d.to_bits(), dot(&h, row).to_bits());
+            }
         }
     }
 
