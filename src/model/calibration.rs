@@ -30,6 +30,46 @@ pub struct Calibration {
     pub test_ece_after: f64,
     pub valid_samples: usize,
     pub test_samples: usize,
+    /// The ECE a perfectly calibrated predictor with the calibrated test
+    /// probabilities would show on this many samples ([`ece_floor`]): the mean and
+    /// 95th percentile over [`FLOOR_DRAWS`] draws. A 10-bin ECE on a few hundred
+    /// samples is never 0; this says how much of `test_ece_after` is sampling. Absent
+    /// (0) in manifests written before it.
+    #[serde(default)]
+    pub test_ece_floor_mean: f64,
+    #[serde(default)]
+    pub test_ece_floor_p95: f64,
+}
+
+/// Label draws behind [`Calibration::test_ece_floor_mean`].
+pub const FLOOR_DRAWS: usize = 2000;
+
+/// The sampling floor of [`ece`]: labels drawn from the probabilities themselves (so
+/// the predictor is calibrated by construction), the ECE of each of `draws` such
+/// label sets; returns their mean and 95th percentile. Seeded, so a manifest records
+/// the same figures on every run.
+pub fn ece_floor(probs: &[[f32; 4]], draws: usize, seed: u64) -> (f64, f64) {
+    if probs.is_empty() || draws == 0 {
+        return (0.0, 0.0);
+    }
+    let mut rng = crate::rng::Rng::for_stream(seed, &[0xECE]);
+    let weights: Vec<[f64; 4]> = probs
+        .iter()
+        .map(|p| p.map(|v| f64::from(v.max(0.0))))
+        .collect();
+    let mut labels = vec![0u32; probs.len()];
+    let mut eces: Vec<f64> = (0..draws)
+        .map(|_| {
+            for (y, w) in labels.iter_mut().zip(&weights) {
+                *y = rng.weighted(w) as u32;
+            }
+            ece(probs, &labels)
+        })
+        .collect();
+    eces.sort_by(f64::total_cmp);
+    let mean = eces.iter().sum::<f64>() / draws as f64;
+    let p95 = eces[((draws as f64 * 0.95) as usize).min(draws - 1)];
+    (mean, p95)
 }
 
 /// Softmax of `logits / t`.
@@ -153,6 +193,7 @@ pub fn calibrate(valid: (&[[f32; 4]], &[u32]), test: (&[[f32; 4]], &[u32])) -> C
     let probs = |logits: &[[f32; 4]], t: f64| -> Vec<[f32; 4]> {
         logits.iter().map(|l| softmax_t(l, t)).collect()
     };
+    let (floor_mean, floor_p95) = ece_floor(&probs(test.0, t), FLOOR_DRAWS, 1);
     Calibration {
         temperature: t,
         valid_nll_before: nll(valid.0, valid.1, 1.0),
@@ -161,6 +202,8 @@ pub fn calibrate(valid: (&[[f32; 4]], &[u32]), test: (&[[f32; 4]], &[u32])) -> C
         test_ece_after: ece(&probs(test.0, t), test.1),
         valid_samples: valid.1.len(),
         test_samples: test.1.len(),
+        test_ece_floor_mean: floor_mean,
+        test_ece_floor_p95: floor_p95,
     }
 }
 
@@ -292,5 +335,41 @@ mod tests {
         let probs = vec![[0.5f32, 0.5, 0.0, 0.0]; 1000];
         let labels: Vec<u32> = (0..1000).map(|i| (i % 2) as u32).collect();
         assert!(ece(&probs, &labels) < 1e-6);
+    }
+
+    #[test]
+    fn the_ece_floor_is_what_a_calibrated_predictor_shows() {
+        // Labels drawn from the probabilities: their ECE lands inside the floor's
+        // range, which shrinks with more samples and is not zero.
+        let mut rng = Rng::for_stream(9, &[1]);
+        let probs: Vec<[f32; 4]> = (0..500)
+            .map(|_| {
+                let a = rng.uniform() as f32;
+                let b = (1.0 - a) * rng.uniform() as f32;
+                [a, b, (1.0 - a - b) * 0.5, (1.0 - a - b) * 0.5]
+            })
+            .collect();
+        let (mean, p95) = ece_floor(&probs, 400, 2);
+        assert!(mean > 0.01 && mean < 0.1, "{mean}");
+        assert!(p95 > mean, "{p95} {mean}");
+        let labels: Vec<u32> = probs
+            .iter()
+            .map(|p| rng.weighted(&p.map(f64::from)) as u32)
+            .collect();
+        assert!(ece(&probs, &labels) < p95 * 1.5, "{}", ece(&probs, &labels));
+        let many: Vec<[f32; 4]> = probs.iter().cycle().take(8000).copied().collect();
+        let (mean_many, _) = ece_floor(&many, 100, 2);
+        assert!(mean_many < mean / 2.0, "{mean_many} {mean}");
+        // A sharpened predictor (T = 0.6 on calibrated logits) is well above its floor.
+        let sure: Vec<[f32; 4]> = many
+            .iter()
+            .map(|p| softmax_t(&p.map(f32::ln), 0.6))
+            .collect();
+        let drawn: Vec<u32> = many
+            .iter()
+            .map(|p| rng.weighted(&p.map(f64::from)) as u32)
+            .collect();
+        assert!(ece(&sure, &drawn) > 3.0 * ece_floor(&sure, 100, 2).1);
+        assert_eq!(ece_floor(&[], 10, 1), (0.0, 0.0));
     }
 }
