@@ -1,5 +1,5 @@
 //! Speed of the networks on the CPU: E forward (one observation, as the node computes
-//! x_v once per area), a training step of E (batch 64; on `model::cnn` as training
+//! x_v once per area: the frozen E the node runs, and candle's, `_candle`), a training step of E (batch 64; on `model::cnn` as training
 //! runs it, and in candle, `_candle`), D(4) on 37 cached areas (one
 //! instruction's scoring) and one CGAN epoch (D and G, batch 50), D and G both on
 //! `model::mlp` (what training and the node run) and in candle (`_candle`). Compare with
@@ -9,6 +9,7 @@ use candle_core::{DType, Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
 use mmcgan::model::cnn::FastE;
 use mmcgan::model::extractor::{Extractor, ExtractorConfig, VisualInput};
+use mmcgan::model::frozen::FrozenExtractor;
 use mmcgan::model::gan::{
     Discriminator, DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
 };
@@ -32,7 +33,16 @@ fn bench(c: &mut Criterion) {
     let y64 = Tensor::new(&[1u32; 64], &dev).expect("y");
     let mut g = c.benchmark_group("model");
     g.sample_size(10);
+    // The frozen E, as the node runs a capture, then candle's forward.
+    let frozen = FrozenExtractor::new(&e).expect("frozen E");
+    let one_input = VisualInput {
+        planes: one.flatten_all().expect("x").to_vec1().expect("x"),
+        meta: vec![1.0; 3],
+    };
     g.bench_function("extractor_forward_1", |b| {
+        b.iter(|| frozen.features(&one_input).expect("fwd"))
+    });
+    g.bench_function("extractor_forward_1_candle", |b| {
         b.iter(|| e.forward(&one, &meta1, None).expect("fwd"))
     });
     // The step as training runs it (model::cnn), then on candle's autograd.
