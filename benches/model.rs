@@ -1,9 +1,10 @@
 //! Speed of the networks on the CPU: E forward (one observation, as the node computes
-//! x_v once per area: the frozen E the node runs, and candle's, `_candle`), a training step of E (batch 64; on `model::cnn` as training
-//! runs it, and in candle, `_candle`), D(4) on 37 cached areas (one
-//! instruction's scoring) and one CGAN epoch (D and G, batch 50), D and G both on
-//! `model::mlp` (what training and the node run) and in candle (`_candle`). Compare with
-//! benches/reference/networks_torch.py, the same shapes in PyTorch.
+//! x_v once per area: the frozen E the node runs, and candle's, `_candle`), a training
+//! step of E (batch 64; on `model::cnn` as training runs it, and in candle, `_candle`),
+//! D(4) on 37 cached areas (one instruction's scoring) and one CGAN epoch (D and G,
+//! batch 50), D and G both on `model::mlp` (what training and the node run) and in
+//! candle (`_candle`). Compare with benches/reference/networks_torch.py, the same
+//! shapes in PyTorch.
 
 use candle_core::{DType, Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};

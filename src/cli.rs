@@ -213,8 +213,8 @@ pub struct InstructArgs {
 /// Which loop trains E, G and D.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TrainerArg {
-    /// `model::cnn` and `model::mlp`: plain buffers on the gemm kernel (D and G about
-    /// 2.8x faster).
+    /// `model::cnn` and `model::mlp`: plain buffers on the gemm kernel (E, D and G
+    /// 2.3-2.9x faster).
     Fast,
     /// candle's autograd, as the shipped models were trained: the same steps and
     /// draws, other rounding, so nearby rather than identical results.
@@ -427,6 +427,10 @@ pub struct EvalArgs {
     /// Epochs of the extractor retrained for the unseen-areas part.
     #[arg(long, default_value_t = 100)]
     pub extractor_epochs: usize,
+    /// E's (unseen areas) and D's training loop; `candle` is the loop of the journal
+    /// in models/eval-paper before 2026-12-17.
+    #[arg(long, value_enum, default_value = "fast")]
+    pub trainer: TrainerArg,
     #[arg(long)]
     pub quiet: bool,
 }

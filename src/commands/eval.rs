@@ -10,9 +10,10 @@ use anyhow::{Context, bail};
 
 use super::front::{Variant, bar, code_version, front, trial_seed};
 use crate::cli::EvalArgs;
+use crate::cli::TrainerArg;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::gan::{GanTraining, Inputs, Method};
-use mmcgan::model::gan_training::{TrialResult, TrialSpec, train_trial};
+use mmcgan::model::gan_training::{TrialResult, TrialSpec, train_trial, train_trial_candle};
 use mmcgan::model::pipeline::Splitting;
 use mmcgan::model::plot;
 use mmcgan::model::protocol::{self, CellSummary, cell, summarise, welch_t};
@@ -90,7 +91,8 @@ fn key(splitting: &str, epochs: usize, spec: &TrialSpec) -> String {
 }
 
 impl Journal {
-    /// `header` names the models, data and seed; resuming under another is refused.
+    /// `header` names the models, data, seed and training loop; resuming under another
+    /// is refused.
     fn open(
         dir: &std::path::Path,
         resume: bool,
@@ -109,9 +111,17 @@ impl Journal {
                     continue;
                 };
                 if let Some(h) = v.get("header") {
-                    if h != header {
+                    // Journals written before the header named the training loop
+                    // match on the rest (their loop is in their trials' dates).
+                    let mut want = header.clone();
+                    if h.get("trainer").is_none()
+                        && let Some(m) = want.as_object_mut()
+                    {
+                        m.remove("trainer");
+                    }
+                    if *h != want {
                         bail!(
-                            "{} was written for other models, data or seed ({h}, now {header}); run without --resume or with another --out",
+                            "{} was written for other models, data, seed or training loop ({h}, now {header}); run without --resume or with another --out",
                             path.display()
                         );
                     }
@@ -185,6 +195,7 @@ fn run_trials(
     jobs: usize,
     label: &'static str,
     report_only: bool,
+    trainer: TrainerArg,
     quiet: bool,
 ) -> anyhow::Result<Vec<TrialResult>> {
     let todo = if report_only {
@@ -218,7 +229,12 @@ fn run_trials(
                         let run = || -> anyhow::Result<TrialResult> {
                             let features =
                                 features.context("features are needed for unfinished trials")?;
-                            let (r, _) = train_trial(*spec, training, features)?;
+                            let (r, _) = match trainer {
+                                TrainerArg::Fast => train_trial(*spec, training, features)?,
+                                TrainerArg::Candle => {
+                                    train_trial_candle(*spec, training, features)?
+                                }
+                            };
                             journal.append(&serde_json::json!({
                                 "splitting": splitting,
                                 "epochs": training.epochs,
@@ -501,6 +517,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         "extractor": models.files.get(mmcgan::model::predictor::EXTRACTOR_FILE).map(|f| f.sha256.clone()),
         "dataset": ds.manifest.samples_sha256,
         "seed": a.seed,
+        "trainer": match a.trainer {
+            TrainerArg::Fast => "fast",
+            TrainerArg::Candle => "candle",
+        },
     });
     let journal = Journal::open(&a.out, a.resume, &header)?;
     let _ = writeln!(
@@ -535,7 +555,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             0,
             Some(&a.models),
             false,
-            Variant::paper(),
+            Variant {
+                candle_extractor: a.trainer == TrainerArg::Candle,
+                ..Variant::paper()
+            },
             a.quiet,
         )?;
         let _ = writeln!(
@@ -554,6 +577,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             jobs,
             "standard split",
             a.report_only,
+            a.trainer,
             a.quiet,
         )?;
         let cells = group(results);
@@ -665,7 +689,10 @@ Not run yet.
                     a.extractor_epochs,
                     Some(&a.models),
                     true,
-                    Variant::paper(),
+                    Variant {
+                        candle_extractor: a.trainer == TrainerArg::Candle,
+                        ..Variant::paper()
+                    },
                     a.quiet,
                 )?;
                 let part = serde_json::to_value(&f.extractor_part)?;
@@ -683,6 +710,7 @@ Not run yet.
             jobs,
             "unseen areas",
             a.report_only,
+            a.trainer,
             a.quiet,
         )?;
         let cells = group(results);

@@ -366,6 +366,12 @@ pub fn front(
                 test_acc,
                 seconds: h.seconds,
                 parameters: e.params.count(),
+                trainer: if variant.candle_extractor {
+                    "candle"
+                } else {
+                    "fast"
+                }
+                .into(),
             };
             if !quiet {
                 eprintln!(

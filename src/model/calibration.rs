@@ -68,7 +68,8 @@ pub fn ece_floor(probs: &[[f32; 4]], draws: usize, seed: u64) -> (f64, f64) {
         .collect();
     eces.sort_by(f64::total_cmp);
     let mean = eces.iter().sum::<f64>() / draws as f64;
-    let p95 = eces[((draws as f64 * 0.95) as usize).min(draws - 1)];
+    // Nearest rank: the ceil(0.95 n)-th smallest.
+    let p95 = eces[((draws as f64 * 0.95).ceil() as usize).clamp(1, draws) - 1];
     (mean, p95)
 }
 

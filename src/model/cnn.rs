@@ -93,7 +93,10 @@ fn unblocks(rows: &[f32], (n, h, w, c): (usize, usize, usize, usize), x: &mut Ve
 }
 
 /// 2x2 max pool over (n, h, w, c) into (n, h / 2, w / 2, c), with the index of each
-/// maximum in `x` (the first of equals) for the backward pass.
+/// maximum in `x` for the backward pass. Of equal values the first takes the gradient
+/// (candle's `max` gives it to each); the pool follows a ReLU, so ties are at zero,
+/// where the ReLU's backward zeroes the gradient anyway. Indices are u32: a batch's
+/// conv3 output is far below 2^32 values.
 fn max_pool(
     x: &[f32],
     (n, h, w, c): (usize, usize, usize, usize),
@@ -229,6 +232,9 @@ pub struct FastE {
     grad: Vec<f32>,
     grad_tmp: Vec<f32>,
     grad_rows: Vec<f32>,
+    /// Rows of the last forward when it was a training one (what `loss_backward`
+    /// differentiates); None after an evaluation forward.
+    trained_rows: Option<usize>,
     pub par: Parallelism,
 }
 
@@ -284,6 +290,7 @@ impl FastE {
             grad: Vec::new(),
             grad_tmp: Vec::new(),
             grad_rows: Vec::new(),
+            trained_rows: None,
             par: parallelism(),
         })
     }
@@ -368,15 +375,7 @@ impl FastE {
         let m = self.meta_len;
         self.planes.clear();
         for v in inputs {
-            if v.planes.len() != h * w * c || v.meta.len() != m {
-                return Err(ModelError::BadInput(format!(
-                    "visual input has {} plane values and {} metadata values, the extractor takes {} and {}",
-                    v.planes.len(),
-                    v.meta.len(),
-                    h * w * c,
-                    m
-                )));
-            }
+            v.check_size(h * w * c, m)?;
             self.planes.extend_from_slice(&v.planes);
         }
         Ok(())
@@ -394,6 +393,7 @@ impl FastE {
         self.load(inputs)?;
         let n = inputs.len();
         let train = dropout_rng.is_some();
+        self.trained_rows = train.then_some(n);
         let par = self.par;
         let (h, w, c) = self.input;
         self.conv[0].forward(&self.planes, (n, h, w, c), par);
@@ -444,7 +444,8 @@ impl FastE {
                 &mut self.inv_std5,
                 &mut self.h5,
             );
-            // Running statistics with the unbiased variance, as PyTorch keeps them.
+            // Running statistics with the unbiased variance, as PyTorch keeps them
+            // (`n.max(2)` only guards a batch of one, which training skips).
             let unbias = n as f32 / (n.max(2) - 1) as f32;
             for j in 0..f5 {
                 self.running_mean[j] =
@@ -480,6 +481,12 @@ impl FastE {
         spaces: Option<&[[f32; 2]]>,
     ) -> StepLoss {
         let n = labels.len();
+        // Batch norm's saved statistics and every buffer are the last forward's.
+        assert_eq!(
+            self.trained_rows,
+            Some(n),
+            "loss_backward follows a training forward over the same rows"
+        );
         let par = self.par;
         let classes = self.out.outputs;
         let dim = self.fc6.outputs;
@@ -497,6 +504,16 @@ impl FastE {
             false,
             par,
         );
+        // A head without targets this step takes no step from old gradients.
+        for (head, given) in [
+            (self.kind.as_mut(), kinds.is_some()),
+            (self.space.as_mut(), spaces.is_some()),
+        ] {
+            if let Some(h) = head.filter(|_| !given) {
+                h.w.grad.fill(0.0);
+                h.b.grad.fill(0.0);
+            }
+        }
         let mut kind_loss = 0.0;
         if let (Some(head), Some(kinds)) = (self.kind.as_mut(), kinds) {
             head.forward(&self.feature, n, &mut self.kind_logits, par);

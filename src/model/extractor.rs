@@ -198,6 +198,18 @@ pub struct VisualInput {
 }
 
 impl VisualInput {
+    /// An input built for another extractor is named, not a panic further in.
+    pub(crate) fn check_size(&self, planes: usize, meta: usize) -> Result<(), ModelError> {
+        if self.planes.len() != planes || self.meta.len() != meta {
+            return Err(ModelError::BadInput(format!(
+                "visual input has {} plane values and {} metadata values, the extractor takes {planes} and {meta}",
+                self.planes.len(),
+                self.meta.len(),
+            )));
+        }
+        Ok(())
+    }
+
     /// Preprocesses a frame for a network built for `config`; the frame must have the
     /// size the network was built for and at least one valid pixel.
     pub fn new(config: &ExtractorConfig, frame: &Metres, meta: Meta) -> Result<Self, ModelError> {
@@ -311,6 +323,12 @@ pub(crate) struct Layers<'a> {
 
 impl Extractor {
     pub fn new(config: ExtractorConfig, seed: u64) -> Result<Self, ModelError> {
+        if !(0.0..1.0).contains(&config.dropout) {
+            return Err(ModelError::BadInput(format!(
+                "extractor dropout {} is not a rate in [0, 1)",
+                config.dropout
+            )));
+        }
         let mut rng = Rng::for_stream(seed, &[0xE]);
         let mut p = ParamSet::new();
         let [c1, c2, c3] = config.channels;
@@ -424,15 +442,7 @@ impl Extractor {
         let m = self.config.meta_len();
         let mut meta = Vec::with_capacity(inputs.len() * m);
         for v in inputs {
-            if v.planes.len() != h * w * c || v.meta.len() != m {
-                return Err(ModelError::BadInput(format!(
-                    "visual input has {} plane values and {} metadata values, the extractor takes {} and {}",
-                    v.planes.len(),
-                    v.meta.len(),
-                    h * w * c,
-                    m
-                )));
-            }
+            v.check_size(h * w * c, m)?;
             planes.extend_from_slice(&v.planes);
             meta.extend_from_slice(&v.meta);
         }

@@ -46,63 +46,20 @@ pub fn train_extractor(
     train: (&[&VisualInput], &[u32]),
     aux: &AuxTargets,
     valid: (&[&VisualInput], &[u32]),
-    mut progress: impl FnMut(usize, f64, f64),
+    progress: impl FnMut(usize, f64, f64),
 ) -> Result<(Extractor, ExtractorHistory), ModelError> {
     check_aux(&config, train.0.len(), aux)?;
     let start = std::time::Instant::now();
     let e = Extractor::new(config, training.seed)?;
-    let mut fast = FastE::from_candle(&e)?;
-    let mut adam = AdamConfig::new(training.lr, training.beta1, training.beta2);
-    let mut rng = Rng::for_stream(training.seed, &[0xE, 1]);
-    let (xs, ys) = train;
-    let mut order: Vec<usize> = (0..xs.len()).collect();
-    let mut history = ExtractorHistory::new();
-    let mut best = fast.snapshot();
-    for epoch in 0..training.epochs {
-        rng.shuffle(&mut order);
-        let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
-        for chunk in order.chunks(training.batch) {
-            // A batch of one has no batch statistics for BN.
-            if chunk.len() < 2 {
-                continue;
-            }
-            let inputs: Vec<&VisualInput> = chunk.iter().map(|&i| xs[i]).collect();
-            let labels: Vec<u32> = chunk.iter().map(|&i| ys[i]).collect();
-            let kinds: Option<Vec<u32>> = aux
-                .kinds
-                .as_ref()
-                .filter(|_| config.kind_head)
-                .map(|k| chunk.iter().map(|&i| k[i]).collect());
-            let spaces: Option<Vec<[f32; 2]>> = aux
-                .spaces
-                .as_ref()
-                .filter(|_| config.space_head)
-                .map(|s| chunk.iter().map(|&i| s[i]).collect());
-            fast.forward(&inputs, Some(&mut rng))?;
-            let step = fast.loss_backward(&labels, kinds.as_deref(), spaces.as_deref());
-            let l = f64::from(step.loss);
-            if !l.is_finite() {
-                return Err(diverged(epoch, l));
-            }
-            adam.step(fast.params_mut());
-            loss_sum += l * chunk.len() as f64;
-            correct += step
-                .pred
-                .iter()
-                .zip(&labels)
-                .filter(|(a, b)| a == b)
-                .count();
-            seen += chunk.len();
-        }
-        let (_, probs) = fast.features(valid.0)?;
-        let acc = share_correct(&probs, config.classes, valid.1);
-        if history.record(epoch, loss_sum, correct, seen, acc) {
-            best = fast.snapshot();
-        }
-        progress(epoch, history.train_loss[epoch], acc);
-    }
-    fast.restore(&best);
-    fast.write_to(&e)?;
+    let mut l = FastLoop {
+        fast: FastE::from_candle(&e)?,
+        adam: AdamConfig::new(training.lr, training.beta1, training.beta2),
+        config,
+        aux,
+    };
+    let (mut history, best) = epochs(&mut l, training, train, valid, progress)?;
+    l.fast.restore(&best);
+    l.fast.write_to(&e)?;
     history.seconds = start.elapsed().as_secs_f64();
     Ok((e, history))
 }
@@ -114,22 +71,54 @@ pub fn train_extractor_candle(
     train: (&[&VisualInput], &[u32]),
     aux: &AuxTargets,
     valid: (&[&VisualInput], &[u32]),
-    mut progress: impl FnMut(usize, f64, f64),
+    progress: impl FnMut(usize, f64, f64),
 ) -> Result<(Extractor, ExtractorHistory), ModelError> {
     check_aux(&config, train.0.len(), aux)?;
     let start = std::time::Instant::now();
     let e = Extractor::new(config, training.seed)?;
-    let mut adam = super::layers::Adam::new(
+    let adam = super::layers::Adam::new(
         e.params.trainable(),
         training.lr,
         training.beta1,
         training.beta2,
     )?;
+    let mut l = CandleLoop { e: &e, adam, aux };
+    let (mut history, best) = epochs(&mut l, training, train, valid, progress)?;
+    e.params.restore(&best)?;
+    history.seconds = start.elapsed().as_secs_f64();
+    Ok((e, history))
+}
+
+/// What differs between the two training loops: one step, the validation accuracy
+/// and a copy of the weights.
+trait StepLoop {
+    type Snapshot;
+    /// One step on a batch (rows `chunk` of the training split): its mean loss and
+    /// the predicted class of each row.
+    fn step(
+        &mut self,
+        chunk: &[usize],
+        inputs: &[&VisualInput],
+        labels: &[u32],
+        rng: &mut Rng,
+    ) -> Result<(f64, Vec<u32>), ModelError>;
+    fn accuracy(&mut self, valid: (&[&VisualInput], &[u32])) -> Result<f64, ModelError>;
+    fn snapshot(&self) -> Result<Self::Snapshot, ModelError>;
+}
+
+/// The epochs both loops share: the shuffle and batches (same draws, same order), the
+/// finiteness check, the history and the best validation epoch's snapshot.
+fn epochs<L: StepLoop>(
+    l: &mut L,
+    training: ExtractorTraining,
+    (xs, ys): (&[&VisualInput], &[u32]),
+    valid: (&[&VisualInput], &[u32]),
+    mut progress: impl FnMut(usize, f64, f64),
+) -> Result<(ExtractorHistory, L::Snapshot), ModelError> {
     let mut rng = Rng::for_stream(training.seed, &[0xE, 1]);
-    let (xs, ys) = train;
     let mut order: Vec<usize> = (0..xs.len()).collect();
     let mut history = ExtractorHistory::new();
-    let mut best = e.params.snapshot()?;
+    let mut best = l.snapshot()?;
     for epoch in 0..training.epochs {
         rng.shuffle(&mut order);
         let (mut loss_sum, mut correct, mut seen) = (0.0, 0usize, 0usize);
@@ -140,40 +129,113 @@ pub fn train_extractor_candle(
             }
             let inputs: Vec<&VisualInput> = chunk.iter().map(|&i| xs[i]).collect();
             let labels: Vec<u32> = chunk.iter().map(|&i| ys[i]).collect();
-            let (planes, meta) = e.batch(&inputs)?;
-            let (logits, feature) = e.forward(&planes, &meta, Some(&mut rng))?;
-            let target = Tensor::new(labels.as_slice(), &Device::Cpu)?;
-            let mut loss = cross_entropy(&logits, &target)?;
-            if let (Some(head), Some(kinds)) = (&e.kind, &aux.kinds) {
-                let k: Vec<u32> = chunk.iter().map(|&i| kinds[i]).collect();
-                let kt = Tensor::new(k.as_slice(), &Device::Cpu)?;
-                loss = (loss + cross_entropy(&head.forward(&feature)?, &kt)?)?;
+            let (loss, pred) = l.step(chunk, &inputs, &labels, &mut rng)?;
+            if !loss.is_finite() {
+                return Err(ModelError::BadInput(format!(
+                    "extractor training diverged at epoch {epoch} (loss {loss})"
+                )));
             }
-            if let (Some(head), Some(spaces)) = (&e.space, &aux.spaces) {
-                let t: Vec<f32> = chunk.iter().flat_map(|&i| spaces[i]).collect();
-                let tt = Tensor::from_vec(t, (chunk.len(), 2), &Device::Cpu)?;
-                let err = (head.forward(&feature)? - tt)?.sqr()?.mean_all()?;
-                loss = (loss + (err * SPACE_HEAD_WEIGHT)?)?;
-            }
-            adam.backward_step(&loss)?;
-            let l = f64::from(loss.to_scalar::<f32>()?);
-            if !l.is_finite() {
-                return Err(diverged(epoch, l));
-            }
-            loss_sum += l * chunk.len() as f64;
-            let pred: Vec<u32> = logits.argmax(D::Minus1)?.to_vec1()?;
+            loss_sum += loss * chunk.len() as f64;
             correct += pred.iter().zip(&labels).filter(|(a, b)| a == b).count();
             seen += chunk.len();
         }
-        let acc = accuracy(&e, valid.0, valid.1)?;
+        let acc = l.accuracy(valid)?;
         if history.record(epoch, loss_sum, correct, seen, acc) {
-            best = e.params.snapshot()?;
+            best = l.snapshot()?;
         }
         progress(epoch, history.train_loss[epoch], acc);
     }
-    e.params.restore(&best)?;
-    history.seconds = start.elapsed().as_secs_f64();
-    Ok((e, history))
+    Ok((history, best))
+}
+
+struct FastLoop<'a> {
+    fast: FastE,
+    adam: AdamConfig,
+    config: ExtractorConfig,
+    aux: &'a AuxTargets,
+}
+
+impl StepLoop for FastLoop<'_> {
+    type Snapshot = Vec<Vec<f32>>;
+
+    fn step(
+        &mut self,
+        chunk: &[usize],
+        inputs: &[&VisualInput],
+        labels: &[u32],
+        rng: &mut Rng,
+    ) -> Result<(f64, Vec<u32>), ModelError> {
+        let kinds: Option<Vec<u32>> = (self.aux.kinds.as_ref())
+            .filter(|_| self.config.kind_head)
+            .map(|k| chunk.iter().map(|&i| k[i]).collect());
+        let spaces: Option<Vec<[f32; 2]>> = (self.aux.spaces.as_ref())
+            .filter(|_| self.config.space_head)
+            .map(|s| chunk.iter().map(|&i| s[i]).collect());
+        self.fast.forward(inputs, Some(rng))?;
+        let step = self
+            .fast
+            .loss_backward(labels, kinds.as_deref(), spaces.as_deref());
+        // A non-finite loss stops training before the step would spread it.
+        if step.loss.is_finite() {
+            self.adam.step(self.fast.params_mut());
+        }
+        Ok((f64::from(step.loss), step.pred))
+    }
+
+    fn accuracy(&mut self, (xs, ys): (&[&VisualInput], &[u32])) -> Result<f64, ModelError> {
+        let (_, probs) = self.fast.features(xs)?;
+        Ok(share_correct(&probs, self.config.classes, ys))
+    }
+
+    fn snapshot(&self) -> Result<Self::Snapshot, ModelError> {
+        Ok(self.fast.snapshot())
+    }
+}
+
+struct CandleLoop<'a> {
+    e: &'a Extractor,
+    adam: super::layers::Adam,
+    aux: &'a AuxTargets,
+}
+
+impl StepLoop for CandleLoop<'_> {
+    type Snapshot = Vec<Tensor>;
+
+    fn step(
+        &mut self,
+        chunk: &[usize],
+        inputs: &[&VisualInput],
+        labels: &[u32],
+        rng: &mut Rng,
+    ) -> Result<(f64, Vec<u32>), ModelError> {
+        let e = self.e;
+        let (planes, meta) = e.batch(inputs)?;
+        let (logits, feature) = e.forward(&planes, &meta, Some(rng))?;
+        let target = Tensor::new(labels, &Device::Cpu)?;
+        let mut loss = cross_entropy(&logits, &target)?;
+        if let (Some(head), Some(kinds)) = (&e.kind, &self.aux.kinds) {
+            let k: Vec<u32> = chunk.iter().map(|&i| kinds[i]).collect();
+            let kt = Tensor::new(k.as_slice(), &Device::Cpu)?;
+            loss = (loss + cross_entropy(&head.forward(&feature)?, &kt)?)?;
+        }
+        if let (Some(head), Some(spaces)) = (&e.space, &self.aux.spaces) {
+            let t: Vec<f32> = chunk.iter().flat_map(|&i| spaces[i]).collect();
+            let tt = Tensor::from_vec(t, (chunk.len(), 2), &Device::Cpu)?;
+            let err = (head.forward(&feature)? - tt)?.sqr()?.mean_all()?;
+            loss = (loss + (err * SPACE_HEAD_WEIGHT)?)?;
+        }
+        self.adam.backward_step(&loss)?;
+        let pred: Vec<u32> = logits.argmax(D::Minus1)?.to_vec1()?;
+        Ok((f64::from(loss.to_scalar::<f32>()?), pred))
+    }
+
+    fn accuracy(&mut self, (xs, ys): (&[&VisualInput], &[u32])) -> Result<f64, ModelError> {
+        accuracy(self.e, xs, ys)
+    }
+
+    fn snapshot(&self) -> Result<Self::Snapshot, ModelError> {
+        self.e.params.snapshot()
+    }
 }
 
 fn check_aux(config: &ExtractorConfig, n: usize, aux: &AuxTargets) -> Result<(), ModelError> {
@@ -188,12 +250,6 @@ fn check_aux(config: &ExtractorConfig, n: usize, aux: &AuxTargets) -> Result<(),
         ));
     }
     Ok(())
-}
-
-fn diverged(epoch: usize, loss: f64) -> ModelError {
-    ModelError::BadInput(format!(
-        "extractor training diverged at epoch {epoch} (loss {loss})"
-    ))
 }
 
 impl ExtractorHistory {

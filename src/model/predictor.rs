@@ -72,6 +72,15 @@ pub struct ExtractorPart {
     pub test_acc: f64,
     pub seconds: f64,
     pub parameters: usize,
+    /// The training loop: "fast" (`model::cnn`) or "candle" (its autograd), which
+    /// take the same steps with other rounding. Files written before the field
+    /// existed were trained on candle.
+    #[serde(default = "candle_loop")]
+    pub trainer: String,
+}
+
+fn candle_loop() -> String {
+    "candle".into()
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
