@@ -357,8 +357,9 @@ pub struct GeometricArgs {
     /// Score the labeling rule on recorded facts instead of the measurement, for the
     /// ceilings of what the inputs allow: `true-facts` (the label before noise),
     /// `in-view-free` / `in-view-occupied` (the true facts with the free square a
-    /// noise-free frame shows, unseen cells counted free / occupied). Needs a data set
-    /// that records `free_square_in_view_m` for the last two.
+    /// noise-free frame shows, unseen cells counted free / occupied; needs a data set
+    /// that records `free_square_in_view_m`), `measured-free` (the true facts with the
+    /// free square the baseline measures: what its measurement alone costs).
     #[arg(long)]
     pub oracle: Option<String>,
 }
@@ -580,6 +581,11 @@ pub struct SynthArgs {
     /// Number of samples (default: the preset's).
     #[arg(long)]
     pub samples: Option<usize>,
+    /// calibrated (the Xtion model fitted to the real frames) or ideal (the same
+    /// optics without noise, quantization or dropout; for ablations of the
+    /// measurement, never for training a model the node runs).
+    #[arg(long, default_value = "calibrated")]
+    pub sensor: String,
     /// Replace an existing non-empty output directory.
     #[arg(long)]
     pub force: bool,

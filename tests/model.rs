@@ -224,6 +224,15 @@ fn damaged_model_directories_are_refused_by_name() {
     let o = predict(&d, &a_depth_image(), &[]);
     assert!(text(&o).contains("sha256"), "{}", text(&o));
 
+    // A calibration bias no fit would give is refused, not applied.
+    let d = copy("badbias");
+    let mut m = manifest(&d);
+    m["calibration"]["bias"] = serde_json::json!([50.0, 0.0, 0.0, -50.0]);
+    std::fs::write(d.join("manifest.json"), m.to_string()).expect("write");
+    let o = predict(&d, &a_depth_image(), &[]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("calibration bias"), "{}", text(&o));
+
     let d = copy("nomanifest");
     std::fs::remove_file(d.join("manifest.json")).expect("rm");
     let o = predict(&d, &a_depth_image(), &[]);
@@ -655,7 +664,8 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
     assert!(o.status.success(), "{}", text(&o));
     let m = manifest(&out);
     assert_eq!(m["rule_features"], true, "{m}");
-    let want: Vec<Vec<u64>> = m["discriminator"]["test_confusion"]
+    // The calibrated top class: D's own where calibration is temperature alone.
+    let want: Vec<Vec<u64>> = m["calibration"]["test_confusion_after"]
         .as_array()
         .expect("confusion")
         .iter()
@@ -667,6 +677,18 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
                 .collect()
         })
         .collect();
+
+    let unbiased = m["calibration"]["bias"]
+        .as_array()
+        .expect("bias")
+        .iter()
+        .all(|b| b.as_f64() == Some(0.0));
+    if unbiased {
+        assert_eq!(
+            m["calibration"]["test_confusion_after"], m["discriminator"]["test_confusion"],
+            "temperature alone moved the top class"
+        );
+    }
 
     let p = Predictor::load(&out).expect("load");
     let ds = Dataset::open(&data).expect("open");

@@ -59,3 +59,36 @@ fn synthetic_frames_match_the_real_sensor_statistics() {
         "hole regions ratio {regions}"
     );
 }
+
+/// The ideal sensor keeps the scene and drops the faults: the same frames with far
+/// fewer holes (projector shadows stay), flat surfaces without noise, no quantization.
+#[test]
+fn the_ideal_sensor_drops_noise_and_holes_but_keeps_the_scene() {
+    use mmcgan::dataset::sensor::XtionModel;
+    let mut opts = GenOptions::new(Preset::Paper, 11);
+    opts.samples = 12;
+    let plan = generate::plan(&opts).expect("plan");
+    let ideal = GenOptions {
+        sensor: XtionModel::by_name("ideal").expect("ideal"),
+        ..opts.clone()
+    };
+    assert!(XtionModel::by_name("perfect").is_none());
+    let stats = |o: &GenOptions| -> Vec<FrameStats> {
+        plan.samples
+            .iter()
+            .map(|p| frame_stats(&generate::render(&plan.catalog, p, o)))
+            .collect()
+    };
+    let (real, clean) = (stats(&opts), stats(&ideal));
+    let med = |s: &[FrameStats], f: fn(&FrameStats) -> f64| summary(s, f).0;
+    let holes = (
+        med(&real, |s| s.invalid_fraction),
+        med(&clean, |s| s.invalid_fraction),
+    );
+    assert!(holes.1 < 0.5 * holes.0, "invalid fraction {holes:?}");
+    let rms = (
+        med(&real, |s| s.plane_rms_near_mm),
+        med(&clean, |s| s.plane_rms_near_mm),
+    );
+    assert!(rms.1 < 0.25 * rms.0, "near plane RMS {rms:?}");
+}

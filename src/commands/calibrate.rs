@@ -2,7 +2,7 @@
 
 use anyhow::{Context, bail};
 
-use super::front::{RELIABILITY_PNG, calibrate_into};
+use super::front::{RELIABILITY_PNG, calibrate_into, calibration_summary};
 use crate::cli::ModelCalibrateArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::pipeline::{self, Splitting};
@@ -52,16 +52,8 @@ pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
         .with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, &path).with_context(|| format!("replacing {}", path.display()))?;
     println!(
-        "T = {:.3}: validation NLL {:.3} -> {:.3} ({} samples), test ECE {:.3} -> {:.3} ({} samples; a calibrated predictor would show {:.3}, 95 % under {:.3}); wrote {} and {}",
-        c.temperature,
-        c.valid_nll_before,
-        c.valid_nll_after,
-        c.valid_samples,
-        c.test_ece_before,
-        c.test_ece_after,
-        c.test_samples,
-        c.test_ece_floor_mean,
-        c.test_ece_floor_p95,
+        "{}; wrote {} and {}",
+        calibration_summary(&c),
         path.display(),
         a.models.join(RELIABILITY_PNG).display()
     );

@@ -30,6 +30,8 @@ fn synth(a: SynthArgs) -> anyhow::Result<()> {
     let preset = Preset::parse(&a.preset)?;
     let mut opts = GenOptions::new(preset, a.seed);
     opts.pairing = Pairing::parse(&a.pairing)?;
+    opts.sensor = XtionModel::by_name(&a.sensor)
+        .with_context(|| format!("unknown sensor {:?} (calibrated or ideal)", a.sensor))?;
     if let Some(n) = a.samples {
         opts.samples = n;
     }

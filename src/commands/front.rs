@@ -146,22 +146,65 @@ pub fn calibrate_into(
     let (vl, tl) = (f.logits(d, &f.valid)?, f.logits(d, &f.test)?);
     let (vy, ty) = (f.labels(&f.valid), f.labels(&f.test));
     let c = calibration::calibrate((&vl, &vy), (&tl, &ty));
-    let probs =
-        |t: f64| -> Vec<[f32; 4]> { tl.iter().map(|l| calibration::softmax_t(l, t)).collect() };
+    let before: Vec<[f32; 4]> = tl.iter().map(|l| calibration::softmax_t(l, 1.0)).collect();
+    let after: Vec<[f32; 4]> = tl.iter().map(|l| c.probs(l)).collect();
     let path = dir.join(RELIABILITY_PNG);
     calibration::plot_reliability(
         &path,
         &format!(
-            "Reliability on test ({} samples), T = {:.2} fitted on validation",
+            "Reliability on test ({} samples), {} fitted on validation",
             ty.len(),
-            c.temperature
+            calibration_name(&c)
         ),
-        &calibration::reliability(&probs(1.0), &ty),
-        &calibration::reliability(&probs(c.temperature), &ty),
+        &calibration::reliability(&before, &ty),
+        &calibration::reliability(&after, &ty),
         (c.test_ece_before, c.test_ece_after),
     )
     .with_context(|| format!("writing {}", path.display()))?;
     Ok(c)
+}
+
+/// "T = 1.19" or "T = 1.14, class bias [..]": what a calibration applies.
+pub fn calibration_name(c: &Calibration) -> String {
+    if c.bias == [0.0; 4] {
+        format!("T = {:.2}", c.temperature)
+    } else {
+        format!(
+            "T = {:.2}, bias [{:+.2} {:+.2} {:+.2} {:+.2}]",
+            c.temperature, c.bias[0], c.bias[1], c.bias[2], c.bias[3]
+        )
+    }
+}
+
+/// What a calibration chose and measured, in one line for the log.
+pub fn calibration_summary(c: &Calibration) -> String {
+    let cv = c.valid_cv_nll.map_or(String::new(), |[t, b]| {
+        format!(" (cross-validated validation NLL: temperature {t:.4}, with bias {b:.4})")
+    });
+    let acc = c.test_accuracy.zip(c.test_binarised_accuracy).map_or(
+        String::new(),
+        |([a0, a1], [b0, b1])| {
+            format!(
+                ", test accuracy {:.1} -> {:.1} % (binarised {:.1} -> {:.1} %)",
+                100.0 * a0,
+                100.0 * a1,
+                100.0 * b0,
+                100.0 * b1
+            )
+        },
+    );
+    format!(
+        "{}{cv}: validation NLL {:.3} -> {:.3} ({} samples), test ECE {:.3} -> {:.3} ({} samples; a calibrated predictor would show {:.3}, 95 % under {:.3}){acc}",
+        calibration_name(c),
+        c.valid_nll_before,
+        c.valid_nll_after,
+        c.valid_samples,
+        c.test_ece_before,
+        c.test_ece_after,
+        c.test_samples,
+        c.test_ece_floor_mean,
+        c.test_ece_floor_p95,
+    )
 }
 
 /// The reliability diagram beside a model's weights.

@@ -8,7 +8,7 @@ use crate::cli::GeometricArgs;
 use mmcgan::dataset::catalog::FurnitureKind;
 use mmcgan::dataset::format::{Dataset, SampleRecord, Split};
 use mmcgan::depth::Metres;
-use mmcgan::model::geometric::{classify, map_features, plane_features};
+use mmcgan::model::geometric::{classify, map_features, measure, plane_features};
 use mmcgan::model::pipeline::{self, Splitting, meta_of};
 
 /// Accuracy of the baseline on one split.
@@ -44,7 +44,9 @@ pub fn run(a: GeometricArgs) -> anyhow::Result<()> {
         .as_deref()
         .map(|o| {
             Oracle::parse(o).with_context(|| {
-                format!("unknown --oracle '{o}' (true-facts, in-view-free or in-view-occupied)")
+                format!(
+                    "unknown --oracle '{o}' (true-facts, in-view-free, in-view-occupied or measured-free)"
+                )
             })
         })
         .transpose()?;
@@ -139,6 +141,7 @@ pub enum Oracle {
     TrueFacts,
     InViewFree,
     InViewOccupied,
+    MeasuredFree,
 }
 
 impl Oracle {
@@ -147,6 +150,7 @@ impl Oracle {
             "true-facts" => Some(Self::TrueFacts),
             "in-view-free" => Some(Self::InViewFree),
             "in-view-occupied" => Some(Self::InViewOccupied),
+            "measured-free" => Some(Self::MeasuredFree),
             _ => None,
         }
     }
@@ -156,13 +160,17 @@ impl Oracle {
             Self::TrueFacts => "the rule on the true facts",
             Self::InViewFree => "the rule on the frame's free square (unseen free)",
             Self::InViewOccupied => "the rule on the frame's free square (unseen occupied)",
+            Self::MeasuredFree => "the rule on the true facts but the measured free square",
         }
     }
 
     /// The rule's class of one sample with this oracle's facts.
-    fn class(self, r: &SampleRecord) -> anyhow::Result<usize> {
+    fn class(self, ds: &Dataset, r: &SampleRecord) -> anyhow::Result<usize> {
         let mut f = r.rule_facts();
-        if self != Self::TrueFacts {
+        if self == Self::MeasuredFree {
+            let frame = ds.load_depth(r)?.to_metres();
+            f.free_square_m = measure(&frame, meta_of(r), &pipeline::area_map(ds, r)?).free_open_m;
+        } else if self != Self::TrueFacts {
             let [occupied, free] = r.facts.free_square_in_view_m.with_context(|| {
                 format!(
                     "sample {} records no free_square_in_view_m (synthesise the set again)",
@@ -196,7 +204,7 @@ pub fn evaluate_oracle(
     splitting: Splitting,
     oracle: Oracle,
 ) -> anyhow::Result<Vec<SplitResult>> {
-    score_splits(ds, splitting, |r| oracle.class(r))
+    score_splits(ds, splitting, |r| oracle.class(ds, r))
 }
 
 fn score_splits(

@@ -190,14 +190,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     std::fs::write(&path, serde_json::to_string(&record)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     eprintln!(
-        "calibration: T = {:.3} (validation NLL {:.3} -> {:.3}), test ECE {:.3} -> {:.3} (a calibrated predictor would show {:.3}, 95 % under {:.3}, on these samples)",
-        calibration.temperature,
-        calibration.valid_nll_before,
-        calibration.valid_nll_after,
-        calibration.test_ece_before,
-        calibration.test_ece_after,
-        calibration.test_ece_floor_mean,
-        calibration.test_ece_floor_p95
+        "calibration: {}",
+        super::front::calibration_summary(&calibration)
     );
     eprintln!(
         "wrote {}: {} {} ({}) D, valid {:.1} %, test {:.1} % (binarised {:.1} %)",

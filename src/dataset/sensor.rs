@@ -108,6 +108,39 @@ impl XtionModel {
         edge_speckle: 0.02,
     };
 
+    /// The same optics without the sensor's faults: no depth noise, jitter or
+    /// disparity quantization, no material, grazing or blob dropout. Projector
+    /// shadows and the range limits stay (they are geometry). For ablations: how much
+    /// of a measurement's error is the sensor's (`dataset synth --sensor ideal`).
+    pub const IDEAL: XtionModel = XtionModel {
+        disparity_step_px: 1e-6,
+        axial_a_m: 0.0,
+        axial_b_per_m: 0.0,
+        axial_correlated_share: 0.0,
+        lateral_c_px: 0.0,
+        lateral_d_px: 0.0,
+        grazing_start_deg: 90.0,
+        grazing_end_deg: 91.0,
+        dark_dropout: 0.0,
+        specular_dropout_normal: 0.0,
+        specular_dropout_oblique: 0.0,
+        transparent_dropout: 0.0,
+        transparent_see_through: 0.0,
+        blob_fraction: 0.0,
+        edge_blob_fraction: 0.0,
+        edge_speckle: 0.0,
+        ..XtionModel::CALIBRATED
+    };
+
+    /// A sensor model by name: `calibrated` or `ideal`.
+    pub fn by_name(name: &str) -> Option<Self> {
+        match name {
+            "calibrated" => Some(Self::CALIBRATED),
+            "ideal" => Some(Self::IDEAL),
+            _ => None,
+        }
+    }
+
     /// Axial standard deviation (m) at depth z and incidence theta (rad).
     pub fn axial_sigma(&self, z: f64, theta: f64) -> f64 {
         let t = theta.min(1.45);

@@ -3,8 +3,12 @@
 //! the expected calibration error and a reliability diagram to show what it did.
 //!
 //! One scalar T divides every logit, so the ranking of classes (and the accuracy) is
-//! unchanged; only how sure the probabilities are moves. The node and `predict`
-//! apply the T recorded in the model directory's manifest.
+//! unchanged; only how sure the probabilities are moves. Where validation says D's
+//! class priors are off too, a bias per class is added after the division (the
+//! same map with four more parameters; Guo et al.'s vector scaling without its
+//! per-class slopes), which can move the top class. Which of the two is used is
+//! decided on validation alone, by cross-validated NLL ([`calibrate`]). The node and
+//! `predict` apply what the model directory's manifest records.
 
 use std::path::Path;
 
@@ -39,7 +43,44 @@ pub struct Calibration {
     pub test_ece_floor_mean: f64,
     #[serde(default)]
     pub test_ece_floor_p95: f64,
+    /// Added to the class logits after the division by T (they sum to 0): the class
+    /// priors validation corrects. Zero where temperature alone was chosen, and in
+    /// manifests written before it.
+    #[serde(default)]
+    pub bias: [f64; 4],
+    /// Validation NLL of temperature alone and of temperature and bias, each fitted
+    /// on four fifths of the split and scored on the fifth left out ([`CV_FOLDS`]
+    /// folds): the lower one is used. None where the split is too small to fold
+    /// ([`MIN_BIAS_SAMPLES`]) and in manifests written before it.
+    #[serde(default)]
+    pub valid_cv_nll: Option<[f64; 2]>,
+    /// Test accuracy (4-class, then A1+A2 against A3+A4) of the top class before and
+    /// after: the bias can move it. None in manifests written before it.
+    #[serde(default)]
+    pub test_accuracy: Option<[f64; 2]>,
+    #[serde(default)]
+    pub test_binarised_accuracy: Option<[f64; 2]>,
+    /// Test confusion (rows true A1..A4, columns the calibrated top class): what the
+    /// node's answers give on test. None in manifests written before it.
+    #[serde(default)]
+    pub test_confusion_after: Option<[[usize; 4]; 4]>,
 }
+
+impl Calibration {
+    /// The calibrated class probabilities of D's logits.
+    pub fn probs(&self, logits: &[f32; 4]) -> [f32; 4] {
+        softmax_tb(logits, self.temperature, &self.bias)
+    }
+}
+
+/// Folds of the choice between temperature alone and temperature and bias.
+pub const CV_FOLDS: usize = 5;
+/// Validation splits smaller than this keep temperature alone: each fold must still
+/// hold [`MIN_FIT_SAMPLES`].
+pub const MIN_BIAS_SAMPLES: usize = CV_FOLDS * MIN_FIT_SAMPLES;
+/// The largest bias accepted from a fit or a manifest (a logit shift of e^10 in odds
+/// is no calibration of a model selected on the same split).
+pub const BIAS_MAX: f64 = 10.0;
 
 /// Label draws behind [`Calibration::test_ece_floor_mean`].
 pub const FLOOR_DRAWS: usize = 2000;
@@ -75,23 +116,28 @@ pub fn ece_floor(probs: &[[f32; 4]], draws: usize, seed: u64) -> (f64, f64) {
 
 /// Softmax of `logits / t`.
 pub fn softmax_t(logits: &[f32; 4], t: f64) -> [f32; 4] {
-    let z: Vec<f64> = logits.iter().map(|l| f64::from(*l) / t).collect();
+    softmax_tb(logits, t, &[0.0; 4])
+}
+
+/// Softmax of `logits / t + bias`.
+pub fn softmax_tb(logits: &[f32; 4], t: f64, bias: &[f64; 4]) -> [f32; 4] {
+    let z: [f64; 4] = std::array::from_fn(|k| f64::from(logits[k]) / t + bias[k]);
     let max = z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let e: Vec<f64> = z.iter().map(|v| (v - max).exp()).collect();
+    let e = z.map(|v| (v - max).exp());
     let sum: f64 = e.iter().sum();
-    [
-        (e[0] / sum) as f32,
-        (e[1] / sum) as f32,
-        (e[2] / sum) as f32,
-        (e[3] / sum) as f32,
-    ]
+    e.map(|v| (v / sum) as f32)
 }
 
 /// Mean negative log-likelihood of the labels under temperature `t`.
 pub fn nll(logits: &[[f32; 4]], labels: &[u32], t: f64) -> f64 {
+    nll_tb(logits, labels, t, &[0.0; 4])
+}
+
+/// Mean negative log-likelihood of the labels under `logits / t + bias`.
+pub fn nll_tb(logits: &[[f32; 4]], labels: &[u32], t: f64, bias: &[f64; 4]) -> f64 {
     let mut sum = 0.0;
     for (l, y) in logits.iter().zip(labels) {
-        let z: Vec<f64> = l.iter().map(|v| f64::from(*v) / t).collect();
+        let z: [f64; 4] = std::array::from_fn(|k| f64::from(l[k]) / t + bias[k]);
         let max = z.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let lse = max + z.iter().map(|v| (v - max).exp()).sum::<f64>().ln();
         sum += lse - z[*y as usize];
@@ -133,6 +179,103 @@ pub fn fit_temperature(logits: &[[f32; 4]], labels: &[u32]) -> f64 {
         }
     }
     ((a + b) / 2.0).exp()
+}
+
+/// Temperature and bias minimising the validation NLL. The NLL of `s * logits + b`
+/// is convex in (s = 1/T, b), so Newton's method from the temperature alone (b = 0)
+/// reaches the minimum; the last bias is held at 0 during the fit (adding a constant
+/// to every class changes nothing) and the bias is centred after. Temperature alone
+/// (zero bias) where the split has fewer than [`MIN_FIT_SAMPLES`] or the minimum
+/// lies outside [`TEMPERATURE_RANGE`] or [`BIAS_MAX`].
+pub fn fit_temperature_bias(logits: &[[f32; 4]], labels: &[u32]) -> (f64, [f64; 4]) {
+    use nalgebra::{Matrix4, Vector4};
+    let t0 = fit_temperature(logits, labels);
+    if labels.len() < MIN_FIT_SAMPLES {
+        return (t0, [0.0; 4]);
+    }
+    let loss = |th: &Vector4<f64>| nll_tb(logits, labels, 1.0 / th[0], &[th[1], th[2], th[3], 0.0]);
+    let mut th = Vector4::new(1.0 / t0, 0.0, 0.0, 0.0);
+    let mut f = loss(&th);
+    let n = labels.len() as f64;
+    for _ in 0..50 {
+        let (mut g, mut h) = (Vector4::zeros(), Matrix4::zeros());
+        for (l, y) in logits.iter().zip(labels) {
+            let z = l.map(f64::from);
+            let p = softmax_tb(l, 1.0 / th[0], &[th[1], th[2], th[3], 0.0]).map(f64::from);
+            // Rows: the logit of class k as a function of (s, b0, b1, b2).
+            let jac = |k: usize| {
+                Vector4::new(
+                    z[k],
+                    f64::from(u8::from(k == 0)),
+                    f64::from(u8::from(k == 1)),
+                    f64::from(u8::from(k == 2)),
+                )
+            };
+            let mean: Vector4<f64> = (0..4).map(|k| jac(k) * p[k]).sum();
+            g += mean - jac(*y as usize);
+            for (k, pk) in p.iter().enumerate() {
+                let d = jac(k) - mean;
+                h += d * d.transpose() * *pk;
+            }
+        }
+        let (g, h) = (g / n, h / n + Matrix4::identity() * 1e-9);
+        if g.norm() < 1e-10 {
+            break;
+        }
+        let Some(step) = h.lu().solve(&-g) else { break };
+        let mut a = 1.0;
+        let mut moved = false;
+        for _ in 0..30 {
+            let next = th + step * a;
+            let fn_ = if next[0] > 0.0 {
+                loss(&next)
+            } else {
+                f64::INFINITY
+            };
+            if fn_ < f {
+                (th, f, moved) = (next, fn_, true);
+                break;
+            }
+            a *= 0.5;
+        }
+        if !moved {
+            break;
+        }
+    }
+    let t = 1.0 / th[0];
+    let mean = (th[1] + th[2] + th[3]) / 4.0;
+    let bias = [th[1] - mean, th[2] - mean, th[3] - mean, -mean];
+    let (lo, hi) = TEMPERATURE_RANGE;
+    if !(t.is_finite() && (lo..=hi).contains(&t) && bias.iter().all(|b| b.abs() <= BIAS_MAX)) {
+        return (t0, [0.0; 4]);
+    }
+    (t, bias)
+}
+
+/// Held-out validation NLL of temperature alone and of temperature and bias:
+/// [`CV_FOLDS`] folds of a seeded shuffle, each map fitted on the other folds.
+pub fn cross_validated_nll(logits: &[[f32; 4]], labels: &[u32]) -> [f64; 2] {
+    let mut order: Vec<usize> = (0..labels.len()).collect();
+    crate::rng::Rng::for_stream(1, &[0xCF]).shuffle(&mut order);
+    let mut sums = [0.0; 2];
+    for fold in 0..CV_FOLDS {
+        let (mut fit_l, mut fit_y, mut out_l, mut out_y) = (vec![], vec![], vec![], vec![]);
+        for (i, &j) in order.iter().enumerate() {
+            if i % CV_FOLDS == fold {
+                out_l.push(logits[j]);
+                out_y.push(labels[j]);
+            } else {
+                fit_l.push(logits[j]);
+                fit_y.push(labels[j]);
+            }
+        }
+        let t = fit_temperature(&fit_l, &fit_y);
+        let (tb, b) = fit_temperature_bias(&fit_l, &fit_y);
+        let k = out_y.len() as f64;
+        sums[0] += nll(&out_l, &out_y, t) * k;
+        sums[1] += nll_tb(&out_l, &out_y, tb, &b) * k;
+    }
+    sums.map(|s| s / labels.len().max(1) as f64)
 }
 
 /// One bin of a reliability diagram.
@@ -188,23 +331,54 @@ pub fn ece(probs: &[[f32; 4]], labels: &[u32]) -> f64 {
         .sum()
 }
 
-/// Fits T on validation logits and measures NLL and ECE before and after.
+/// Fits the calibration on validation logits and measures NLL and ECE before and
+/// after. Temperature and bias replace temperature alone only where their
+/// cross-validated validation NLL is lower ([`cross_validated_nll`]); the test split
+/// is only measured.
 pub fn calibrate(valid: (&[[f32; 4]], &[u32]), test: (&[[f32; 4]], &[u32])) -> Calibration {
-    let t = fit_temperature(valid.0, valid.1);
-    let probs = |logits: &[[f32; 4]], t: f64| -> Vec<[f32; 4]> {
-        logits.iter().map(|l| softmax_t(l, t)).collect()
+    let cv = (valid.1.len() >= MIN_BIAS_SAMPLES).then(|| cross_validated_nll(valid.0, valid.1));
+    let (temperature, bias) = match cv {
+        Some([alone, with_bias]) if with_bias < alone => fit_temperature_bias(valid.0, valid.1),
+        _ => (fit_temperature(valid.0, valid.1), [0.0; 4]),
     };
-    let (floor_mean, floor_p95) = ece_floor(&probs(test.0, t), FLOOR_DRAWS, 1);
+    let probs = |logits: &[[f32; 4]], t: f64, b: &[f64; 4]| -> Vec<[f32; 4]> {
+        logits.iter().map(|l| softmax_tb(l, t, b)).collect()
+    };
+    let (before, after) = (
+        probs(test.0, 1.0, &[0.0; 4]),
+        probs(test.0, temperature, &bias),
+    );
+    let (floor_mean, floor_p95) = ece_floor(&after, FLOOR_DRAWS, 1);
+    let confusion = |p: &[[f32; 4]]| {
+        let mut c = [[0usize; 4]; 4];
+        for (p, y) in p.iter().zip(test.1) {
+            let top = (0..4).fold(0, |b, k| if p[k] > p[b] { k } else { b });
+            c[*y as usize][top] += 1;
+        }
+        c
+    };
+    let accuracy = |c: &[[usize; 4]; 4]| {
+        (0..4).map(|k| c[k][k]).sum::<usize>() as f64 / test.1.len().max(1) as f64
+    };
+    let (cb, ca) = (confusion(&before), confusion(&after));
     Calibration {
-        temperature: t,
+        temperature,
         valid_nll_before: nll(valid.0, valid.1, 1.0),
-        valid_nll_after: nll(valid.0, valid.1, t),
-        test_ece_before: ece(&probs(test.0, 1.0), test.1),
-        test_ece_after: ece(&probs(test.0, t), test.1),
+        valid_nll_after: nll_tb(valid.0, valid.1, temperature, &bias),
+        test_ece_before: ece(&before, test.1),
+        test_ece_after: ece(&after, test.1),
         valid_samples: valid.1.len(),
         test_samples: test.1.len(),
         test_ece_floor_mean: floor_mean,
         test_ece_floor_p95: floor_p95,
+        bias,
+        valid_cv_nll: cv,
+        test_accuracy: Some([accuracy(&cb), accuracy(&ca)]),
+        test_binarised_accuracy: Some([
+            super::protocol::binarised(&cb),
+            super::protocol::binarised(&ca),
+        ]),
+        test_confusion_after: Some(ca),
     }
 }
 
@@ -321,6 +495,77 @@ mod tests {
         assert!(c.test_ece_before > 0.15, "{c:?}");
         assert!(c.test_ece_after < 0.05, "{c:?}");
         assert!(c.valid_nll_after < c.valid_nll_before);
+    }
+
+    /// Labels drawn from softmax(z / 2 + b): the fit finds T = 2 and the bias, the
+    /// cross-validation prefers it to temperature alone, and the top class follows.
+    #[test]
+    fn temperature_and_bias_recover_shifted_class_priors() {
+        let mut rng = Rng::for_stream(5, &[3]);
+        let b0 = [1.0, 0.5, -0.5, -1.0];
+        let (mut logits, mut labels) = (Vec::new(), Vec::new());
+        for _ in 0..6000 {
+            let z: [f32; 4] = std::array::from_fn(|_| (3.0 * rng.normal()) as f32);
+            let p = softmax_tb(&z, 2.0, &b0).map(f64::from);
+            logits.push(z);
+            labels.push(rng.weighted(&p) as u32);
+        }
+        let (v, t) = logits.split_at(3000);
+        let (vy, ty) = labels.split_at(3000);
+        let (temp, bias) = fit_temperature_bias(v, vy);
+        assert!((temp - 2.0).abs() < 0.15, "{temp}");
+        for (b, want) in bias.iter().zip(b0) {
+            assert!((b - want).abs() < 0.15, "{bias:?}");
+        }
+        assert!(bias.iter().sum::<f64>().abs() < 1e-9, "{bias:?}");
+        let c = calibrate((v, vy), (t, ty));
+        let [alone, with_bias] = c.valid_cv_nll.expect("folded");
+        assert!(with_bias < alone, "{alone} {with_bias}");
+        assert_eq!(c.bias, bias);
+        assert!(c.valid_nll_after < nll(v, vy, temp));
+        let [a0, a1] = c.test_accuracy.expect("accuracy");
+        assert!(a1 > a0, "{a0} {a1}");
+        assert_eq!(
+            c.test_confusion_after
+                .expect("confusion")
+                .iter()
+                .flatten()
+                .sum::<usize>(),
+            3000
+        );
+        let p = c.probs(&[0.0; 4]);
+        assert!(p[0] > p[1] && p[1] > p[2] && p[2] > p[3], "{p:?}");
+    }
+
+    /// Calibrated logits: no bias is worth its parameters, and a split too small to
+    /// fold keeps temperature alone without trying.
+    #[test]
+    fn the_bias_is_used_only_where_validation_asks_for_it() {
+        let mut rng = Rng::for_stream(6, &[1]);
+        let (mut logits, mut labels) = (Vec::new(), Vec::new());
+        for _ in 0..4000 {
+            let z: [f32; 4] = std::array::from_fn(|_| (2.0 * rng.normal()) as f32);
+            let p = softmax_t(&z, 1.0).map(f64::from);
+            logits.push(z);
+            labels.push(rng.weighted(&p) as u32);
+        }
+        let (_, bias) = fit_temperature_bias(&logits, &labels);
+        assert!(bias.iter().all(|b| b.abs() < 0.1), "{bias:?}");
+        let small = calibrate(
+            (&logits[..100], &labels[..100]),
+            (&logits[100..200], &labels[100..200]),
+        );
+        assert_eq!(small.bias, [0.0; 4]);
+        assert_eq!(small.valid_cv_nll, None);
+        // A manifest written before the bias existed reads as temperature alone.
+        let old = r#"{"temperature": 1.5, "valid_nll_before": 1.0, "valid_nll_after": 0.9,
+            "test_ece_before": 0.1, "test_ece_after": 0.05, "valid_samples": 10, "test_samples": 10}"#;
+        let c: Calibration = serde_json::from_str(old).expect("old manifest");
+        assert_eq!(c.bias, [0.0; 4]);
+        assert_eq!(
+            c.probs(&[1.5, 0.0, 0.0, 0.0]),
+            softmax_t(&[1.5, 0.0, 0.0, 0.0], 1.5)
+        );
     }
 
     #[test]

@@ -339,6 +339,13 @@ impl Predictor {
                     c.temperature
                 )));
             }
+            let b = super::calibration::BIAS_MAX;
+            if !c.bias.iter().all(|v| v.is_finite() && v.abs() <= b) {
+                return Err(mismatch(format!(
+                    "the manifest's calibration bias {:?} is not finite or beyond +-{b}",
+                    c.bias
+                )));
+            }
         }
         let frozen = FrozenExtractor::new(&extractor)?;
         let fast_d = std::sync::Mutex::new(FastD::from_candle(&discriminator)?);
@@ -485,13 +492,16 @@ impl Predictor {
         let probs = if areas.is_empty() {
             Vec::new()
         } else {
-            let temperature = self.manifest.calibration.map_or(1.0, |c| c.temperature);
+            let calibration = self.manifest.calibration;
             // A poisoned lock only means another caller panicked mid-pass; the
             // buffers are rewritten by every pass, so they are still good.
             let mut d = self.fast_d.lock().unwrap_or_else(|e| e.into_inner());
             d.class_logits(&x, areas.len())
                 .iter()
-                .map(|l| super::calibration::softmax_t(l, temperature))
+                .map(|l| {
+                    calibration
+                        .map_or_else(|| super::calibration::softmax_t(l, 1.0), |c| c.probs(l))
+                })
                 .collect()
         };
         Ok(Scores {
