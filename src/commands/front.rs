@@ -152,7 +152,7 @@ pub fn calibrate_into(
     calibration::plot_reliability(
         &path,
         &format!(
-            "Reliability on test ({} samples), {} fitted on validation",
+            "Test ({} samples): {}, fitted on validation",
             ty.len(),
             calibration_name(&c)
         ),

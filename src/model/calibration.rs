@@ -454,7 +454,7 @@ pub fn plot_reliability(
             &mut img,
             x0,
             y0 + ph + 26,
-            "confidence 0..1 (bars: accuracy, red: mean conf.)",
+            "confidence (bar: accuracy, red: mean)",
             Rgb([0, 0, 0]),
         );
     }
