@@ -29,9 +29,10 @@ pub enum Command {
     Eval(EvalArgs),
     /// Score one observation for one instruction with a model directory; prints JSON.
     Predict(PredictArgs),
-    /// Fit the temperature of a model directory's D on a data set's validation split,
-    /// measure ECE on its test split, and record both in the manifest (with a
-    /// reliability diagram PNG).
+    /// Fit the calibration of a model directory's D (temperature, and a class bias
+    /// where cross-validation prefers it) on a data set's validation split, measure
+    /// ECE and the calibrated accuracy on its test split, and record them in the
+    /// manifest (with a reliability diagram PNG).
     Calibrate(ModelCalibrateArgs),
     /// The geometric baseline (free square from the depth and pose, the rule, keyword
     /// matching) on a data set's validation and test splits.

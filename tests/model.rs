@@ -707,9 +707,8 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
     let mut got = vec![vec![0u64; 4]; 4];
     for i in pipeline::indices(&ds, Splitting::Standard, Split::Test) {
         let pr = probs(i);
-        let q = (0..4)
-            .max_by(|a, b| pr[*a].total_cmp(&pr[*b]))
-            .expect("class");
+        // The first of equal maxima, as the node and the manifest take it.
+        let q = (0..4).fold(0, |b, k| if pr[k] > pr[b] { k } else { b });
         got[ds.samples[i].label.index()][q] += 1;
     }
     assert!(
@@ -735,4 +734,42 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
         "the predictor's validation NLL {nll} against the manifest's {want} (differ by {})",
         nll - want
     );
+
+    // A class bias in the manifest reaches the answer: with the same T, p(k) moves by
+    // exp(b_k), renormalised.
+    let biased = tmp.path().join("biased");
+    std::fs::create_dir_all(&biased).expect("mkdir");
+    for e in std::fs::read_dir(&out).expect("ls") {
+        let e = e.expect("entry");
+        if e.path().is_file() {
+            std::fs::copy(e.path(), biased.join(e.file_name())).expect("copy");
+        }
+    }
+    let b = [1.0f64, 0.5, -0.5, -1.0];
+    let mut mb = m.clone();
+    mb["calibration"]["bias"] = serde_json::json!(b);
+    mb["format_version"] = serde_json::json!(2);
+    std::fs::write(biased.join("manifest.json"), mb.to_string()).expect("write");
+    let pb = Predictor::load(&biased).expect("load the biased copy");
+    for &i in valid.iter().take(5) {
+        let r = &ds.samples[i];
+        let frame = ds.load_depth(r).expect("depth").to_metres();
+        let map = pipeline::area_map(&ds, r).expect("map");
+        let area = pb
+            .area_feature(&frame, pipeline::meta_of(r), Some(&map))
+            .expect("area");
+        let got = pb
+            .score(&r.instruction, &r.context, &[&area])
+            .expect("score")
+            .probs[0];
+        let p0 = probs(i);
+        let w: Vec<f64> = (0..4).map(|k| f64::from(p0[k]) * b[k].exp()).collect();
+        let sum: f64 = w.iter().sum();
+        for k in 0..4 {
+            assert!(
+                (f64::from(got[k]) - w[k] / sum).abs() < 1e-4,
+                "class {k}: {got:?} against {p0:?} moved by the bias"
+            );
+        }
+    }
 }

@@ -1,4 +1,4 @@
-//! `mmcgan calibrate`: temperature scaling of an existing model directory.
+//! `mmcgan calibrate`: calibration (temperature, class bias) of an existing model directory.
 
 use anyhow::{Context, bail};
 
@@ -6,7 +6,7 @@ use super::front::{RELIABILITY_PNG, calibrate_into, calibration_summary};
 use crate::cli::ModelCalibrateArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::pipeline::{self, Splitting};
-use mmcgan::model::predictor::{MANIFEST, Predictor};
+use mmcgan::model::predictor::{MANIFEST, MANIFEST_VERSION, Predictor};
 
 pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
     let p =
@@ -43,6 +43,8 @@ pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
     let c = calibrate_into(&a.models, &p.discriminator, &f)?;
     let mut manifest = p.manifest.clone();
     manifest.calibration = Some(c);
+    // The bias is a version 2 field: a reader of version 1 must refuse it, not drop it.
+    manifest.format_version = MANIFEST_VERSION;
     // Written beside and renamed over, so an interrupted run leaves the old manifest.
     let path = a.models.join(MANIFEST);
     let tmp = a

@@ -154,7 +154,7 @@ pub fn calibrate_into(
         &format!(
             "Test ({} samples): {}, fitted on validation",
             ty.len(),
-            calibration_name(&c)
+            c.describe()
         ),
         &calibration::reliability(&before, &ty),
         &calibration::reliability(&after, &ty),
@@ -164,22 +164,13 @@ pub fn calibrate_into(
     Ok(c)
 }
 
-/// "T = 1.19" or "T = 1.14, class bias [..]": what a calibration applies.
-pub fn calibration_name(c: &Calibration) -> String {
-    if c.bias == [0.0; 4] {
-        format!("T = {:.2}", c.temperature)
-    } else {
-        format!(
-            "T = {:.2}, bias [{:+.2} {:+.2} {:+.2} {:+.2}]",
-            c.temperature, c.bias[0], c.bias[1], c.bias[2], c.bias[3]
-        )
-    }
-}
-
 /// What a calibration chose and measured, in one line for the log.
 pub fn calibration_summary(c: &Calibration) -> String {
     let cv = c.valid_cv_nll.map_or(String::new(), |[t, b]| {
-        format!(" (cross-validated validation NLL: temperature {t:.4}, with bias {b:.4})")
+        format!(
+            " (cross-validated validation NLL: temperature {t:.4}, with bias {b:.4}, difference's standard error {:.4})",
+            c.valid_cv_nll_se.unwrap_or(f64::NAN)
+        )
     });
     let acc = c.test_accuracy.zip(c.test_binarised_accuracy).map_or(
         String::new(),
@@ -195,7 +186,7 @@ pub fn calibration_summary(c: &Calibration) -> String {
     );
     format!(
         "{}{cv}: validation NLL {:.3} -> {:.3} ({} samples), test ECE {:.3} -> {:.3} ({} samples; a calibrated predictor would show {:.3}, 95 % under {:.3}){acc}",
-        calibration_name(c),
+        c.describe(),
         c.valid_nll_before,
         c.valid_nll_after,
         c.valid_samples,

@@ -57,6 +57,12 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     let ds = Dataset::open(&a.data)
         .with_context(|| format!("reading the data set {}", a.data.display()))?;
     ds.check_images()?;
+    if ds.manifest.sensor != mmcgan::dataset::sensor::XtionModel::CALIBRATED {
+        eprintln!(
+            "warning: {} was not synthesised with the calibrated sensor model (`dataset synth --sensor ideal`?): a model trained on it has never seen the real sensor's noise and holes, so do not ship it",
+            a.data.display()
+        );
+    }
     let f = front(
         &ds,
         splitting,

@@ -2,12 +2,12 @@
 //! "On Calibration of Modern Neural Networks"), fitted on the validation split, with
 //! the expected calibration error and a reliability diagram to show what it did.
 //!
-//! One scalar T divides every logit, so the ranking of classes (and the accuracy) is
-//! unchanged; only how sure the probabilities are moves. Where validation says D's
-//! class priors are off too, a bias per class is added after the division (the
-//! same map with four more parameters; Guo et al.'s vector scaling without its
-//! per-class slopes), which can move the top class. Which of the two is used is
-//! decided on validation alone, by cross-validated NLL ([`calibrate`]). The node and
+//! One scalar T divides every logit, which moves how sure the probabilities are but
+//! not the ranking of classes. Where validation says D's class priors are off too, a
+//! bias per class is added after the division (three more free parameters, as adding
+//! a constant to every class changes nothing; Guo et al.'s vector scaling without its
+//! per-class slopes); it can move the top class. Which of the two is used is decided
+//! on validation alone, by cross-validated NLL ([`calibrate`]). The node and
 //! `predict` apply what the model directory's manifest records.
 
 use std::path::Path;
@@ -50,10 +50,15 @@ pub struct Calibration {
     pub bias: [f64; 4],
     /// Validation NLL of temperature alone and of temperature and bias, each fitted
     /// on four fifths of the split and scored on the fifth left out ([`CV_FOLDS`]
-    /// folds): the lower one is used. None where the split is too small to fold
+    /// folds). The bias is used where it is lower by more than a standard error of
+    /// the per-sample difference and its fit on the whole split stays in bounds
+    /// ([`fit_temperature_bias`]). None where the split is too small to fold
     /// ([`MIN_BIAS_SAMPLES`]) and in manifests written before it.
     #[serde(default)]
     pub valid_cv_nll: Option<[f64; 2]>,
+    /// Standard error of the per-sample difference behind `valid_cv_nll`.
+    #[serde(default)]
+    pub valid_cv_nll_se: Option<f64>,
     /// Test accuracy (4-class, then A1+A2 against A3+A4) of the top class before and
     /// after: the bias can move it. None in manifests written before it.
     #[serde(default)]
@@ -67,6 +72,19 @@ pub struct Calibration {
 }
 
 impl Calibration {
+    /// "T = 1.19" or "T = 1.14, bias [+0.70 ...]": what the calibration applies.
+    pub fn describe(&self) -> String {
+        if self.bias == [0.0; 4] {
+            format!("T = {:.2}", self.temperature)
+        } else {
+            let b = self.bias;
+            format!(
+                "T = {:.2}, bias [{:+.2} {:+.2} {:+.2} {:+.2}]",
+                self.temperature, b[0], b[1], b[2], b[3]
+            )
+        }
+    }
+
     /// The calibrated class probabilities of D's logits.
     pub fn probs(&self, logits: &[f32; 4]) -> [f32; 4] {
         softmax_tb(logits, self.temperature, &self.bias)
@@ -182,27 +200,34 @@ pub fn fit_temperature(logits: &[[f32; 4]], labels: &[u32]) -> f64 {
 }
 
 /// Temperature and bias minimising the validation NLL. The NLL of `s * logits + b`
-/// is convex in (s = 1/T, b), so Newton's method from the temperature alone (b = 0)
-/// reaches the minimum; the last bias is held at 0 during the fit (adding a constant
-/// to every class changes nothing) and the bias is centred after. Temperature alone
-/// (zero bias) where the split has fewer than [`MIN_FIT_SAMPLES`] or the minimum
-/// lies outside [`TEMPERATURE_RANGE`] or [`BIAS_MAX`].
-pub fn fit_temperature_bias(logits: &[[f32; 4]], labels: &[u32]) -> (f64, [f64; 4]) {
+/// is convex in (s = 1/T, b), so Newton's method from the temperature alone (b = 0),
+/// with a backtracking (Armijo) line search, reaches the minimum; the last bias is
+/// held at 0 during the fit (adding a constant to every class changes nothing) and
+/// the bias is centred after. None where the split has fewer than
+/// [`MIN_FIT_SAMPLES`] or the minimum lies outside [`TEMPERATURE_RANGE`] or
+/// [`BIAS_MAX`].
+pub fn fit_temperature_bias(logits: &[[f32; 4]], labels: &[u32]) -> Option<(f64, [f64; 4])> {
     use nalgebra::{Matrix4, Vector4};
-    let t0 = fit_temperature(logits, labels);
     if labels.len() < MIN_FIT_SAMPLES {
-        return (t0, [0.0; 4]);
+        return None;
     }
-    let loss = |th: &Vector4<f64>| nll_tb(logits, labels, 1.0 / th[0], &[th[1], th[2], th[3], 0.0]);
-    let mut th = Vector4::new(1.0 / t0, 0.0, 0.0, 0.0);
+    let bias = |th: &Vector4<f64>| [th[1], th[2], th[3], 0.0];
+    let loss = |th: &Vector4<f64>| nll_tb(logits, labels, 1.0 / th[0], &bias(th));
+    let mut th = Vector4::new(1.0 / fit_temperature(logits, labels), 0.0, 0.0, 0.0);
     let mut f = loss(&th);
     let n = labels.len() as f64;
-    for _ in 0..50 {
+    for _ in 0..100 {
         let (mut g, mut h) = (Vector4::zeros(), Matrix4::zeros());
         for (l, y) in logits.iter().zip(labels) {
             let z = l.map(f64::from);
-            let p = softmax_tb(l, 1.0 / th[0], &[th[1], th[2], th[3], 0.0]).map(f64::from);
-            // Rows: the logit of class k as a function of (s, b0, b1, b2).
+            // Probabilities in f64: the gradient must be accurate well below f32's
+            // 1e-7 for the stopping test to mean anything.
+            let u: [f64; 4] = std::array::from_fn(|k| th[0] * z[k] + bias(&th)[k]);
+            let max = u.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let e = u.map(|v| (v - max).exp());
+            let sum: f64 = e.iter().sum();
+            let p = e.map(|v| v / sum);
+            // The logit of class k as a function of (s, b0, b1, b2).
             let jac = |k: usize| {
                 Vector4::new(
                     z[k],
@@ -218,23 +243,23 @@ pub fn fit_temperature_bias(logits: &[[f32; 4]], labels: &[u32]) -> (f64, [f64; 
                 h += d * d.transpose() * *pk;
             }
         }
-        let (g, h) = (g / n, h / n + Matrix4::identity() * 1e-9);
-        if g.norm() < 1e-10 {
+        let (g, h) = (g / n, h / n + Matrix4::identity() * 1e-12);
+        let Some(step) = h.lu().solve(&-g) else { break };
+        // The Newton decrement: half of it is the predicted fall of the loss.
+        let decrement = -g.dot(&step);
+        if decrement.is_nan() || decrement <= 1e-14 {
             break;
         }
-        let Some(step) = h.lu().solve(&-g) else { break };
         let mut a = 1.0;
         let mut moved = false;
-        for _ in 0..30 {
+        for _ in 0..40 {
             let next = th + step * a;
-            let fn_ = if next[0] > 0.0 {
-                loss(&next)
-            } else {
-                f64::INFINITY
-            };
-            if fn_ < f {
-                (th, f, moved) = (next, fn_, true);
-                break;
+            if next[0] > 0.0 {
+                let fnext = loss(&next);
+                if fnext <= f - 0.25 * a * decrement {
+                    (th, f, moved) = (next, fnext, true);
+                    break;
+                }
             }
             a *= 0.5;
         }
@@ -244,38 +269,43 @@ pub fn fit_temperature_bias(logits: &[[f32; 4]], labels: &[u32]) -> (f64, [f64; 
     }
     let t = 1.0 / th[0];
     let mean = (th[1] + th[2] + th[3]) / 4.0;
-    let bias = [th[1] - mean, th[2] - mean, th[3] - mean, -mean];
+    let b = [th[1] - mean, th[2] - mean, th[3] - mean, -mean];
     let (lo, hi) = TEMPERATURE_RANGE;
-    if !(t.is_finite() && (lo..=hi).contains(&t) && bias.iter().all(|b| b.abs() <= BIAS_MAX)) {
-        return (t0, [0.0; 4]);
-    }
-    (t, bias)
+    (t.is_finite() && (lo..=hi).contains(&t) && b.iter().all(|v| v.abs() <= BIAS_MAX))
+        .then_some((t, b))
 }
 
-/// Held-out validation NLL of temperature alone and of temperature and bias:
-/// [`CV_FOLDS`] folds of a seeded shuffle, each map fitted on the other folds.
-pub fn cross_validated_nll(logits: &[[f32; 4]], labels: &[u32]) -> [f64; 2] {
+/// Held-out validation NLL of temperature alone and of temperature and bias, and the
+/// standard error of their per-sample difference: [`CV_FOLDS`] folds of a seeded
+/// shuffle, each map fitted on the other folds (a fold whose bias fit fails scores
+/// temperature alone for both).
+pub fn cross_validated_nll(logits: &[[f32; 4]], labels: &[u32]) -> ([f64; 2], f64) {
     let mut order: Vec<usize> = (0..labels.len()).collect();
     crate::rng::Rng::for_stream(1, &[0xCF]).shuffle(&mut order);
-    let mut sums = [0.0; 2];
+    let mut pairs: Vec<(f64, f64)> = Vec::with_capacity(labels.len());
     for fold in 0..CV_FOLDS {
-        let (mut fit_l, mut fit_y, mut out_l, mut out_y) = (vec![], vec![], vec![], vec![]);
+        let (mut fit_l, mut fit_y, mut out) = (vec![], vec![], vec![]);
         for (i, &j) in order.iter().enumerate() {
             if i % CV_FOLDS == fold {
-                out_l.push(logits[j]);
-                out_y.push(labels[j]);
+                out.push(j);
             } else {
                 fit_l.push(logits[j]);
                 fit_y.push(labels[j]);
             }
         }
         let t = fit_temperature(&fit_l, &fit_y);
-        let (tb, b) = fit_temperature_bias(&fit_l, &fit_y);
-        let k = out_y.len() as f64;
-        sums[0] += nll(&out_l, &out_y, t) * k;
-        sums[1] += nll_tb(&out_l, &out_y, tb, &b) * k;
+        let (tb, b) = fit_temperature_bias(&fit_l, &fit_y).unwrap_or((t, [0.0; 4]));
+        for j in out {
+            let (l, y) = (&logits[j..=j], &labels[j..=j]);
+            pairs.push((nll(l, y, t), nll_tb(l, y, tb, &b)));
+        }
     }
-    sums.map(|s| s / labels.len().max(1) as f64)
+    let n = pairs.len().max(1) as f64;
+    let alone = pairs.iter().map(|p| p.0).sum::<f64>() / n;
+    let with_bias = pairs.iter().map(|p| p.1).sum::<f64>() / n;
+    let d = alone - with_bias;
+    let var = pairs.iter().map(|p| (p.0 - p.1 - d).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    ([alone, with_bias], (var / n).sqrt())
 }
 
 /// One bin of a reliability diagram.
@@ -337,10 +367,16 @@ pub fn ece(probs: &[[f32; 4]], labels: &[u32]) -> f64 {
 /// is only measured.
 pub fn calibrate(valid: (&[[f32; 4]], &[u32]), test: (&[[f32; 4]], &[u32])) -> Calibration {
     let cv = (valid.1.len() >= MIN_BIAS_SAMPLES).then(|| cross_validated_nll(valid.0, valid.1));
-    let (temperature, bias) = match cv {
-        Some([alone, with_bias]) if with_bias < alone => fit_temperature_bias(valid.0, valid.1),
-        _ => (fit_temperature(valid.0, valid.1), [0.0; 4]),
+    // Three more parameters must earn their place: a held-out gain of more than one
+    // standard error, not any gain.
+    let biased = match cv {
+        Some(([alone, with_bias], se)) if alone - with_bias > se => {
+            fit_temperature_bias(valid.0, valid.1)
+        }
+        _ => None,
     };
+    let (temperature, bias) =
+        biased.unwrap_or_else(|| (fit_temperature(valid.0, valid.1), [0.0; 4]));
     let probs = |logits: &[[f32; 4]], t: f64, b: &[f64; 4]| -> Vec<[f32; 4]> {
         logits.iter().map(|l| softmax_tb(l, t, b)).collect()
     };
@@ -372,7 +408,8 @@ pub fn calibrate(valid: (&[[f32; 4]], &[u32]), test: (&[[f32; 4]], &[u32])) -> C
         test_ece_floor_mean: floor_mean,
         test_ece_floor_p95: floor_p95,
         bias,
-        valid_cv_nll: cv,
+        valid_cv_nll: cv.map(|c| c.0),
+        valid_cv_nll_se: cv.map(|c| c.1),
         test_accuracy: Some([accuracy(&cb), accuracy(&ca)]),
         test_binarised_accuracy: Some([
             super::protocol::binarised(&cb),
@@ -383,7 +420,7 @@ pub fn calibrate(valid: (&[[f32; 4]], &[u32]), test: (&[[f32; 4]], &[u32])) -> C
 }
 
 /// A reliability diagram (PNG): per bin, the accuracy against the mean confidence,
-/// before (left) and after (right) temperature scaling; the diagonal is perfect
+/// before (left) and after (right) calibration; the diagonal is perfect
 /// calibration and the grey number in a bar is its sample count.
 pub fn plot_reliability(
     path: &Path,
@@ -512,7 +549,7 @@ mod tests {
         }
         let (v, t) = logits.split_at(3000);
         let (vy, ty) = labels.split_at(3000);
-        let (temp, bias) = fit_temperature_bias(v, vy);
+        let (temp, bias) = fit_temperature_bias(v, vy).expect("in bounds");
         assert!((temp - 2.0).abs() < 0.15, "{temp}");
         for (b, want) in bias.iter().zip(b0) {
             assert!((b - want).abs() < 0.15, "{bias:?}");
@@ -520,7 +557,7 @@ mod tests {
         assert!(bias.iter().sum::<f64>().abs() < 1e-9, "{bias:?}");
         let c = calibrate((v, vy), (t, ty));
         let [alone, with_bias] = c.valid_cv_nll.expect("folded");
-        assert!(with_bias < alone, "{alone} {with_bias}");
+        assert!(alone - with_bias > c.valid_cv_nll_se.expect("se"), "{c:?}");
         assert_eq!(c.bias, bias);
         assert!(c.valid_nll_after < nll(v, vy, temp));
         let [a0, a1] = c.test_accuracy.expect("accuracy");
@@ -549,8 +586,21 @@ mod tests {
             logits.push(z);
             labels.push(rng.weighted(&p) as u32);
         }
-        let (_, bias) = fit_temperature_bias(&logits, &labels);
+        let (_, bias) = fit_temperature_bias(&logits, &labels).expect("in bounds");
         assert!(bias.iter().all(|b| b.abs() < 0.1), "{bias:?}");
+        // Folded, the bias does not earn its three parameters on calibrated logits.
+        let (v, t) = logits.split_at(2000);
+        let (vy, ty) = labels.split_at(2000);
+        let c = calibrate((v, vy), (t, ty));
+        assert!(
+            c.valid_cv_nll.is_some() && c.valid_cv_nll_se.is_some(),
+            "{c:?}"
+        );
+        assert_eq!(c.bias, [0.0; 4], "{c:?}");
+        assert_eq!(c.test_accuracy.map(|a| a[0]), c.test_accuracy.map(|a| a[1]));
+        // Far-off logits put the minimum out of bounds: no bias, not a wild one.
+        assert_eq!(fit_temperature_bias(&[[0.0; 4]; 40], &[0; 40]), None);
+        assert_eq!(fit_temperature_bias(&logits[..10], &labels[..10]), None);
         let small = calibrate(
             (&logits[..100], &labels[..100]),
             (&logits[100..200], &labels[100..200]),

@@ -27,7 +27,11 @@ pub const EXTRACTOR_FILE: &str = "extractor.safetensors";
 pub const DISCRIMINATOR_FILE: &str = "discriminator.safetensors";
 /// Present when the model was trained with language heads (`model::heads`).
 pub const HEADS_FILE: &str = "language_heads.safetensors";
-pub const MANIFEST_VERSION: u32 = 1;
+pub const MANIFEST_VERSION: u32 = 2;
+/// The oldest format this version reads: 1 differs only in lacking the calibration's
+/// class bias (read as zero). A binary that reads only version 1 refuses version 2
+/// rather than drop the bias and answer with the temperature alone.
+pub const MANIFEST_VERSION_MIN: u32 = 1;
 
 /// The context sentence used when none is given: the situation of every carry-and-place
 /// task (the robot holds what it is to put down), in the grammar's words.
@@ -122,9 +126,9 @@ pub struct ModelManifest {
     pub pvdm: PvdmPart,
     pub extractor: ExtractorPart,
     pub discriminator: DiscriminatorPart,
-    /// The temperature D's class logits are divided by, fitted on validation
-    /// (`model::calibration`); absent in directories written before it existed,
-    /// whose probabilities are D's softmax as trained.
+    /// The temperature D's class logits are divided by and the class bias added
+    /// after, fitted on validation (`model::calibration`); absent in directories
+    /// written before it existed, whose probabilities are D's softmax as trained.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<super::calibration::Calibration>,
     /// The language heads on the sentence vectors, when the model has them
@@ -166,11 +170,11 @@ impl ModelManifest {
             dir: dir.to_path_buf(),
             message: format!("{MANIFEST}: {e}"),
         })?;
-        if m.format_version != MANIFEST_VERSION {
+        if !(MANIFEST_VERSION_MIN..=MANIFEST_VERSION).contains(&m.format_version) {
             return Err(ModelError::Mismatch {
                 dir: dir.to_path_buf(),
                 message: format!(
-                    "{MANIFEST}: format_version {} is not {MANIFEST_VERSION}",
+                    "{MANIFEST}: format_version {} is not {MANIFEST_VERSION_MIN}-{MANIFEST_VERSION}",
                     m.format_version
                 ),
             });

@@ -666,12 +666,16 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     };
     let m = &core.predictor.manifest;
     let model_line = format!(
-        "PV-DM {} words, extractor, discriminator {} {} structure ({}); data set seed {}",
+        "PV-DM {} words, extractor, discriminator {} {} structure ({}); data set seed {}; calibration {}",
         core.predictor.pvdm.vocab.len(),
         m.discriminator.method.title(),
         m.discriminator.inputs.name(),
         m.discriminator.structure,
-        m.dataset.seed
+        m.dataset.seed,
+        m.calibration.map_or_else(
+            || "none (D's softmax as trained)".to_string(),
+            |c| c.describe()
+        )
     );
     let start = if use_sim_time { 0.0 } else { wall_now() };
     let live = core
