@@ -692,8 +692,8 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
 
     let p = Predictor::load(&out).expect("load");
     let ds = Dataset::open(&data).expect("open");
-    // The predictor's calibrated p(A1)..p(A4) of one sample, as the node computes them.
-    let probs = |i: usize| {
+    // A predictor's calibrated p(A1)..p(A4) of one sample, as the node computes them.
+    let probs_of = |p: &Predictor, i: usize| {
         let r = &ds.samples[i];
         let frame = ds.load_depth(r).expect("depth").to_metres();
         let map = pipeline::area_map(&ds, r).expect("map");
@@ -704,6 +704,7 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
             .expect("score")
             .probs[0]
     };
+    let probs = |i: usize| probs_of(&p, i);
     let mut got = vec![vec![0u64; 4]; 4];
     for i in pipeline::indices(&ds, Splitting::Standard, Split::Test) {
         let pr = probs(i);
@@ -752,16 +753,7 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
     std::fs::write(biased.join("manifest.json"), mb.to_string()).expect("write");
     let pb = Predictor::load(&biased).expect("load the biased copy");
     for &i in valid.iter().take(5) {
-        let r = &ds.samples[i];
-        let frame = ds.load_depth(r).expect("depth").to_metres();
-        let map = pipeline::area_map(&ds, r).expect("map");
-        let area = pb
-            .area_feature(&frame, pipeline::meta_of(r), Some(&map))
-            .expect("area");
-        let got = pb
-            .score(&r.instruction, &r.context, &[&area])
-            .expect("score")
-            .probs[0];
+        let got = probs_of(&pb, i);
         let p0 = probs(i);
         let w: Vec<f64> = (0..4).map(|k| f64::from(p0[k]) * b[k].exp()).collect();
         let sum: f64 = w.iter().sum();
