@@ -70,8 +70,61 @@ pub struct Pvdm {
     pub vocab: Vocab,
     pub word_vectors: Vec<f32>,
     pub output_weights: Vec<f32>,
-    /// Cumulative unigram^ns_exponent distribution, for drawing negatives.
+    /// What drawing negatives and down-sampling read, derived from the vocabulary.
+    tables: Tables,
+}
+
+/// The cumulative unigram^ns_exponent distribution, a guide into it, and the
+/// down-sampling keep probabilities: all functions of the vocabulary and config, made
+/// once per model rather than once per sentence.
+#[derive(Debug, Clone, PartialEq)]
+struct Tables {
     cumulative: Vec<f64>,
+    /// `guide[b]` is the first index whose cumulative value exceeds bucket b's start:
+    /// a draw in bucket b lands in `guide[b]..=guide[b + 1]`, so the binary search runs
+    /// over a few entries instead of the whole vocabulary (a tenth of an inference was
+    /// that search).
+    guide: Vec<u32>,
+    /// (the `sample` they were made for, keep probability per word).
+    keep: (f64, Vec<f64>),
+}
+
+impl Tables {
+    fn new(vocab: &Vocab, config: &PvdmConfig) -> Self {
+        let cumulative = cumulative(vocab, config.ns_exponent);
+        let total = cumulative.last().copied().unwrap_or(1.0);
+        let buckets = (4 * cumulative.len()).clamp(1, 1 << 16);
+        let guide = (0..=buckets)
+            .map(|b| {
+                let start = total * b as f64 / buckets as f64;
+                cumulative.partition_point(|c| *c <= start) as u32
+            })
+            .collect();
+        Self {
+            keep: (config.sample, keep_probabilities(vocab, config.sample)),
+            cumulative,
+            guide,
+        }
+    }
+
+    /// `cumulative.partition_point(|c| c <= x)`, found inside x's bucket; the answer
+    /// is checked against its neighbours and, should rounding at a bucket's edge put
+    /// it elsewhere, searched for over the whole table, so it is always that index.
+    fn index_of(&self, x: f64) -> usize {
+        let c = &self.cumulative;
+        let total = c.last().copied().unwrap_or(1.0);
+        let buckets = self.guide.len() - 1;
+        let b = ((x / total * buckets as f64) as usize).min(buckets - 1);
+        let (lo, hi) = (self.guide[b] as usize, self.guide[b + 1] as usize);
+        let hi = (hi + 1).min(c.len());
+        let i = lo + c[lo..hi].partition_point(|v| *v <= x);
+        let fits = (i == 0 || c[i - 1] <= x) && (i == c.len() || c[i] > x);
+        if fits {
+            i
+        } else {
+            c.partition_point(|v| *v <= x)
+        }
+    }
 }
 
 /// What training did.
@@ -142,27 +195,84 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// `dot(h, row of word)` for each word into `out`, four at a time (then three, two or
-/// one): each product is summed in the same order as [`dot`] sums it (so the results
-/// are bit-identical), but independent chains of additions run side by side where one
-/// chain waits on each addition's latency (one 200-d dot product is 200 dependent
-/// additions).
+/// `dot(h, row of word)` for each word into `out`, up to eight at a time: each product
+/// is summed in the same order as [`dot`] sums it (so the results are bit-identical),
+/// but independent chains of additions run side by side where one chain waits on each
+/// addition's latency (one 200-d dot product is 200 dependent additions). A position
+/// has the target and up to five negatives, so all its products share one pass.
 fn dots(h: &[f32], w: &[f32], words: &[(u32, f32)], out: &mut Vec<f32>) {
     let dim = h.len();
     out.clear();
     let row = |word: u32| &w[word as usize * dim..(word as usize + 1) * dim];
-    let mut groups = words.chunks_exact(4);
-    for g in &mut groups {
-        out.extend(dots_of::<4>(h, std::array::from_fn(|j| row(g[j].0))));
-    }
-    match groups.remainder() {
-        [a, b, c] => out.extend(dots_of::<3>(h, [row(a.0), row(b.0), row(c.0)])),
-        [a, b] => out.extend(dots_of::<2>(h, [row(a.0), row(b.0)])),
-        [a] => out.push(dot(h, row(a.0))),
-        _ => {}
+    for g in words.chunks(8) {
+        // A short group repeats its last row; the extra lanes' results are dropped.
+        let rows = std::array::from_fn(|j| row(g[j.min(g.len() - 1)].0));
+        out.extend_from_slice(&dots8(h, rows)[..g.len()]);
     }
 }
 
+/// Eight dot products of `h` with `rows`, each summed in [`dot`]'s order. On x86-64
+/// the rows are read four floats at a time and transposed in registers, so that lane
+/// j of one vector accumulates row j's products: the same multiplications and
+/// additions, in the same order, as eight scalar chains (SSE2 is part of x86-64, so
+/// nothing needs detecting).
+fn dots8(h: &[f32], rows: [&[f32]; 8]) -> [f32; 8] {
+    let dim = h.len();
+    let rows = rows.map(|r| &r[..dim]);
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{
+            _mm_add_ps, _mm_loadu_ps, _mm_movehl_ps, _mm_movelh_ps, _mm_mul_ps, _mm_set1_ps,
+            _mm_storeu_ps, _mm_unpackhi_ps, _mm_unpacklo_ps,
+        };
+        let blocks = dim / 4;
+        let mut out = [0.0f32; 8];
+        // SAFETY: every row was cut to `dim` floats above and each load reads the four
+        // at i..i + 4 with i + 4 <= dim; the stores write the 8 floats of `out`.
+        unsafe {
+            let p = rows.map(|r| r.as_ptr());
+            let mut lo = _mm_set1_ps(-0.0);
+            let mut hi = _mm_set1_ps(-0.0);
+            let mut i = 0;
+            while i + 4 <= dim {
+                // Columns k of rows 0-3 (then 4-7): [r0[i+k], r1[i+k], r2[i+k], r3[i+k]].
+                let t0 = _mm_unpacklo_ps(_mm_loadu_ps(p[0].add(i)), _mm_loadu_ps(p[1].add(i)));
+                let t1 = _mm_unpacklo_ps(_mm_loadu_ps(p[2].add(i)), _mm_loadu_ps(p[3].add(i)));
+                let t2 = _mm_unpackhi_ps(_mm_loadu_ps(p[0].add(i)), _mm_loadu_ps(p[1].add(i)));
+                let t3 = _mm_unpackhi_ps(_mm_loadu_ps(p[2].add(i)), _mm_loadu_ps(p[3].add(i)));
+                let u0 = _mm_unpacklo_ps(_mm_loadu_ps(p[4].add(i)), _mm_loadu_ps(p[5].add(i)));
+                let u1 = _mm_unpacklo_ps(_mm_loadu_ps(p[6].add(i)), _mm_loadu_ps(p[7].add(i)));
+                let u2 = _mm_unpackhi_ps(_mm_loadu_ps(p[4].add(i)), _mm_loadu_ps(p[5].add(i)));
+                let u3 = _mm_unpackhi_ps(_mm_loadu_ps(p[6].add(i)), _mm_loadu_ps(p[7].add(i)));
+                let x0 = _mm_set1_ps(h[i]);
+                let x1 = _mm_set1_ps(h[i + 1]);
+                let x2 = _mm_set1_ps(h[i + 2]);
+                let x3 = _mm_set1_ps(h[i + 3]);
+                lo = _mm_add_ps(lo, _mm_mul_ps(x0, _mm_movelh_ps(t0, t1)));
+                hi = _mm_add_ps(hi, _mm_mul_ps(x0, _mm_movelh_ps(u0, u1)));
+                lo = _mm_add_ps(lo, _mm_mul_ps(x1, _mm_movehl_ps(t1, t0)));
+                hi = _mm_add_ps(hi, _mm_mul_ps(x1, _mm_movehl_ps(u1, u0)));
+                lo = _mm_add_ps(lo, _mm_mul_ps(x2, _mm_movelh_ps(t2, t3)));
+                hi = _mm_add_ps(hi, _mm_mul_ps(x2, _mm_movelh_ps(u2, u3)));
+                lo = _mm_add_ps(lo, _mm_mul_ps(x3, _mm_movehl_ps(t3, t2)));
+                hi = _mm_add_ps(hi, _mm_mul_ps(x3, _mm_movehl_ps(u3, u2)));
+                i += 4;
+            }
+            _mm_storeu_ps(out.as_mut_ptr(), lo);
+            _mm_storeu_ps(out.as_mut_ptr().add(4), hi);
+        }
+        for (o, r) in out.iter_mut().zip(&rows) {
+            for i in 4 * blocks..dim {
+                *o += h[i] * r[i];
+            }
+        }
+        out
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    dots_of::<8>(h, rows)
+}
+
+#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
 fn dots_of<const N: usize>(h: &[f32], rows: [&[f32]; N]) -> [f32; N] {
     // -0.0 is where `Iterator::sum` of floats starts.
     let mut acc = [-0.0f32; N];
@@ -223,12 +333,13 @@ impl Pvdm {
             .collect();
         let mut model = Self {
             config,
-            cumulative: cumulative(&vocab, config.ns_exponent),
+            tables: Tables::new(&vocab, &config),
             vocab,
             word_vectors: Vec::new(),
             output_weights: Vec::new(),
         };
-        let keep = model.keep_probabilities();
+        let keep = model.keep_probabilities().into_owned();
+        let mut kept = Vec::new();
         let total = (config.epochs * ids.len()).max(1) as f32;
         let mut predictions = 0u64;
         let mut scratch = Scratch::new(dim);
@@ -236,7 +347,7 @@ impl Pvdm {
             for (d, sentence) in ids.iter().enumerate() {
                 let progress = (epoch * ids.len() + d) as f32 / total;
                 let alpha = config.alpha - (config.alpha - config.min_alpha) * progress;
-                let kept = subsample(sentence, &keep, &mut rng);
+                subsample(sentence, &keep, &mut rng, &mut kept);
                 let mut w = Weights::Train {
                     w_in: &mut word_vectors,
                     w_out: &mut output_weights,
@@ -290,10 +401,11 @@ impl Pvdm {
         let mut doc = init_vector(&mut rng, cfg.dim);
         let keep = self.keep_probabilities();
         let mut scratch = Scratch::new(cfg.dim);
+        let mut kept = Vec::with_capacity(ids.len());
         let epochs = cfg.infer_epochs.max(1);
         for e in 0..epochs {
             let alpha = cfg.alpha - (cfg.alpha - cfg.min_alpha) * e as f32 / epochs as f32;
-            let kept = subsample(&ids, &keep, &mut rng);
+            subsample(&ids, &keep, &mut rng, &mut kept);
             let mut w = Weights::Frozen {
                 w_in: &self.word_vectors,
                 w_out: &self.output_weights,
@@ -309,27 +421,21 @@ impl Pvdm {
         }
     }
 
-    /// Probability of keeping each word under down-sampling (word2vec's formula).
-    fn keep_probabilities(&self) -> Vec<f64> {
-        let t = self.config.sample * self.vocab.total() as f64;
-        self.vocab
-            .counts
-            .iter()
-            .map(|&c| {
-                if self.config.sample <= 0.0 {
-                    1.0
-                } else {
-                    (((c as f64 / t).sqrt() + 1.0) * t / c as f64).min(1.0)
-                }
-            })
-            .collect()
+    /// Probability of keeping each word under down-sampling, from the tables unless
+    /// `config.sample` was changed since they were made.
+    fn keep_probabilities(&self) -> std::borrow::Cow<'_, [f64]> {
+        let (sample, keep) = &self.tables.keep;
+        if *sample == self.config.sample {
+            std::borrow::Cow::Borrowed(keep)
+        } else {
+            std::borrow::Cow::Owned(keep_probabilities(&self.vocab, self.config.sample))
+        }
     }
 
     fn negative_sample(&self, rng: &mut Rng) -> u32 {
-        let x = rng.uniform() * self.cumulative.last().copied().unwrap_or(1.0);
-        self.cumulative
-            .partition_point(|c| *c <= x)
-            .min(self.cumulative.len() - 1) as u32
+        let c = &self.tables.cumulative;
+        let x = rng.uniform() * c.last().copied().unwrap_or(1.0);
+        self.tables.index_of(x).min(c.len() - 1) as u32
     }
 
     /// One pass of PV-DM over a sentence (word ids after down-sampling): each word is
@@ -526,7 +632,7 @@ impl Pvdm {
             return Err(bad("weights hold NaN or infinity".into()));
         }
         Ok(Self {
-            cumulative: cumulative(&vocab, config.ns_exponent),
+            tables: Tables::new(&vocab, &config),
             config,
             vocab,
             word_vectors,
@@ -569,15 +675,30 @@ fn cumulative(vocab: &Vocab, exponent: f64) -> Vec<f64> {
         .collect()
 }
 
-fn subsample(ids: &[u32], keep: &[f64], rng: &mut Rng) -> Vec<u32> {
-    // One draw per word always, so the stream does not depend on the outcomes.
-    ids.iter()
-        .copied()
-        .filter(|&i| {
-            let u = rng.uniform();
-            u < keep[i as usize]
+/// Word2vec's formula for the probability of keeping each word under down-sampling.
+fn keep_probabilities(vocab: &Vocab, sample: f64) -> Vec<f64> {
+    let t = sample * vocab.total() as f64;
+    vocab
+        .counts
+        .iter()
+        .map(|&c| {
+            if sample <= 0.0 {
+                1.0
+            } else {
+                (((c as f64 / t).sqrt() + 1.0) * t / c as f64).min(1.0)
+            }
         })
         .collect()
+}
+
+/// The words of `ids` that down-sampling keeps, into `kept`.
+fn subsample(ids: &[u32], keep: &[f64], rng: &mut Rng, kept: &mut Vec<u32>) {
+    // One draw per word always, so the stream does not depend on the outcomes.
+    kept.clear();
+    kept.extend(ids.iter().copied().filter(|&i| {
+        let u = rng.uniform();
+        u < keep[i as usize]
+    }));
 }
 
 /// Cosine similarity.
@@ -624,17 +745,45 @@ mod tests {
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&a.vector), bits(&b.vector), "{text}");
         }
-        // Groups of four and a remainder, against `dot`.
-        let h: Vec<f32> = (0..32).map(|i| (i as f32 * 0.37).sin()).collect();
-        for n in 0..10 {
-            let words: Vec<(u32, f32)> = (0..n).map(|i| (i * 3 % 11, 0.0)).collect();
-            let mut out = Vec::new();
-            dots(&h, &m.output_weights, &words, &mut out);
-            assert_eq!(out.len(), words.len());
-            for (&(w, _), d) in words.iter().zip(&out) {
-                let row = &m.output_weights[w as usize * 32..(w as usize + 1) * 32];
-                assert_eq!(d.to_bits(), dot(&h, row).to_bits());
+        // Groups of eight and a short last group, against `dot`; dimensions that are
+        // and are not a multiple of the four floats read at once.
+        for dim in [32, 7, 13, 200] {
+            let h: Vec<f32> = (0..dim).map(|i| (i as f32 * 0.37).sin()).collect();
+            let w: Vec<f32> = (0..11 * dim)
+                .map(|i| (i as f32 * 0.11).cos() * 1e-3)
+                .collect();
+            for n in 0..18 {
+                let words: Vec<(u32, f32)> = (0..n).map(|i| (i * 3 % 11, 0.0)).collect();
+                let mut out = Vec::new();
+                dots(&h, &w, &words, &mut out);
+                assert_eq!(out.len(), words.len());
+                for (&(word, _), d) in words.iter().zip(&out) {
+                    let row = &w[word as usize * dim..(word as usize + 1) * dim];
+                    assert_eq!(d.to_bits(), dot(&h, row).to_bits(), "dim {dim}, {n} words");
+                }
             }
+        }
+    }
+
+    #[test]
+    fn the_guided_negative_draw_is_the_binary_search() {
+        let c = corpus(400);
+        let (m, _) = Pvdm::train(&c, small_config()).expect("train");
+        let t = &m.tables;
+        let total = *t.cumulative.last().expect("a vocabulary");
+        let mut rng = Rng::new(5);
+        // Random draws, every entry and both sides of it, and the ends.
+        let mut xs: Vec<f64> = (0..20_000).map(|_| rng.uniform() * total).collect();
+        for &c in &t.cumulative {
+            xs.extend([c, c.next_down(), c.next_up()]);
+        }
+        xs.extend([0.0, total, total.next_down()]);
+        for x in xs {
+            assert_eq!(
+                t.index_of(x),
+                t.cumulative.partition_point(|v| *v <= x),
+                "x = {x}"
+            );
         }
     }
 
