@@ -204,8 +204,29 @@ fn run_trials(
         journal.missing(splitting, training.epochs, specs)
     };
     let b = bar(todo as u64, label, quiet);
+    // The message carries the estimate of the time left; indicatif's own `{eta}`
+    // counts trials as equal.
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{msg} [{elapsed_precise}] {wide_bar} {pos}/{len}")
+    {
+        b.set_style(style);
+    }
     let started = std::time::Instant::now();
     let done = std::sync::atomic::AtomicUsize::new(0);
+    // The time left is estimated from each trial's arithmetic (`trial_cost`), not its
+    // count: the specs run heaviest first, so the mean pace of the first trials
+    // would overstate what is left several times over.
+    let cost = |spec: &TrialSpec| features.map_or(1.0, |f| trial_cost(spec, f.layout));
+    let todo_cost: f64 = specs
+        .iter()
+        .filter(|s| {
+            !journal
+                .done
+                .contains_key(&key(splitting, training.epochs, s))
+        })
+        .map(cost)
+        .sum();
+    let done_cost = std::sync::Mutex::new(0.0f64);
     let next = std::sync::atomic::AtomicUsize::new(0);
     let slots: Vec<std::sync::Mutex<Option<TrialResult>>> =
         specs.iter().map(|_| std::sync::Mutex::new(None)).collect();
@@ -245,11 +266,18 @@ fn run_trials(
                         match run() {
                             Ok(r) => {
                                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                                let spent_cost = {
+                                    let mut c = done_cost
+                                        .lock()
+                                        .unwrap_or_else(std::sync::PoisonError::into_inner);
+                                    *c += cost(spec);
+                                    *c
+                                };
+                                let spent = started.elapsed().as_secs_f64();
+                                let left = spent / spent_cost.max(f64::MIN_POSITIVE)
+                                    * (todo_cost - spent_cost).max(0.0);
+                                b.set_message(format!("{label}, about {:.1} min left", left / 60.0));
                                 if b.is_hidden() && !quiet && (n.is_multiple_of(10) || n == todo) {
-                                    // Logs (no terminal) get the bar's estimate too: the
-                                    // mean pace so far, over what is left.
-                                    let spent = started.elapsed().as_secs_f64();
-                                    let left = spent / n as f64 * (todo - n) as f64;
                                     eprintln!(
                                         "{label}: {n}/{todo} trials, {:.1} min so far, about {:.1} min left",
                                         spent / 60.0,
@@ -283,6 +311,24 @@ fn run_trials(
         .collect());
     b.finish_and_clear();
     results
+}
+
+/// A trial's multiply-adds per training sample and epoch, up to a constant: D's
+/// forward, its backward (weights and input; three passes in all) for the baseline;
+/// for the GAN methods D's step on [real; fake] (six passes over n rows) and G's step
+/// through D (two more), G itself being small.
+fn trial_cost(spec: &TrialSpec, layout: mmcgan::model::gan::Layout) -> f64 {
+    let hidden = mmcgan::model::gan::structure_hidden(spec.structure).unwrap_or(&[]);
+    let mut width = spec.inputs.dim(layout);
+    let mut madds = 0usize;
+    for &h in hidden {
+        madds += width * h;
+        width = h;
+    }
+    let adversarial = spec.method.adversarial();
+    madds += width * (mmcgan::model::gan::CLASSES + usize::from(adversarial));
+    let passes = if adversarial { 8.0 } else { 3.0 };
+    passes * madds as f64
 }
 
 type Cells = BTreeMap<(Method, Inputs, usize), Vec<TrialResult>>;

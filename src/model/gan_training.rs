@@ -203,8 +203,9 @@ pub fn train_trial(
     let wgan = spec.method == Method::Wgan;
     let mut order: Vec<usize> = (0..train_y.len()).collect();
     let mut epochs = Vec::new();
-    type Best = (usize, f64, f64, Confusion, Vec<Vec<f32>>);
+    type Best = (usize, f64, f64, Confusion);
     let mut best: Option<Best> = None;
+    let mut best_weights = Vec::new();
     let mut failure = None;
     // Buffers of one step, kept across steps.
     let (mut xb, mut gs, mut gc, mut dfake) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -311,13 +312,14 @@ pub fn train_trial(
         let (test_acc, confusion) = evaluate(&mut fd, &test_x, &test_y);
         epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
         if best.as_ref().is_none_or(|b| valid_acc > b.1) {
-            best = Some((epoch, valid_acc, test_acc, confusion, fd.snapshot()));
+            best = Some((epoch, valid_acc, test_acc, confusion));
+            fd.snapshot_into(&mut best_weights);
         }
     }
     let (best_epoch, valid_acc, test_acc, confusion) = match best {
-        Some((e, v, t, c, weights)) => {
-            fd.restore(&weights);
-            (e, v, t, c)
+        Some(b) => {
+            fd.restore(&best_weights);
+            b
         }
         None => (0, 0.0, 0.0, [[0; CLASSES]; CLASSES]),
     };

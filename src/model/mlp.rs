@@ -122,6 +122,16 @@ impl AdamConfig {
         let (b2f, ob2) = (b2 as f32, (1.0 - b2) as f32);
         let eps = (self.eps * c2.sqrt()) as f32;
         let step = (self.lr * c2.sqrt() / c1) as f32;
+        let k = AdamScalars {
+            b1: b1f,
+            ob1,
+            b2: b2f,
+            ob2,
+            eps,
+            step,
+        };
+        #[cfg(target_arch = "x86_64")]
+        let avx = std::arch::is_x86_feature_detected!("avx");
         for p in params {
             let n = p.value.len();
             let (w, g, m, v) = (
@@ -130,14 +140,50 @@ impl AdamConfig {
                 &mut p.m[..n],
                 &mut p.v[..n],
             );
-            for i in 0..n {
-                m[i] = m[i] * b1f + g[i] * ob1;
-                v[i] = v[i] * b2f + (g[i] * g[i]) * ob2;
-                let denom = v[i].sqrt() + eps;
-                w[i] -= (m[i] / denom) * step;
+            #[cfg(target_arch = "x86_64")]
+            if avx {
+                // SAFETY: the CPU has AVX, checked before the loop.
+                unsafe { adam_update_avx(k, w, g, m, v) };
+                continue;
             }
+            adam_update(k, w, g, m, v);
         }
     }
+}
+
+/// The f32 scalars of one Adam step.
+#[derive(Debug, Clone, Copy)]
+struct AdamScalars {
+    b1: f32,
+    ob1: f32,
+    b2: f32,
+    ob2: f32,
+    eps: f32,
+    step: f32,
+}
+
+/// Adam's update of one parameter slice in place. Each element takes the same IEEE
+/// operations in any vector width (Rust never fuses a multiply and an add on its
+/// own), so [`adam_update_avx`] gives the same bits.
+#[inline(always)]
+fn adam_update(k: AdamScalars, w: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+    let n = w.len();
+    let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
+    for i in 0..n {
+        m[i] = m[i] * k.b1 + g[i] * k.ob1;
+        v[i] = v[i] * k.b2 + (g[i] * g[i]) * k.ob2;
+        let denom = v[i].sqrt() + k.eps;
+        w[i] -= (m[i] / denom) * k.step;
+    }
+}
+
+/// [`adam_update`] compiled for AVX: eight lanes of square roots and divisions per
+/// instruction where x86-64's baseline has four; they were a sixth of a D (4)
+/// baseline trial in `perf`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn adam_update_avx(k: AdamScalars, w: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+    adam_update(k, w, g, m, v)
 }
 
 /// y = x W + b, W stored (in, out) row-major as `layers::Linear` does.
@@ -356,7 +402,19 @@ impl FastD {
 
     /// The parameter values, to restore later with [`FastD::restore`].
     pub fn snapshot(&self) -> Vec<Vec<f32>> {
-        self.params().map(|p| p.value.clone()).collect()
+        let mut snap = Vec::new();
+        self.snapshot_into(&mut snap);
+        snap
+    }
+
+    /// [`FastD::snapshot`] into `snap`, reusing its buffers: a trial takes one at
+    /// every new best epoch, and fresh megabytes each time cost page faults.
+    pub fn snapshot_into(&self, snap: &mut Vec<Vec<f32>>) {
+        snap.resize_with(self.params().count(), Vec::new);
+        for (s, p) in snap.iter_mut().zip(self.params()) {
+            s.clear();
+            s.extend_from_slice(&p.value);
+        }
     }
 
     pub fn restore(&mut self, snap: &[Vec<f32>]) {
@@ -1085,5 +1143,42 @@ mod tests {
             1e-4,
             "trunk0.weight after 5 steps",
         );
+    }
+
+    #[test]
+    fn the_avx_adam_update_gives_the_scalar_bits() {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            let k = AdamScalars {
+                b1: 0.5,
+                ob1: 0.5,
+                b2: 0.9,
+                ob2: 0.1,
+                eps: 1e-8,
+                step: 5e-5,
+            };
+            // 1,003 values: eight-lane blocks and a remainder; tiny and zero
+            // gradients as well as ordinary ones.
+            let n = 1003;
+            let g: Vec<f32> = (0..n)
+                .map(|i| match i % 7 {
+                    0 => 0.0,
+                    1 => 1e-30,
+                    _ => ((i as f32) * 0.37).sin(),
+                })
+                .collect();
+            let start = random(n, 3);
+            let (mut w1, mut m1, mut v1) = (start.clone(), vec![0.0; n], vec![0.0; n]);
+            let (mut w2, mut m2, mut v2) = (start, vec![0.0; n], vec![0.0; n]);
+            for _ in 0..5 {
+                adam_update(k, &mut w1, &g, &mut m1, &mut v1);
+                // SAFETY: AVX was detected above.
+                unsafe { adam_update_avx(k, &mut w2, &g, &mut m2, &mut v2) };
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&w1), bits(&w2));
+            assert_eq!(bits(&m1), bits(&m2));
+            assert_eq!(bits(&v1), bits(&v2));
+        }
     }
 }

@@ -117,6 +117,7 @@ impl Tables {
         let b = ((x / total * buckets as f64) as usize).min(buckets - 1);
         let (lo, hi) = (self.guide[b] as usize, self.guide[b + 1] as usize);
         let hi = (hi + 1).min(c.len());
+        let lo = lo.min(hi);
         let i = lo + c[lo..hi].partition_point(|v| *v <= x);
         let fits = (i == 0 || c[i - 1] <= x) && (i == c.len() || c[i] > x);
         if fits {
@@ -269,7 +270,9 @@ fn dots8(h: &[f32], rows: [&[f32]; 8]) -> [f32; 8] {
         out
     }
     #[cfg(not(target_arch = "x86_64"))]
-    dots_of::<8>(h, rows)
+    {
+        dots_of::<8>(h, rows)
+    }
 }
 
 #[cfg_attr(target_arch = "x86_64", allow(dead_code))]
