@@ -34,6 +34,10 @@ pub enum Command {
     /// ECE and the calibrated accuracy on its test split, and record them in the
     /// manifest (with a reliability diagram PNG).
     Calibrate(ModelCalibrateArgs),
+    /// A model directory's answers (D's own and calibrated, as the node gives them)
+    /// on the validation and test splits of any data set: accuracy, binarised
+    /// accuracy, ECE and confusion, as JSON.
+    Score(ScoreArgs),
     /// The geometric baseline (free square from the depth and pose, the rule, keyword
     /// matching) on a data set's validation and test splits.
     Geometric(GeometricArgs),
@@ -328,6 +332,20 @@ pub struct ModelCalibrateArgs {
     /// The data set the models were trained on (checked against the manifest).
     #[arg(long)]
     pub data: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct ScoreArgs {
+    /// Model directory.
+    #[arg(long)]
+    pub models: PathBuf,
+    /// Data set directory (any: on the one the models were trained on only the test
+    /// split is new to them).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// standard (the random split) or unseen-areas.
+    #[arg(long, default_value = "standard")]
+    pub splitting: String,
 }
 
 #[derive(Debug, Args)]

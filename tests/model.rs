@@ -375,6 +375,51 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
         text(&o)
     );
 
+    // `score` gives the node's answers on any data set's splits: on the training
+    // data set its calibrated test accuracy is the one calibration recorded; another
+    // data set is scored too and said to be new to the models.
+    let score = |data: &str, splitting: &str| {
+        run(&[
+            "score",
+            "--models",
+            copy.to_str().expect("utf-8"),
+            "--data",
+            data,
+            "--splitting",
+            splitting,
+        ])
+    };
+    let o = score(data, "standard");
+    assert!(o.status.success(), "{}", text(&o));
+    let js: serde_json::Value = serde_json::from_slice(&o.stdout).expect("score json");
+    assert_eq!(js["trained_on_this_data_set"], true);
+    let recorded = m["calibration"]["test_accuracy"][1]
+        .as_f64()
+        .expect("recorded");
+    let scored = js["test"]["calibrated"]["accuracy"]
+        .as_f64()
+        .expect("scored");
+    assert!(
+        (recorded - scored).abs() < 1e-9,
+        "{recorded} against {scored}"
+    );
+    let own = m["calibration"]["test_accuracy"][0].as_f64().expect("own");
+    assert!((js["test"]["d"]["accuracy"].as_f64().expect("d") - own).abs() < 1e-9);
+    let conf = js["test"]["d"]["confusion"].as_array().expect("confusion");
+    let n: u64 = conf
+        .iter()
+        .flat_map(|r| r.as_array().expect("row"))
+        .map(|c| c.as_u64().expect("count"))
+        .sum();
+    assert_eq!(n, js["test"]["d"]["samples"].as_u64().expect("samples"));
+    let o = score(other.to_str().expect("utf-8"), "standard");
+    assert!(o.status.success(), "{}", text(&o));
+    let js: serde_json::Value = serde_json::from_slice(&o.stdout).expect("score json");
+    assert_eq!(js["trained_on_this_data_set"], false);
+    let o = score(data, "diagonal");
+    assert!(!o.status.success());
+    assert!(text(&o).contains("unknown splitting"), "{}", text(&o));
+
     // Probes: one row per fact, accuracies in [0, 1]; the instruction's furniture
     // word is carried well above the majority rate even by this tiny PV-DM.
     let json = tmp.path().join("probes.json");

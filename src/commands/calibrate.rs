@@ -5,8 +5,35 @@ use anyhow::{Context, bail};
 use super::front::{RELIABILITY_PNG, calibrate_into, calibration_summary};
 use crate::cli::ModelCalibrateArgs;
 use mmcgan::dataset::format::Dataset;
+use mmcgan::model::gan_training::FeatureSet;
 use mmcgan::model::pipeline::{self, Splitting};
 use mmcgan::model::predictor::{MANIFEST, MANIFEST_VERSION, Predictor};
+
+/// x_real of every sample of `ds` as the predictor's own PV-DM, heads, map and rule
+/// features and E make it (what `mmcgan train` made for its D), split by `splitting`.
+pub fn predictor_features(
+    p: &Predictor,
+    ds: &Dataset,
+    splitting: Splitting,
+) -> anyhow::Result<FeatureSet> {
+    let visual = pipeline::visual_inputs(ds, &p.extractor.config)?;
+    let sv = pipeline::sentence_vectors(&p.pvdm, ds);
+    let maps = if p.needs_map() {
+        Some(pipeline::map_rows(ds)?)
+    } else {
+        None
+    };
+    Ok(pipeline::features(
+        &sv,
+        p.heads.as_ref(),
+        maps.as_deref(),
+        p.manifest.rule_features,
+        &p.extractor,
+        ds,
+        &visual,
+        splitting,
+    )?)
+}
 
 pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
     let p =
@@ -23,23 +50,7 @@ pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
     }
     let splitting = Splitting::parse(&want.splitting)
         .with_context(|| format!("the manifest's splitting {:?} is unknown", want.splitting))?;
-    let visual = pipeline::visual_inputs(&ds, &p.extractor.config)?;
-    let sv = pipeline::sentence_vectors(&p.pvdm, &ds);
-    let maps = if p.needs_map() {
-        Some(pipeline::map_rows(&ds)?)
-    } else {
-        None
-    };
-    let f = pipeline::features(
-        &sv,
-        p.heads.as_ref(),
-        maps.as_deref(),
-        p.manifest.rule_features,
-        &p.extractor,
-        &ds,
-        &visual,
-        splitting,
-    )?;
+    let f = predictor_features(&p, &ds, splitting)?;
     let c = calibrate_into(&a.models, &p.discriminator, &f)?;
     let mut manifest = p.manifest.clone();
     manifest.calibration = Some(c);

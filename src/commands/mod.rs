@@ -11,6 +11,7 @@ pub mod predict;
 pub mod probe;
 pub mod pvdm;
 pub mod replay;
+pub mod score;
 pub mod train;
 
 use crate::cli::{Cli, Command};
@@ -42,6 +43,7 @@ pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
         Command::Probe(a) => probe::run(a),
         Command::Geometric(a) => geometric::run(a),
         Command::Calibrate(a) => calibrate::run(a),
+        Command::Score(a) => score::run(a),
         // The node's ROS adapter is in the library (src/ros/node.rs): NodeArgs has no
         // options of its own, everything comes after --ros-args.
         Command::Node(_) => mmcgan::ros::node::run(ros_args),

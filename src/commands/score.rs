@@ -1,0 +1,71 @@
+//! `mmcgan score`: a model directory's answers on the validation and test splits of
+//! any data set, as the node gives them (D, then the manifest's calibration).
+
+use anyhow::Context;
+
+use super::calibrate::predictor_features;
+use crate::cli::ScoreArgs;
+use mmcgan::dataset::format::Dataset;
+use mmcgan::model::calibration::{self, softmax_t};
+use mmcgan::model::gan::CLASSES;
+use mmcgan::model::pipeline::Splitting;
+use mmcgan::model::predictor::Predictor;
+use mmcgan::model::protocol::binarised;
+
+/// Accuracy, binarised accuracy, ECE and confusion of one split's probabilities.
+fn split_scores(probs: &[[f32; CLASSES]], labels: &[u32]) -> serde_json::Value {
+    let mut conf = [[0usize; CLASSES]; CLASSES];
+    for (p, &t) in probs.iter().zip(labels) {
+        // The first of equal probabilities, as the node ranks them.
+        let top = (1..CLASSES).fold(0, |b, c| if p[c] > p[b] { c } else { b });
+        conf[t as usize][top] += 1;
+    }
+    let right: usize = (0..CLASSES).map(|c| conf[c][c]).sum();
+    serde_json::json!({
+        "samples": labels.len(),
+        "accuracy": right as f64 / labels.len().max(1) as f64,
+        "binarised_accuracy": binarised(&conf),
+        "ece": calibration::ece(probs, labels),
+        "confusion": conf,
+    })
+}
+
+pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
+    let p =
+        Predictor::load(&a.models).with_context(|| format!("loading {}", a.models.display()))?;
+    let ds = Dataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
+    let splitting = Splitting::parse(&a.splitting).with_context(|| {
+        format!(
+            "unknown splitting {:?}: standard or unseen-areas",
+            a.splitting
+        )
+    })?;
+    let trained_on = ds.manifest.samples_sha256 == p.manifest.dataset.samples_sha256;
+    let f = predictor_features(&p, &ds, splitting)?;
+    let mut out = serde_json::Map::new();
+    out.insert("models".into(), a.models.display().to_string().into());
+    out.insert("data".into(), a.data.display().to_string().into());
+    out.insert("splitting".into(), splitting.name().into());
+    // On the data set the models were trained on, only its test split is new to them
+    // (validation chose D's epoch and fitted the calibration); on another data set
+    // both splits are.
+    out.insert("trained_on_this_data_set".into(), trained_on.into());
+    for (name, idx) in [("valid", &f.valid), ("test", &f.test)] {
+        let logits = f.logits(&p.discriminator, idx)?;
+        let labels = f.labels(idx);
+        let own: Vec<[f32; CLASSES]> = logits.iter().map(|l| softmax_t(l, 1.0)).collect();
+        let calibrated: Vec<[f32; CLASSES]> = match &p.manifest.calibration {
+            Some(c) => logits.iter().map(|l| c.probs(l)).collect(),
+            None => own.clone(),
+        };
+        out.insert(
+            name.into(),
+            serde_json::json!({
+                "d": split_scores(&own, &labels),
+                "calibrated": split_scores(&calibrated, &labels),
+            }),
+        );
+    }
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(())
+}
