@@ -81,6 +81,37 @@ fn training_is_reproducible_and_recorded() {
     let o = train_into(&again);
     assert!(!o.status.success());
     assert!(text(&o).contains("--force"), "{}", text(&o));
+    assert!(a.get("front_dataset").is_none(), "one data set trained every part");
+
+    // --reuse takes PV-DM and E as they are; the manifest names where they learnt
+    // when that is not D's data set (here: the standard split, D on unseen areas),
+    // and not when it is.
+    let reuse = |out: &Path, splitting: &str| {
+        train_with(
+            out,
+            &[
+                "--reuse",
+                models().to_str().expect("utf-8"),
+                "--splitting",
+                splitting,
+                "--method",
+                "baseline",
+            ],
+        )
+    };
+    let unseen = tmp.path().join("unseen");
+    let o = reuse(&unseen, "unseen-areas");
+    assert!(o.status.success(), "{}", text(&o));
+    let u = manifest(&unseen);
+    for name in ["pvdm.safetensors", "extractor.safetensors"] {
+        assert_eq!(u["files"][name], a["files"][name], "{name}");
+    }
+    assert_eq!(u["front_dataset"], a["dataset"], "{u}");
+    assert_eq!(u["dataset"]["splitting"], "unseen-areas");
+    let same = tmp.path().join("same");
+    let o = reuse(&same, "standard");
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(manifest(&same).get("front_dataset").is_none());
 }
 
 fn predict(models: &Path, depth: &Path, extra: &[&str]) -> std::process::Output {

@@ -41,15 +41,26 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
         )
     })?;
     let trained_on = ds.manifest.samples_sha256 == p.manifest.dataset.samples_sha256;
+    let front = p
+        .manifest
+        .front_dataset
+        .as_ref()
+        .unwrap_or(&p.manifest.dataset);
+    let front_trained_on = ds.manifest.samples_sha256 == front.samples_sha256;
     let f = predictor_features(&p, &ds, splitting)?;
     let mut out = serde_json::Map::new();
     out.insert("models".into(), a.models.display().to_string().into());
     out.insert("data".into(), a.data.display().to_string().into());
     out.insert("splitting".into(), splitting.name().into());
-    // On the data set the models were trained on, only its test split is new to them
-    // (validation chose D's epoch and fitted the calibration); on another data set
-    // both splits are.
+    // On the data set D was trained on, only its test split is new to the models
+    // (validation chose D's epoch and fitted the calibration); on the one PV-DM and E
+    // learnt from (when another), only its validation and test splits; on any other
+    // data set, every sample.
     out.insert("trained_on_this_data_set".into(), trained_on.into());
+    out.insert(
+        "front_trained_on_this_data_set".into(),
+        front_trained_on.into(),
+    );
     for (name, idx) in [("valid", &f.valid), ("test", &f.test)] {
         let logits = f.logits(&p.discriminator, idx)?;
         let labels = f.labels(idx);

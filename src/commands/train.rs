@@ -149,17 +149,28 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         files.insert(name.to_string(), sha256_file(&a.out.join(name))?);
     }
     let m = &ds.manifest;
+    let dataset = DatasetRef {
+        seed: m.seed,
+        preset: m.preset.clone(),
+        samples: m.samples,
+        samples_sha256: m.samples_sha256.clone(),
+        splitting: splitting.name().to_string(),
+    };
+    // PV-DM and E taken from another directory keep the record of where they learnt.
+    let front_dataset = match &a.reuse {
+        Some(dir) => {
+            let r = ModelManifest::read(dir)
+                .with_context(|| format!("reading the reused models in {}", dir.display()))?;
+            Some(r.front_dataset.unwrap_or(r.dataset)).filter(|d| *d != dataset)
+        }
+        None => None,
+    };
     let manifest = ModelManifest {
         format_version: MANIFEST_VERSION,
         command: std::env::args().collect::<Vec<_>>().join(" "),
         code_version: code_version(),
-        dataset: DatasetRef {
-            seed: m.seed,
-            preset: m.preset.clone(),
-            samples: m.samples,
-            samples_sha256: m.samples_sha256.clone(),
-            splitting: splitting.name().to_string(),
-        },
+        dataset,
+        front_dataset,
         pvdm: f.pvdm_part,
         extractor: f.extractor_part,
         discriminator: DiscriminatorPart {
