@@ -81,7 +81,10 @@ fn training_is_reproducible_and_recorded() {
     let o = train_into(&again);
     assert!(!o.status.success());
     assert!(text(&o).contains("--force"), "{}", text(&o));
-    assert!(a.get("front_dataset").is_none(), "one data set trained every part");
+    assert!(
+        a.get("front_dataset").is_none(),
+        "one data set trained every part"
+    );
 
     // --reuse takes PV-DM and E as they are; the manifest names where they learnt
     // when that is not D's data set (here: the standard split, D on unseen areas),
@@ -447,6 +450,10 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
     assert!(o.status.success(), "{}", text(&o));
     let js: serde_json::Value = serde_json::from_slice(&o.stdout).expect("score json");
     assert_eq!(js["trained_on_this_data_set"], false);
+    let o = score(data, "unseen-areas");
+    assert!(o.status.success(), "{}", text(&o));
+    let js: serde_json::Value = serde_json::from_slice(&o.stdout).expect("score json");
+    assert_eq!(js["same_splitting_as_training"], false, "{js}");
     let o = score(data, "diagonal");
     assert!(!o.status.success());
     assert!(text(&o).contains("unknown splitting"), "{}", text(&o));

@@ -20,7 +20,8 @@ use mmcgan::model::gan_training::FeatureSet;
 use mmcgan::model::heads::LanguageHeads;
 use mmcgan::model::pipeline::{self, Splitting};
 use mmcgan::model::predictor::{
-    EXTRACTOR_FILE, ExtractorPart, HeadsPart, ModelManifest, PVDM_FILE, PvdmPart, RealCorpusRef,
+    DatasetRef, EXTRACTOR_FILE, ExtractorPart, HeadsPart, ModelManifest, PVDM_FILE, PvdmPart,
+    RealCorpusRef,
 };
 use mmcgan::rng::derive_seed;
 use mmcgan::text::pvdm::{Pvdm, PvdmConfig};
@@ -215,6 +216,9 @@ pub struct Front {
     /// Whether x_real ends with the rule features.
     pub rule_features: bool,
     pub features: FeatureSet,
+    /// Where a reused E learnt (the reused manifest's own front data set, else its
+    /// data set); None when E is trained here.
+    pub front_dataset: Option<DatasetRef>,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -237,6 +241,10 @@ pub fn front(
         )),
         None => None,
     };
+    let front_dataset = reused
+        .as_ref()
+        .filter(|_| !retrain_extractor)
+        .map(|(_, m)| m.front_dataset.clone().unwrap_or_else(|| m.dataset.clone()));
     let t0 = std::time::Instant::now();
     let (pvdm, pvdm_part) = match &reused {
         Some((dir, m)) => {
@@ -476,5 +484,6 @@ pub fn front(
         map_features,
         rule_features,
         features,
+        front_dataset,
     })
 }

@@ -31,15 +31,15 @@ fn split_scores(probs: &[[f32; CLASSES]], labels: &[u32]) -> serde_json::Value {
 }
 
 pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
-    let p =
-        Predictor::load(&a.models).with_context(|| format!("loading {}", a.models.display()))?;
-    let ds = Dataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
     let splitting = Splitting::parse(&a.splitting).with_context(|| {
         format!(
             "unknown splitting {:?}: standard or unseen-areas",
             a.splitting
         )
     })?;
+    let p =
+        Predictor::load(&a.models).with_context(|| format!("loading {}", a.models.display()))?;
+    let ds = Dataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
     let trained_on = ds.manifest.samples_sha256 == p.manifest.dataset.samples_sha256;
     let front = p
         .manifest
@@ -47,20 +47,24 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
         .as_ref()
         .unwrap_or(&p.manifest.dataset);
     let front_trained_on = ds.manifest.samples_sha256 == front.samples_sha256;
+    // Two splittings of one data set overlap: another splitting's validation and test
+    // samples were partly training samples of the one the models learnt on.
+    let same_splitting = (!trained_on || p.manifest.dataset.splitting == splitting.name())
+        && (!front_trained_on || front.splitting == splitting.name());
     let f = predictor_features(&p, &ds, splitting)?;
     let mut out = serde_json::Map::new();
     out.insert("models".into(), a.models.display().to_string().into());
     out.insert("data".into(), a.data.display().to_string().into());
     out.insert("splitting".into(), splitting.name().into());
-    // On the data set D was trained on, only its test split is new to the models
-    // (validation chose D's epoch and fitted the calibration); on the one PV-DM and E
-    // learnt from (when another), only its validation and test splits; on any other
-    // data set, every sample.
+    // On the data set D or E was trained on, only its test split is new to the models
+    // (validation chose their epochs and fitted the calibration), and only under the
+    // splitting they were trained with; on any other data set, every sample is.
     out.insert("trained_on_this_data_set".into(), trained_on.into());
     out.insert(
         "front_trained_on_this_data_set".into(),
         front_trained_on.into(),
     );
+    out.insert("same_splitting_as_training".into(), same_splitting.into());
     for (name, idx) in [("valid", &f.valid), ("test", &f.test)] {
         let logits = f.logits(&p.discriminator, idx)?;
         let labels = f.labels(idx);

@@ -156,15 +156,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         samples_sha256: m.samples_sha256.clone(),
         splitting: splitting.name().to_string(),
     };
-    // PV-DM and E taken from another directory keep the record of where they learnt.
-    let front_dataset = match &a.reuse {
-        Some(dir) => {
-            let r = ModelManifest::read(dir)
-                .with_context(|| format!("reading the reused models in {}", dir.display()))?;
-            Some(r.front_dataset.unwrap_or(r.dataset)).filter(|d| *d != dataset)
-        }
-        None => None,
-    };
+    // An E taken from another directory keeps the record of where it learnt.
+    let front_dataset = f.front_dataset.clone().filter(|d| *d != dataset);
     let manifest = ModelManifest {
         format_version: MANIFEST_VERSION,
         command: std::env::args().collect::<Vec<_>>().join(" "),

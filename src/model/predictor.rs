@@ -123,9 +123,11 @@ pub struct ModelManifest {
     pub command: String,
     pub code_version: String,
     pub dataset: DatasetRef,
-    /// The data set PV-DM and E were trained on, where it is not `dataset`: they came
-    /// from another model directory (`mmcgan train --reuse`), whose front data set
-    /// this is. Absent when the same data set trained every part.
+    /// The data set E was trained on (and its validation split chose E's epoch),
+    /// where it is not `dataset`: E and PV-DM came from another model directory
+    /// (`mmcgan train --reuse`), whose front data set this is. PV-DM learns from its
+    /// grammar corpus and real sentences, never from a data set. Absent when the same
+    /// data set (and splitting) trained every part.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub front_dataset: Option<DatasetRef>,
     pub pvdm: PvdmPart,
