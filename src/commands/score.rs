@@ -14,12 +14,7 @@ use mmcgan::model::protocol::binarised;
 
 /// Accuracy, binarised accuracy, ECE and confusion of one split's probabilities.
 fn split_scores(probs: &[[f32; CLASSES]], labels: &[u32]) -> serde_json::Value {
-    let mut conf = [[0usize; CLASSES]; CLASSES];
-    for (p, &t) in probs.iter().zip(labels) {
-        // The first of equal probabilities, as the node ranks them.
-        let top = (1..CLASSES).fold(0, |b, c| if p[c] > p[b] { c } else { b });
-        conf[t as usize][top] += 1;
-    }
+    let conf = calibration::confusion(probs, labels);
     let right: usize = (0..CLASSES).map(|c| conf[c][c]).sum();
     serde_json::json!({
         "samples": labels.len(),

@@ -353,6 +353,17 @@ pub fn reliability(probs: &[[f32; 4]], labels: &[u32]) -> Vec<Bin> {
 }
 
 /// Expected calibration error: the count-weighted mean |accuracy - confidence|.
+/// Counts [true][top class] of probabilities against labels; ties take the first
+/// maximum, as the node ranks.
+pub fn confusion(probs: &[[f32; 4]], labels: &[u32]) -> [[usize; 4]; 4] {
+    let mut c = [[0usize; 4]; 4];
+    for (p, &y) in probs.iter().zip(labels) {
+        let top = (0..4).fold(0, |b, k| if p[k] > p[b] { k } else { b });
+        c[y as usize][top] += 1;
+    }
+    c
+}
+
 pub fn ece(probs: &[[f32; 4]], labels: &[u32]) -> f64 {
     let n = labels.len().max(1) as f64;
     reliability(probs, labels)
@@ -385,14 +396,7 @@ pub fn calibrate(valid: (&[[f32; 4]], &[u32]), test: (&[[f32; 4]], &[u32])) -> C
         probs(test.0, temperature, &bias),
     );
     let (floor_mean, floor_p95) = ece_floor(&after, FLOOR_DRAWS, 1);
-    let confusion = |p: &[[f32; 4]]| {
-        let mut c = [[0usize; 4]; 4];
-        for (p, y) in p.iter().zip(test.1) {
-            let top = (0..4).fold(0, |b, k| if p[k] > p[b] { k } else { b });
-            c[*y as usize][top] += 1;
-        }
-        c
-    };
+    let confusion = |p: &[[f32; 4]]| confusion(p, test.1);
     let accuracy = |c: &[[usize; 4]; 4]| {
         (0..4).map(|k| c[k][k]).sum::<usize>() as f64 / test.1.len().max(1) as f64
     };
