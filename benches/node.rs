@@ -126,6 +126,7 @@ fn in_process() {
             size_m: [0.55, 0.5],
             clearance_m: f64::INFINITY,
             reach_depth_m: 0.3,
+            side_edges_m: None,
         };
         core.predictor.area_feature(&m, meta, Some(&map)).unwrap();
         v.push(t0.elapsed().as_secs_f64() * 1e3);

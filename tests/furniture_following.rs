@@ -165,6 +165,7 @@ fn a_clear_table_beats_the_same_table_cluttered() {
             size_m: [a.x1 - a.x0, a.y1 - a.y0],
             clearance_m: a.clearance,
             reach_depth_m: rec.facts.reach_depth_m,
+            side_edges_m: None,
         };
         let feature = |scene| {
             let img = capture(cat, scene, &opts.sensor, 5);

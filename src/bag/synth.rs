@@ -242,7 +242,7 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
         stops.push(Stop {
             id: area.id.clone(),
             kind: area.kind,
-            map: AreaMap::of_catalog(area),
+            map: AreaMap::of_catalog(area, &cat.instances[area.instance]),
             height: area.height,
             // The areas stand around the robot 0.8 rad apart, within the pan range.
             pan: (1.2 - 0.8 * j as f64 + scene.robot.head_pan)
@@ -458,7 +458,7 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
     );
     for s in &stops {
         toml += &format!(
-            "\n[[area]]\nid = {:?}\nfurniture = {:?}\ntarget_height = {:.6}\nsize = [{:.6}, {:.6}]\n{}reach = {:.6}\ncapture = {{ head_pan = {:.6}, head_tilt = {:.6} }}\n",
+            "\n[[area]]\nid = {:?}\nfurniture = {:?}\ntarget_height = {:.6}\nsize = [{:.6}, {:.6}]\n{}reach = {:.6}\n{}capture = {{ head_pan = {:.6}, head_tilt = {:.6} }}\n",
             s.id,
             s.kind.name(),
             s.height,
@@ -470,6 +470,10 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
                 String::new()
             },
             s.map.reach_depth_m,
+            s.map
+                .side_edges_m
+                .map(|[r, l]| format!("side_edges = [{r:.6}, {l:.6}]\n"))
+                .unwrap_or_default(),
             s.pan,
             s.scene.robot.head_tilt
         );

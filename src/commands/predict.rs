@@ -36,6 +36,7 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
                 size_m: [size[0], size[1]],
                 clearance_m: a.clearance.unwrap_or(f64::INFINITY),
                 reach_depth_m: reach,
+                side_edges_m: None,
             };
             check_map(&map).context("--area-size, --clearance or --reach")?;
             Some(map)

@@ -26,6 +26,11 @@ const SURFACE_BAND_M: f64 = 0.01;
 const EDGE_SEARCH_M: f64 = 0.25;
 /// The largest correction of the aim point the front edge may make, m.
 const EDGE_SHIFT_MAX_M: f64 = 0.2;
+/// How far on either side of where the map puts a side edge [`PlaneGrid::build`]
+/// looks for it, m.
+const SIDE_SEARCH_M: f64 = 0.15;
+/// The largest correction across the view that the side edges may make, m.
+const SIDE_SHIFT_MAX_M: f64 = 0.12;
 /// Points between the surface band and this height above it are obstacles.
 const OBSTACLE_TOP_M: f64 = 0.6;
 
@@ -39,18 +44,28 @@ pub struct AreaMap {
     pub clearance_m: f64,
     /// Distance of the area's centre beyond the furniture's front edge, m.
     pub reach_depth_m: f64,
+    /// Where the furniture's side edges lie across the view from the area's centre, m:
+    /// [right (negative), left (positive)]; None when the map does not say. On a table
+    /// or desk the measurement aligns its window to whichever of them the frame shows.
+    pub side_edges_m: Option<[f64; 2]>,
 }
 
 impl AreaMap {
-    /// The map entry of a catalogue area, as the data set's manifest and records state
-    /// it (the reach is the area's centre beyond the furniture's front edge).
-    pub fn of_catalog(a: &crate::dataset::catalog::Area) -> Self {
+    /// The map entry of a catalogue area on its instance, as the data set's manifest
+    /// and records state it (the reach is the area's centre beyond the furniture's
+    /// front edge; the side edges are the instance's, from the area's centre).
+    pub fn of_catalog(
+        a: &crate::dataset::catalog::Area,
+        inst: &crate::dataset::catalog::Instance,
+    ) -> Self {
         let (d, w) = a.size();
+        let (_, cy) = a.centre();
         Self {
             furniture: a.kind,
             size_m: [d, w],
             clearance_m: a.clearance,
             reach_depth_m: a.centre().0,
+            side_edges_m: Some([-inst.width / 2.0 - cy, inst.width / 2.0 - cy]),
         }
     }
 }
@@ -135,6 +150,7 @@ impl PlaneGrid {
         size_m: [f64; 2],
         top_m: f64,
         front: Option<f64>,
+        sides: Option<[f64; 2]>,
     ) -> Option<Self> {
         let k = Intrinsics::XTION;
         let h = meta.camera_height_m;
@@ -181,6 +197,46 @@ impl PlaneGrid {
                     // nearer than the map's edge: the edge is at least that near.
                     centre.x += shift.max(-EDGE_SHIFT_MAX_M);
                 }
+            }
+        }
+        if let Some(sides) = sides {
+            // The same across the view: the head's pan error (0.04 rad, 2-5 cm at the
+            // area) slides the window along a board with no edge in front to align to.
+            // Each side edge the frame shows (its outermost 1 % of surface points, not
+            // on the image's side border) gives a shift; seen both, their mean.
+            let mut shifts = [0.0f64; 2];
+            let mut seen = 0;
+            for (s, offset) in [(-1.0, sides[0]), (1.0, sides[1])] {
+                let expected = centre.y + offset;
+                let mut far: Vec<(f64, u32)> = Vec::new();
+                for v in (0..frame.height).step_by(2) {
+                    for u in (0..frame.width).step_by(2) {
+                        let Some(p) = point(u, v) else { continue };
+                        if (p.z - target).abs() <= SURFACE_BAND_M
+                            && (p.x - centre.x).abs() <= size_m[0] / 2.0
+                            && (p.y - expected).abs() < SIDE_SEARCH_M
+                        {
+                            far.push((s * p.y, u));
+                        }
+                    }
+                }
+                if far.len() >= 50 {
+                    far.sort_by(|a, b| b.0.total_cmp(&a.0));
+                    let q = far.len() / 100 + 1;
+                    // y grows to the left, u to the right.
+                    let on_border = |u: u32| {
+                        if s > 0.0 { u < 8 } else { u + 8 >= frame.width }
+                    };
+                    let cut = far[..q].iter().filter(|p| on_border(p.1)).count();
+                    if cut * 2 < q {
+                        shifts[seen] = (s * far[q - 1].0 - expected)
+                            .clamp(-SIDE_SHIFT_MAX_M, SIDE_SHIFT_MAX_M);
+                        seen += 1;
+                    }
+                }
+            }
+            if seen > 0 {
+                centre.y += shifts[..seen].iter().sum::<f64>() / seen as f64;
             }
         }
         let (nx, ny) = (
@@ -264,6 +320,17 @@ fn front_edge(map: &AreaMap) -> Option<f64> {
     .then_some(map.reach_depth_m)
 }
 
+/// The side edges [`PlaneGrid::build`] aligns the grid to: those of tables and desks.
+/// On a 6,000-sample large set the baseline's validation accuracy rose from 83.9 % to
+/// 85.3 % (desks 80.5 -> 83.3 %, tables 79.7 -> 81.4 %); on the 20,000-sample set from
+/// 79.9 % to 80.8 %. A drawer's side walls lost a sample (87.9 -> 87.1 %) and a shelf's
+/// changed nothing, so their aim is kept.
+fn side_edges(map: &AreaMap) -> Option<[f64; 2]> {
+    matches!(map.furniture, FurnitureKind::Table | FurnitureKind::Desk)
+        .then_some(map.side_edges_m)
+        .flatten()
+}
+
 /// What the depth frame shows of an area inside the extent its map entry gives, with
 /// the map entry and the target height: the facts of the labelling rule that do not
 /// come from language, as the robot measures them.
@@ -285,7 +352,14 @@ pub struct MeasuredArea {
 pub fn measure(frame: &Metres, meta: Meta, map: &AreaMap) -> MeasuredArea {
     let top = OBSTACLE_TOP_M.min(map.clearance_m);
     let (mut open, mut seen, mut visible) = (0.0, 0.0, 0.0);
-    if let Some(grid) = PlaneGrid::build(frame, meta, map.size_m, top, front_edge(map)) {
+    if let Some(grid) = PlaneGrid::build(
+        frame,
+        meta,
+        map.size_m,
+        top,
+        front_edge(map),
+        side_edges(map),
+    ) {
         (open, visible) = grid.free_square(map.size_m, false);
         seen = grid.free_square(map.size_m, true).0;
     }
@@ -332,7 +406,7 @@ pub const PLANE_FEATURES: usize = 3 * PLANE_WINDOWS_M.len();
 /// down at the target plane.
 pub fn plane_features(frame: &Metres, meta: Meta) -> [f32; PLANE_FEATURES] {
     let mut out = [0.0f32; PLANE_FEATURES];
-    let Some(grid) = PlaneGrid::build(frame, meta, PLANE_GRID_M, PLANE_TOP_M, None) else {
+    let Some(grid) = PlaneGrid::build(frame, meta, PLANE_GRID_M, PLANE_TOP_M, None, None) else {
         return out;
     };
     let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
@@ -530,6 +604,7 @@ mod tests {
             size_m: [0.4, 0.5],
             clearance_m: f64::INFINITY,
             reach_depth_m: reach,
+            side_edges_m: None,
         };
         // Counting unseen cells occupied: on the table the grid moves onto the top and
         // finds the whole area free (0.4 m less the 2 cm margins); as a drawer (whose
@@ -587,6 +662,7 @@ mod tests {
             size_m: [0.45, 0.5],
             clearance_m: f64::INFINITY,
             reach_depth_m: 0.3,
+            side_edges_m: None,
         };
         let (free, visible) = free_square(&render(false), meta, &map);
         assert!(free > 0.38 && visible > 0.9, "{free} {visible}");

@@ -90,7 +90,23 @@ pub fn area_map(ds: &Dataset, rec: &SampleRecord) -> Result<AreaMap, ModelError>
         size_m: area.size_m,
         clearance_m: area.clearance_m.unwrap_or(f64::INFINITY),
         reach_depth_m: rec.facts.reach_depth_m,
+        side_edges_m: side_edges(ds, area),
     })
+}
+
+/// The furniture's side edges across the view from the area's centre (the map's
+/// [`AreaMap::side_edges_m`]): the generator's catalogue, rebuilt from the manifest's
+/// preset and seed. None when the catalogue does not hold the area with the manifest's
+/// extent (a data set from another generator), so the measurement keeps its aim.
+fn side_edges(ds: &Dataset, area: &crate::dataset::format::AreaInfo) -> Option<[f64; 2]> {
+    let preset = crate::dataset::generate::Preset::parse(&ds.manifest.preset).ok()?;
+    let cat = preset.catalog(ds.manifest.seed);
+    let a = cat.areas.iter().find(|a| a.id == area.id)?;
+    let (d, w) = a.size();
+    if (d - area.size_m[0]).abs() > 1e-5 || (w - area.size_m[1]).abs() > 1e-5 {
+        return None;
+    }
+    AreaMap::of_catalog(a, &cat.instances[a.instance]).side_edges_m
 }
 
 /// Every sample's depth frame read and preprocessed (in parallel), in record order.

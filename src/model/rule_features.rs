@@ -218,6 +218,7 @@ mod tests {
                 size_m: [0.5, 0.6],
                 clearance_m: f64::INFINITY,
                 reach_depth_m: 0.25,
+                side_edges_m: None,
             },
             target_height_m: 0.72,
             free_open_m: free_m,

@@ -75,6 +75,10 @@ pub struct AreaSpec {
     pub clearance: Option<f64>,
     /// Distance of the area's centre beyond the furniture's front edge, m.
     pub reach: Option<f64>,
+    /// Where the furniture's side edges lie across the view from the area's centre,
+    /// m: [right (negative or zero), left (positive or zero)]. Optional; on tables and
+    /// desks the free-space measurement aligns to the edges the frame shows.
+    pub side_edges: Option<[f64; 2]>,
 }
 
 impl AreaSpec {
@@ -89,6 +93,7 @@ impl AreaSpec {
             size_m: self.size?,
             clearance_m: self.clearance.unwrap_or(f64::INFINITY),
             reach_depth_m: self.reach?,
+            side_edges_m: self.side_edges,
         })
     }
 }
@@ -189,6 +194,19 @@ impl AreasFile {
                 return Err(err(
                     key("reach"),
                     format!("{r} m is outside [0, {MAP_MAX_M}] m"),
+                ));
+            }
+            if let Some([r, l]) = a.side_edges
+                && !(r.is_finite()
+                    && l.is_finite()
+                    && (-MAP_MAX_M..=0.0).contains(&r)
+                    && (0.0..=MAP_MAX_M).contains(&l))
+            {
+                return Err(err(
+                    key("side_edges"),
+                    format!(
+                        "[{r}, {l}] m: the right edge must be in [-{MAP_MAX_M}, 0] m, the left in [0, {MAP_MAX_M}] m"
+                    ),
                 ));
             }
             if a.observation.is_none() && a.capture.is_none() {
@@ -295,6 +313,14 @@ mod tests {
             .map()
             .unwrap();
         assert!(m.clearance_m.is_infinite());
+        assert_eq!(m.side_edges_m, None);
+        let m = area(
+            "table",
+            "size = [0.5, 0.6]\nreach = 0.25\nside_edges = [-0.9, 0.3]\n",
+        )
+        .map()
+        .unwrap();
+        assert_eq!(m.side_edges_m, Some([-0.9, 0.3]));
         assert!(area("table", "size = [0.5, 0.6]\n").map().is_none());
         assert!(
             area("counter", "size = [0.5, 0.6]\nreach = 0.25\n")
@@ -340,6 +366,10 @@ mod tests {
             (
                 "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.7\nreach = nan\ncapture = { head_pan = 0.0, head_tilt = 0.0 }\n",
                 "area[0] (t).reach",
+            ),
+            (
+                "[[area]]\nid = \"t\"\nfurniture = \"table\"\ntarget_height = 0.7\nside_edges = [0.2, 0.3]\ncapture = { head_pan = 0.0, head_tilt = 0.0 }\n",
+                "area[0] (t).side_edges",
             ),
         ];
         for (text, want) in cases {
