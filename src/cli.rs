@@ -485,6 +485,10 @@ pub struct PredictArgs {
     /// ... the distance of its centre beyond the furniture's front edge, m.
     #[arg(long)]
     pub reach: Option<f64>,
+    /// ... optional: where the furniture's side edges lie across the view from the
+    /// area's centre, m, right (<= 0) and left (>= 0) (e.g. -0.75,0.25).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub side_edges: Option<Vec<f64>>,
     /// Without those flags the entry comes from this areas file: the area named by
     /// --area, or else the one whose observation is --depth.
     #[arg(long, default_value = "config/areas.toml")]

@@ -159,13 +159,10 @@ fn a_clear_table_beats_the_same_table_cluttered() {
         let mut rng = Rng::for_stream(99, &[planned.index as u64]);
         full.obstacles = sample_obstacles(cat, &cat.areas[full.area], 16, full.layout, &mut rng);
         let a = &cat.areas[planned.scene.area];
-        // The map entry as the data set's manifest records it.
+        // The map entry as the data set's manifest and catalogue give it.
         let map = AreaMap {
-            furniture: a.kind,
-            size_m: [a.x1 - a.x0, a.y1 - a.y0],
-            clearance_m: a.clearance,
             reach_depth_m: rec.facts.reach_depth_m,
-            side_edges_m: None,
+            ..AreaMap::of_catalog(a, &cat.instances[a.instance])
         };
         let feature = |scene| {
             let img = capture(cat, scene, &opts.sensor, 5);

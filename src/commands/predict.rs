@@ -22,9 +22,12 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
         camera_angle_rad: a.camera_angle,
     };
     let map = match (&a.furniture, &a.area_size, a.reach) {
-        (None, None, None) if a.clearance.is_none() => None,
+        (None, None, None) if a.clearance.is_none() && a.side_edges.is_none() => None,
         (Some(_), Some(size), Some(_)) if size.len() != 2 => {
             bail!("--area-size takes two extents, along and across the view (e.g. 0.45,0.53)")
+        }
+        (Some(_), Some(_), Some(_)) if a.side_edges.as_ref().is_some_and(|e| e.len() != 2) => {
+            bail!("--side-edges takes two offsets, right and left (e.g. -0.75,0.25)")
         }
         (Some(f), Some(size), Some(reach)) => {
             let furniture = FurnitureKind::ALL
@@ -36,13 +39,13 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
                 size_m: [size[0], size[1]],
                 clearance_m: a.clearance.unwrap_or(f64::INFINITY),
                 reach_depth_m: reach,
-                side_edges_m: None,
+                side_edges_m: a.side_edges.as_ref().map(|e| [e[0], e[1]]),
             };
-            check_map(&map).context("--area-size, --clearance or --reach")?;
+            check_map(&map).context("--area-size, --clearance, --reach or --side-edges")?;
             Some(map)
         }
         _ => bail!(
-            "the area's map entry needs --furniture, --area-size and --reach together (--clearance optional)"
+            "the area's map entry needs --furniture, --area-size and --reach together (--clearance and --side-edges optional)"
         ),
     };
     // A model that reads the map takes the entry from the flags, or else from the areas

@@ -620,6 +620,68 @@ mod tests {
     }
 
     #[test]
+    fn the_grid_follows_a_side_edge_seen_on_a_table() {
+        // The head aims 8 cm to the left of the area's centre (a pan error): the table's
+        // left edge, which the map puts at the area's left side, lies 8 cm inside the
+        // window; beyond it is the floor.
+        let k = Intrinsics::XTION;
+        let meta = Meta {
+            camera_height_m: 1.1,
+            target_height_m: 0.72,
+            camera_angle_rad: -0.6,
+        };
+        let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, 1.1), 0.0, -0.6);
+        let aim = pose.position + pose.forward * ((0.72 - 1.1) / pose.forward.z);
+        let (reach, width) = (0.25, 0.4);
+        let (front, left) = (aim.x - reach, aim.y + width / 2.0 - 0.08);
+        let mut data = vec![f32::NAN; (k.width * k.height) as usize];
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+                if d.z >= 0.0 {
+                    continue;
+                }
+                let top = (0.72 - 1.1) / d.z;
+                let p = pose.position + d * top;
+                let z = if p.x >= front && p.y <= left {
+                    top
+                } else {
+                    -1.1 / d.z
+                };
+                data[(v * k.width + u) as usize] = z as f32;
+            }
+        }
+        let frame = Metres {
+            width: k.width,
+            height: k.height,
+            data,
+        };
+        let table = AreaMap {
+            furniture: FurnitureKind::Table,
+            size_m: [0.5, width],
+            clearance_m: f64::INFINITY,
+            reach_depth_m: reach,
+            side_edges_m: Some([-1.0, width / 2.0]),
+        };
+        // Counting unseen cells occupied: with the side edge the window moves onto the
+        // top and finds its whole width free (0.4 m less the 2 cm margins); without it,
+        // or on a shelf (whose side edges are not read), 8 cm of floor stay in it.
+        let seen = |map: &AreaMap| measure(&frame, meta, map).free_seen_m;
+        let aligned = seen(&table);
+        let unaligned = seen(&AreaMap {
+            side_edges_m: None,
+            ..table
+        });
+        let as_shelf = seen(&AreaMap {
+            furniture: FurnitureKind::Shelf,
+            ..table
+        });
+        assert!(aligned >= 0.34, "{aligned}");
+        assert!(unaligned <= 0.30, "{unaligned}");
+        assert!(as_shelf <= 0.30, "{as_shelf}");
+    }
+
+    #[test]
     fn a_flat_empty_plane_is_free_and_a_box_on_it_is_not() {
         // A camera 1.1 m up looking 0.6 rad (34 degrees) down at a table top at 0.72 m.
         let k = Intrinsics::XTION;

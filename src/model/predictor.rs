@@ -552,6 +552,18 @@ pub fn check_map(map: &AreaMap) -> Result<(), ModelError> {
             &format!("in [0, {MAP_MAX_M}] m"),
         ));
     }
+    if let Some([r, l]) = map.side_edges_m {
+        if !(-MAP_MAX_M..=0.0).contains(&r) {
+            return Err(bad(
+                "right side edge",
+                r,
+                &format!("in [-{MAP_MAX_M}, 0] m"),
+            ));
+        }
+        if !(0.0..=MAP_MAX_M).contains(&l) {
+            return Err(bad("left side edge", l, &format!("in [0, {MAP_MAX_M}] m")));
+        }
+    }
     Ok(())
 }
 
