@@ -440,6 +440,10 @@ pub struct EvalArgs {
     /// Keep the finished trials of OUT/trials.jsonl and run only the missing ones.
     #[arg(long)]
     pub resume: bool,
+    /// Run only these cells, METHOD:INPUTS:STRUCTURE, comma-separated (e.g.
+    /// baseline:I+C+V:1,baseline:I:4): a few rows first, the rest later with --resume.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
     /// With --resume: train nothing, write the report from the finished trials (cells
     /// with fewer trials than asked show their count).
     #[arg(long, requires = "resume")]

@@ -71,6 +71,28 @@ fn specs(parts: &[Part], trials: usize, seed: u64) -> Vec<TrialSpec> {
     out
 }
 
+/// The cells of `--only` (METHOD:INPUTS:STRUCTURE each); empty: every cell.
+fn cells_only(only: &[String]) -> anyhow::Result<Vec<(Method, Inputs, usize)>> {
+    only.iter()
+        .map(|c| {
+            let parts: Vec<&str> = c.trim().split(':').collect();
+            let bad = || {
+                anyhow::anyhow!(
+                    "--only {c:?}: METHOD:INPUTS:STRUCTURE, e.g. baseline:I+C+V:1 (methods baseline, gan, cgan, wgan; inputs I, I+C, V, I+C+V; structures 1-4)"
+                )
+            };
+            match parts.as_slice() {
+                [m, i, k] => Ok((
+                    Method::parse(m).ok_or_else(bad)?,
+                    Inputs::parse(i).ok_or_else(bad)?,
+                    k.parse::<usize>().ok().filter(|k| (1..=4).contains(k)).ok_or_else(bad)?,
+                )),
+                _ => Err(bad()),
+            }
+        })
+        .collect()
+}
+
 /// trials.jsonl: every finished trial is appended at once, so an interrupted run
 /// loses only the trials in flight, and `--resume` runs only what is missing.
 struct Journal {
@@ -591,7 +613,13 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         "Each trial reports the test accuracy at its epoch of best validation accuracy. Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not: a non-finite loss, or a best validation accuracy no better than always answering the validation set's most frequent class.\n"
     );
 
-    let std_specs = specs(&parts, a.trials, a.seed);
+    let only = cells_only(&a.only)?;
+    let wanted =
+        |s: &TrialSpec| only.is_empty() || only.contains(&(s.method, s.inputs, s.structure));
+    let std_specs: Vec<TrialSpec> = specs(&parts, a.trials, a.seed)
+        .into_iter()
+        .filter(wanted)
+        .collect();
     if !std_specs.is_empty() {
         let f = front(
             &ds,
@@ -707,6 +735,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                     seed: trial_seed(a.seed, m, Inputs::ICV, 4, t),
                 })
             })
+            .filter(wanted)
             .collect();
         let known = journal.extractors.get("unseen-areas").cloned();
         let (features, e_part) = match known {
