@@ -349,6 +349,22 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
         "eval", "--models", "m", "--data", "d", "--out", "o", "--parts", "tables",
     ]);
     assert!(text(&o).contains("unknown part"), "{}", text(&o));
+
+    // --only runs the cells it names, and no others.
+    let few = tmp.path().join("few");
+    let only = ["--only", "baseline:I+C+V:1,cgan:I:4", "--quiet"];
+    let o = eval(&few, "2", "results,structures", &only);
+    assert!(o.status.success(), "{}", text(&o));
+    let lines = std::fs::read_to_string(few.join("trials.jsonl")).expect("jsonl");
+    assert_eq!(lines.lines().count(), 1 + 2 * 2, "{lines}");
+    let o = eval(
+        &tmp.path().join("bad"),
+        "2",
+        "results",
+        &["--only", "baseline:I+C+V:9"],
+    );
+    assert!(!o.status.success());
+    assert!(text(&o).contains("METHOD:INPUTS:STRUCTURE"), "{}", text(&o));
 }
 
 #[test]

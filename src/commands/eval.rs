@@ -562,6 +562,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     if a.trials == 0 || a.epochs == 0 {
         bail!("--trials and --epochs must be at least 1");
     }
+    let only = cells_only(&a.only)?;
     let jobs = a.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -613,7 +614,6 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         "Each trial reports the test accuracy at its epoch of best validation accuracy. Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not: a non-finite loss, or a best validation accuracy no better than always answering the validation set's most frequent class.\n"
     );
 
-    let only = cells_only(&a.only)?;
     let wanted =
         |s: &TrialSpec| only.is_empty() || only.contains(&(s.method, s.inputs, s.structure));
     let std_specs: Vec<TrialSpec> = specs(&parts, a.trials, a.seed)
