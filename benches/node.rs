@@ -126,7 +126,9 @@ fn in_process() {
             size_m: [0.55, 0.5],
             clearance_m: f64::INFINITY,
             reach_depth_m: 0.3,
-            side_edges_m: None,
+            // desk-3/left's edges, as config/areas.toml gives them: the capture's
+            // measurement searches both.
+            side_edges_m: Some([-0.75, 0.25]),
         };
         core.predictor.area_feature(&m, meta, Some(&map)).unwrap();
         v.push(t0.elapsed().as_secs_f64() * 1e3);

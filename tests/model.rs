@@ -365,6 +365,15 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
     );
     assert!(!o.status.success());
     assert!(text(&o).contains("METHOD:INPUTS:STRUCTURE"), "{}", text(&o));
+    // A cell the parts do not hold (I alone is a structure (4) row) is refused.
+    let o = eval(
+        &tmp.path().join("bad"),
+        "2",
+        "results",
+        &["--only", "baseline:I:1"],
+    );
+    assert!(!o.status.success());
+    assert!(text(&o).contains("not a cell of --parts"), "{}", text(&o));
 }
 
 #[test]

@@ -14,7 +14,8 @@ for pair in s000040:table-1-near-left s000037:desk-3-left s000008:shelf-1-level-
 done
 grep -E '"id":"(s000040|s000037|s000008|s000015|s000002|s000021)"' "$tmp/set/samples.jsonl" \
   | python3 -c 'import json,sys
-# The map entry (size, clearance, reach) comes from the manifest and the sample facts.
+# The map entry (size, clearance, reach) comes from the manifest and the sample facts;
+# side_edges in config/areas.toml from the catalogue (src/dataset/catalog.rs).
 areas = {a["id"]: a for a in json.load(open(sys.argv[1]))["areas"]}
 for l in sys.stdin:
     d = json.loads(l)

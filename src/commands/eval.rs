@@ -563,6 +563,22 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         bail!("--trials and --epochs must be at least 1");
     }
     let only = cells_only(&a.only)?;
+    // A cell the chosen parts do not hold would run nothing, silently.
+    for &(m, i, k) in &only {
+        let in_standard = specs(&parts, 1, a.seed)
+            .iter()
+            .any(|s| (s.method, s.inputs, s.structure) == (m, i, k));
+        let in_unseen = parts.contains(&Part::Unseen) && i == Inputs::ICV && k == 4;
+        if !in_standard && !in_unseen {
+            bail!(
+                "--only {}:{}:{}: not a cell of --parts {} (tab:results has I, I+C, V and I+C+V at structure 4, tab:results2 I+C+V at 1-4, the unseen areas I+C+V at 4)",
+                m.name(),
+                i.name(),
+                k,
+                a.parts
+            );
+        }
+    }
     let jobs = a.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -720,9 +736,14 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     }
 
     let unseen_started = journal.extractors.contains_key("unseen-areas");
-    if parts.contains(&Part::Unseen) && a.report_only && !unseen_started {
+    // With --only naming no unseen-areas cell there is nothing to retrain E for.
+    let unseen_wanted = Method::ALL
+        .iter()
+        .any(|&m| only.is_empty() || only.contains(&(m, Inputs::ICV, 4)));
+    let run_unseen = parts.contains(&Part::Unseen) && unseen_wanted;
+    if run_unseen && a.report_only && !unseen_started {
         let _ = writeln!(md, "## Unseen areas\n\nNot run yet.\n");
-    } else if parts.contains(&Part::Unseen) {
+    } else if run_unseen {
         // E is trained again on the unseen-areas training split: the shipped E saw
         // every area in training, so its x_v would leak the held-out areas.
         let specs: Vec<TrialSpec> = Method::ALL

@@ -96,17 +96,50 @@ pub fn area_map(ds: &Dataset, rec: &SampleRecord) -> Result<AreaMap, ModelError>
 
 /// The furniture's side edges across the view from the area's centre (the map's
 /// [`AreaMap::side_edges_m`]): the generator's catalogue, rebuilt from the manifest's
-/// preset and seed. None when the catalogue does not hold the area with the manifest's
-/// extent (a data set from another generator), so the measurement keeps its aim.
+/// preset and seed (once per data set: it is asked for every sample). None when the
+/// catalogue does not hold the area with the manifest's instance, kind and extent (a
+/// data set from another generator), so the measurement keeps its aim; said once.
 fn side_edges(ds: &Dataset, area: &crate::dataset::format::AreaInfo) -> Option<[f64; 2]> {
-    let preset = crate::dataset::generate::Preset::parse(&ds.manifest.preset).ok()?;
-    let cat = preset.catalog(ds.manifest.seed);
-    let a = cat.areas.iter().find(|a| a.id == area.id)?;
-    let (d, w) = a.size();
-    if (d - area.size_m[0]).abs() > 1e-5 || (w - area.size_m[1]).abs() > 1e-5 {
-        return None;
+    use crate::dataset::catalog::Catalog;
+    use std::sync::{Arc, Mutex};
+    type Cached = Option<((String, u64), Arc<Option<Catalog>>)>;
+    static CATALOGUE: Mutex<Cached> = Mutex::new(None);
+    static WARNED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    let key = (ds.manifest.preset.clone(), ds.manifest.seed);
+    let cat = {
+        let mut c = CATALOGUE
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        match c.as_ref() {
+            Some((k, cat)) if *k == key => cat.clone(),
+            _ => {
+                let cat = Arc::new(
+                    crate::dataset::generate::Preset::parse(&ds.manifest.preset)
+                        .ok()
+                        .map(|p| p.catalog(ds.manifest.seed)),
+                );
+                *c = Some((key, cat.clone()));
+                cat
+            }
+        }
+    };
+    let found = cat.as_ref().as_ref().and_then(|cat| {
+        let a = cat.areas.iter().find(|a| a.id == area.id)?;
+        let inst = &cat.instances[a.instance];
+        let (d, w) = a.size();
+        let same = inst.id == area.instance
+            && a.kind == area.furniture
+            && (d - area.size_m[0]).abs() <= 1e-5
+            && (w - area.size_m[1]).abs() <= 1e-5;
+        same.then(|| AreaMap::of_catalog(a, inst).side_edges_m)?
+    });
+    if found.is_none() && !WARNED.swap(true, std::sync::atomic::Ordering::Relaxed) {
+        eprintln!(
+            "warning: area {} of this data set is not in the generator's catalogue for preset {:?}, seed {}: its free space is measured without the furniture's side edges",
+            area.id, ds.manifest.preset, ds.manifest.seed
+        );
     }
-    AreaMap::of_catalog(a, &cat.instances[a.instance]).side_edges_m
+    found
 }
 
 /// Every sample's depth frame read and preprocessed (in parallel), in record order.
