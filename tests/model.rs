@@ -357,23 +357,16 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
     assert!(o.status.success(), "{}", text(&o));
     let lines = std::fs::read_to_string(few.join("trials.jsonl")).expect("jsonl");
     assert_eq!(lines.lines().count(), 1 + 2 * 2, "{lines}");
-    let o = eval(
-        &tmp.path().join("bad"),
-        "2",
-        "results",
-        &["--only", "baseline:I+C+V:9"],
-    );
-    assert!(!o.status.success());
-    assert!(text(&o).contains("METHOD:INPUTS:STRUCTURE"), "{}", text(&o));
-    // A cell the parts do not hold (I alone is a structure (4) row) is refused.
-    let o = eval(
-        &tmp.path().join("bad"),
-        "2",
-        "results",
-        &["--only", "baseline:I:1"],
-    );
-    assert!(!o.status.success());
-    assert!(text(&o).contains("not a cell of --parts"), "{}", text(&o));
+    // A malformed cell, and one the parts do not hold (I alone is a structure (4)
+    // row), are refused by name.
+    for (cell, why) in [
+        ("baseline:I+C+V:9", "METHOD:INPUTS:STRUCTURE"),
+        ("baseline:I:1", "not a cell of --parts"),
+    ] {
+        let o = eval(&tmp.path().join("bad"), "2", "results", &["--only", cell]);
+        assert!(!o.status.success(), "{cell}");
+        assert!(text(&o).contains(why), "{cell}: {}", text(&o));
+    }
 }
 
 #[test]

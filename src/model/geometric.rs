@@ -563,11 +563,38 @@ mod tests {
         assert_eq!(find_object("move it"), None);
     }
 
+    /// The depth a camera at `pose` sees of a table top at 0.72 m where `on_top` holds
+    /// for the point of the top, and of the floor elsewhere.
+    fn top_over_floor(pose: &CameraPose, on_top: impl Fn(&Vec3) -> bool) -> Metres {
+        let k = Intrinsics::XTION;
+        let h = pose.position.z;
+        let mut data = vec![f32::NAN; (k.width * k.height) as usize];
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+                if d.z >= 0.0 {
+                    continue;
+                }
+                let top = (0.72 - h) / d.z;
+                let z = if on_top(&(pose.position + d * top)) {
+                    top
+                } else {
+                    -h / d.z
+                };
+                data[(v * k.width + u) as usize] = z as f32;
+            }
+        }
+        Metres {
+            width: k.width,
+            height: k.height,
+            data,
+        }
+    }
+
     #[test]
     fn the_grid_follows_the_front_edge_seen_on_a_table() {
         // The head aims 8 cm short of the area's centre (a tilt error): the table top
         // starts 8 cm beyond where the map puts its front edge; the floor is below.
-        let k = Intrinsics::XTION;
         let meta = Meta {
             camera_height_m: 1.1,
             target_height_m: 0.72,
@@ -578,27 +605,7 @@ mod tests {
         // The area starts at the front edge: its centre is half its 0.4 m depth beyond.
         let reach = 0.2;
         let edge = aim.x - reach + 0.08;
-        let mut data = vec![f32::NAN; (k.width * k.height) as usize];
-        for v in 0..k.height {
-            for u in 0..k.width {
-                let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
-                if d.z >= 0.0 {
-                    continue;
-                }
-                let top = (0.72 - 1.1) / d.z;
-                let z = if (pose.position + d * top).x >= edge {
-                    top
-                } else {
-                    -1.1 / d.z
-                };
-                data[(v * k.width + u) as usize] = z as f32;
-            }
-        }
-        let frame = Metres {
-            width: k.width,
-            height: k.height,
-            data,
-        };
+        let frame = top_over_floor(&pose, |p| p.x >= edge);
         let table = AreaMap {
             furniture: FurnitureKind::Table,
             size_m: [0.4, 0.5],
@@ -624,7 +631,6 @@ mod tests {
         // The head aims 8 cm to the left of the area's centre (a pan error): the table's
         // left edge, which the map puts at the area's left side, lies 8 cm inside the
         // window; beyond it is the floor.
-        let k = Intrinsics::XTION;
         let meta = Meta {
             camera_height_m: 1.1,
             target_height_m: 0.72,
@@ -634,28 +640,7 @@ mod tests {
         let aim = pose.position + pose.forward * ((0.72 - 1.1) / pose.forward.z);
         let (reach, width) = (0.25, 0.4);
         let (front, left) = (aim.x - reach, aim.y + width / 2.0 - 0.08);
-        let mut data = vec![f32::NAN; (k.width * k.height) as usize];
-        for v in 0..k.height {
-            for u in 0..k.width {
-                let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
-                if d.z >= 0.0 {
-                    continue;
-                }
-                let top = (0.72 - 1.1) / d.z;
-                let p = pose.position + d * top;
-                let z = if p.x >= front && p.y <= left {
-                    top
-                } else {
-                    -1.1 / d.z
-                };
-                data[(v * k.width + u) as usize] = z as f32;
-            }
-        }
-        let frame = Metres {
-            width: k.width,
-            height: k.height,
-            data,
-        };
+        let frame = top_over_floor(&pose, |p| p.x >= front && p.y <= left);
         let table = AreaMap {
             furniture: FurnitureKind::Table,
             size_m: [0.5, width],
