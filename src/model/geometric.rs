@@ -591,10 +591,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_grid_follows_the_front_edge_seen_on_a_table() {
-        // The head aims 8 cm short of the area's centre (a tilt error): the table top
-        // starts 8 cm beyond where the map puts its front edge; the floor is below.
+    /// A camera 1.1 m up, 0.6 rad down, at a table top 0.72 m high: its metadata, its
+    /// pose and where its optical axis meets the top.
+    fn looking_at_a_table() -> (Meta, CameraPose, Vec3) {
         let meta = Meta {
             camera_height_m: 1.1,
             target_height_m: 0.72,
@@ -602,6 +601,14 @@ mod tests {
         };
         let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, 1.1), 0.0, -0.6);
         let aim = pose.position + pose.forward * ((0.72 - 1.1) / pose.forward.z);
+        (meta, pose, aim)
+    }
+
+    #[test]
+    fn the_grid_follows_the_front_edge_seen_on_a_table() {
+        // The head aims 8 cm short of the area's centre (a tilt error): the table top
+        // starts 8 cm beyond where the map puts its front edge; the floor is below.
+        let (meta, pose, aim) = looking_at_a_table();
         // The area starts at the front edge: its centre is half its 0.4 m depth beyond.
         let reach = 0.2;
         let edge = aim.x - reach + 0.08;
@@ -631,13 +638,7 @@ mod tests {
         // The head aims 8 cm to the left of the area's centre (a pan error): the table's
         // left edge, which the map puts at the area's left side, lies 8 cm inside the
         // window; beyond it is the floor.
-        let meta = Meta {
-            camera_height_m: 1.1,
-            target_height_m: 0.72,
-            camera_angle_rad: -0.6,
-        };
-        let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, 1.1), 0.0, -0.6);
-        let aim = pose.position + pose.forward * ((0.72 - 1.1) / pose.forward.z);
+        let (meta, pose, aim) = looking_at_a_table();
         let (reach, width) = (0.25, 0.4);
         let (front, left) = (aim.x - reach, aim.y + width / 2.0 - 0.08);
         let frame = top_over_floor(&pose, |p| p.x >= front && p.y <= left);
