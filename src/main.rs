@@ -17,6 +17,18 @@ fn main() -> ExitCode {
     // ROS tools pass `--ros-args ... [--]`; clap sees only the rest.
     let (own, ros_args) = mmcgan::ros::args::split(std::env::args());
     let args = cli::Cli::parse_from(own);
+    // Rust starts with SIGPIPE ignored, so `mmcgan predict ... | head` panicked inside
+    // println! once head had closed the pipe. A command whose output is its result
+    // takes the shell's convention instead: a reader that has gone ends it quietly.
+    // The node and the recorder keep SIGPIPE ignored: their stdout is a log, and a
+    // closed log pipe must not stop a robot's node or leave a bag without its summary.
+    if !matches!(
+        &args.command,
+        cli::Command::Node(_) | cli::Command::Bag(cli::BagCommand::Record(_))
+    ) {
+        // SAFETY: no other thread exists yet, and SIG_DFL is a valid disposition.
+        unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    }
     // eval runs one trial per core; candle's matrix products would each spread over
     // every core too, and two levels of threads on two cores spent half the time in
     // the kernel. Measured on the paper preset: a baseline trial (100 epochs) took

@@ -217,6 +217,34 @@ fn predict_prints_probabilities_and_names_bad_input() {
     let long = "put ".repeat(2000);
     let o = predict_with(m, &a_depth_image(), &long, &[]);
     assert!(text(&o).contains("more than 4096"), "{}", text(&o));
+
+    // A reader that has gone (`mmcgan predict ... | head -c 0`) ends the command as it
+    // ends cat: by SIGPIPE, without a panic. The pipe's reader is closed before the
+    // command starts, so its first write always finds it gone.
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    let o = common::bin()
+        .args([
+            "predict",
+            "--models",
+            m.to_str().expect("utf-8"),
+            "--depth",
+            a_depth_image().to_str().expect("utf-8"),
+            "--camera-height",
+            "1.0",
+            "--target-height",
+            "0.7",
+            "--camera-angle",
+            "-0.6",
+            "--instruction",
+            "Put the mug on the table.",
+        ])
+        .stdout(writer)
+        .output()
+        .expect("run mmcgan");
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(o.status.signal(), Some(13), "{:?}: {}", o.status, text(&o));
+    assert!(!text(&o).contains("panicked"), "{}", text(&o));
 }
 
 #[test]
