@@ -4,6 +4,7 @@
 //! decoding.
 
 use std::convert::Infallible;
+use std::io::Write;
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -559,13 +560,18 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
             .map_err(|e| anyhow::anyhow!("DDS reader for {name}: {e:?}"))?;
         readers.push(r);
         if crate::bag::schemas::schema(ty).is_none() {
-            eprintln!(
+            let _ = writeln!(
+                std::io::stderr(),
                 "{name}: no message definition known for {ty}; the bag's schema for it is empty"
             );
         }
         ids.push(bag.add_topic_any(name, ty, &qos::offered_yaml(profile))?);
     }
-    println!(
+    // The recorder's messages are written, not println!ed: SIGPIPE stays ignored for
+    // it (src/main.rs), and a log reader that has gone must not end it before the bag
+    // is finished.
+    let _ = writeln!(
+        std::io::stdout(),
         "recording {} topic(s) to {}: {}",
         specs.len(),
         a.out.display(),
@@ -594,7 +600,7 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
                     let sample = match sample {
                         Ok(s) => s,
                         Err(e) => {
-                            eprintln!("{}: read failed: {e:?}", specs[i].0);
+                            let _ = writeln!(std::io::stderr(), "{}: read failed: {e:?}", specs[i].0);
                             continue;
                         }
                     };
@@ -624,7 +630,8 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
     drop(readers);
     let info = bag.finish()?;
     result?;
-    println!(
+    let _ = writeln!(
+        std::io::stdout(),
         "recorded {} message(s) in {:.2} s to {}",
         info.message_count,
         started.elapsed().as_secs_f64(),

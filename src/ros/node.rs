@@ -247,7 +247,15 @@ impl Logger {
             Level::Error => ("ERROR", LogLevel::Error),
         };
         if self.stdout {
-            eprintln!("[{tag}] [{stamp:.9}] [{}]: {msg}", self.name);
+            // Not eprintln!: it panics when stderr is a pipe whose reader has gone, and
+            // a launcher's log reader that dies must not take the node with it. The
+            // line still reaches /rosout below.
+            use std::io::Write;
+            let _ = writeln!(
+                std::io::stderr(),
+                "[{tag}] [{stamp:.9}] [{}]: {msg}",
+                self.name
+            );
         }
         if self.rosout {
             let t = time_from_secs(stamp);
