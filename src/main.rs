@@ -20,8 +20,9 @@ fn main() -> ExitCode {
     // Rust starts with SIGPIPE ignored, so `mmcgan predict ... | head` panicked inside
     // println! once head had closed the pipe. A command whose output is its result
     // takes the shell's convention instead: a reader that has gone ends it quietly.
-    // The node and the recorder keep SIGPIPE ignored: their stdout is a log, and a
-    // closed log pipe must not stop a robot's node or leave a bag without its summary.
+    // The node and the recorder keep SIGPIPE ignored: their output (stdout and stderr)
+    // is a log, whose lines they drop once its reader has gone; a closed log pipe must
+    // not stop a robot's node or leave a bag unfinished.
     if !matches!(
         &args.command,
         cli::Command::Node(_) | cli::Command::Bag(cli::BagCommand::Record(_))
@@ -56,7 +57,10 @@ fn main() -> ExitCode {
     match commands::run(args, &ros_args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            // Written, not eprintln!ed: with SIGPIPE ignored (the node) a closed stderr
+            // would turn exit 1 into a panic's 101.
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
             ExitCode::FAILURE
         }
     }

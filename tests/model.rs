@@ -4,6 +4,7 @@
 
 mod common;
 
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -242,8 +243,13 @@ fn predict_prints_probabilities_and_names_bad_input() {
         .stdout(writer)
         .output()
         .expect("run mmcgan");
-    use std::os::unix::process::ExitStatusExt;
-    assert_eq!(o.status.signal(), Some(13), "{:?}: {}", o.status, text(&o));
+    assert_eq!(
+        o.status.signal(),
+        Some(libc::SIGPIPE),
+        "{:?}: {}",
+        o.status,
+        text(&o)
+    );
     assert!(!text(&o).contains("panicked"), "{}", text(&o));
 }
 
