@@ -23,13 +23,14 @@ use mmcgan::node::core::{Core, Settings};
 use mmcgan::rng::Rng;
 
 /// The generator's samples behind `config/observations` (config/observations/make.sh).
-const OBSERVED: [(&str, &str); 6] = [
+const OBSERVED: [(&str, &str); 7] = [
     ("s000040", "table-1/near-left"),
     ("s000037", "desk-3/left"),
     ("s000008", "shelf-1/level-2"),
     ("s000015", "shelf-2/level-2"),
     ("s000002", "drawer-2/drawer-1"),
     ("s000021", "table-4/near-right"),
+    ("s000023", "shelf-2/level-1"),
 ];
 
 /// The rule's class of each default area for an object, with no furniture named:
@@ -89,6 +90,7 @@ fn named_furniture_ranks_a_suitable_area_of_that_kind_first() {
     let objects = [("cup", "cup"), ("book", "book"), ("water", "water bottle")];
     let (mut asked, mut first, mut n) = (0, 0, 0.0);
     let mut misses = Vec::new();
+    let mut per_kind: BTreeMap<&str, usize> = BTreeMap::new();
     for kind in ["table", "desk", "shelf", "drawer"] {
         for (key, name) in objects {
             for (pname, phrase) in &phrasings {
@@ -105,6 +107,7 @@ fn named_furniture_ranks_a_suitable_area_of_that_kind_first() {
                     continue;
                 }
                 n += 1.0;
+                *per_kind.entry(kind).or_insert(0) += 1;
                 let a = core.on_instruction(Ok(text.clone()), n, Instant::now());
                 assert!(a.status <= 1, "{}: {}", text, a.message);
                 asked += 1;
@@ -117,11 +120,14 @@ fn named_furniture_ranks_a_suitable_area_of_that_kind_first() {
             }
         }
     }
-    println!("named kind ranked first: {first} of {asked}; misses: {misses:?}");
+    println!(
+        "named kind ranked first: {first} of {asked} (asked per kind: {per_kind:?}); misses: {misses:?}"
+    );
     assert!(asked >= 24, "too few kinds with a suitable area: {asked}");
     // Issue 11 asks for 11 of 12. The shipped models (language heads alone as the
     // sentence blocks, the areas' map entries after x_v) rank the named kind first for
-    // 27 of 27; the earlier ones for 12 of 27 and, before the data set followed the
+    // 30 of 30 (27 of 27 before shelf-2/level-1 joined the default areas); the earlier
+    // ones for 12 of 27 and, before the data set followed the
     // paper's pairing, 3 of 12 (an area drawn at random is of the named kind for about
     // 0.28 of these instructions).
     assert!(

@@ -50,7 +50,7 @@ fn default_config_ranks_every_area() {
     );
     assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
     assert_eq!(a.sequence, 1);
-    assert_eq!(a.areas.len(), 6);
+    assert_eq!(a.areas.len(), 7);
     assert!(a.unscored.is_empty());
     assert!(a.context_defaulted);
     assert_eq!(a.header.stamp.sec, 10);

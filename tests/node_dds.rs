@@ -764,7 +764,7 @@ fn rank_areas_serves_two_clients_at_once() {
     assert!(b.context_defaulted, "{}", b.context);
     for x in [&a, &b] {
         assert_eq!(x.status, Answer::STATUS_OK, "{}", x.message);
-        assert_eq!(x.areas.len(), 6);
+        assert_eq!(x.areas.len(), 7);
     }
     let mut seqs = [a.sequence, b.sequence];
     seqs.sort();

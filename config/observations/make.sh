@@ -9,10 +9,11 @@ trap 'rm -rf "$tmp"' EXIT
 cargo run --release --quiet -- dataset synth --out "$tmp/set" --seed 4242 --samples 60 --pairing quota --quiet
 # sample id -> file name (area ids and camera poses are in config/areas.toml)
 for pair in s000040:table-1-near-left s000037:desk-3-left s000008:shelf-1-level-2 \
-            s000015:shelf-2-level-2 s000002:drawer-2-drawer-1 s000021:table-4-near-right; do
+            s000015:shelf-2-level-2 s000002:drawer-2-drawer-1 s000021:table-4-near-right \
+            s000023:shelf-2-level-1; do
   cp "$tmp/set/depth/${pair%%:*}.png" "config/observations/${pair#*:}.png"
 done
-grep -E '"id":"(s000040|s000037|s000008|s000015|s000002|s000021)"' "$tmp/set/samples.jsonl" \
+grep -E '"id":"(s000040|s000037|s000008|s000015|s000002|s000021|s000023)"' "$tmp/set/samples.jsonl" \
   | python3 -c 'import json,sys
 # The map entry (size, clearance, reach) comes from the manifest and the sample facts;
 # side_edges in config/areas.toml from the catalogue (src/dataset/catalog.rs).
