@@ -557,6 +557,18 @@ fn curves(dir: &std::path::Path, name: &str, t: &TrialResult) -> anyhow::Result<
     Ok(())
 }
 
+/// Runs `f` on a rayon pool of `jobs` threads. The trials run side by side on one
+/// thread each (`RAYON_NUM_THREADS=1`, src/main.rs), so the global pool has one
+/// thread; E's training and the features run before the trials, alone, and on that
+/// pool they left every other core idle (the unseen-areas E: 149 s on one thread).
+fn on_all_cores<T: Send>(jobs: usize, f: impl FnOnce() -> T + Send) -> anyhow::Result<T> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .context("starting the thread pool for E and the features")?;
+    Ok(pool.install(f))
+}
+
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let parts = parts(&a.parts)?;
     if a.trials == 0 || a.epochs == 0 {
@@ -637,20 +649,22 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         .filter(wanted)
         .collect();
     if !std_specs.is_empty() {
-        let f = front(
-            &ds,
-            Splitting::Standard,
-            a.seed,
-            0,
-            0,
-            Some(&a.models),
-            false,
-            Variant {
-                candle_extractor: a.trainer == TrainerArg::Candle,
-                ..Variant::paper()
-            },
-            a.quiet,
-        )?;
+        let f = on_all_cores(jobs, || {
+            front(
+                &ds,
+                Splitting::Standard,
+                a.seed,
+                0,
+                0,
+                Some(&a.models),
+                false,
+                Variant {
+                    candle_extractor: a.trainer == TrainerArg::Candle,
+                    ..Variant::paper()
+                },
+                a.quiet,
+            )
+        })??;
         let _ = writeln!(
             md,
             "Extractor alone (standard split): valid {:.1} %, test {:.1} % (epoch {}).\n",
@@ -777,20 +791,22 @@ Not run yet.
                 (None, serde_json::Value::Null)
             }
             _ => {
-                let f = front(
-                    &ds,
-                    Splitting::UnseenAreas,
-                    a.seed,
-                    0,
-                    a.extractor_epochs,
-                    Some(&a.models),
-                    true,
-                    Variant {
-                        candle_extractor: a.trainer == TrainerArg::Candle,
-                        ..Variant::paper()
-                    },
-                    a.quiet,
-                )?;
+                let f = on_all_cores(jobs, || {
+                    front(
+                        &ds,
+                        Splitting::UnseenAreas,
+                        a.seed,
+                        0,
+                        a.extractor_epochs,
+                        Some(&a.models),
+                        true,
+                        Variant {
+                            candle_extractor: a.trainer == TrainerArg::Candle,
+                            ..Variant::paper()
+                        },
+                        a.quiet,
+                    )
+                })??;
                 let part = serde_json::to_value(&f.extractor_part)?;
                 journal
                     .append(&serde_json::json!({"splitting": "unseen-areas", "extractor": part}))?;
