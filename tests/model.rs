@@ -128,6 +128,18 @@ fn predict_with(
     instruction: &str,
     extra: &[&str],
 ) -> std::process::Output {
+    predict_command(models, depth, instruction, extra)
+        .output()
+        .expect("run mmcgan")
+}
+
+/// [`predict_with`]'s command, not yet run (for a test that sets its stdout).
+fn predict_command(
+    models: &Path,
+    depth: &Path,
+    instruction: &str,
+    extra: &[&str],
+) -> std::process::Command {
     let mut args = vec![
         "predict",
         "--models",
@@ -144,7 +156,9 @@ fn predict_with(
         instruction,
     ];
     args.extend_from_slice(extra);
-    run(&args)
+    let mut c = common::bin();
+    c.args(args);
+    c
 }
 
 fn a_depth_image() -> PathBuf {
@@ -224,22 +238,7 @@ fn predict_prints_probabilities_and_names_bad_input() {
     // command starts, so its first write always finds it gone.
     let (reader, writer) = std::io::pipe().expect("pipe");
     drop(reader);
-    let o = common::bin()
-        .args([
-            "predict",
-            "--models",
-            m.to_str().expect("utf-8"),
-            "--depth",
-            a_depth_image().to_str().expect("utf-8"),
-            "--camera-height",
-            "1.0",
-            "--target-height",
-            "0.7",
-            "--camera-angle",
-            "-0.6",
-            "--instruction",
-            "Put the mug on the table.",
-        ])
+    let o = predict_command(m, &a_depth_image(), "Put the mug on the table.", &[])
         .stdout(writer)
         .output()
         .expect("run mmcgan");
