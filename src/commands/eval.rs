@@ -639,7 +639,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     );
     let _ = writeln!(
         md,
-        "Each trial reports the test accuracy at its epoch of best validation accuracy. Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not: a non-finite loss, or a best validation accuracy no better than always answering the validation set's most frequent class.\n"
+        "Each trial reports the test accuracy at its epoch of best validation accuracy (among epochs tied at that accuracy, the one of lowest validation NLL). Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not: a non-finite loss, or a best validation accuracy no better than always answering the validation set's most frequent class.\n"
     );
 
     let wanted =

@@ -104,7 +104,8 @@ pub struct TrialResult {
     pub structure: usize,
     pub seed: u64,
     pub epochs: Vec<EpochRecord>,
-    /// The first epoch of best validation accuracy, and the accuracies there.
+    /// The epoch of best validation accuracy (of those tied there, the one of lowest
+    /// validation NLL), and the accuracies there.
     pub best_epoch: usize,
     pub valid_acc: f64,
     pub test_acc: f64,
@@ -188,16 +189,17 @@ pub fn train_trial(
     let train_y: Vec<u32> = data.train.iter().map(|&i| data.y[i]).collect();
     let valid_y: Vec<u32> = data.valid.iter().map(|&i| data.y[i]).collect();
     let test_y: Vec<u32> = data.test.iter().map(|&i| data.y[i]).collect();
-    let evaluate = |fd: &mut FastD, x: &[f32], y: &[u32]| -> (f64, Confusion) {
+    let evaluate = |fd: &mut FastD, x: &[f32], y: &[u32]| -> (f64, Confusion, f64) {
         let mut conf = [[0usize; CLASSES]; CLASSES];
         if y.is_empty() {
-            return (0.0, conf);
+            return (0.0, conf, 0.0);
         }
-        for (row, &t) in fd.class_logits(x, y.len()).iter().zip(y) {
+        let logits = fd.class_logits(x, y.len());
+        for (row, &t) in logits.iter().zip(y) {
             conf[t as usize][argmax(row)] += 1;
         }
         let correct: usize = (0..CLASSES).map(|i| conf[i][i]).sum();
-        (correct as f64 / y.len() as f64, conf)
+        (correct as f64 / y.len() as f64, conf, mean_nll(&logits, y))
     };
 
     let wgan = spec.method == Method::Wgan;
@@ -205,6 +207,7 @@ pub fn train_trial(
     let mut epochs = Vec::new();
     type Best = (usize, f64, f64, Confusion);
     let mut best: Option<Best> = None;
+    let mut best_valid: Option<(f64, f64)> = None;
     let mut best_weights = Vec::new();
     let mut failure = None;
     // Buffers of one step, kept across steps.
@@ -308,10 +311,11 @@ pub fn train_trial(
                 break 'epochs;
             }
         }
-        let (valid_acc, _) = evaluate(&mut fd, &valid_x, &valid_y);
-        let (test_acc, confusion) = evaluate(&mut fd, &test_x, &test_y);
+        let (valid_acc, _, valid_nll) = evaluate(&mut fd, &valid_x, &valid_y);
+        let (test_acc, confusion, _) = evaluate(&mut fd, &test_x, &test_y);
         epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
-        if best.as_ref().is_none_or(|b| valid_acc > b.1) {
+        if improves(valid_acc, valid_nll, best_valid) {
+            best_valid = Some((valid_acc, valid_nll));
             best = Some((epoch, valid_acc, test_acc, confusion));
             fd.snapshot_into(&mut best_weights);
         }
@@ -441,6 +445,7 @@ pub fn train_trial_candle(
     // (epoch, valid accuracy, test accuracy, test confusion, weights)
     type Best = (usize, f64, f64, Confusion, Vec<Tensor>);
     let mut best: Option<Best> = None;
+    let mut best_valid: Option<(f64, f64)> = None;
     let mut failure = None;
     'epochs: for epoch in 0..training.epochs {
         rng.shuffle(&mut order);
@@ -533,10 +538,11 @@ pub fn train_trial_candle(
                 break 'epochs;
             }
         }
-        let (valid_acc, _) = evaluate(&d, &valid_x, &valid_y)?;
+        let (valid_acc, _, valid_nll) = evaluate_nll(&d, &valid_x, &valid_y)?;
         let (test_acc, confusion) = evaluate(&d, &test_x, &test_y)?;
         epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
-        if best.as_ref().is_none_or(|b| valid_acc > b.1) {
+        if improves(valid_acc, valid_nll, best_valid) {
+            best_valid = Some((valid_acc, valid_nll));
             best = Some((epoch, valid_acc, test_acc, confusion, d.params.snapshot()?));
         }
     }
@@ -572,17 +578,54 @@ pub fn majority_share(labels: &[u32]) -> f64 {
 
 /// Accuracy and confusion counts of D on unscaled features.
 pub fn evaluate(d: &Discriminator, x: &Tensor, y: &[u32]) -> Result<(f64, Confusion), ModelError> {
+    evaluate_nll(d, x, y).map(|(acc, conf, _)| (acc, conf))
+}
+
+/// [`evaluate`] and the mean negative log-likelihood of the true classes.
+fn evaluate_nll(
+    d: &Discriminator,
+    x: &Tensor,
+    y: &[u32],
+) -> Result<(f64, Confusion, f64), ModelError> {
     let mut conf = [[0usize; CLASSES]; CLASSES];
     if y.is_empty() {
-        return Ok((0.0, conf));
+        return Ok((0.0, conf, 0.0));
     }
     let (_, logits) = d.forward(&d.scale(x)?)?;
-    let pred: Vec<u32> = logits.argmax(D::Minus1)?.to_vec1()?;
-    for (p, t) in pred.iter().zip(y) {
-        conf[*t as usize][*p as usize] += 1;
+    let rows: Vec<Vec<f32>> = logits.to_vec2()?;
+    let rows: Vec<[f32; CLASSES]> = rows.iter().map(|r| std::array::from_fn(|k| r[k])).collect();
+    for (row, &t) in rows.iter().zip(y) {
+        conf[t as usize][argmax(row)] += 1;
     }
     let correct: usize = (0..CLASSES).map(|i| conf[i][i]).sum();
-    Ok((correct as f64 / y.len() as f64, conf))
+    Ok((correct as f64 / y.len() as f64, conf, mean_nll(&rows, y)))
+}
+
+/// Mean negative log-likelihood of the classes `y` under the softmax of `logits`.
+fn mean_nll(logits: &[[f32; CLASSES]], y: &[u32]) -> f64 {
+    let total: f64 = logits
+        .iter()
+        .zip(y)
+        .map(|(row, &t)| {
+            let m = row
+                .iter()
+                .fold(f64::NEG_INFINITY, |a, &v| a.max(f64::from(v)));
+            let z: f64 = row.iter().map(|&v| (f64::from(v) - m).exp()).sum();
+            m + z.ln() - f64::from(row[t as usize])
+        })
+        .sum();
+    total / y.len().max(1) as f64
+}
+
+/// Whether an epoch's validation accuracy and NLL beat the best so far: a higher
+/// accuracy, or the same accuracy with a lower NLL. Why the tie-break: on the paper
+/// preset's 106 validation samples one sample is 0.94 points, so the accuracy
+/// plateaus and several epochs tie at its maximum (all ten trials of the shipped
+/// configuration did); the first of them, which the accuracy alone keeps, is the
+/// least trained. The NLL still tells the tied epochs apart, and it is the
+/// validation criterion the calibration fits too.
+fn improves(acc: f64, nll: f64, best: Option<(f64, f64)>) -> bool {
+    best.is_none_or(|(a, n)| acc > a || (acc == a && nll < n))
 }
 
 /// Everything `mmcgan train` records besides the weights (learning curves).
