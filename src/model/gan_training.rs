@@ -639,6 +639,39 @@ pub struct TrainingRecord {
 mod tests {
     use super::*;
 
+    #[test]
+    fn a_tie_at_the_best_accuracy_goes_to_the_lower_nll() {
+        assert!(improves(0.5, 1.0, None));
+        assert!(
+            improves(0.6, 2.0, Some((0.5, 1.0))),
+            "a higher accuracy wins"
+        );
+        assert!(!improves(0.4, 0.1, Some((0.5, 1.0))), "a lower one loses");
+        assert!(
+            improves(0.5, 0.9, Some((0.5, 1.0))),
+            "a tie with a lower NLL wins"
+        );
+        assert!(
+            !improves(0.5, 1.0, Some((0.5, 1.0))),
+            "an exact tie keeps the first"
+        );
+        assert!(!improves(0.5, 1.1, Some((0.5, 1.0))));
+    }
+
+    #[test]
+    fn mean_nll_is_the_cross_entropy_of_the_softmax() {
+        // Equal logits: ln 4 whatever the class; one certain logit: about 0.
+        let flat = [[0.0f32; CLASSES]];
+        assert!((mean_nll(&flat, &[2]) - 4f64.ln()).abs() < 1e-12);
+        let sure = [[0.0, 0.0, 40.0, 0.0]];
+        assert!(mean_nll(&sure, &[2]) < 1e-12);
+        assert!((mean_nll(&sure, &[0]) - 40.0).abs() < 1e-9);
+        // Large logits do not overflow.
+        let big = [[1000.0, 999.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]];
+        let want = ((1.0 + (-1.0f64).exp()).ln() + 4f64.ln()) / 2.0;
+        assert!((mean_nll(&big, &[0, 3]) - want).abs() < 1e-9);
+    }
+
     /// Four Gaussian clusters in a 3 x 8 feature space, the class in every block.
     fn toy(n: usize, seed: u64) -> FeatureSet {
         let mut rng = Rng::new(seed);
