@@ -248,6 +248,10 @@ pub struct TrainArgs {
     /// Epochs of G and D.
     #[arg(long, default_value_t = 100)]
     pub epochs: usize,
+    /// Judge and keep D as the moving average of its weights over about this many
+    /// epochs (off: the paper's procedure, D's last step).
+    #[arg(long)]
+    pub ema_epochs: Option<f64>,
     /// baseline, gan, cgan or wgan.
     #[arg(long, default_value = "cgan")]
     pub method: String,
@@ -428,6 +432,10 @@ pub struct EvalArgs {
     pub trials: usize,
     #[arg(long, default_value_t = 100)]
     pub epochs: usize,
+    /// D as the moving average of its weights over about this many epochs (see
+    /// `train --ema-epochs`; off: the paper's procedure).
+    #[arg(long)]
+    pub ema_epochs: Option<f64>,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Comma-separated parts: results (tab:results), structures (tab:results2), unseen.

@@ -477,8 +477,11 @@ fn comparisons(cells: &Cells, splitting: &str) -> String {
         cells
             .get(&(m, i, 4))
             .map(|v| {
-                protocol::counted(&v.iter().collect::<Vec<_>>())
-                    .iter()
+                // Only trials that learnt: a cell where none did has nothing to compare
+                // (its table entry falls back to all trials, flagged, but a t over
+                // majority-class answers would read as a finding).
+                v.iter()
+                    .filter(|t| t.converged())
                     .map(|t| t.test_acc)
                     .collect()
             })
@@ -486,17 +489,31 @@ fn comparisons(cells: &Cells, splitting: &str) -> String {
     };
     let mut s = String::new();
     let mut line = |name: String, a: Vec<f64>, b: Vec<f64>| {
-        // A t statistic needs a spread on both sides.
+        if a.is_empty() && b.is_empty() {
+            return;
+        }
+        // A t statistic needs two converged trials and a spread on both sides.
         if a.len() < 2 || b.len() < 2 {
+            let _ = writeln!(
+                s,
+                "- {name}: not compared ({} vs {} converged trials)",
+                a.len(),
+                b.len()
+            );
             return;
         }
         let (ma, _) = protocol::mean_sd(&a);
         let (mb, _) = protocol::mean_sd(&b);
+        let t = welch_t(&a, &b);
+        let t = if t.is_finite() {
+            format!("Welch t = {t:.2}")
+        } else {
+            "no spread for a t".to_string()
+        };
         let _ = writeln!(
             s,
-            "- {name}: {:+.1} points (Welch t = {:.2}, {} vs {} trials)",
+            "- {name}: {:+.1} points ({t}, {} vs {} trials)",
             100.0 * (ma - mb),
-            welch_t(&a, &b),
             a.len(),
             b.len()
         );
@@ -602,6 +619,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let training = GanTraining {
         epochs: a.epochs,
+        ema_epochs: a.ema_epochs,
         ..GanTraining::paper()
     };
     let start = std::time::Instant::now();
@@ -609,7 +627,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let mut json = serde_json::Map::new();
     let models = mmcgan::model::predictor::ModelManifest::read(&a.models)
         .with_context(|| format!("reading the models in {}", a.models.display()))?;
-    let header = serde_json::json!({
+    let mut header = serde_json::json!({
         "pvdm": models.files.get(mmcgan::model::predictor::PVDM_FILE).map(|f| f.sha256.clone()),
         "extractor": models.files.get(mmcgan::model::predictor::EXTRACTOR_FILE).map(|f| f.sha256.clone()),
         "dataset": ds.manifest.samples_sha256,
@@ -619,10 +637,14 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             TrainerArg::Candle => "candle",
         },
     });
+    // Only when set, so that the journals written before the option still resume.
+    if let Some(h) = a.ema_epochs {
+        header["ema_epochs"] = serde_json::json!(h);
+    }
     let journal = Journal::open(&a.out, a.resume, &header)?;
     let _ = writeln!(
         md,
-        "# MMC-GAN evaluation report\n\nCommand: `{}`\n\nCode: {}. Data set: preset {}, seed {}, {} samples. Models (PV-DM, E): {}. {} trials per configuration, {} epochs of G and D, Adam lr {} (beta {} / {}), lambda {}, batch {}.\n",
+        "# MMC-GAN evaluation report\n\nCommand: `{}`\n\nCode: {}. Data set: preset {}, seed {}, {} samples. Models (PV-DM, E): {}. {} trials per configuration, {} epochs of G and D, Adam lr {} (beta {} / {}), lambda {}, batch {}{}.\n",
         std::env::args().collect::<Vec<_>>().join(" "),
         code_version(),
         ds.manifest.preset,
@@ -635,7 +657,13 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         training.beta1,
         training.beta2,
         training.lambda,
-        training.batch
+        training.batch,
+        match training.ema_epochs {
+            Some(h) => format!(
+                "; D judged and kept as the moving average of its weights over about {h} epochs"
+            ),
+            None => String::new(),
+        }
     );
     let _ = writeln!(
         md,

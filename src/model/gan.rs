@@ -322,6 +322,12 @@ pub struct GanTraining {
     /// step (Arjovsky et al.; a gradient penalty needs second derivatives candle does
     /// not have).
     pub wgan_clip: f64,
+    /// D judged and kept as the exponential moving average of its weights over
+    /// about this many epochs (Polyak averaging; Yazici et al. 2019 find it steadies
+    /// GAN training), rather than as its last step's weights. `None` is the paper's
+    /// procedure. Absent from files written before it existed.
+    #[serde(default)]
+    pub ema_epochs: Option<f64>,
 }
 
 impl GanTraining {
@@ -340,6 +346,7 @@ impl GanTraining {
             beta2: 0.9,
             lambda: 0.2,
             wgan_clip: 0.01,
+            ema_epochs: None,
         }
     }
 }

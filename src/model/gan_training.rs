@@ -210,6 +210,24 @@ pub fn train_trial(
     let mut best_valid: Option<(f64, f64)> = None;
     let mut best_weights = Vec::new();
     let mut failure = None;
+    // The average's decay per step, from its horizon in epochs; the warm-up (the
+    // decay grows as (1 + t) / (10 + t)) keeps the first epochs from being pulled
+    // towards the random initial weights.
+    let steps_per_epoch = order
+        .chunks(training.batch)
+        .filter(|c| c.len() >= 2)
+        .count();
+    if let Some(h) = training.ema_epochs.filter(|h| !(h.is_finite() && *h > 0.0)) {
+        return Err(ModelError::BadInput(format!(
+            "the weight average's horizon must be a positive number of epochs, not {h}"
+        )));
+    }
+    let ema_decay = training
+        .ema_epochs
+        .map(|h| (-1.0 / (h * steps_per_epoch.max(1) as f64)).exp());
+    let mut ema = fd.snapshot();
+    let mut raw = Vec::new();
+    let mut ema_steps = 0u64;
     // Buffers of one step, kept across steps.
     let (mut xb, mut gs, mut gc, mut dfake) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut labels, mut pred) = (Vec::new(), Vec::new());
@@ -300,6 +318,16 @@ pub fn train_trial(
                 adam_d.step(fd.params_mut());
                 (j_s_v, j_c_v, j_g_v, d_fake_v) = (0.0, f64::from(j_c), 0.0, 0.0);
             }
+            if let Some(decay) = ema_decay {
+                let t = ema_steps as f64;
+                let k = decay.min((1.0 + t) / (10.0 + t)) as f32;
+                for (a, p) in ema.iter_mut().zip(fd.params()) {
+                    for (a, &v) in a.iter_mut().zip(&p.value) {
+                        *a = k * *a + (1.0 - k) * v;
+                    }
+                }
+                ema_steps += 1;
+            }
             correct += pred.iter().zip(&labels).filter(|(a, b)| a == b).count();
             seen += n;
             if !tally.add(
@@ -311,6 +339,12 @@ pub fn train_trial(
                 break 'epochs;
             }
         }
+        // With the average, the epoch is judged (and kept) by the averaged weights;
+        // training goes on from the raw ones.
+        if ema_decay.is_some() {
+            fd.snapshot_into(&mut raw);
+            fd.restore(&ema);
+        }
         let (valid_acc, _, valid_nll) = evaluate(&mut fd, &valid_x, &valid_y);
         let (test_acc, confusion, _) = evaluate(&mut fd, &test_x, &test_y);
         epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
@@ -318,6 +352,9 @@ pub fn train_trial(
             best_valid = Some((valid_acc, valid_nll));
             best = Some((epoch, valid_acc, test_acc, confusion));
             fd.snapshot_into(&mut best_weights);
+        }
+        if ema_decay.is_some() {
+            fd.restore(&raw);
         }
     }
     let (best_epoch, valid_acc, test_acc, confusion) = match best {
@@ -417,6 +454,11 @@ pub fn train_trial_candle(
     training: &GanTraining,
     data: &FeatureSet,
 ) -> Result<(TrialResult, Discriminator), ModelError> {
+    if training.ema_epochs.is_some() {
+        return Err(ModelError::BadInput(
+            "the weight average (--ema-epochs) is only in the fast trainer (--trainer fast)".into(),
+        ));
+    }
     let start = std::time::Instant::now();
     let (d, g, _) = networks(spec, data)?;
     let mut adam_d = Adam::new(
@@ -785,6 +827,54 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn the_weight_average_is_what_is_judged_and_kept() {
+        let data = toy(400, 1);
+        let spec = TrialSpec {
+            method: Method::Baseline,
+            inputs: Inputs::ICV,
+            structure: 1,
+            seed: 3,
+        };
+        let plain = quick();
+        let averaged = GanTraining {
+            ema_epochs: Some(3.0),
+            ..plain
+        };
+        let (r0, _) = train_trial(spec, &plain, &data).expect("plain");
+        let (r, d) = train_trial(spec, &averaged, &data).expect("averaged");
+        assert!(r.converged() && r.test_acc > 0.9, "test {}", r.test_acc);
+        // What the trial reports is what the returned D does: the average it kept.
+        let x = data.rows(&data.test, Inputs::ICV).expect("rows");
+        let y: Vec<u32> = data.test.iter().map(|&i| data.y[i]).collect();
+        assert_eq!(evaluate(&d, &x, &y).expect("eval").0, r.test_acc);
+        // The same steps, judged by another set of weights.
+        let differs = r
+            .epochs
+            .iter()
+            .zip(&r0.epochs)
+            .any(|(a, b)| a.valid_acc != b.valid_acc || a.test_acc != b.test_acc);
+        assert!(differs, "the average judged exactly as the last step");
+        for (a, b) in r.epochs.iter().zip(&r0.epochs) {
+            assert_eq!(a.j_c, b.j_c, "averaging must not change the training steps");
+        }
+        for h in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let bad = GanTraining {
+                ema_epochs: Some(h),
+                ..plain
+            };
+            assert!(matches!(
+                train_trial(spec, &bad, &data),
+                Err(ModelError::BadInput(_))
+            ));
+        }
+        // The reference trainer has no average and says so rather than ignore it.
+        assert!(matches!(
+            train_trial_candle(spec, &averaged, &data),
+            Err(ModelError::BadInput(_))
+        ));
     }
 
     #[test]

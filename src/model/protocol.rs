@@ -132,7 +132,9 @@ pub fn welch_t(a: &[f64], b: &[f64]) -> f64 {
     let (ma, sa) = mean_sd(a);
     let (mb, sb) = mean_sd(b);
     let se = (sa * sa / a.len() as f64 + sb * sb / b.len() as f64).sqrt();
-    if se > 0.0 { (ma - mb) / se } else { f64::NAN }
+    // Equal values leave a rounding residue, not a spread: an accuracy's spread is
+    // at least one sample in a few thousand, far above this.
+    if se > 1e-9 { (ma - mb) / se } else { f64::NAN }
 }
 
 #[cfg(test)]
@@ -177,5 +179,9 @@ mod tests {
         let r = row_normalised(&ts[0].confusion);
         assert!((r[2][3] - 100.0 / 3.0).abs() < 1e-9);
         assert!(welch_t(&[0.9, 0.91, 0.92], &[0.8, 0.81, 0.79]) > 10.0);
+        // Repeated equal accuracies (a cell stuck at the majority class) have no
+        // spread, whatever their rounding leaves.
+        let stuck = [0.509_433_962_264_150_9; 10];
+        assert!(welch_t(&stuck, &[0.509_433_962_264_151, 0.509_433_962_264_150_8]).is_nan());
     }
 }
