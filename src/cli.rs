@@ -248,9 +248,10 @@ pub struct TrainArgs {
     /// Epochs of G and D.
     #[arg(long, default_value_t = 100)]
     pub epochs: usize,
-    /// Judge and keep D as the moving average of its weights over about this many
-    /// epochs (off: the paper's procedure, D's last step).
-    #[arg(long)]
+    /// Judge and keep D, at the end of each epoch, as the exponential moving average
+    /// of its weights over about this many epochs (after a warm-up; off: the paper's
+    /// procedure, D's weights at the end of each epoch). The fast trainer only.
+    #[arg(long, value_parser = positive_epochs)]
     pub ema_epochs: Option<f64>,
     /// baseline, gan, cgan or wgan.
     #[arg(long, default_value = "cgan")]
@@ -434,7 +435,7 @@ pub struct EvalArgs {
     pub epochs: usize,
     /// D as the moving average of its weights over about this many epochs (see
     /// `train --ema-epochs`; off: the paper's procedure).
-    #[arg(long)]
+    #[arg(long, value_parser = positive_epochs)]
     pub ema_epochs: Option<f64>,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -667,6 +668,15 @@ pub struct CorpusArgs {
     pub seed: u64,
 }
 
+/// A finite, positive number of epochs (`--ema-epochs`), refused before anything is
+/// trained rather than by the first trial.
+fn positive_epochs(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(h) if h.is_finite() && h > 0.0 => Ok(h),
+        _ => Err(format!("{s:?} is not a positive number of epochs")),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -724,5 +734,21 @@ mod tests {
             .is_err()
         );
         assert!(Cli::try_parse_from(["mmcgan", "dataset", "stats"]).is_err());
+        let ema = |h: &str| {
+            Cli::try_parse_from([
+                "mmcgan",
+                "train",
+                "--data",
+                "d",
+                "--out",
+                "o",
+                "--ema-epochs",
+                h,
+            ])
+        };
+        assert!(ema("5").is_ok() && ema("0.5").is_ok());
+        for bad in ["0", "-1", "NaN", "inf", "five"] {
+            assert!(ema(bad).is_err(), "--ema-epochs {bad} accepted");
+        }
     }
 }

@@ -473,25 +473,23 @@ fn confusion_table(pct: &[[f64; 4]; 4]) -> String {
 }
 
 fn comparisons(cells: &Cells, splitting: &str) -> String {
-    let tests = |m, i| -> Vec<f64> {
-        cells
-            .get(&(m, i, 4))
-            .map(|v| {
-                // Only trials that learnt: a cell where none did has nothing to compare
-                // (its table entry falls back to all trials, flagged, but a t over
-                // majority-class answers would read as a finding).
-                v.iter()
-                    .filter(|t| t.converged())
-                    .map(|t| t.test_acc)
-                    .collect()
-            })
-            .unwrap_or_default()
+    let tests = |m, i| -> Option<Vec<f64>> {
+        cells.get(&(m, i, 4)).map(|v| {
+            // Only trials that learnt: a cell where none did has nothing to compare
+            // (its table entry falls back to all trials, flagged, but a t over
+            // majority-class answers would read as a finding).
+            v.iter()
+                .filter(|t| t.converged())
+                .map(|t| t.test_acc)
+                .collect()
+        })
     };
     let mut s = String::new();
-    let mut line = |name: String, a: Vec<f64>, b: Vec<f64>| {
-        if a.is_empty() && b.is_empty() {
+    let mut line = |name: String, a: Option<Vec<f64>>, b: Option<Vec<f64>>| {
+        // Cells this run did not have (another --parts or --only) are not mentioned.
+        let (Some(a), Some(b)) = (a, b) else {
             return;
-        }
+        };
         // A t statistic needs two converged trials and a spread on both sides.
         if a.len() < 2 || b.len() < 2 {
             let _ = writeln!(
@@ -512,7 +510,7 @@ fn comparisons(cells: &Cells, splitting: &str) -> String {
         };
         let _ = writeln!(
             s,
-            "- {name}: {:+.1} points ({t}, {} vs {} trials)",
+            "- {name}: {:+.1} points ({t}, {} vs {} converged trials)",
             100.0 * (ma - mb),
             a.len(),
             b.len()
@@ -587,6 +585,9 @@ fn on_all_cores<T: Send>(jobs: usize, f: impl FnOnce() -> T + Send) -> anyhow::R
 }
 
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
+    if a.ema_epochs.is_some() && a.trainer == TrainerArg::Candle {
+        anyhow::bail!("--ema-epochs needs the fast trainer (--trainer fast)");
+    }
     let parts = parts(&a.parts)?;
     if a.trials == 0 || a.epochs == 0 {
         bail!("--trials and --epochs must be at least 1");
@@ -640,6 +641,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     // Only when set, so that the journals written before the option still resume.
     if let Some(h) = a.ema_epochs {
         header["ema_epochs"] = serde_json::json!(h);
+        json.insert("ema_epochs".into(), serde_json::json!(h));
     }
     let journal = Journal::open(&a.out, a.resume, &header)?;
     let _ = writeln!(

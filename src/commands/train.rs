@@ -19,6 +19,9 @@ use mmcgan::model::predictor::{
 use mmcgan::text::pvdm::PvdmConfig;
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
+    if a.ema_epochs.is_some() && a.trainer == TrainerArg::Candle {
+        anyhow::bail!("--ema-epochs needs the fast trainer (--trainer fast)");
+    }
     let method = Method::parse(&a.method)
         .with_context(|| format!("unknown method {:?}: baseline, gan, cgan or wgan", a.method))?;
     let inputs = Inputs::parse(&a.inputs)
@@ -94,6 +97,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     )?;
     let training = GanTraining {
         epochs: a.epochs,
+        ema_epochs: a.ema_epochs,
         ..GanTraining::paper()
     };
     let b = bar(a.trials as u64, "D trials", a.quiet);

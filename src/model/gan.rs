@@ -322,11 +322,16 @@ pub struct GanTraining {
     /// step (Arjovsky et al.; a gradient penalty needs second derivatives candle does
     /// not have).
     pub wgan_clip: f64,
-    /// D judged and kept as the exponential moving average of its weights over
-    /// about this many epochs (Polyak averaging; Yazici et al. 2019 find it steadies
-    /// GAN training), rather than as its last step's weights. `None` is the paper's
-    /// procedure. Absent from files written before it existed.
-    #[serde(default)]
+    /// D judged and kept, at the end of each epoch, as the exponential moving
+    /// average of its weights (an exponential form of Polyak averaging; Yazici et al.
+    /// 2019 find averaging G's weights steadies GAN training) rather than as its
+    /// weights then. The newest step's weight in the average is the larger of 1 /
+    /// (this many epochs' steps) and a warm-up's 9 / (10 + steps so far), so the
+    /// horizon holds from about 9 times this many epochs on; the epoch's training
+    /// accuracy is still that of the steps' own weights. `None` is the paper's
+    /// procedure. Absent from files written before it existed, and left out of files
+    /// when off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ema_epochs: Option<f64>,
 }
 

@@ -860,6 +860,18 @@ mod tests {
         for (a, b) in r.epochs.iter().zip(&r0.epochs) {
             assert_eq!(a.j_c, b.j_c, "averaging must not change the training steps");
         }
+        // The horizon itself counts: a short one leaves the warm-up early (5 steps
+        // an epoch here), and judges other weights than a long one.
+        let short = GanTraining {
+            ema_epochs: Some(0.5),
+            ..plain
+        };
+        let (_, ds) = train_trial(spec, &short, &data).expect("short");
+        assert_ne!(
+            data.logits(&ds, &data.test).expect("logits"),
+            data.logits(&d, &data.test).expect("logits"),
+            "horizons of 0.5 and 3 epochs kept the same weights"
+        );
         for h in [0.0, -1.0, f64::NAN, f64::INFINITY] {
             let bad = GanTraining {
                 ema_epochs: Some(h),

@@ -127,7 +127,8 @@ pub fn cell(mean: f64, sd: f64, not_converged: usize) -> String {
     format!("{:.1}{star} ± {:.1}", 100.0 * mean, 100.0 * sd)
 }
 
-/// Welch's t statistic of two samples (positive when `a` has the larger mean).
+/// Welch's t statistic of two samples (positive when `a` has the larger mean); NaN
+/// when their standard error is below 1e-9, which for accuracies (0 to 1) is no spread.
 pub fn welch_t(a: &[f64], b: &[f64]) -> f64 {
     let (ma, sa) = mean_sd(a);
     let (mb, sb) = mean_sd(b);
