@@ -225,7 +225,12 @@ pub fn train_trial(
     let ema_decay = training
         .ema_epochs
         .map(|h| (-1.0 / (h * steps_per_epoch.max(1) as f64)).exp());
-    let mut ema = fd.snapshot();
+    // Without the average there is nothing to copy (D (4) is 6 MB of weights).
+    let mut ema = if ema_decay.is_some() {
+        fd.snapshot()
+    } else {
+        Vec::new()
+    };
     let mut raw = Vec::new();
     let mut ema_steps = 0u64;
     // Buffers of one step, kept across steps.
