@@ -351,6 +351,10 @@ pub struct ScoreArgs {
     /// standard (the random split) or unseen-areas.
     #[arg(long, default_value = "standard")]
     pub splitting: String,
+    /// Also write every validation and test answer as CSV (split, sample id, label,
+    /// then the calibrated A1-A4 probabilities), for error analysis.
+    #[arg(long)]
+    pub answers_out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

@@ -60,6 +60,7 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
         front_trained_on.into(),
     );
     out.insert("same_splitting_as_training".into(), same_splitting.into());
+    let mut csv = String::from("split,id,label,p_a1,p_a2,p_a3,p_a4\n");
     for (name, idx) in [("valid", &f.valid), ("test", &f.test)] {
         let logits = f.logits(&p.discriminator, idx)?;
         let labels = f.labels(idx);
@@ -68,6 +69,17 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
             Some(c) => logits.iter().map(|l| c.probs(l)).collect(),
             None => own.clone(),
         };
+        for (&i, (p, &l)) in idx.iter().zip(calibrated.iter().zip(&labels)) {
+            csv.push_str(&format!(
+                "{name},{},A{},{:.6},{:.6},{:.6},{:.6}\n",
+                ds.samples[i].id,
+                l + 1,
+                p[0],
+                p[1],
+                p[2],
+                p[3]
+            ));
+        }
         out.insert(
             name.into(),
             serde_json::json!({
@@ -75,6 +87,9 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
                 "calibrated": split_scores(&calibrated, &labels),
             }),
         );
+    }
+    if let Some(path) = &a.answers_out {
+        std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
     }
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())

@@ -33,6 +33,25 @@ const SIDE_SEARCH_M: f64 = 0.15;
 const SIDE_SHIFT_MAX_M: f64 = 0.12;
 /// Points between the surface band and this height above it are obstacles.
 const OBSTACLE_TOP_M: f64 = 0.6;
+/// [`flat_holes`]: a hole this many half-resolution pixels wide along its row and down
+/// its column (8 px of the frame, 1.4 cm at a metre) is wider than the sensor's edge
+/// bands.
+const FLAT_HOLE_RUN_PX: usize = 4;
+/// [`flat_holes`]: its row's hole ends on both sides at points within the surface band
+/// below and this height above the target plane (the flat clutter is 2-3 cm tall).
+const FLAT_HOLE_TOP_M: f64 = 0.05;
+/// [`flat_holes`]: nothing but flat surface within this many half-resolution pixels
+/// (20 px of the frame): nearer to something taller, a hole is its shadow, edge band or
+/// silhouette.
+const FLAT_HOLE_CLEAR_PX: usize = 10;
+/// A flat hole counts on the plane only where its pixel's ray meets the plane at less
+/// than this incidence (degrees): past it the Xtion loses the bare surface too (its
+/// grazing dropout starts at 75 degrees), as on a shelf level seen edge on.
+const FLAT_HOLE_INCIDENCE_DEG: f64 = 70.0;
+/// A flat hole counts on the plane only within this distance of where the bottom of
+/// its column's hole meets it, m: what stands there stands at the bottom of its
+/// silhouette, and the rays above meet the plane behind it.
+const FLAT_HOLE_DEPTH_M: f64 = 0.08;
 
 /// What the map knows about an area.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -126,14 +145,17 @@ struct PlaneGrid {
     ny: usize,
     surface: Vec<bool>,
     blocked: Vec<bool>,
+    /// Cells under a hole that no shadow or depth edge explains ([`flat_holes`]).
+    flat_hole: Vec<bool>,
 }
 
 impl PlaneGrid {
     /// Back-projects every second pixel of `frame` with the camera pose of `meta`
     /// into a grid of `size_m` (along the view, across it) centred where the optical
     /// axis meets the target plane. Points within [`SURFACE_BAND_M`] of the target
-    /// height are surface; points above it and below `top_m` block their cell. None
-    /// when the camera does not look down at the plane.
+    /// height are surface; points above it and below `top_m` block their cell; with
+    /// `with_flat_holes`, the [`flat_holes`] mark theirs where their rays meet the
+    /// plane. None when the camera does not look down at the plane.
     ///
     /// With `front` (the area's centre beyond the furniture's front edge, m) the grid
     /// is moved along the view so that the front edge seen in the frame lies where
@@ -151,6 +173,7 @@ impl PlaneGrid {
         top_m: f64,
         front: Option<f64>,
         sides: Option<[f64; 2]>,
+        with_flat_holes: bool,
     ) -> Option<Self> {
         let k = Intrinsics::XTION;
         let h = meta.camera_height_m;
@@ -246,9 +269,39 @@ impl PlaneGrid {
         let (x0, y0) = (centre.x - size_m[0] / 2.0, centre.y - size_m[1] / 2.0);
         let mut surface = vec![false; nx * ny];
         let mut blocked = vec![false; nx * ny];
+        let mut flat_hole = vec![false; nx * ny];
+        let holes = with_flat_holes.then(|| flat_holes(frame, &point, target));
+        let on_plane = |u: u32, v: u32| -> Option<Vec3> {
+            let ray = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+            let incidence = (-ray.z / ray.norm()).acos();
+            (ray.z < -1e-6 && incidence < FLAT_HOLE_INCIDENCE_DEG.to_radians())
+                .then(|| pose.position + ray * ((target - h) / ray.z))
+        };
+        let hw = frame.width.div_ceil(2);
         for v in (0..frame.height).step_by(2) {
             for u in (0..frame.width).step_by(2) {
-                let Some(p) = point(u, v) else { continue };
+                let Some(p) = point(u, v) else {
+                    let Some((flat, bottom)) = &holes else {
+                        continue;
+                    };
+                    let hi = ((v / 2) * hw + u / 2) as usize;
+                    if !flat[hi] {
+                        continue;
+                    }
+                    let Some((p, b)) = on_plane(u, v).zip(on_plane(u, bottom[hi] * 2)) else {
+                        continue;
+                    };
+                    let (cx, cy) = ((p.x - x0) / CELL_M, (p.y - y0) / CELL_M);
+                    if (p - b).norm() <= FLAT_HOLE_DEPTH_M
+                        && cx >= 0.0
+                        && cy >= 0.0
+                        && cx < nx as f64
+                        && cy < ny as f64
+                    {
+                        flat_hole[cy as usize * nx + cx as usize] = true;
+                    }
+                    continue;
+                };
                 let rel = p.z - target;
                 let (cx, cy) = ((p.x - x0) / CELL_M, (p.y - y0) / CELL_M);
                 if !(cx >= 0.0 && cy >= 0.0 && cx < nx as f64 && cy < ny as f64) {
@@ -268,14 +321,16 @@ impl PlaneGrid {
             ny,
             surface,
             blocked,
+            flat_hole,
         })
     }
 
     /// Largest free square (side, m) and the share of cells observed in the window of
     /// `size_m` centred in the grid. Free = nothing seen above the surface there, and,
-    /// when `seen` is set, the surface seen; the window's border (one cell, 2 cm, the
-    /// rule's margin) counts as occupied.
-    fn free_square(&self, size_m: [f64; 2], seen: bool) -> (f64, f64) {
+    /// when `seen` is set, the surface seen, and when `flat` is set, no flat hole
+    /// there; the window's border (one cell, 2 cm, the rule's margin) counts as
+    /// occupied.
+    fn free_square(&self, size_m: [f64; 2], seen: bool, flat: bool) -> (f64, f64) {
         let wx = ((size_m[0] / CELL_M).round() as usize).clamp(1, self.nx);
         let wy = ((size_m[1] / CELL_M).round() as usize).clamp(1, self.ny);
         let (ox, oy) = ((self.nx - wx) / 2, (self.ny - wy) / 2);
@@ -293,7 +348,7 @@ impl PlaneGrid {
         for y in 1..wy.saturating_sub(1) {
             for x in 1..wx.saturating_sub(1) {
                 let c = cell(x, y);
-                if self.blocked[c] || (seen && !self.surface[c]) {
+                if self.blocked[c] || (seen && !self.surface[c]) || (flat && self.flat_hole[c]) {
                     continue;
                 }
                 let i = y * wx + x;
@@ -303,6 +358,132 @@ impl PlaneGrid {
         }
         (best as f64 * CELL_M, visible)
     }
+}
+
+/// Which pixels of the half-resolution grid (every second pixel and row) lie in a
+/// hole that neither a projector shadow, a depth edge nor a taller object explains,
+/// and for every hole pixel the half-resolution row where its column's hole ends
+/// below.
+///
+/// The Xtion loses most of a dark or shiny object's pixels (a laptop, a keyboard, a
+/// remote control: 85 % of a dark surface, in patches) and a band around the loss;
+/// what is left is a hole the size of the object on a surface that otherwise reads
+/// clear, and the measurement counts holes free. The holes the sensor leaves on free
+/// surface are thin (the band along a depth edge, a few pixels) or lie beside
+/// something taller (the projector's shadow, left of what stands nearer; the band and
+/// the lost silhouette of a tall glass or bottle). So a hole pixel is flat when its
+/// hole is at least [`FLAT_HOLE_RUN_PX`] wide along its row and down its column, its
+/// row's hole ends on both sides at flat surface (up to [`FLAT_HOLE_TOP_M`]), and
+/// nothing taller lies within [`FLAT_HOLE_CLEAR_PX`].
+fn flat_holes(
+    frame: &Metres,
+    point: &dyn Fn(u32, u32) -> Option<Vec3>,
+    target: f64,
+) -> (Vec<bool>, Vec<u32>) {
+    let run_min = FLAT_HOLE_RUN_PX;
+    let (w, h) = (
+        frame.width.div_ceil(2) as usize,
+        frame.height.div_ceil(2) as usize,
+    );
+    // Height above the target plane of each half-resolution pixel; NaN = hole.
+    let rel: Vec<f64> = (0..w * h)
+        .map(|i| {
+            let (u, v) = ((i % w) as u32 * 2, (i / w) as u32 * 2);
+            point(u, v).map_or(f64::NAN, |p| p.z - target)
+        })
+        .collect();
+    let flat = |r: f64| (-SURFACE_BAND_M..=FLAT_HOLE_TOP_M).contains(&r);
+    let mut out = vec![false; w * h];
+    // Rows: runs wide enough whose two ends are flat surface.
+    for y in 0..h {
+        let row = &rel[y * w..(y + 1) * w];
+        let mut x = 0;
+        while x < w {
+            if !row[x].is_nan() {
+                x += 1;
+                continue;
+            }
+            let a = x;
+            while x < w && row[x].is_nan() {
+                x += 1;
+            }
+            if x - a >= run_min && a > 0 && x < w && flat(row[a - 1]) && flat(row[x]) {
+                out[y * w + a..y * w + x].iter_mut().for_each(|o| *o = true);
+            }
+        }
+    }
+    // Columns: the same height, or the row's verdict is undone.
+    let mut bottom = vec![0u32; w * h];
+    for x in 0..w {
+        let mut y = 0;
+        while y < h {
+            if !rel[y * w + x].is_nan() {
+                y += 1;
+                continue;
+            }
+            let a = y;
+            while y < h && rel[y * w + x].is_nan() {
+                y += 1;
+            }
+            for yy in a..y {
+                bottom[yy * w + x] = (y - 1) as u32;
+            }
+            if y - a < run_min {
+                for yy in a..y {
+                    out[yy * w + x] = false;
+                }
+            }
+        }
+    }
+    // Nothing but flat surface near: the holes this close to something taller (or to
+    // the floor past an edge) are that thing's shadow, edge band or silhouette. The
+    // neighbourhood is a square: rows first, then columns.
+    let near = FLAT_HOLE_CLEAR_PX;
+    {
+        let nonflat: Vec<bool> = rel.iter().map(|&r| !r.is_nan() && !flat(r)).collect();
+        let mut rows = vec![false; w * h];
+        for y in 0..h {
+            let mut last: Option<usize> = None;
+            for x in 0..w {
+                if nonflat[y * w + x] {
+                    last = Some(x);
+                }
+                if last.is_some_and(|l| x - l <= near) {
+                    rows[y * w + x] = true;
+                }
+            }
+            let mut next: Option<usize> = None;
+            for x in (0..w).rev() {
+                if nonflat[y * w + x] {
+                    next = Some(x);
+                }
+                if next.is_some_and(|n| n - x <= near) {
+                    rows[y * w + x] = true;
+                }
+            }
+        }
+        for x in 0..w {
+            let mut last: Option<usize> = None;
+            for y in 0..h {
+                if rows[y * w + x] {
+                    last = Some(y);
+                }
+                if last.is_some_and(|l| y - l <= near) {
+                    out[y * w + x] = false;
+                }
+            }
+            let mut next: Option<usize> = None;
+            for y in (0..h).rev() {
+                if rows[y * w + x] {
+                    next = Some(y);
+                }
+                if next.is_some_and(|n| n - y <= near) {
+                    out[y * w + x] = false;
+                }
+            }
+        }
+    }
+    (out, bottom)
 }
 
 /// The front edge [`PlaneGrid::build`] aligns the grid to: tables, desks and shelf
@@ -342,6 +523,9 @@ pub struct MeasuredArea {
     pub free_open_m: f64,
     /// Largest free square, unseen cells counted occupied, m.
     pub free_seen_m: f64,
+    /// Largest free square, unseen cells counted free unless a flat hole
+    /// ([`flat_holes`]) lies on them, m.
+    pub free_flat_m: f64,
     /// Share of the area's cells observed.
     pub visible_fraction: f64,
 }
@@ -351,7 +535,7 @@ pub struct MeasuredArea {
 /// (all zero when the camera does not look down at the plane).
 pub fn measure(frame: &Metres, meta: Meta, map: &AreaMap) -> MeasuredArea {
     let top = OBSTACLE_TOP_M.min(map.clearance_m);
-    let (mut open, mut seen, mut visible) = (0.0, 0.0, 0.0);
+    let (mut open, mut seen, mut flat, mut visible) = (0.0, 0.0, 0.0, 0.0);
     if let Some(grid) = PlaneGrid::build(
         frame,
         meta,
@@ -359,15 +543,18 @@ pub fn measure(frame: &Metres, meta: Meta, map: &AreaMap) -> MeasuredArea {
         top,
         front_edge(map),
         side_edges(map),
+        true,
     ) {
-        (open, visible) = grid.free_square(map.size_m, false);
-        seen = grid.free_square(map.size_m, true).0;
+        (open, visible) = grid.free_square(map.size_m, false, false);
+        seen = grid.free_square(map.size_m, true, false).0;
+        flat = grid.free_square(map.size_m, false, true).0;
     }
     MeasuredArea {
         map: *map,
         target_height_m: meta.target_height_m,
         free_open_m: open,
         free_seen_m: seen,
+        free_flat_m: flat,
         visible_fraction: visible,
     }
 }
@@ -406,13 +593,14 @@ pub const PLANE_FEATURES: usize = 3 * PLANE_WINDOWS_M.len();
 /// down at the target plane.
 pub fn plane_features(frame: &Metres, meta: Meta) -> [f32; PLANE_FEATURES] {
     let mut out = [0.0f32; PLANE_FEATURES];
-    let Some(grid) = PlaneGrid::build(frame, meta, PLANE_GRID_M, PLANE_TOP_M, None, None) else {
+    let Some(grid) = PlaneGrid::build(frame, meta, PLANE_GRID_M, PLANE_TOP_M, None, None, false)
+    else {
         return out;
     };
     let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
     for (i, w) in PLANE_WINDOWS_M.iter().enumerate() {
-        let (open, visible) = grid.free_square(*w, false);
-        let (seen, _) = grid.free_square(*w, true);
+        let (open, visible) = grid.free_square(*w, false, false);
+        let (seen, _) = grid.free_square(*w, true, false);
         out[3 * i] = (open / scale).min(1.0) as f32;
         out[3 * i + 1] = (seen / scale).min(1.0) as f32;
         out[3 * i + 2] = visible as f32;
@@ -421,7 +609,7 @@ pub fn plane_features(frame: &Metres, meta: Meta) -> [f32; PLANE_FEATURES] {
 }
 
 /// Values of [`map_features`].
-pub const MAP_FEATURES: usize = 12;
+pub const MAP_FEATURES: usize = 13;
 /// Extents, head room and reach are divided by this in [`map_features`] (m): the
 /// largest area of the catalogue is under a metre, and D standardises its inputs anyway.
 const MAP_SCALE_M: f64 = 1.0;
@@ -460,6 +648,7 @@ pub fn map_features_of(m: &MeasuredArea) -> [f32; MAP_FEATURES] {
     out[9] = (m.free_open_m / scale).min(1.0) as f32;
     out[10] = (m.free_seen_m / scale).min(1.0) as f32;
     out[11] = m.visible_fraction as f32;
+    out[12] = (m.free_flat_m / scale).min(1.0) as f32;
     out
 }
 
@@ -602,6 +791,98 @@ mod tests {
         let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, 1.1), 0.0, -0.6);
         let aim = pose.position + pose.forward * ((0.72 - 1.1) / pose.forward.z);
         (meta, pose, aim)
+    }
+
+    /// A table top filling the view, with a box of `box_height` and 0.1 m sides over
+    /// the aim point (none at 0), and the rest of the frame as the sensor left it.
+    fn top_with_box(pose: &CameraPose, aim: &Vec3, box_height: f64) -> Metres {
+        let k = Intrinsics::XTION;
+        let mut frame = top_over_floor(pose, |_| true);
+        if box_height > 0.0 {
+            for v in 0..k.height {
+                for u in 0..k.width {
+                    let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+                    let zb = (0.72 + box_height - pose.position.z) / d.z;
+                    let p = pose.position + d * zb;
+                    if (p.x - aim.x).abs() < 0.05 && (p.y - aim.y).abs() < 0.05 {
+                        frame.data[(v * k.width + u) as usize] = zb as f32;
+                    }
+                }
+            }
+        }
+        frame
+    }
+
+    fn table_at_aim() -> AreaMap {
+        AreaMap {
+            furniture: FurnitureKind::Table,
+            size_m: [0.45, 0.5],
+            clearance_m: f64::INFINITY,
+            reach_depth_m: 0.3,
+            side_edges_m: None,
+        }
+    }
+
+    #[test]
+    fn a_lost_flat_object_is_a_flat_hole() {
+        // A laptop the sensor lost entirely (a dark 23 x 33 cm top) lies at the aim:
+        // counting holes free, the table reads clear; the flat hole blocks its cells.
+        let (meta, pose, aim) = looking_at_a_table();
+        let k = Intrinsics::XTION;
+        let mut frame = top_with_box(&pose, &aim, 0.0);
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+                let p = pose.position + d * ((0.72 - pose.position.z) / d.z);
+                if (p.x - aim.x).abs() < 0.115 && (p.y - aim.y).abs() < 0.165 {
+                    frame.data[(v * k.width + u) as usize] = f32::NAN;
+                }
+            }
+        }
+        let m = measure(&frame, meta, &table_at_aim());
+        assert!(m.free_open_m >= 0.4, "{m:?}");
+        // The hole blocks its nearest FLAT_HOLE_DEPTH_M (8 cm) along the view across
+        // its 0.33 m width, which leaves 0.26 m of the 0.45 m window behind it (0.22 m
+        // inside the margins) and 0.11 m before it.
+        assert!(m.free_flat_m <= 0.24, "{m:?}");
+    }
+
+    #[test]
+    fn shadows_and_bands_beside_a_taller_object_are_no_flat_holes() {
+        // A 15 cm box at the aim, with the projector's shadow left of it (12 px of the
+        // frame in every row it spans) and a lost band of 4 px under it: the holes lie
+        // beside something taller, so the flat-hole square equals the open one.
+        let (meta, pose, aim) = looking_at_a_table();
+        let k = Intrinsics::XTION;
+        let clear = measure(&top_with_box(&pose, &aim, 0.15), meta, &table_at_aim());
+        let mut frame = top_with_box(&pose, &aim, 0.15);
+        let is_box = |f: &Metres, u: u32, v: u32| {
+            let z = f.data[(v * k.width + u) as usize];
+            let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+            (pose.position + d * f64::from(z)).z > 0.8
+        };
+        let reference = frame.clone();
+        for v in 0..k.height {
+            for u in 0..k.width {
+                if !is_box(&reference, u, v) {
+                    continue;
+                }
+                for du in 1..=12 {
+                    if u >= du && !is_box(&reference, u - du, v) {
+                        frame.data[(v * k.width + u - du) as usize] = f32::NAN;
+                    }
+                }
+                for dv in 1..=4 {
+                    if v + dv < k.height && !is_box(&reference, u, v + dv) {
+                        frame.data[((v + dv) * k.width + u) as usize] = f32::NAN;
+                    }
+                }
+            }
+        }
+        let m = measure(&frame, meta, &table_at_aim());
+        assert!(clear.free_open_m > 0.1, "{clear:?}");
+        assert_eq!(m.free_flat_m, m.free_open_m, "{m:?}");
+        assert_eq!(m.free_open_m, clear.free_open_m, "{m:?} against {clear:?}");
     }
 
     #[test]

@@ -335,8 +335,19 @@ impl Predictor {
         }
         let c = &discriminator.config;
         if c.input_dim != c.inputs.dim(layout) {
+            // The map and rule blocks grow when the measurement learns a new fact;
+            // say so, since the fix is a retrain and not a different file.
+            let hint = if manifest.map_features || manifest.rule_features {
+                format!(
+                    " (this build computes {MAP_FEATURES} map and {RULE_FEATURES} rule features; \
+                     models trained before the flat holes had 12 and 28: retrain D with this \
+                     build, models/README.md has the command)"
+                )
+            } else {
+                String::new()
+            };
             return Err(mismatch(format!(
-                "D takes {} inputs, {} of x_real laid out as {layout:?} is {}",
+                "D takes {} inputs, {} of x_real laid out as {layout:?} is {}{hint}",
                 c.input_dim,
                 c.inputs.name(),
                 c.inputs.dim(layout)

@@ -23,7 +23,7 @@ use crate::dataset::language::{ContextType, InstructionType, LanguageSpec};
 use crate::error::ModelError;
 
 /// Values of [`rule_features`].
-pub const RULE_FEATURES: usize = 28;
+pub const RULE_FEATURES: usize = 33;
 
 /// Free-space ratios above this read as this (a clear table against a small object is
 /// 10 or more, and D standardises its inputs).
@@ -76,7 +76,10 @@ fn space_of(free_m: f64, need_m: f64) -> Class {
 /// - 21-24: the rule's class with keyword-matched language (the geometric baseline);
 ///   25: whether the keywords found an object;
 /// - 26, 27: the free squares (unseen free, unseen occupied) over the space the object
-///   head expects, clamped to [`RATIO_MAX`].
+///   head expects, clamped to [`RATIO_MAX`];
+/// - 28-31: the space factor's class with unseen cells free unless a flat hole lies
+///   on them ([`MeasuredArea::free_flat_m`]), weighted over the object head; 32: that
+///   free square over the space the object head expects, clamped likewise.
 pub fn rule_features(
     area: &MeasuredArea,
     instruction: &[f32],
@@ -131,8 +134,10 @@ pub fn rule_features_read(
         let need = need(s);
         let open = space_of(area.free_open_m, need);
         let seen = space_of(area.free_seen_m, need);
+        let flat = space_of(area.free_flat_m, need);
         out[open.index()] += p;
         out[4 + seen.index()] += p;
+        out[28 + flat.index()] += p;
         if map.clearance_m - f64::from(s[2]) < HEAD_ROOM {
             out[9] += p;
         }
@@ -197,6 +202,7 @@ pub fn rule_features_read(
     let need = need(&[expected[0], expected[1], expected[2]]);
     out[26] = (area.free_open_m / need).clamp(0.0, RATIO_MAX) as f32;
     out[27] = (area.free_seen_m / need).clamp(0.0, RATIO_MAX) as f32;
+    out[32] = (area.free_flat_m / need).clamp(0.0, RATIO_MAX) as f32;
     if out.iter().any(|v| !v.is_finite()) {
         return Err(ModelError::BadInput(
             "rule features are not finite (NaN or infinity in the measured area)".into(),
@@ -223,6 +229,7 @@ mod tests {
             target_height_m: 0.72,
             free_open_m: free_m,
             free_seen_m: free_m,
+            free_flat_m: free_m,
             visible_fraction: 0.9,
         }
     }
