@@ -4,7 +4,8 @@
 //! D(4) on 37 cached areas (one instruction's scoring) and one CGAN epoch (D and G,
 //! batch 50), D and G both on `model::mlp` (what training and the node run) and in
 //! candle (`_candle`). Compare with benches/reference/networks_torch.py, the same
-//! shapes in PyTorch.
+//! shapes in PyTorch. `measure_area` is what a capture computes besides E: the free
+//! squares, flat holes included, of the default table area's shipped observation.
 
 use candle_core::{DType, Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -15,6 +16,9 @@ use mmcgan::model::gan::{
     Discriminator, DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
 };
 use mmcgan::model::gan_training::{FeatureSet, TrialSpec, train_trial, train_trial_candle};
+use mmcgan::depth::DepthImage;
+use mmcgan::model::extractor::Meta;
+use mmcgan::model::geometric::{AreaMap, measure};
 use mmcgan::model::layers::{Adam, cross_entropy, uniform};
 use mmcgan::model::mlp::{AdamConfig, FastD};
 use mmcgan::rng::Rng;
@@ -34,6 +38,25 @@ fn bench(c: &mut Criterion) {
     let y64 = Tensor::new(&[1u32; 64], &dev).expect("y");
     let mut g = c.benchmark_group("model");
     g.sample_size(10);
+    // config/areas.toml's table-1/near-left and its observation.
+    let frame = DepthImage::read_png(std::path::Path::new(
+        "config/observations/table-1-near-left.png",
+    ))
+    .expect("the shipped observation")
+    .to_metres();
+    let meta = Meta {
+        camera_height_m: 1.108915,
+        target_height_m: 0.72,
+        camera_angle_rad: -0.525594,
+    };
+    let table = AreaMap {
+        furniture: mmcgan::dataset::catalog::FurnitureKind::Table,
+        size_m: [0.45, 0.533333],
+        clearance_m: f64::INFINITY,
+        reach_depth_m: 0.225,
+        side_edges_m: Some([-1.333333, 0.266667]),
+    };
+    g.bench_function("measure_area", |b| b.iter(|| measure(&frame, meta, &table)));
     // The frozen E, as the node runs a capture, then candle's forward.
     let frozen = FrozenExtractor::new(&e).expect("frozen E");
     let one_input = VisualInput {
