@@ -9,15 +9,15 @@
 
 use candle_core::{DType, Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
+use mmcgan::depth::DepthImage;
 use mmcgan::model::cnn::FastE;
+use mmcgan::model::extractor::Meta;
 use mmcgan::model::extractor::{Extractor, ExtractorConfig, VisualInput};
 use mmcgan::model::frozen::FrozenExtractor;
 use mmcgan::model::gan::{
     Discriminator, DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
 };
 use mmcgan::model::gan_training::{FeatureSet, TrialSpec, train_trial, train_trial_candle};
-use mmcgan::depth::DepthImage;
-use mmcgan::model::extractor::Meta;
 use mmcgan::model::geometric::{AreaMap, measure};
 use mmcgan::model::layers::{Adam, cross_entropy, uniform};
 use mmcgan::model::mlp::{AdamConfig, FastD};

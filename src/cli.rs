@@ -352,7 +352,8 @@ pub struct ScoreArgs {
     #[arg(long, default_value = "standard")]
     pub splitting: String,
     /// Also write every validation and test answer as CSV (split, sample id, label,
-    /// then the calibrated A1-A4 probabilities), for error analysis.
+    /// then the calibrated A1-A4 probabilities, D's own when the manifest has no
+    /// calibration), for error analysis.
     #[arg(long)]
     pub answers_out: Option<PathBuf>,
 }

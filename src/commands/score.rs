@@ -69,15 +69,15 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
             Some(c) => logits.iter().map(|l| c.probs(l)).collect(),
             None => own.clone(),
         };
-        for (&i, (p, &l)) in idx.iter().zip(calibrated.iter().zip(&labels)) {
+        for (&i, (q, &l)) in idx.iter().zip(calibrated.iter().zip(&labels)) {
             csv.push_str(&format!(
                 "{name},{},A{},{:.6},{:.6},{:.6},{:.6}\n",
                 ds.samples[i].id,
                 l + 1,
-                p[0],
-                p[1],
-                p[2],
-                p[3]
+                q[0],
+                q[1],
+                q[2],
+                q[3]
             ));
         }
         out.insert(

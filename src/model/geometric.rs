@@ -155,7 +155,9 @@ impl PlaneGrid {
     /// axis meets the target plane. Points within [`SURFACE_BAND_M`] of the target
     /// height are surface; points above it and below `top_m` block their cell; with
     /// `with_flat_holes`, the [`flat_holes`] mark theirs where their rays meet the
-    /// plane. None when the camera does not look down at the plane.
+    /// plane, if at under [`FLAT_HOLE_INCIDENCE_DEG`] and within [`FLAT_HOLE_DEPTH_M`]
+    /// of where the bottom of their column's hole meets it. None when the camera does
+    /// not look down at the plane.
     ///
     /// With `front` (the area's centre beyond the furniture's front edge, m) the grid
     /// is moved along the view so that the front edge seen in the frame lies where
@@ -273,7 +275,7 @@ impl PlaneGrid {
         let holes = with_flat_holes.then(|| flat_holes(frame, &point, target));
         let on_plane = |u: u32, v: u32| -> Option<Vec3> {
             let ray = pose.pixel_ray(&k, f64::from(u), f64::from(v));
-            let incidence = (-ray.z / ray.norm()).acos();
+            let incidence = (-ray.z / ray.norm()).clamp(-1.0, 1.0).acos();
             (ray.z < -1e-6 && incidence < FLAT_HOLE_INCIDENCE_DEG.to_radians())
                 .then(|| pose.position + ray * ((target - h) / ray.z))
         };
@@ -373,8 +375,9 @@ impl PlaneGrid {
 /// something taller (the projector's shadow, left of what stands nearer; the band and
 /// the lost silhouette of a tall glass or bottle). So a hole pixel is flat when its
 /// hole is at least [`FLAT_HOLE_RUN_PX`] wide along its row and down its column, its
-/// row's hole ends on both sides at flat surface (up to [`FLAT_HOLE_TOP_M`]), and
-/// nothing taller lies within [`FLAT_HOLE_CLEAR_PX`].
+/// row's hole ends on both sides at flat surface (from the surface band below the
+/// target height up to [`FLAT_HOLE_TOP_M`] above it), and no point off that band
+/// (something taller, or the floor past an edge) lies within [`FLAT_HOLE_CLEAR_PX`].
 fn flat_holes(
     frame: &Metres,
     point: &dyn Fn(u32, u32) -> Option<Vec3>,
@@ -620,8 +623,9 @@ const MAP_SCALE_M: f64 = 1.0;
 /// reads 1) and whether it is open above, the reach depth beyond the front edge, and,
 /// measured as the geometric baseline measures it, the largest free square counting
 /// unseen cells free and counting them occupied (side /
-/// [`crate::model::extractor::SPACE_HEAD_MAX_M`], clamped to 1) and the share of the
-/// area observed. The map-free [`plane_features`] cannot know where an area ends on a
+/// [`crate::model::extractor::SPACE_HEAD_MAX_M`], clamped to 1), the share of the
+/// area observed, and the free square counting unseen cells free unless a flat hole
+/// lies on them ([`MeasuredArea::free_flat_m`], scaled likewise). The map-free [`plane_features`] cannot know where an area ends on a
 /// longer board; the map can, and the node's area list states it.
 pub fn map_features(frame: &Metres, meta: Meta, map: &AreaMap) -> [f32; MAP_FEATURES] {
     map_features_of(&measure(frame, meta, map))
@@ -845,6 +849,90 @@ mod tests {
         // its 0.33 m width, which leaves 0.26 m of the 0.45 m window behind it (0.22 m
         // inside the margins) and 0.11 m before it.
         assert!(m.free_flat_m <= 0.24, "{m:?}");
+        assert!(m.free_flat_m >= 0.2, "{m:?}");
+    }
+
+    #[test]
+    fn a_flat_hole_blocks_the_cells_at_its_near_end() {
+        // The same lost laptop, 23 cm along the view, seen from its near side: the
+        // bottom of the hole in the frame is its near edge, and only the cells within
+        // FLAT_HOLE_DEPTH_M of it are blocked (a silhouette's footprint).
+        let (meta, pose, aim) = looking_at_a_table();
+        let k = Intrinsics::XTION;
+        let mut frame = top_with_box(&pose, &aim, 0.0);
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
+                let p = pose.position + d * ((0.72 - pose.position.z) / d.z);
+                if (p.x - aim.x).abs() < 0.115 && (p.y - aim.y).abs() < 0.165 {
+                    frame.data[(v * k.width + u) as usize] = f32::NAN;
+                }
+            }
+        }
+        let size = [0.45, 0.5];
+        let grid = PlaneGrid::build(&frame, meta, size, OBSTACLE_TOP_M, None, None, true)
+            .expect("the camera looks down at the table");
+        let (x0, y0) = (aim.x - size[0] / 2.0, aim.y - size[1] / 2.0);
+        let at = |x: f64, y: f64| {
+            let (cx, cy) = (((x - x0) / CELL_M) as usize, ((y - y0) / CELL_M) as usize);
+            grid.flat_hole[cy * grid.nx + cx]
+        };
+        let near = aim.x - 0.115;
+        assert!(at(near + 0.03, aim.y), "near end not blocked");
+        assert!(at(near + 0.05, aim.y + 0.1), "near end not blocked across");
+        assert!(!at(near + 0.15, aim.y), "far end blocked");
+        assert!(!at(near - 0.05, aim.y), "table before the hole blocked");
+        // Without the flat holes nothing is blocked, as plane_features builds it.
+        let plain = PlaneGrid::build(&frame, meta, size, OBSTACLE_TOP_M, None, None, false)
+            .expect("the camera looks down at the table");
+        assert!(plain.flat_hole.iter().all(|b| !b));
+    }
+
+    #[test]
+    fn a_hole_near_something_taller_is_no_flat_hole() {
+        // Two square holes of 16 x 16 px on the table right of a 15 cm box, each with
+        // table on all four sides: the one 8 px from the box lies within
+        // FLAT_HOLE_CLEAR_PX of it, the one 80 px away does not.
+        let (meta, pose, aim) = looking_at_a_table();
+        let k = Intrinsics::XTION;
+        let mut frame = top_with_box(&pose, &aim, 0.15);
+        let target = meta.target_height_m;
+        let point_of = |f: &Metres, u: u32, v: u32| {
+            let z = f.data[(v * k.width + u) as usize];
+            z.is_finite().then(|| {
+                pose.position + pose.pixel_ray(&k, f64::from(u), f64::from(v)) * f64::from(z)
+            })
+        };
+        let box_px: Vec<(u32, u32)> = (0..k.height)
+            .flat_map(|v| (0..k.width).map(move |u| (u, v)))
+            .filter(|&(u, v)| point_of(&frame, u, v).is_some_and(|p| p.z > target + 0.1))
+            .collect();
+        let right = box_px
+            .iter()
+            .map(|p| p.0)
+            .max()
+            .expect("the box is in view");
+        let (top, bottom) = (
+            box_px.iter().map(|p| p.1).min().expect("box"),
+            box_px.iter().map(|p| p.1).max().expect("box"),
+        );
+        let mid = ((top + bottom) / 2) & !1;
+        let hole = |f: &mut Metres, u0: u32| {
+            for v in mid - 8..mid + 8 {
+                for u in u0..u0 + 16 {
+                    f.data[(v * k.width + u) as usize] = f32::NAN;
+                }
+            }
+        };
+        let (close, far) = ((right + 9) & !1, (right + 80) & !1);
+        hole(&mut frame, close);
+        hole(&mut frame, far);
+        let point = |u: u32, v: u32| point_of(&frame, u, v);
+        let (flat, _) = flat_holes(&frame, &point, target);
+        let hw = k.width.div_ceil(2);
+        let at = |u: u32, v: u32| flat[((v / 2) * hw + u / 2) as usize];
+        assert!(!at(close + 8, mid), "the hole beside the box is flat");
+        assert!(at(far + 8, mid), "the hole clear of the box is not flat");
     }
 
     #[test]

@@ -335,9 +335,14 @@ impl Predictor {
         }
         let c = &discriminator.config;
         if c.input_dim != c.inputs.dim(layout) {
-            // The map and rule blocks grow when the measurement learns a new fact;
-            // say so, since the fix is a retrain and not a different file.
-            let hint = if manifest.map_features || manifest.rule_features {
+            // The map and rule blocks grew with the flat holes (12 -> 13, 28 -> 33): a D
+            // of that width is from before them, and the fix is a retrain, not a file.
+            let before = Layout {
+                visual: layout.visual - usize::from(manifest.map_features),
+                rule: if manifest.rule_features { 28 } else { 0 },
+                ..layout
+            };
+            let hint = if manifest.map_features && c.input_dim == c.inputs.dim(before) {
                 format!(
                     " (this build computes {MAP_FEATURES} map and {RULE_FEATURES} rule features; \
                      models trained before the flat holes had 12 and 28: retrain D with this \
