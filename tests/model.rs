@@ -580,11 +580,17 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
         out.contains("geometric baseline, valid") && out.contains("geometric baseline, test"),
         "{out}"
     );
-    for csv in [&plane, &map] {
+    for (csv, width) in [
+        (&plane, mmcgan::model::geometric::PLANE_FEATURES),
+        (&map, mmcgan::model::geometric::MAP_FEATURES),
+    ] {
         let text = std::fs::read_to_string(csv).expect("csv");
         let rows: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();
         assert_eq!(rows.len(), samples, "{}", csv.display());
-        assert!(rows.iter().all(|r| r.len() == 13 && r[0].starts_with('s')));
+        assert!(
+            rows.iter()
+                .all(|r| r.len() == 1 + width && r[0].starts_with('s'))
+        );
         // Every value parses and is finite and small (one-hots, shares, sides / 0.6 m,
         // extents and reach in m).
         assert!(
@@ -604,6 +610,16 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
         .map(|v| v.parse().expect("number"))
         .collect();
     assert_eq!(cells[..4].iter().sum::<f32>(), 1.0);
+    // The free square with the flat holes counted occupied is never larger than the
+    // one with every hole free (values 10 and 13).
+    for line in first.lines() {
+        let v: Vec<f32> = line
+            .split(',')
+            .skip(1)
+            .map(|v| v.parse().expect("number"))
+            .collect();
+        assert!(v[12] <= v[9], "{line}");
+    }
 
     // The rule on the true facts scores exactly the share of labels the noise left
     // alone, split by split; the verdicts file has a row of six values per sample.
