@@ -475,25 +475,52 @@ fn fast_acos(x: f64) -> f64 {
 }
 
 /// Marks every pixel within `radius` (Chebyshev) of a marked one.
-fn dilate(mask: &[bool], w: usize, h: usize, radius: usize) -> Vec<bool> {
-    // Separable: rows, then columns.
+pub(crate) fn dilate(mask: &[bool], w: usize, h: usize, radius: usize) -> Vec<bool> {
+    // Separable, rows then columns; each line is one pass each way that carries the
+    // distance to the last mark, so the cost does not grow with the radius.
     let mut rows = vec![false; w * h];
     for v in 0..h {
-        for u in 0..w {
-            let lo = u.saturating_sub(radius);
-            let hi = (u + radius).min(w - 1);
-            rows[v * w + u] = (lo..=hi).any(|x| mask[v * w + x]);
-        }
+        spread(
+            &mask[v * w..(v + 1) * w],
+            &mut rows[v * w..(v + 1) * w],
+            radius,
+        );
     }
     let mut out = vec![false; w * h];
-    for v in 0..h {
-        let lo = v.saturating_sub(radius);
-        let hi = (v + radius).min(h - 1);
+    if w > 0 {
         for u in 0..w {
-            out[v * w + u] = (lo..=hi).any(|y| rows[y * w + u]);
+            let column: Vec<bool> = rows[u..].iter().step_by(w).copied().collect();
+            let mut marked = vec![false; h];
+            spread(&column, &mut marked, radius);
+            for (v, m) in marked.into_iter().enumerate() {
+                out[v * w + u] = m;
+            }
         }
     }
     out
+}
+
+/// Sets `out[i]` where some `line[j]` within `radius` of `i` is set (`out` as long as
+/// `line`).
+fn spread(line: &[bool], out: &mut [bool], radius: usize) {
+    let mut last: Option<usize> = None;
+    for (i, &m) in line.iter().enumerate() {
+        if m {
+            last = Some(i);
+        }
+        if last.is_some_and(|l| i - l <= radius) {
+            out[i] = true;
+        }
+    }
+    let mut next: Option<usize> = None;
+    for (i, &m) in line.iter().enumerate().rev() {
+        if m {
+            next = Some(i);
+        }
+        if next.is_some_and(|n| n - i <= radius) {
+            out[i] = true;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -569,5 +596,30 @@ mod tests {
         m[12] = true;
         let d = dilate(&m, 5, 5, 1);
         assert_eq!(d.iter().filter(|x| **x).count(), 9);
+    }
+
+    #[test]
+    fn dilation_equals_the_chebyshev_definition() {
+        let mut rng = Rng::new(7);
+        for (w, h, radius, p) in [
+            (13, 7, 0, 0.2),
+            (13, 7, 2, 0.05),
+            (1, 9, 3, 0.2),
+            (31, 17, 10, 0.01),
+        ] {
+            let m: Vec<bool> = (0..w * h).map(|_| rng.chance(p)).collect();
+            let d = dilate(&m, w, h, radius);
+            for v in 0..h {
+                for u in 0..w {
+                    let want = (0..h).any(|y| {
+                        (0..w).any(|x| {
+                            m[y * w + x] && x.abs_diff(u) <= radius && y.abs_diff(v) <= radius
+                        })
+                    });
+                    assert_eq!(d[v * w + u], want, "{w}x{h} r{radius} at ({u}, {v})");
+                }
+            }
+        }
+        assert!(dilate(&[], 0, 0, 3).is_empty());
     }
 }

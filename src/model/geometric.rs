@@ -439,52 +439,11 @@ fn flat_holes(
         }
     }
     // Nothing but flat surface near: the holes this close to something taller (or to
-    // the floor past an edge) are that thing's shadow, edge band or silhouette. The
-    // neighbourhood is a square: rows first, then columns.
-    let near = FLAT_HOLE_CLEAR_PX;
-    {
-        let nonflat: Vec<bool> = rel.iter().map(|&r| !r.is_nan() && !flat(r)).collect();
-        let mut rows = vec![false; w * h];
-        for y in 0..h {
-            let mut last: Option<usize> = None;
-            for x in 0..w {
-                if nonflat[y * w + x] {
-                    last = Some(x);
-                }
-                if last.is_some_and(|l| x - l <= near) {
-                    rows[y * w + x] = true;
-                }
-            }
-            let mut next: Option<usize> = None;
-            for x in (0..w).rev() {
-                if nonflat[y * w + x] {
-                    next = Some(x);
-                }
-                if next.is_some_and(|n| n - x <= near) {
-                    rows[y * w + x] = true;
-                }
-            }
-        }
-        for x in 0..w {
-            let mut last: Option<usize> = None;
-            for y in 0..h {
-                if rows[y * w + x] {
-                    last = Some(y);
-                }
-                if last.is_some_and(|l| y - l <= near) {
-                    out[y * w + x] = false;
-                }
-            }
-            let mut next: Option<usize> = None;
-            for y in (0..h).rev() {
-                if rows[y * w + x] {
-                    next = Some(y);
-                }
-                if next.is_some_and(|n| n - y <= near) {
-                    out[y * w + x] = false;
-                }
-            }
-        }
+    // the floor past an edge) are that thing's shadow, edge band or silhouette.
+    let nonflat: Vec<bool> = rel.iter().map(|&r| !r.is_nan() && !flat(r)).collect();
+    let near = crate::dataset::sensor::dilate(&nonflat, w, h, FLAT_HOLE_CLEAR_PX);
+    for (o, n) in out.iter_mut().zip(near) {
+        *o &= !n;
     }
     (out, bottom)
 }
