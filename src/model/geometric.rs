@@ -786,11 +786,10 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_lost_flat_object_is_a_flat_hole() {
-        // A laptop the sensor lost entirely (a dark 23 x 33 cm top) lies at the aim:
-        // counting holes free, the table reads clear; the flat hole blocks its cells.
-        let (meta, pose, aim) = looking_at_a_table();
+    /// The table at the aim with a laptop the sensor lost entirely (a dark 23 x 33 cm
+    /// top, 23 cm along the view) centred there: every pixel on it is a hole.
+    fn lost_laptop_at_aim() -> Metres {
+        let (_, pose, aim) = looking_at_a_table();
         let k = Intrinsics::XTION;
         let mut frame = top_with_box(&pose, &aim, 0.0);
         for v in 0..k.height {
@@ -802,6 +801,15 @@ mod tests {
                 }
             }
         }
+        frame
+    }
+
+    #[test]
+    fn a_lost_flat_object_is_a_flat_hole() {
+        // A laptop the sensor lost entirely (a dark 23 x 33 cm top) lies at the aim:
+        // counting holes free, the table reads clear; the flat hole blocks its cells.
+        let (meta, _, _) = looking_at_a_table();
+        let frame = lost_laptop_at_aim();
         let m = measure(&frame, meta, &table_at_aim());
         assert!(m.free_open_m >= 0.4, "{m:?}");
         // The hole blocks its nearest FLAT_HOLE_DEPTH_M (8 cm) along the view across
@@ -816,18 +824,8 @@ mod tests {
         // The same lost laptop, 23 cm along the view, seen from its near side: the
         // bottom of the hole in the frame is its near edge, and only the cells within
         // FLAT_HOLE_DEPTH_M of it are blocked (a silhouette's footprint).
-        let (meta, pose, aim) = looking_at_a_table();
-        let k = Intrinsics::XTION;
-        let mut frame = top_with_box(&pose, &aim, 0.0);
-        for v in 0..k.height {
-            for u in 0..k.width {
-                let d = pose.pixel_ray(&k, f64::from(u), f64::from(v));
-                let p = pose.position + d * ((0.72 - pose.position.z) / d.z);
-                if (p.x - aim.x).abs() < 0.115 && (p.y - aim.y).abs() < 0.165 {
-                    frame.data[(v * k.width + u) as usize] = f32::NAN;
-                }
-            }
-        }
+        let (meta, _, aim) = looking_at_a_table();
+        let frame = lost_laptop_at_aim();
         let size = [0.45, 0.5];
         let grid = PlaneGrid::build(&frame, meta, size, OBSTACLE_TOP_M, None, None, true)
             .expect("the camera looks down at the table");
