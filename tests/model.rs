@@ -306,6 +306,48 @@ fn damaged_model_directories_are_refused_by_name() {
     assert!(text(&o).contains("manifest.json"), "{}", text(&o));
 }
 
+#[test]
+fn a_discriminator_measured_on_another_grid_is_refused() {
+    // The shipped D reads free space measured on this build's grid cell. A manifest that
+    // names another cell, or none (models from before the cell was recorded measured on
+    // 2 cm), has the same input widths, so only the record can tell: it must not load.
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let tmp = tempfile::tempdir().expect("tmp");
+    let copy = |name: &str, cell: Option<f64>| {
+        let d = tmp.path().join(name);
+        std::fs::create_dir_all(&d).expect("mkdir");
+        for f in std::fs::read_dir(&shipped).expect("ls") {
+            let f = f.expect("entry").path();
+            if f.is_file() {
+                std::fs::copy(&f, d.join(f.file_name().expect("name"))).expect("copy");
+            }
+        }
+        let mut m = manifest(&d);
+        match cell {
+            Some(c) => m["map_cell_m"] = serde_json::json!(c),
+            None => {
+                m.as_object_mut().expect("object").remove("map_cell_m");
+            }
+        }
+        std::fs::write(d.join("manifest.json"), m.to_string()).expect("write");
+        d
+    };
+    let shipped_cell = manifest(&shipped)["map_cell_m"]
+        .as_f64()
+        .expect("the shipped manifest names its cell");
+    let o = predict(&copy("same", Some(shipped_cell)), &a_depth_image(), &[]);
+    assert!(!text(&o).contains("cm cells"), "{}", text(&o));
+    for (name, cell) in [("coarse", Some(0.02)), ("unnamed", None)] {
+        let o = predict(&copy(name, cell), &a_depth_image(), &[]);
+        assert!(!o.status.success(), "{name}: {}", text(&o));
+        assert!(
+            text(&o).contains("measured on 2 cm cells and this build measures on 1 cm"),
+            "{name}: {}",
+            text(&o)
+        );
+    }
+}
+
 /// `mmcgan eval` on the small data set with two-epoch trials.
 fn eval(out: &Path, trials: &str, parts: &str, extra: &[&str]) -> std::process::Output {
     let mut args = vec![
@@ -490,6 +532,20 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
     );
     let own = m["calibration"]["test_accuracy"][0].as_f64().expect("own");
     assert!((js["test"]["d"]["accuracy"].as_f64().expect("d") - own).abs() < 1e-9);
+    // Binarised as the paper does (by the sum) and by the top class's side: the two
+    // figures calibration recorded, and D's record keeps the first too.
+    for (key, recorded) in [
+        ("binarised_accuracy", "test_binarised_sum_accuracy"),
+        ("binarised_accuracy_by_top_class", "test_binarised_accuracy"),
+    ] {
+        let r = m["calibration"][recorded][1].as_f64().expect(recorded);
+        let s = js["test"]["calibrated"][key].as_f64().expect(key);
+        assert!((r - s).abs() < 1e-9, "{key}: {r} against {s}");
+    }
+    let sum = m["discriminator"]["test_binarised_sum_acc"]
+        .as_f64()
+        .expect("D's binarised by the sum");
+    assert!((0.0..=1.0).contains(&sum), "{sum}");
     let conf = js["test"]["d"]["confusion"].as_array().expect("confusion");
     let n: u64 = conf
         .iter()

@@ -508,7 +508,7 @@ pub struct Accuracy {
     pub scored: usize,
     pub unscored: usize,
     /// Scored pairs whose predicted class is the expected one, and those on the right
-    /// side of A1+A2 against A3+A4 (the paper's binarised accuracy).
+    /// side of A1+A2 against A3+A4 as the paper binarises (by the sum).
     pub correct: usize,
     pub correct_binary: usize,
     /// Row: expected A1..A4; column: predicted.
@@ -538,7 +538,9 @@ impl Accuracy {
                 a.scored += 1;
                 a.confusion[want][got] += 1;
                 a.correct += usize::from(want == got);
-                a.correct_binary += usize::from((want < 2) == (got < 2));
+                // The side the node ranks by, p(A1)+p(A2), not the top class's.
+                let suitable = crate::model::protocol::suitable_by_sum(&s.probabilities);
+                a.correct_binary += usize::from((want < 2) == suitable);
             }
         }
         a

@@ -744,21 +744,26 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             curves(&a.out, "cgan", best)?;
             let _ = writeln!(
                 md,
-                "## tab:conf: confusion matrix of the test set [%], CGAN I+C+V (4)\n\nThe trial with the best validation accuracy (selected on validation, not test): valid {:.1} %, test {:.1} %, at epoch {}.\n\n{}\n![confusion](confusion.png)\n\n## Binarised accuracy (A1+A2 against A3+A4), test\n\n- that model: {:.1} %",
+                "## tab:conf: confusion matrix of the test set [%], CGAN I+C+V (4)\n\nThe trial with the best validation accuracy (selected on validation, not test): valid {:.1} %, test {:.1} %, at epoch {}.\n\n{}\n![confusion](confusion.png)\n\n## Binarised accuracy (A1+A2 against A3+A4), test\n\nDecided as the paper ranks areas, by p(A1)+p(A2) against p(A3)+p(A4); in brackets, by the side of the most likely class alone.\n\n- that model: {} %",
                 100.0 * best.valid_acc,
                 100.0 * best.test_acc,
                 best.best_epoch,
                 confusion_table(&pct),
-                100.0 * protocol::binarised(&best.confusion)
+                binarised_pair(
+                    best.binary.as_ref().map(protocol::binary_accuracy),
+                    protocol::binarised(&best.confusion)
+                )
             );
-            for m in Method::ALL {
-                if let Some(c) = summary(&cells, (m, Inputs::ICV, 4), "standard") {
-                    let _ = writeln!(
-                        md,
-                        "- {} I+C+V (4), mean over trials: {:.1} %",
-                        m.title(),
-                        100.0 * c.test_binarised_mean
-                    );
+            for structure in 1..=5 {
+                for m in Method::ALL {
+                    if let Some(c) = summary(&cells, (m, Inputs::ICV, structure), "standard") {
+                        let _ = writeln!(
+                            md,
+                            "- {} I+C+V ({structure}), mean over trials: {} %",
+                            m.title(),
+                            binarised_pair(c.test_binarised_sum_mean, c.test_binarised_mean)
+                        );
+                    }
                 }
             }
             let _ = writeln!(
@@ -859,18 +864,18 @@ Not run yet.
         let sums = summaries(&cells, "unseen-areas");
         json.insert("unseen-areas".into(), serde_json::to_value(&sums)?);
         let mut t = String::from(
-            "| Method | valid | test | test max | binarised test |\n|---|---|---|---|---|\n",
+            "| Method | valid | test | test max | binarised test (by the top class) |\n|---|---|---|---|---|\n",
         );
         for s in &sums {
             let _ = writeln!(
                 t,
-                "| {} | {} | {}{} | {:.1} | {:.1} |",
+                "| {} | {} | {}{} | {:.1} | {} |",
                 s.method.title(),
                 cell(s.valid_mean, s.valid_sd, s.not_converged),
                 cell(s.test_mean, s.test_sd, s.not_converged),
                 count_note(s, a.trials),
                 100.0 * s.test_max,
-                100.0 * s.test_binarised_mean
+                binarised_pair(s.test_binarised_sum_mean, s.test_binarised_mean)
             );
         }
         let _ = writeln!(
@@ -894,4 +899,16 @@ Not run yet.
     println!("{md}");
     eprintln!("wrote {}", a.out.join("report.md").display());
     Ok(())
+}
+
+/// A binarised accuracy as the paper decides it (the sum), with the top class's side in
+/// brackets; records made before the sum was kept show the latter alone.
+fn binarised_pair(sum: Option<f64>, top: f64) -> String {
+    match sum {
+        Some(v) => format!("{:.1} ({:.1})", 100.0 * v, 100.0 * top),
+        None => format!(
+            "({:.1}, by the top class; the sum was not recorded)",
+            100.0 * top
+        ),
+    }
 }

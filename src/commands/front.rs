@@ -173,18 +173,24 @@ pub fn calibration_summary(c: &Calibration) -> String {
             c.valid_cv_nll_se.unwrap_or(f64::NAN)
         )
     });
-    let acc = c.test_accuracy.zip(c.test_binarised_accuracy).map_or(
-        String::new(),
-        |([a0, a1], [b0, b1])| {
-            format!(
-                ", test accuracy {:.1} -> {:.1} % (binarised {:.1} -> {:.1} %)",
-                100.0 * a0,
-                100.0 * a1,
-                100.0 * b0,
-                100.0 * b1
-            )
-        },
-    );
+    // Binarised as the paper does (by the sum) where the manifest has it, by the top
+    // class's side where it is older.
+    let binarised = c
+        .test_binarised_sum_accuracy
+        .map(|b| (b, ""))
+        .or(c.test_binarised_accuracy.map(|b| (b, " by the top class")));
+    let acc =
+        c.test_accuracy
+            .zip(binarised)
+            .map_or(String::new(), |([a0, a1], ([b0, b1], how))| {
+                format!(
+                    ", test accuracy {:.1} -> {:.1} % (binarised{how} {:.1} -> {:.1} %)",
+                    100.0 * a0,
+                    100.0 * a1,
+                    100.0 * b0,
+                    100.0 * b1
+                )
+            });
     format!(
         "{}{cv}: validation NLL {:.3} -> {:.3} ({} samples), test ECE {:.3} -> {:.3} ({} samples; a calibrated predictor would show {:.3}, 95 % under {:.3}){acc}",
         c.describe(),

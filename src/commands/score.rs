@@ -10,7 +10,7 @@ use mmcgan::model::calibration::{self, softmax_t};
 use mmcgan::model::gan::CLASSES;
 use mmcgan::model::pipeline::Splitting;
 use mmcgan::model::predictor::Predictor;
-use mmcgan::model::protocol::binarised;
+use mmcgan::model::protocol::{binarised, binary_accuracy, binary_confusion};
 
 /// Accuracy, binarised accuracy, ECE and confusion of one split's probabilities.
 fn split_scores(probs: &[[f32; CLASSES]], labels: &[u32]) -> serde_json::Value {
@@ -19,7 +19,9 @@ fn split_scores(probs: &[[f32; CLASSES]], labels: &[u32]) -> serde_json::Value {
     serde_json::json!({
         "samples": labels.len(),
         "accuracy": right as f64 / labels.len().max(1) as f64,
-        "binarised_accuracy": binarised(&conf),
+        // As the paper binarises and the node ranks: by p(A1)+p(A2).
+        "binarised_accuracy": binary_accuracy(&binary_confusion(probs, labels)),
+        "binarised_accuracy_by_top_class": binarised(&conf),
         "ece": calibration::ece(probs, labels),
         "confusion": conf,
     })

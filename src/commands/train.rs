@@ -184,6 +184,10 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             valid_acc: r.valid_acc,
             test_acc: r.test_acc,
             test_binarised_acc: mmcgan::model::protocol::binarised(&r.confusion),
+            test_binarised_sum_acc: r
+                .binary
+                .as_ref()
+                .map(mmcgan::model::protocol::binary_accuracy),
             test_confusion: r.confusion,
             parameters: d.params.count(),
         },
@@ -191,6 +195,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         language_heads: f.heads.as_ref().map(|h| h.1.clone()),
         map_features: f.map_features,
         rule_features: f.rule_features,
+        map_cell_m: f.map_features.then_some(mmcgan::model::geometric::CELL_M),
         files,
     };
     let path = a.out.join(MANIFEST);
@@ -208,13 +213,18 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         super::front::calibration_summary(&calibration)
     );
     eprintln!(
-        "wrote {}: {} {} ({}) D, valid {:.1} %, test {:.1} % (binarised {:.1} %)",
+        "wrote {}: {} {} ({}) D, valid {:.1} %, test {:.1} % (binarised {:.1} %, by the top class {:.1} %)",
         a.out.display(),
         method.title(),
         inputs.name(),
         a.structure,
         100.0 * r.valid_acc,
         100.0 * r.test_acc,
+        100.0
+            * manifest
+                .discriminator
+                .test_binarised_sum_acc
+                .unwrap_or(f64::NAN),
         100.0 * manifest.discriminator.test_binarised_acc
     );
     Ok(())

@@ -15,6 +15,7 @@ use std::path::Path;
 use image::{Rgb, RgbImage};
 use serde::{Deserialize, Serialize};
 
+use super::protocol::{binary_accuracy, binary_confusion};
 use crate::draw::draw_text;
 use crate::error::ModelError;
 
@@ -65,6 +66,11 @@ pub struct Calibration {
     pub test_accuracy: Option<[f64; 2]>,
     #[serde(default)]
     pub test_binarised_accuracy: Option<[f64; 2]>,
+    /// Test A1+A2 against A3+A4 before and after, decided by the sum of the
+    /// probabilities (as the paper binarises and the node ranks). None in manifests
+    /// written before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub test_binarised_sum_accuracy: Option<[f64; 2]>,
     /// Test confusion (rows true A1..A4, columns the calibrated top class): what the
     /// node's answers give on test. None in manifests written before it.
     #[serde(default)]
@@ -418,6 +424,10 @@ pub fn calibrate(valid: (&[[f32; 4]], &[u32]), test: (&[[f32; 4]], &[u32])) -> C
         test_binarised_accuracy: Some([
             super::protocol::binarised(&cb),
             super::protocol::binarised(&ca),
+        ]),
+        test_binarised_sum_accuracy: Some([
+            binary_accuracy(&binary_confusion(&before, test.1)),
+            binary_accuracy(&binary_confusion(&after, test.1)),
         ]),
         test_confusion_after: Some(ca),
     }

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::gan::*;
 use super::layers::{Adam, bce_with_logits, cross_entropy};
+use super::protocol::{BinaryConfusion, binary_confusion_of_logits};
 use crate::error::ModelError;
 use crate::rng::Rng;
 
@@ -111,6 +112,10 @@ pub struct TrialResult {
     pub test_acc: f64,
     /// Test confusion counts at the best epoch, [true][predicted].
     pub confusion: Confusion,
+    /// Test A1+A2 against A3+A4 at the best epoch, decided by the sum of the
+    /// probabilities as the paper does; none in records made before it was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub binary: Option<BinaryConfusion>,
     /// Why the trial counts as not converged, if it does (see [`judge`]).
     pub failure: Option<String>,
     pub seconds: f64,
@@ -189,23 +194,17 @@ pub fn train_trial(
     let train_y: Vec<u32> = data.train.iter().map(|&i| data.y[i]).collect();
     let valid_y: Vec<u32> = data.valid.iter().map(|&i| data.y[i]).collect();
     let test_y: Vec<u32> = data.test.iter().map(|&i| data.y[i]).collect();
-    let evaluate = |fd: &mut FastD, x: &[f32], y: &[u32]| -> (f64, Confusion, f64) {
-        let mut conf = [[0usize; CLASSES]; CLASSES];
+    let evaluate = |fd: &mut FastD, x: &[f32], y: &[u32]| -> Scores {
         if y.is_empty() {
-            return (0.0, conf, 0.0);
+            return Scores::default();
         }
-        let logits = fd.class_logits(x, y.len());
-        for (row, &t) in logits.iter().zip(y) {
-            conf[t as usize][argmax(row)] += 1;
-        }
-        let correct: usize = (0..CLASSES).map(|i| conf[i][i]).sum();
-        (correct as f64 / y.len() as f64, conf, mean_nll(&logits, y))
+        Scores::of(&fd.class_logits(x, y.len()), y)
     };
 
     let wgan = spec.method == Method::Wgan;
     let mut order: Vec<usize> = (0..train_y.len()).collect();
     let mut epochs = Vec::new();
-    type Best = (usize, f64, f64, Confusion);
+    type Best = (usize, f64, f64, Confusion, BinaryConfusion);
     let mut best: Option<Best> = None;
     let mut best_valid: Option<(f64, f64)> = None;
     let mut best_weights = Vec::new();
@@ -350,27 +349,27 @@ pub fn train_trial(
             fd.snapshot_into(&mut raw);
             fd.restore(&ema);
         }
-        let (valid_acc, _, valid_nll) = evaluate(&mut fd, &valid_x, &valid_y);
-        let (test_acc, confusion, _) = evaluate(&mut fd, &test_x, &test_y);
+        let valid = evaluate(&mut fd, &valid_x, &valid_y);
+        let test = evaluate(&mut fd, &test_x, &test_y);
+        let (valid_acc, valid_nll, test_acc) = (valid.accuracy, valid.nll, test.accuracy);
         epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
         if improves(valid_acc, valid_nll, best_valid) {
             best_valid = Some((valid_acc, valid_nll));
-            best = Some((epoch, valid_acc, test_acc, confusion));
+            best = Some((epoch, valid_acc, test_acc, test.confusion, test.binary));
             fd.snapshot_into(&mut best_weights);
         }
         if ema_decay.is_some() {
             fd.restore(&raw);
         }
     }
-    let (best_epoch, valid_acc, test_acc, confusion) = match best {
+    let best = match best {
         Some(b) => {
             fd.restore(&best_weights);
             b
         }
-        None => (0, 0.0, 0.0, [[0; CLASSES]; CLASSES]),
+        None => (0, 0.0, 0.0, [[0; CLASSES]; CLASSES], [[0; 2]; 2]),
     };
     fd.write_to(&d)?;
-    let best = (best_epoch, valid_acc, test_acc, confusion);
     Ok((record(spec, epochs, best, failure, &valid_y, start), d))
 }
 
@@ -417,11 +416,17 @@ impl Tally {
 }
 
 /// A trial's record from its epochs and its best one (epoch, validation and test
-/// accuracy, test confusion), judged for convergence.
+/// accuracy, test confusions), judged for convergence.
 fn record(
     spec: TrialSpec,
     epochs: Vec<EpochRecord>,
-    (best_epoch, valid_acc, test_acc, confusion): (usize, f64, f64, Confusion),
+    (best_epoch, valid_acc, test_acc, confusion, binary): (
+        usize,
+        f64,
+        f64,
+        Confusion,
+        BinaryConfusion,
+    ),
     failure: Option<String>,
     valid_y: &[u32],
     start: std::time::Instant,
@@ -436,6 +441,7 @@ fn record(
         valid_acc,
         test_acc,
         confusion,
+        binary: Some(binary),
         failure: failure.or_else(|| judge(valid_acc, majority_share(valid_y))),
         seconds: start.elapsed().as_secs_f64(),
     }
@@ -489,8 +495,8 @@ pub fn train_trial_candle(
 
     let mut order: Vec<usize> = (0..train_y.len()).collect();
     let mut epochs = Vec::new();
-    // (epoch, valid accuracy, test accuracy, test confusion, weights)
-    type Best = (usize, f64, f64, Confusion, Vec<Tensor>);
+    // ((epoch, valid accuracy, test accuracy, test confusions), weights)
+    type Best = ((usize, f64, f64, Confusion, BinaryConfusion), Vec<Tensor>);
     let mut best: Option<Best> = None;
     let mut best_valid: Option<(f64, f64)> = None;
     let mut failure = None;
@@ -585,20 +591,24 @@ pub fn train_trial_candle(
                 break 'epochs;
             }
         }
-        let (valid_acc, _, valid_nll) = evaluate_nll(&d, &valid_x, &valid_y)?;
-        let (test_acc, confusion) = evaluate(&d, &test_x, &test_y)?;
+        let valid = scores(&d, &valid_x, &valid_y)?;
+        let test = scores(&d, &test_x, &test_y)?;
+        let (valid_acc, valid_nll, test_acc) = (valid.accuracy, valid.nll, test.accuracy);
         epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
         if improves(valid_acc, valid_nll, best_valid) {
             best_valid = Some((valid_acc, valid_nll));
-            best = Some((epoch, valid_acc, test_acc, confusion, d.params.snapshot()?));
+            let b = (epoch, valid_acc, test_acc, test.confusion, test.binary);
+            best = Some((b, d.params.snapshot()?));
         }
     }
-    let (best_epoch, valid_acc, test_acc, confusion, weights) = match best {
+    let (best, weights) = match best {
         Some(b) => b,
-        None => (0, 0.0, 0.0, [[0; CLASSES]; CLASSES], d.params.snapshot()?),
+        None => (
+            (0, 0.0, 0.0, [[0; CLASSES]; CLASSES], [[0; 2]; 2]),
+            d.params.snapshot()?,
+        ),
     };
     d.params.restore(&weights)?;
-    let best = (best_epoch, valid_acc, test_acc, confusion);
     Ok((record(spec, epochs, best, failure, &valid_y, start), d))
 }
 
@@ -623,29 +633,47 @@ pub fn majority_share(labels: &[u32]) -> f64 {
     *c.iter().max().unwrap_or(&0) as f64 / labels.len().max(1) as f64
 }
 
-/// Accuracy and confusion counts of D on unscaled features.
-pub fn evaluate(d: &Discriminator, x: &Tensor, y: &[u32]) -> Result<(f64, Confusion), ModelError> {
-    evaluate_nll(d, x, y).map(|(acc, conf, _)| (acc, conf))
+/// What one split's answers score against its labels.
+#[derive(Debug, Clone, Copy, Default)]
+struct Scores {
+    accuracy: f64,
+    confusion: Confusion,
+    /// Decided by the sum, as the paper binarises.
+    binary: BinaryConfusion,
+    /// Mean negative log-likelihood of the true classes.
+    nll: f64,
 }
 
-/// [`evaluate`] and the mean negative log-likelihood of the true classes.
-fn evaluate_nll(
-    d: &Discriminator,
-    x: &Tensor,
-    y: &[u32],
-) -> Result<(f64, Confusion, f64), ModelError> {
-    let mut conf = [[0usize; CLASSES]; CLASSES];
+impl Scores {
+    fn of(logits: &[[f32; CLASSES]], y: &[u32]) -> Self {
+        let mut confusion = [[0usize; CLASSES]; CLASSES];
+        for (row, &t) in logits.iter().zip(y) {
+            confusion[t as usize][argmax(row)] += 1;
+        }
+        let correct: usize = (0..CLASSES).map(|i| confusion[i][i]).sum();
+        Self {
+            accuracy: correct as f64 / y.len().max(1) as f64,
+            confusion,
+            binary: binary_confusion_of_logits(logits, y),
+            nll: mean_nll(logits, y),
+        }
+    }
+}
+
+/// Accuracy and confusion counts of D on unscaled features.
+pub fn evaluate(d: &Discriminator, x: &Tensor, y: &[u32]) -> Result<(f64, Confusion), ModelError> {
+    scores(d, x, y).map(|s| (s.accuracy, s.confusion))
+}
+
+/// [`Scores`] of D on unscaled features.
+fn scores(d: &Discriminator, x: &Tensor, y: &[u32]) -> Result<Scores, ModelError> {
     if y.is_empty() {
-        return Ok((0.0, conf, 0.0));
+        return Ok(Scores::default());
     }
     let (_, logits) = d.forward(&d.scale(x)?)?;
     let rows: Vec<Vec<f32>> = logits.to_vec2()?;
     let rows: Vec<[f32; CLASSES]> = rows.iter().map(|r| std::array::from_fn(|k| r[k])).collect();
-    for (row, &t) in rows.iter().zip(y) {
-        conf[t as usize][argmax(row)] += 1;
-    }
-    let correct: usize = (0..CLASSES).map(|i| conf[i][i]).sum();
-    Ok((correct as f64 / y.len() as f64, conf, mean_nll(&rows, y)))
+    Ok(Scores::of(&rows, y))
 }
 
 /// Mean negative log-likelihood of the classes `y` under the softmax of `logits`.

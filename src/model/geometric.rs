@@ -16,8 +16,17 @@ use crate::depth::Metres;
 use crate::geometry::{CameraPose, Intrinsics, Vec3};
 use crate::model::extractor::Meta;
 
-/// Grid cell on the target plane, m.
-const CELL_M: f64 = 0.02;
+/// Grid cell on the target plane, m. 1 cm, not 2: the rule's classes turn on the free
+/// square against the object's size, and a 2 cm step put many samples a cell from the
+/// A2/A3 line (validation on `out/large40k-s3`: the baseline 82.1 % against 81.6 %, the
+/// rule on the true facts but this measurement 82.7 against 82.2 %, D 85.1 against
+/// 84.3 %). Models record it (`map_cell_m`), since a D learnt on one step reads another
+/// step's features wrongly.
+pub const CELL_M: f64 = 0.01;
+/// The grid cell of models whose manifest does not name one.
+pub const LEGACY_CELL_M: f64 = 0.02;
+/// The window's border, counted occupied: the rule's 2 cm margin.
+const BORDER_CELLS: usize = 2;
 /// Points this close to the target height are the surface. 1 cm keeps the 2-3 cm flat
 /// clutter (plates, laptops, keyboards) out of the surface; validation of the baseline
 /// on a 6,000-sample large set: 83.7 % against 82.7 % with 2 cm.
@@ -330,8 +339,8 @@ impl PlaneGrid {
     /// Largest free square (side, m) and the share of cells observed in the window of
     /// `size_m` centred in the grid. Free = nothing seen above the surface there, and,
     /// when `seen` is set, the surface seen, and when `flat` is set, no flat hole
-    /// there; the window's border (one cell, 2 cm, the rule's margin) counts as
-    /// occupied.
+    /// there; the window's border ([`BORDER_CELLS`], 2 cm, the rule's margin) counts
+    /// as occupied.
     fn free_square(&self, size_m: [f64; 2], seen: bool, flat: bool) -> (f64, f64) {
         let wx = ((size_m[0] / CELL_M).round() as usize).clamp(1, self.nx);
         let wy = ((size_m[1] / CELL_M).round() as usize).clamp(1, self.ny);
@@ -347,8 +356,8 @@ impl PlaneGrid {
         // Largest all-free square by the classic dynamic programme.
         let mut side = vec![0usize; wx * wy];
         let mut best = 0;
-        for y in 1..wy.saturating_sub(1) {
-            for x in 1..wx.saturating_sub(1) {
+        for y in BORDER_CELLS..wy.saturating_sub(BORDER_CELLS) {
+            for x in BORDER_CELLS..wx.saturating_sub(BORDER_CELLS) {
                 let c = cell(x, y);
                 if self.blocked[c] || (seen && !self.surface[c]) || (flat && self.flat_hole[c]) {
                     continue;

@@ -100,8 +100,12 @@ pub struct DiscriminatorPart {
     pub best_epoch: usize,
     pub valid_acc: f64,
     pub test_acc: f64,
-    /// A1+A2 against A3+A4 on the test split.
+    /// A1+A2 against A3+A4 on the test split, by the top class's side ...
     pub test_binarised_acc: f64,
+    /// ... and by the sum of the probabilities, as the paper binarises (none in
+    /// manifests written before it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub test_binarised_sum_acc: Option<f64>,
     pub test_confusion: Confusion,
     pub parameters: usize,
 }
@@ -152,6 +156,11 @@ pub struct ModelManifest {
     /// heads' values and the measured area; needs the heads and the map features.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub rule_features: bool,
+    /// The grid cell (m) the map features' free space was measured on; absent in
+    /// manifests written before it, which measured on
+    /// [`LEGACY_CELL_M`](super::geometric::LEGACY_CELL_M).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_cell_m: Option<f64>,
     pub files: BTreeMap<String, FileEntry>,
 }
 
@@ -332,6 +341,19 @@ impl Predictor {
                 "the manifest has rule features without the language heads and map features they read: retrain with --heads-only (or --language-heads) --map-features --rule-features"
                     .into(),
             ));
+        }
+        let cell = manifest
+            .map_cell_m
+            .unwrap_or(super::geometric::LEGACY_CELL_M);
+        if manifest.map_features && (cell - super::geometric::CELL_M).abs() > 1e-9 {
+            // The same widths, other values: loading it would answer from misread inputs.
+            return Err(mismatch(format!(
+                "D was trained on free space measured on {:.0} cm cells and this build \
+                 measures on {:.0} cm: retrain D with this build (models/README.md has the \
+                 command)",
+                100.0 * cell,
+                100.0 * super::geometric::CELL_M
+            )));
         }
         let c = &discriminator.config;
         if c.input_dim != c.inputs.dim(layout) {

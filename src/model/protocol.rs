@@ -22,7 +22,9 @@ pub fn mean_sd(v: &[f64]) -> (f64, f64) {
     (m, var.sqrt())
 }
 
-/// A1+A2 against A3+A4 accuracy of a confusion matrix.
+/// A1+A2 against A3+A4 accuracy of a confusion matrix: the side of the most likely
+/// class. The paper decides the side by the sum instead ([`binary_confusion`]); this
+/// figure is kept beside it for the records made before.
 pub fn binarised(conf: &Confusion) -> f64 {
     let (mut right, mut all) = (0, 0);
     for (t, row) in conf.iter().enumerate() {
@@ -34,6 +36,49 @@ pub fn binarised(conf: &Confusion) -> f64 {
         }
     }
     right as f64 / all.max(1) as f64
+}
+
+/// Counts of [true side][decided side] of A1+A2 (0, suitable) against A3+A4 (1).
+pub type BinaryConfusion = [[usize; 2]; 2];
+
+/// Whether an answer puts the area on the suitable side, as the paper ranks areas
+/// ("simple binarization from four classes to two classes (sum of the two best class
+/// and two worst class probabilities)", its task section) and as the node's
+/// `binarised_score` does. It differs from the most likely class's side when that
+/// class holds less than the other side's two together, e.g. [0.30, 0.25, 0.45, 0.00].
+/// A tie counts as suitable, as a tie of the classes goes to the first.
+pub fn suitable_by_sum(p: &[f32; CLASSES]) -> bool {
+    p[0] + p[1] >= p[2] + p[3]
+}
+
+/// [`BinaryConfusion`] of probabilities against their labels, decided by
+/// [`suitable_by_sum`].
+pub fn binary_confusion(probs: &[[f32; CLASSES]], y: &[u32]) -> BinaryConfusion {
+    let mut b = [[0; 2]; 2];
+    for (p, &t) in probs.iter().zip(y) {
+        b[usize::from(t >= 2)][usize::from(!suitable_by_sum(p))] += 1;
+    }
+    b
+}
+
+/// [`binary_confusion`] of D's logits (their softmax), without building the
+/// probabilities: the side whose exponentials sum higher, taken from the largest logit
+/// so that nothing overflows.
+pub fn binary_confusion_of_logits(logits: &[[f32; CLASSES]], y: &[u32]) -> BinaryConfusion {
+    let mut b = [[0; 2]; 2];
+    for (l, &t) in logits.iter().zip(y) {
+        let m = l.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v));
+        let e: [f64; CLASSES] = std::array::from_fn(|k| f64::from(l[k] - m).exp());
+        let suitable = e[0] + e[1] >= e[2] + e[3];
+        b[usize::from(t >= 2)][usize::from(!suitable)] += 1;
+    }
+    b
+}
+
+/// The share of a [`BinaryConfusion`] on its diagonal.
+pub fn binary_accuracy(b: &BinaryConfusion) -> f64 {
+    let all: usize = b.iter().flatten().sum();
+    (b[0][0] + b[1][1]) as f64 / all.max(1) as f64
 }
 
 /// Percent per true class.
@@ -65,6 +110,10 @@ pub struct CellSummary {
     pub test_sd: f64,
     pub test_max: f64,
     pub test_binarised_mean: f64,
+    /// The same decided by the sum (the paper's binarization, [`suitable_by_sum`]);
+    /// none when a counted trial was recorded before it was kept.
+    #[serde(default)]
+    pub test_binarised_sum_mean: Option<f64>,
     /// Test accuracy of the trial with the best validation accuracy.
     pub test_of_best_valid: f64,
     pub mean_best_epoch: f64,
@@ -107,6 +156,11 @@ pub fn summarise(splitting: &str, trials: &[&TrialResult]) -> Option<CellSummary
         test_sd,
         test_max: pick(&|t| t.test_acc).into_iter().fold(f64::MIN, f64::max),
         test_binarised_mean: mean_sd(&pick(&|t| binarised(&t.confusion))).0,
+        test_binarised_sum_mean: used
+            .iter()
+            .map(|t| t.binary.as_ref().map(binary_accuracy))
+            .collect::<Option<Vec<f64>>>()
+            .map(|v| mean_sd(&v).0),
         test_of_best_valid: best.test_acc,
         mean_best_epoch: mean_sd(&pick(&|t| t.best_epoch as f64)).0,
         mean_seconds: mean_sd(&pick(&|t| t.seconds)).0,
@@ -153,6 +207,7 @@ mod tests {
             valid_acc: valid,
             test_acc: test,
             confusion: [[5, 1, 0, 0], [1, 5, 0, 0], [0, 0, 4, 2], [0, 1, 2, 3]],
+            binary: None,
             failure: failed.then(|| "x".to_string()),
             seconds: 1.0,
         }
@@ -184,5 +239,49 @@ mod tests {
         // spread, whatever their rounding leaves.
         let stuck = [0.509_433_962_264_150_9; 10];
         assert!(welch_t(&stuck, &[0.509_433_962_264_151, 0.509_433_962_264_150_8]).is_nan());
+    }
+
+    #[test]
+    fn the_sum_decides_the_side_not_the_top_class() {
+        // A3 is the most likely class, yet A1 and A2 together outweigh A3 and A4; and
+        // the other way round.
+        let p = [[0.30, 0.25, 0.45, 0.00], [0.05, 0.40, 0.35, 0.20]];
+        assert!(suitable_by_sum(&p[0]) && !suitable_by_sum(&p[1]));
+        let b = binary_confusion(&p, &[0, 0]);
+        assert_eq!(b, [[1, 1], [0, 0]]);
+        assert!((binary_accuracy(&b) - 0.5).abs() < 1e-12);
+        // From logits, the same sides as from their softmax, large logits included.
+        let mut rng = crate::rng::Rng::new(7);
+        let logits: Vec<[f32; CLASSES]> = (0..500)
+            .map(|i| {
+                let k = if i % 50 == 0 { 200.0 } else { 4.0 };
+                std::array::from_fn(|_| k * (rng.uniform() as f32 - 0.5))
+            })
+            .collect();
+        let y: Vec<u32> = (0..500).map(|i| (i % 4) as u32).collect();
+        let probs: Vec<[f32; CLASSES]> = logits
+            .iter()
+            .map(|l| crate::model::calibration::softmax_t(l, 1.0))
+            .collect();
+        assert_eq!(
+            binary_confusion_of_logits(&logits, &y),
+            binary_confusion(&probs, &y)
+        );
+        // A cell's mean is taken only when every counted trial has the figure.
+        let mut ts = [trial(0.7, 0.6, false), trial(0.9, 0.8, false)];
+        let refs: Vec<&TrialResult> = ts.iter().collect();
+        assert_eq!(
+            summarise("standard", &refs)
+                .unwrap()
+                .test_binarised_sum_mean,
+            None
+        );
+        ts[0].binary = Some([[3, 1], [0, 4]]);
+        ts[1].binary = Some([[4, 0], [0, 4]]);
+        let refs: Vec<&TrialResult> = ts.iter().collect();
+        let m = summarise("standard", &refs)
+            .unwrap()
+            .test_binarised_sum_mean;
+        assert!((m.unwrap() - 0.9375).abs() < 1e-12);
     }
 }
