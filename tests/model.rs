@@ -335,10 +335,12 @@ fn a_discriminator_measured_on_another_grid_is_refused() {
     let shipped_cell = manifest(&shipped)["map_cell_m"]
         .as_f64()
         .expect("the shipped manifest names its cell");
-    let o = predict(&copy("same", Some(shipped_cell)), &a_depth_image(), &[]);
-    assert!(!text(&o).contains("cm cells"), "{}", text(&o));
+    // The shipped models read the area's map entry: the default file's first area.
+    let area = ["--area", "table-1/near-left"];
+    let o = predict(&copy("same", Some(shipped_cell)), &a_depth_image(), &area);
+    assert!(o.status.success(), "{}", text(&o));
     for (name, cell) in [("coarse", Some(0.02)), ("unnamed", None)] {
-        let o = predict(&copy(name, cell), &a_depth_image(), &[]);
+        let o = predict(&copy(name, cell), &a_depth_image(), &area);
         assert!(!o.status.success(), "{name}: {}", text(&o));
         assert!(
             text(&o).contains("measured on 2 cm cells and this build measures on 1 cm"),

@@ -864,7 +864,7 @@ Not run yet.
         let sums = summaries(&cells, "unseen-areas");
         json.insert("unseen-areas".into(), serde_json::to_value(&sums)?);
         let mut t = String::from(
-            "| Method | valid | test | test max | binarised test (by the top class) |\n|---|---|---|---|---|\n",
+            "| Method | valid | test | test max | binarised test, by the sum (by the top class) |\n|---|---|---|---|---|\n",
         );
         for s in &sums {
             let _ = writeln!(

@@ -195,7 +195,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         language_heads: f.heads.as_ref().map(|h| h.1.clone()),
         map_features: f.map_features,
         rule_features: f.rule_features,
-        map_cell_m: f.map_features.then_some(mmcgan::model::geometric::CELL_M),
+        map_cell_m: Some(mmcgan::model::geometric::CELL_M),
         files,
     };
     let path = a.out.join(MANIFEST);

@@ -25,8 +25,11 @@ use crate::model::extractor::Meta;
 pub const CELL_M: f64 = 0.01;
 /// The grid cell of models whose manifest does not name one.
 pub const LEGACY_CELL_M: f64 = 0.02;
-/// The window's border, counted occupied: the rule's 2 cm margin.
-const BORDER_CELLS: usize = 2;
+/// The window's border in cells, counted occupied: the rule's margin, as the labels'
+/// free square counts it (`dataset::scene`).
+fn border_cells() -> usize {
+    (crate::dataset::scene::EDGE_MARGIN / CELL_M).round() as usize
+}
 /// Points this close to the target height are the surface. 1 cm keeps the 2-3 cm flat
 /// clutter (plates, laptops, keyboards) out of the surface; validation of the baseline
 /// on a 6,000-sample large set: 83.7 % against 82.7 % with 2 cm.
@@ -339,7 +342,7 @@ impl PlaneGrid {
     /// Largest free square (side, m) and the share of cells observed in the window of
     /// `size_m` centred in the grid. Free = nothing seen above the surface there, and,
     /// when `seen` is set, the surface seen, and when `flat` is set, no flat hole
-    /// there; the window's border ([`BORDER_CELLS`], 2 cm, the rule's margin) counts
+    /// there; the window's border ([`border_cells`], 2 cm, the rule's margin) counts
     /// as occupied.
     fn free_square(&self, size_m: [f64; 2], seen: bool, flat: bool) -> (f64, f64) {
         let wx = ((size_m[0] / CELL_M).round() as usize).clamp(1, self.nx);
@@ -356,8 +359,9 @@ impl PlaneGrid {
         // Largest all-free square by the classic dynamic programme.
         let mut side = vec![0usize; wx * wy];
         let mut best = 0;
-        for y in BORDER_CELLS..wy.saturating_sub(BORDER_CELLS) {
-            for x in BORDER_CELLS..wx.saturating_sub(BORDER_CELLS) {
+        let border = border_cells();
+        for y in border..wy.saturating_sub(border) {
+            for x in border..wx.saturating_sub(border) {
                 let c = cell(x, y);
                 if self.blocked[c] || (seen && !self.surface[c]) || (flat && self.flat_hole[c]) {
                     continue;

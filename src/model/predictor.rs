@@ -156,7 +156,8 @@ pub struct ModelManifest {
     /// heads' values and the measured area; needs the heads and the map features.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub rule_features: bool,
-    /// The grid cell (m) the map features' free space was measured on; absent in
+    /// The grid cell (m) the map features' and E's plane features' free space was
+    /// measured on (written always; checked where either is read); absent in
     /// manifests written before it, which measured on
     /// [`LEGACY_CELL_M`](super::geometric::LEGACY_CELL_M).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -345,11 +346,12 @@ impl Predictor {
         let cell = manifest
             .map_cell_m
             .unwrap_or(super::geometric::LEGACY_CELL_M);
-        if manifest.map_features && (cell - super::geometric::CELL_M).abs() > 1e-9 {
+        let measured = manifest.map_features || extractor.config.plane_features;
+        if measured && (cell - super::geometric::CELL_M).abs() > 1e-9 {
             // The same widths, other values: loading it would answer from misread inputs.
             return Err(mismatch(format!(
-                "D was trained on free space measured on {:.0} cm cells and this build \
-                 measures on {:.0} cm: retrain D with this build (models/README.md has the \
+                "D was trained on free space measured on {} cm cells and this build \
+                 measures on {} cm: retrain D with this build (models/README.md has the \
                  command)",
                 100.0 * cell,
                 100.0 * super::geometric::CELL_M

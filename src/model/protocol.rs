@@ -46,7 +46,11 @@ pub type BinaryConfusion = [[usize; 2]; 2];
 /// and two worst class probabilities)", its task section) and as the node's
 /// `binarised_score` does. It differs from the most likely class's side when that
 /// class holds less than the other side's two together, e.g. [0.30, 0.25, 0.45, 0.00].
-/// A tie counts as suitable, as a tie of the classes goes to the first.
+/// A tie counts as suitable, as a tie of the classes goes to the first; a row with a
+/// NaN counts as unsuitable (a trial whose loss was not finite is flagged as such). D's
+/// and the trials' records decide on D's own probabilities, the calibration record's
+/// "after" figure on the calibrated ones the node answers with (a temperature can move
+/// the sum, unlike the top class).
 pub fn suitable_by_sum(p: &[f32; CLASSES]) -> bool {
     p[0] + p[1] >= p[2] + p[3]
 }
