@@ -58,23 +58,26 @@ pub fn suitable_by_sum(p: &[f32; CLASSES]) -> bool {
 /// [`BinaryConfusion`] of probabilities against their labels, decided by
 /// [`suitable_by_sum`].
 pub fn binary_confusion(probs: &[[f32; CLASSES]], y: &[u32]) -> BinaryConfusion {
-    let mut b = [[0; 2]; 2];
-    for (p, &t) in probs.iter().zip(y) {
-        b[usize::from(t >= 2)][usize::from(!suitable_by_sum(p))] += 1;
-    }
-    b
+    count_sides(probs.iter().map(suitable_by_sum), y)
 }
 
 /// [`binary_confusion`] of D's logits (their softmax), without building the
 /// probabilities: the side whose exponentials sum higher, taken from the largest logit
 /// so that nothing overflows.
 pub fn binary_confusion_of_logits(logits: &[[f32; CLASSES]], y: &[u32]) -> BinaryConfusion {
-    let mut b = [[0; 2]; 2];
-    for (l, &t) in logits.iter().zip(y) {
+    let suitable = |l: &[f32; CLASSES]| {
         let m = l.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v));
         let e: [f64; CLASSES] = std::array::from_fn(|k| f64::from(l[k] - m).exp());
-        let suitable = e[0] + e[1] >= e[2] + e[3];
-        b[usize::from(t >= 2)][usize::from(!suitable)] += 1;
+        e[0] + e[1] >= e[2] + e[3]
+    };
+    count_sides(logits.iter().map(suitable), y)
+}
+
+/// Tallies the decided sides against the labels' sides.
+fn count_sides(suitable: impl Iterator<Item = bool>, y: &[u32]) -> BinaryConfusion {
+    let mut b = [[0; 2]; 2];
+    for (s, &t) in suitable.zip(y) {
+        b[usize::from(t >= 2)][usize::from(!s)] += 1;
     }
     b
 }
