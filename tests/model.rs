@@ -308,12 +308,14 @@ fn damaged_model_directories_are_refused_by_name() {
 
 #[test]
 fn a_discriminator_measured_on_another_grid_is_refused() {
-    // The shipped D reads free space measured on this build's grid cell. A manifest that
-    // names another cell, or none (models from before the cell was recorded measured on
-    // 2 cm), has the same input widths, so only the record can tell: it must not load.
+    use serde_json::json;
+    // The shipped D reads free space measured on this build's grid cell and pixel
+    // stride. A manifest that names another, or none (models from before they were
+    // recorded measured on 2 cm cells, every second pixel), has the same input widths,
+    // so only the record can tell: it must not load.
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
     let tmp = tempfile::tempdir().expect("tmp");
-    let copy = |name: &str, cell: Option<f64>| {
+    let copy = |name: &str, edits: &[(&str, Option<serde_json::Value>)]| {
         let d = tmp.path().join(name);
         std::fs::create_dir_all(&d).expect("mkdir");
         for f in std::fs::read_dir(&shipped).expect("ls") {
@@ -323,30 +325,54 @@ fn a_discriminator_measured_on_another_grid_is_refused() {
             }
         }
         let mut m = manifest(&d);
-        match cell {
-            Some(c) => m["map_cell_m"] = serde_json::json!(c),
-            None => {
-                m.as_object_mut().expect("object").remove("map_cell_m");
+        for (key, value) in edits {
+            match value {
+                Some(v) => m[*key] = v.clone(),
+                None => {
+                    m.as_object_mut().expect("object").remove(*key);
+                }
             }
         }
         std::fs::write(d.join("manifest.json"), m.to_string()).expect("write");
         d
     };
-    let shipped_cell = manifest(&shipped)["map_cell_m"]
+    let shipped_m = manifest(&shipped);
+    let shipped_cell = shipped_m["map_cell_m"]
         .as_f64()
         .expect("the shipped manifest names its cell");
+    let shipped_stride = shipped_m["map_stride_px"]
+        .as_u64()
+        .expect("the shipped manifest names its stride");
+    assert_eq!(
+        (shipped_cell, shipped_stride),
+        (0.01, 1),
+        "the shipped D is not on this build's grid"
+    );
     // The shipped models read the area's map entry: the default file's first area.
     let area = ["--area", "table-1/near-left"];
-    let o = predict(&copy("same", Some(shipped_cell)), &a_depth_image(), &area);
+    let o = predict(&copy("same", &[]), &a_depth_image(), &area);
     assert!(o.status.success(), "{}", text(&o));
-    for (name, cell) in [("coarse", Some(0.02)), ("unnamed", None)] {
-        let o = predict(&copy(name, cell), &a_depth_image(), &area);
+    let cases: [(&str, &[(&str, Option<serde_json::Value>)], &str); 3] = [
+        (
+            "coarse",
+            &[("map_cell_m", Some(json!(0.02)))],
+            "measured on 2 cm cells at a pixel stride of 1, and this build measures on 1 cm cells at a stride of 1",
+        ),
+        (
+            "every-second-pixel",
+            &[("map_stride_px", Some(json!(2)))],
+            "measured on 1 cm cells at a pixel stride of 2, and this build measures on 1 cm cells at a stride of 1",
+        ),
+        (
+            "unnamed",
+            &[("map_cell_m", None), ("map_stride_px", None)],
+            "measured on 2 cm cells at a pixel stride of 2, and this build",
+        ),
+    ];
+    for (name, edits, message) in cases {
+        let o = predict(&copy(name, edits), &a_depth_image(), &area);
         assert!(!o.status.success(), "{name}: {}", text(&o));
-        assert!(
-            text(&o).contains("measured on 2 cm cells and this build measures on 1 cm"),
-            "{name}: {}",
-            text(&o)
-        );
+        assert!(text(&o).contains(message), "{name}: {}", text(&o));
     }
 }
 

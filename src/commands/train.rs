@@ -196,6 +196,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         map_features: f.map_features,
         rule_features: f.rule_features,
         map_cell_m: Some(mmcgan::model::geometric::CELL_M),
+        map_stride_px: Some(mmcgan::model::geometric::GRID_STRIDE_PX),
         files,
     };
     let path = a.out.join(MANIFEST);

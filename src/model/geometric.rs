@@ -25,6 +25,18 @@ use crate::model::extractor::Meta;
 pub const CELL_M: f64 = 0.01;
 /// The grid cell of models whose manifest does not name one.
 pub const LEGACY_CELL_M: f64 = 0.02;
+/// Pixels (along a row and down the columns) between the points [`PlaneGrid::build`]
+/// puts on the grid. Every pixel, not every second one: on a far or nearly edge-on
+/// surface the points of every second pixel lie more than a 1 cm cell apart along
+/// the view (1.2 cm on a shelf level 20 cm below the camera and 80 cm ahead), and
+/// the cells between them read unseen, which lowers the seen square and the visible
+/// share. Validation on `out/large40k-s3`: the baseline
+/// 82.8 % against 82.1 %, the rule on the true facts but this measurement 83.3
+/// against 82.7 %. The edge searches and the flat holes keep every second pixel
+/// (the edges moved no sample on validation). Models record it (`map_stride_px`).
+pub const GRID_STRIDE_PX: u32 = 1;
+/// The stride of models whose manifest does not name one.
+pub const LEGACY_STRIDE_PX: u32 = 2;
 /// The window's border in cells, counted occupied: the rule's margin, as the labels'
 /// free square counts it (`dataset::scene`).
 fn border_cells() -> usize {
@@ -162,8 +174,8 @@ struct PlaneGrid {
 }
 
 impl PlaneGrid {
-    /// Back-projects every second pixel of `frame` with the camera pose of `meta`
-    /// into a grid of `size_m` (along the view, across it) centred where the optical
+    /// Back-projects the pixels of `frame` ([`GRID_STRIDE_PX`] apart) with the camera
+    /// pose of `meta` into a grid of `size_m` (along the view, across it) centred where the optical
     /// axis meets the target plane. Points within [`SURFACE_BAND_M`] of the target
     /// height are surface; points above it and below `top_m` block their cell; with
     /// `with_flat_holes`, the [`flat_holes`] mark theirs where their rays meet the
@@ -292,12 +304,14 @@ impl PlaneGrid {
                 .then(|| pose.position + ray * ((target - h) / ray.z))
         };
         let hw = frame.width.div_ceil(2);
-        for v in (0..frame.height).step_by(2) {
-            for u in (0..frame.width).step_by(2) {
+        for v in (0..frame.height).step_by(GRID_STRIDE_PX as usize) {
+            for u in (0..frame.width).step_by(GRID_STRIDE_PX as usize) {
                 let Some(p) = point(u, v) else {
                     let Some((flat, bottom)) = &holes else {
                         continue;
                     };
+                    // The flat holes are found on every second pixel: a pixel between
+                    // those takes the verdict of the one above and left of it.
                     let hi = ((v / 2) * hw + u / 2) as usize;
                     if !flat[hi] {
                         continue;

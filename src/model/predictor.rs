@@ -162,6 +162,11 @@ pub struct ModelManifest {
     /// [`LEGACY_CELL_M`](super::geometric::LEGACY_CELL_M).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map_cell_m: Option<f64>,
+    /// The pixel stride of that measurement (written always; checked with the cell);
+    /// absent in manifests written before it, which measured every
+    /// [`LEGACY_STRIDE_PX`](super::geometric::LEGACY_STRIDE_PX)th pixel.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub map_stride_px: Option<u32>,
     pub files: BTreeMap<String, FileEntry>,
 }
 
@@ -346,15 +351,23 @@ impl Predictor {
         let cell = manifest
             .map_cell_m
             .unwrap_or(super::geometric::LEGACY_CELL_M);
+        let stride = manifest
+            .map_stride_px
+            .unwrap_or(super::geometric::LEGACY_STRIDE_PX);
         let measured = manifest.map_features || extractor.config.plane_features;
-        if measured && (cell - super::geometric::CELL_M).abs() > 1e-9 {
+        if measured
+            && ((cell - super::geometric::CELL_M).abs() > 1e-9
+                || stride != super::geometric::GRID_STRIDE_PX)
+        {
             // The same widths, other values: loading it would answer from misread inputs.
             return Err(mismatch(format!(
-                "D was trained on free space measured on {} cm cells and this build \
-                 measures on {} cm: retrain D with this build (models/README.md has the \
-                 command)",
+                "D was trained on free space measured on {} cm cells at a pixel stride of \
+                 {}, and this build measures on {} cm cells at a stride of {}: retrain D \
+                 with this build (models/README.md has the command)",
                 100.0 * cell,
-                100.0 * super::geometric::CELL_M
+                stride,
+                100.0 * super::geometric::CELL_M,
+                super::geometric::GRID_STRIDE_PX
             )));
         }
         let c = &discriminator.config;
