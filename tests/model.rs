@@ -309,13 +309,15 @@ fn damaged_model_directories_are_refused_by_name() {
 #[test]
 fn a_discriminator_measured_on_another_grid_is_refused() {
     use serde_json::json;
+    /// A manifest key set to a value, or removed.
+    type Edit<'a> = (&'a str, Option<serde_json::Value>);
     // The shipped D reads free space measured on this build's grid cell and pixel
     // stride. A manifest that names another, or none (models from before they were
     // recorded measured on 2 cm cells, every second pixel), has the same input widths,
     // so only the record can tell: it must not load.
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
     let tmp = tempfile::tempdir().expect("tmp");
-    let copy = |name: &str, edits: &[(&str, Option<serde_json::Value>)]| {
+    let copy = |name: &str, edits: &[Edit]| {
         let d = tmp.path().join(name);
         std::fs::create_dir_all(&d).expect("mkdir");
         for f in std::fs::read_dir(&shipped).expect("ls") {
@@ -345,14 +347,17 @@ fn a_discriminator_measured_on_another_grid_is_refused() {
         .expect("the shipped manifest names its stride");
     assert_eq!(
         (shipped_cell, shipped_stride),
-        (0.01, 1),
+        (
+            mmcgan::model::geometric::CELL_M,
+            u64::from(mmcgan::model::geometric::GRID_STRIDE_PX)
+        ),
         "the shipped D is not on this build's grid"
     );
     // The shipped models read the area's map entry: the default file's first area.
     let area = ["--area", "table-1/near-left"];
     let o = predict(&copy("same", &[]), &a_depth_image(), &area);
     assert!(o.status.success(), "{}", text(&o));
-    let cases: [(&str, &[(&str, Option<serde_json::Value>)], &str); 3] = [
+    let cases: [(&str, &[Edit], &str); 4] = [
         (
             "coarse",
             &[("map_cell_m", Some(json!(0.02)))],
@@ -364,9 +369,15 @@ fn a_discriminator_measured_on_another_grid_is_refused() {
             "measured on 1 cm cells at a pixel stride of 2, and this build measures on 1 cm cells at a stride of 1",
         ),
         (
+            // What the models shipped before the stride was recorded wrote.
+            "stride-unrecorded",
+            &[("map_stride_px", None)],
+            "measured on 1 cm cells at a pixel stride of 2 (the stride not recorded",
+        ),
+        (
             "unnamed",
             &[("map_cell_m", None), ("map_stride_px", None)],
-            "measured on 2 cm cells at a pixel stride of 2, and this build",
+            "measured on 2 cm cells at a pixel stride of 2 (neither recorded",
         ),
     ];
     for (name, edits, message) in cases {
@@ -374,6 +385,40 @@ fn a_discriminator_measured_on_another_grid_is_refused() {
         assert!(!o.status.success(), "{name}: {}", text(&o));
         assert!(text(&o).contains(message), "{name}: {}", text(&o));
     }
+}
+
+#[test]
+fn an_extractor_measured_on_another_grid_is_not_reused() {
+    // E's plane features are free space measured on the grid; a manifest written with
+    // --reuse records this build's grid, so a reused E measured otherwise must be
+    // refused there, not passed on under the wrong record.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let first = tmp.path().join("first");
+    let o = train_with(&first, &["--plane-features", "--method", "baseline"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let mut m = manifest(&first);
+    assert_eq!(m["extractor"]["config"]["plane_features"], true);
+    m.as_object_mut().expect("object").remove("map_stride_px");
+    std::fs::write(first.join("manifest.json"), m.to_string()).expect("write");
+    let again = tmp.path().join("again");
+    let o = train_with(
+        &again,
+        &[
+            "--reuse",
+            first.to_str().expect("utf-8"),
+            "--method",
+            "baseline",
+        ],
+    );
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains(
+            "reads plane features measured on 1 cm cells at a pixel stride of 2 (the stride not recorded"
+        ),
+        "{}",
+        text(&o)
+    );
+    assert!(!again.join("manifest.json").exists());
 }
 
 /// `mmcgan eval` on the small data set with two-epoch trials.

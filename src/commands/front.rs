@@ -247,6 +247,19 @@ pub fn front(
         )),
         None => None,
     };
+    if let Some((dir, m)) = &reused
+        && !retrain_extractor
+        && m.extractor.config.plane_features
+        && let Err(other) = m.measurement_grid_matches()
+    {
+        // The reused E reads plane features, and a manifest written here records this
+        // build's grid: E would be fed free space measured otherwise than it learnt.
+        anyhow::bail!(
+            "the E in {} reads plane features measured {other}: train E again with this \
+             build (drop --reuse)",
+            dir.display()
+        );
+    }
     let front_dataset = reused
         .as_ref()
         .filter(|_| !retrain_extractor)

@@ -182,6 +182,35 @@ pub fn sha256_file(path: &Path) -> Result<FileEntry, ModelError> {
 }
 
 impl ModelManifest {
+    /// Whether the free space these models read (map features, E's plane features) was
+    /// measured on this build's grid cell and pixel stride; if not, what was measured
+    /// against what this build measures, in words.
+    pub fn measurement_grid_matches(&self) -> Result<(), String> {
+        use super::geometric::{CELL_M, GRID_STRIDE_PX, LEGACY_CELL_M, LEGACY_STRIDE_PX};
+        let cell = self.map_cell_m.unwrap_or(LEGACY_CELL_M);
+        let stride = self.map_stride_px.unwrap_or(LEGACY_STRIDE_PX);
+        if (cell - CELL_M).abs() <= 1e-9 && stride == GRID_STRIDE_PX {
+            return Ok(());
+        }
+        let unrecorded = match (self.map_cell_m, self.map_stride_px) {
+            (None, None) => {
+                " (neither recorded: models from before they were used 2 cm cells and every \
+                 second pixel)"
+            }
+            (None, Some(_)) => " (the cell not recorded: models from before it was used 2 cm)",
+            (Some(_), None) => {
+                " (the stride not recorded: models from before it was took every second pixel)"
+            }
+            _ => "",
+        };
+        Err(format!(
+            "on {} cm cells at a pixel stride of {stride}{unrecorded}, and this build \
+             measures on {} cm cells at a stride of {GRID_STRIDE_PX}",
+            100.0 * cell,
+            100.0 * CELL_M,
+        ))
+    }
+
     pub fn read(dir: &Path) -> Result<Self, ModelError> {
         let path = dir.join(MANIFEST);
         let text = std::fs::read_to_string(&path).map_err(|error| ModelError::Io {
@@ -348,26 +377,12 @@ impl Predictor {
                     .into(),
             ));
         }
-        let cell = manifest
-            .map_cell_m
-            .unwrap_or(super::geometric::LEGACY_CELL_M);
-        let stride = manifest
-            .map_stride_px
-            .unwrap_or(super::geometric::LEGACY_STRIDE_PX);
         let measured = manifest.map_features || extractor.config.plane_features;
-        if measured
-            && ((cell - super::geometric::CELL_M).abs() > 1e-9
-                || stride != super::geometric::GRID_STRIDE_PX)
-        {
+        if measured && let Err(other) = manifest.measurement_grid_matches() {
             // The same widths, other values: loading it would answer from misread inputs.
             return Err(mismatch(format!(
-                "D was trained on free space measured on {} cm cells at a pixel stride of \
-                 {}, and this build measures on {} cm cells at a stride of {}: retrain D \
-                 with this build (models/README.md has the command)",
-                100.0 * cell,
-                stride,
-                100.0 * super::geometric::CELL_M,
-                super::geometric::GRID_STRIDE_PX
+                "these models were trained on free space measured {other}: retrain them \
+                 with this build (models/README.md has the command)"
             )));
         }
         let c = &discriminator.config;
