@@ -194,12 +194,15 @@ impl ModelManifest {
         }
         let unrecorded = match (self.map_cell_m, self.map_stride_px) {
             (None, None) => {
-                " (neither recorded: models from before they were used 2 cm cells and every \
-                 second pixel)"
+                " (neither recorded: models written before they were measured on 2 cm cells, \
+                 every second pixel)"
             }
-            (None, Some(_)) => " (the cell not recorded: models from before it was used 2 cm)",
+            (None, Some(_)) => {
+                " (the cell not recorded: models written before it was measured on 2 cm cells)"
+            }
             (Some(_), None) => {
-                " (the stride not recorded: models from before it was took every second pixel)"
+                " (the stride not recorded: models written before it was measured every second \
+                 pixel)"
             }
             _ => "",
         };
