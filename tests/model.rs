@@ -518,6 +518,94 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
 }
 
 #[test]
+fn eval_refuses_a_journal_or_an_extractor_of_another_grid() {
+    // The journal's extractor digest does not cover where the plane features were
+    // measured, so the header names the grid; a journal from before it did may hold
+    // trials measured on 2 cm cells and must not be resumed into this build's tables.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let out = tmp.path().join("report");
+    let only = ["--only", "baseline:I+C+V:4", "--quiet"];
+    let o = eval(&out, "1", "results", &only);
+    assert!(o.status.success(), "{}", text(&o));
+    let journal = out.join("trials.jsonl");
+    let lines = std::fs::read_to_string(&journal).expect("jsonl");
+    let (first, rest) = lines.split_once('\n').expect("a header line");
+    let mut header: serde_json::Value = serde_json::from_str(first).expect("header");
+    assert_eq!(
+        header["header"]["map_cell_m"].as_f64(),
+        Some(mmcgan::model::geometric::CELL_M),
+        "{header}"
+    );
+    assert_eq!(
+        header["header"]["map_stride_px"].as_u64(),
+        Some(u64::from(mmcgan::model::geometric::GRID_STRIDE_PX)),
+        "{header}"
+    );
+    let resumed = [&["--resume"][..], &only[..]].concat();
+    let o = eval(&out, "1", "results", &resumed);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("resuming: 1 finished trials"),
+        "{}",
+        text(&o)
+    );
+    for key in ["map_cell_m", "map_stride_px"] {
+        header["header"]
+            .as_object_mut()
+            .expect("object")
+            .remove(key);
+    }
+    std::fs::write(&journal, format!("{header}\n{rest}")).expect("write");
+    let o = eval(&out, "1", "results", &resumed);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("before journals recorded the measurement grid"),
+        "{}",
+        text(&o)
+    );
+
+    // Models whose E (or D) read plane features measured on another grid are refused
+    // before any trial is trained.
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    let coarse = tmp.path().join("coarse");
+    std::fs::create_dir_all(&coarse).expect("mkdir");
+    for f in std::fs::read_dir(&shipped).expect("ls") {
+        let f = f.expect("entry").path();
+        if f.is_file() {
+            std::fs::copy(&f, coarse.join(f.file_name().expect("name"))).expect("copy");
+        }
+    }
+    let mut m = manifest(&coarse);
+    m["map_cell_m"] = serde_json::json!(0.02);
+    std::fs::write(coarse.join("manifest.json"), m.to_string()).expect("write");
+    let o = run(&[
+        "eval",
+        "--models",
+        coarse.to_str().expect("utf-8"),
+        "--data",
+        small_dataset().to_str().expect("utf-8"),
+        "--out",
+        tmp.path().join("coarse-report").to_str().expect("utf-8"),
+        "--trials",
+        "1",
+        "--epochs",
+        "2",
+        "--parts",
+        "results",
+        "--only",
+        "baseline:I+C+V:4",
+    ]);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("measured on 2 cm cells"), "{}", text(&o));
+    assert!(
+        !tmp.path()
+            .join("coarse-report")
+            .join("trials.jsonl")
+            .exists()
+    );
+}
+
+#[test]
 fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
     // Training calibrates: the manifest holds a finite temperature and the diagram.
     let m = manifest(models());

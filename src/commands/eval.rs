@@ -141,6 +141,17 @@ impl Journal {
                     {
                         m.remove("trainer");
                     }
+                    // A journal written before the header named the measurement grid
+                    // may hold trials measured on 2 cm cells or every second pixel, and
+                    // its extractor digest cannot tell: refused, not guessed.
+                    if h.get("map_cell_m").is_none() {
+                        bail!(
+                            "{} was written before journals recorded the measurement grid, so its trials may have been measured on another one (this build: {} cm cells, every {} pixel(s)); run without --resume or with another --out",
+                            path.display(),
+                            100.0 * mmcgan::model::geometric::CELL_M,
+                            mmcgan::model::geometric::GRID_STRIDE_PX
+                        );
+                    }
                     if *h != want {
                         bail!(
                             "{} was written for other models, data, seed or training loop ({h}, now {header}); run without --resume or with another --out",
@@ -628,6 +639,16 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let mut json = serde_json::Map::new();
     let models = mmcgan::model::predictor::ModelManifest::read(&a.models)
         .with_context(|| format!("reading the models in {}", a.models.display()))?;
+    // The trials train D on E's features of this build's plane measurements; an E
+    // trained on another grid would be fed inputs it never saw.
+    if (models.map_features || models.extractor.config.plane_features)
+        && let Err(why) = models.measurement_grid_matches()
+    {
+        bail!(
+            "the extractor in {} was trained on plane features measured {why}; retrain it (mmcgan train) before evaluating",
+            a.models.display()
+        );
+    }
     let mut header = serde_json::json!({
         "pvdm": models.files.get(mmcgan::model::predictor::PVDM_FILE).map(|f| f.sha256.clone()),
         "extractor": models.files.get(mmcgan::model::predictor::EXTRACTOR_FILE).map(|f| f.sha256.clone()),
@@ -637,6 +658,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             TrainerArg::Fast => "fast",
             TrainerArg::Candle => "candle",
         },
+        // E's digest does not cover where the plane features were measured.
+        "map_cell_m": mmcgan::model::geometric::CELL_M,
+        "map_stride_px": mmcgan::model::geometric::GRID_STRIDE_PX,
     });
     // Only when set, so that the journals written before the option still resume.
     if let Some(h) = a.ema_epochs {
