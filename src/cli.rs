@@ -271,6 +271,10 @@ pub struct TrainArgs {
     /// Take PV-DM and E from this model directory instead of training them.
     #[arg(long)]
     pub reuse: Option<PathBuf>,
+    /// With --reuse: keep its PV-DM and E's configuration, but train E afresh on this
+    /// data set's training split (--extractor-epochs, the best on validation kept).
+    #[arg(long, requires = "reuse")]
+    pub retrain_extractor: bool,
     /// E's input: add the height plane (depth back-projected with the camera pose
     /// into heights above the target surface). Off in the paper's configuration.
     #[arg(long)]

@@ -116,6 +116,40 @@ fn training_is_reproducible_and_recorded() {
     let o = reuse(&same, "standard");
     assert!(o.status.success(), "{}", text(&o));
     assert!(manifest(&same).get("front_dataset").is_none());
+
+    // --retrain-extractor keeps PV-DM and E's configuration but trains E here: a new
+    // E, and the manifest says it learnt on this data set and splitting (not where the
+    // reused one did).
+    let fresh = tmp.path().join("fresh");
+    let o = train_with(
+        &fresh,
+        &[
+            "--reuse",
+            models().to_str().expect("utf-8"),
+            "--retrain-extractor",
+            "--splitting",
+            "unseen-areas",
+            "--method",
+            "baseline",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let r = manifest(&fresh);
+    assert_eq!(
+        r["files"]["pvdm.safetensors"],
+        a["files"]["pvdm.safetensors"]
+    );
+    assert_ne!(
+        r["files"]["extractor.safetensors"],
+        a["files"]["extractor.safetensors"]
+    );
+    assert_eq!(r["extractor"]["config"], a["extractor"]["config"]);
+    assert!(r.get("front_dataset").is_none(), "{r}");
+    assert_eq!(r["dataset"]["splitting"], "unseen-areas");
+    // Without --reuse there is nothing to keep: refused by the parser.
+    let o = train_with(&tmp.path().join("alone"), &["--retrain-extractor"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--reuse"), "{}", text(&o));
 }
 
 fn predict(models: &Path, depth: &Path, extra: &[&str]) -> std::process::Output {

@@ -73,7 +73,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         a.corpus_sentences,
         a.extractor_epochs,
         a.reuse.as_deref(),
-        false,
+        a.retrain_extractor,
         Variant {
             real_corpus: a.real_corpus.clone(),
             height_plane: a.height_plane,
