@@ -120,12 +120,28 @@ fn training_is_reproducible_and_recorded() {
     // --retrain-extractor keeps PV-DM and E's configuration but trains E here: a new
     // E, and the manifest says it learnt on this data set and splitting (not where the
     // reused one did).
+    // The reused directory's E has a configuration and target other than the
+    // defaults, so that taking them from the flags' defaults would show.
+    let shaped = tmp.path().join("shaped");
+    let o = train_with(
+        &shaped,
+        &[
+            "--kind-head",
+            "--extractor-target",
+            "vision",
+            "--method",
+            "baseline",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let a = manifest(&shaped);
+    assert_eq!(a["extractor"]["config"]["kind_head"], true);
     let fresh = tmp.path().join("fresh");
     let o = train_with(
         &fresh,
         &[
             "--reuse",
-            models().to_str().expect("utf-8"),
+            shaped.to_str().expect("utf-8"),
             "--retrain-extractor",
             "--splitting",
             "unseen-areas",
@@ -144,6 +160,11 @@ fn training_is_reproducible_and_recorded() {
         a["files"]["extractor.safetensors"]
     );
     assert_eq!(r["extractor"]["config"], a["extractor"]["config"]);
+    assert_eq!(r["extractor"]["training"]["target"], "vision");
+    assert_eq!(
+        r["extractor"]["training"]["lr"],
+        a["extractor"]["training"]["lr"]
+    );
     assert!(r.get("front_dataset").is_none(), "{r}");
     assert_eq!(r["dataset"]["splitting"], "unseen-areas");
     // Without --reuse there is nothing to keep: refused by the parser.
@@ -453,6 +474,26 @@ fn an_extractor_measured_on_another_grid_is_not_reused() {
         text(&o)
     );
     assert!(!again.join("manifest.json").exists());
+    assert!(text(&o).contains("--retrain-extractor"), "{}", text(&o));
+    // Training E again keeps only its configuration and PV-DM, so nothing measured on
+    // the old grid is left: accepted, and recorded on this build's grid.
+    let o = train_with(
+        &again,
+        &[
+            "--reuse",
+            first.to_str().expect("utf-8"),
+            "--retrain-extractor",
+            "--method",
+            "baseline",
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let r = manifest(&again);
+    assert_eq!(r["extractor"]["config"]["plane_features"], true);
+    assert_eq!(
+        r["map_stride_px"].as_u64(),
+        Some(u64::from(mmcgan::model::geometric::GRID_STRIDE_PX))
+    );
 }
 
 /// `mmcgan eval` on the small data set with two-epoch trials.
@@ -598,17 +639,11 @@ fn eval_refuses_a_journal_or_an_extractor_of_another_grid() {
         text(&o)
     );
 
-    // Models whose E (or D) read plane features measured on another grid are refused
-    // before any trial is trained.
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models");
+    // Models whose frozen E reads plane features measured on another grid are refused
+    // before any trial is trained (D and the map features are made afresh per trial).
     let coarse = tmp.path().join("coarse");
-    std::fs::create_dir_all(&coarse).expect("mkdir");
-    for f in std::fs::read_dir(&shipped).expect("ls") {
-        let f = f.expect("entry").path();
-        if f.is_file() {
-            std::fs::copy(&f, coarse.join(f.file_name().expect("name"))).expect("copy");
-        }
-    }
+    let o = train_with(&coarse, &["--plane-features", "--method", "baseline"]);
+    assert!(o.status.success(), "{}", text(&o));
     let mut m = manifest(&coarse);
     m["map_cell_m"] = serde_json::json!(0.02);
     std::fs::write(coarse.join("manifest.json"), m.to_string()).expect("write");
@@ -631,6 +666,7 @@ fn eval_refuses_a_journal_or_an_extractor_of_another_grid() {
     ]);
     assert!(!o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("measured on 2 cm cells"), "{}", text(&o));
+    assert!(text(&o).contains("--retrain-extractor"), "{}", text(&o));
     assert!(
         !tmp.path()
             .join("coarse-report")

@@ -133,26 +133,18 @@ impl Journal {
                     continue;
                 };
                 if let Some(h) = v.get("header") {
-                    // Journals written before the header named the training loop
-                    // match on the rest (their loop is in their trials' dates).
-                    let mut want = header.clone();
-                    if h.get("trainer").is_none()
-                        && let Some(m) = want.as_object_mut()
-                    {
-                        m.remove("trainer");
-                    }
                     // A journal written before the header named the measurement grid
                     // may hold trials measured on 2 cm cells or every second pixel, and
                     // its extractor digest cannot tell: refused, not guessed.
                     if h.get("map_cell_m").is_none() {
                         bail!(
-                            "{} was written before journals recorded the measurement grid, so its trials may have been measured on another one (this build: {} cm cells, every {} pixel(s)); run without --resume or with another --out",
+                            "{} was written before journals recorded the measurement grid, so its trials may have been measured on another one (this build: {} cm cells at a pixel stride of {}); run without --resume or with another --out",
                             path.display(),
                             100.0 * mmcgan::model::geometric::CELL_M,
                             mmcgan::model::geometric::GRID_STRIDE_PX
                         );
                     }
-                    if *h != want {
+                    if h != header {
                         bail!(
                             "{} was written for other models, data, seed or training loop ({h}, now {header}); run without --resume or with another --out",
                             path.display()
@@ -639,13 +631,15 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let mut json = serde_json::Map::new();
     let models = mmcgan::model::predictor::ModelManifest::read(&a.models)
         .with_context(|| format!("reading the models in {}", a.models.display()))?;
-    // The trials train D on E's features of this build's plane measurements; an E
-    // trained on another grid would be fed inputs it never saw.
-    if (models.map_features || models.extractor.config.plane_features)
+    // Every trial measures the map features and trains D afresh with this build, but
+    // E is frozen: an E that learnt from plane features measured on another grid
+    // would be fed inputs it never saw.
+    if models.extractor.config.plane_features
         && let Err(why) = models.measurement_grid_matches()
     {
         bail!(
-            "the extractor in {} was trained on plane features measured {why}; retrain it (mmcgan train) before evaluating",
+            "the extractor in {} was trained on plane features measured {why}; train it again with this build before evaluating (mmcgan train --reuse {} --retrain-extractor keeps its PV-DM)",
+            a.models.display(),
             a.models.display()
         );
     }
@@ -662,7 +656,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         "map_cell_m": mmcgan::model::geometric::CELL_M,
         "map_stride_px": mmcgan::model::geometric::GRID_STRIDE_PX,
     });
-    // Only when set, so that the journals written before the option still resume.
+    // Only when set: a header without it names the paper's procedure (no moving average).
     if let Some(h) = a.ema_epochs {
         header["ema_epochs"] = serde_json::json!(h);
         json.insert("ema_epochs".into(), serde_json::json!(h));

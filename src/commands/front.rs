@@ -256,7 +256,7 @@ pub fn front(
         // build's grid: E would be fed free space measured otherwise than it learnt.
         anyhow::bail!(
             "the E in {} reads plane features measured {other}: train E again with this \
-             build (drop --reuse)",
+             build (add --retrain-extractor, which keeps its PV-DM)",
             dir.display()
         );
     }
@@ -366,10 +366,17 @@ pub fn front(
             (e, m.extractor.clone(), None)
         }
         _ => {
+            // A retrained E (--retrain-extractor, the unseen-areas part) learns as the
+            // reused one did: its batch, rate and betas, with this run's epochs and seed.
+            let seed = derive_seed(seed, &[seeds::EXTRACTOR]);
             let training = ExtractorTraining {
                 epochs: extractor_epochs,
                 target,
-                ..ExtractorTraining::paper(derive_seed(seed, &[seeds::EXTRACTOR]))
+                seed,
+                ..reused.as_ref().map_or_else(
+                    || ExtractorTraining::paper(seed),
+                    |(_, m)| m.extractor.training,
+                )
             };
             let b = bar(extractor_epochs as u64, "extractor epochs", quiet);
             // The heads' targets come from the training samples' own records.

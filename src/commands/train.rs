@@ -54,7 +54,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             || a.pvdm_infer_epochs != PvdmConfig::paper().infer_epochs)
     {
         bail!(
-            "--reuse keeps the PV-DM and E of the models it names; --height-plane, --kind-head, --space-head, --plane-features, --extractor-target, --real-corpus and --pvdm-infer-epochs shape those and cannot be given with it"
+            "--reuse keeps the PV-DM and E (with --retrain-extractor, E's configuration and target) of the models it names; --height-plane, --kind-head, --space-head, --plane-features, --extractor-target, --real-corpus and --pvdm-infer-epochs shape those and cannot be given with it"
         );
     }
     let ds = Dataset::open(&a.data)
