@@ -119,9 +119,8 @@ fn training_is_reproducible_and_recorded() {
 
     // --retrain-extractor keeps PV-DM and E's configuration but trains E here: a new
     // E, and the manifest says it learnt on this data set and splitting (not where the
-    // reused one did).
-    // The reused directory's E has a configuration and target other than the
-    // defaults, so that taking them from the flags' defaults would show.
+    // reused one did). The reused E's configuration and target are not the defaults,
+    // so that taking them from the flags instead would show.
     let shaped = tmp.path().join("shaped");
     let o = train_with(
         &shaped,
