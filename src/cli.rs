@@ -466,6 +466,11 @@ pub struct EvalArgs {
     /// with fewer trials than asked show their count).
     #[arg(long, requires = "resume")]
     pub report_only: bool,
+    /// Fit the language heads on each splitting's training split of DATA, as before
+    /// 2026-12-24, instead of using the models' own (which are used, like their PV-DM
+    /// and E, when they were fitted on another data set).
+    #[arg(long)]
+    pub refit_heads: bool,
     /// Epochs of the extractor retrained for the unseen-areas part.
     #[arg(long, default_value_t = 100)]
     pub extractor_epochs: usize,

@@ -1201,3 +1201,85 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
         }
     }
 }
+
+#[test]
+fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own() {
+    // Heads fitted on another data set's training split have read no sentence of this
+    // one, so eval uses them as it uses the models' PV-DM and E; on the data set they
+    // were fitted on, its splittings' test sentences are in them, so they are refitted.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let models = tmp.path().join("m");
+    let o = train_with(&models, &["--heads-only", "--method", "baseline"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let heads_sha = manifest(&models)["files"]["language_heads.safetensors"]["sha256"].clone();
+    assert!(heads_sha.is_string(), "{}", manifest(&models));
+    let other = tmp.path().join("other");
+    let o = run(&[
+        "dataset",
+        "synth",
+        "--out",
+        other.to_str().expect("utf-8"),
+        "--seed",
+        "4",
+        "--samples",
+        &common::SMALL.to_string(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let eval_on = |data: &Path, out: &Path, extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--models",
+            models.to_str().expect("utf-8"),
+            "--data",
+            data.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+            "--trials",
+            "1",
+            "--epochs",
+            "2",
+            "--parts",
+            "structures",
+            "--only",
+            "baseline:I+C+V:1",
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let header = |out: &Path| -> serde_json::Value {
+        let lines = std::fs::read_to_string(out.join("trials.jsonl")).expect("jsonl");
+        let first = lines.lines().next().expect("a header line");
+        serde_json::from_str::<serde_json::Value>(first).expect("header")["header"].clone()
+    };
+
+    let out = tmp.path().join("on-other");
+    let o = eval_on(&other, &out, &[]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("language heads (test, the models' own)"),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(header(&out)["heads"], heads_sha);
+    // A journal of the models' heads is not resumed with refitted ones.
+    let o = eval_on(&other, &out, &["--resume", "--refit-heads"]);
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("written for other models"),
+        "{}",
+        text(&o)
+    );
+
+    let refit = tmp.path().join("refit");
+    let o = eval_on(&other, &refit, &["--refit-heads"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("language heads (test):"), "{}", text(&o));
+    assert!(header(&refit).get("heads").is_none(), "{}", header(&refit));
+
+    let own = tmp.path().join("on-own");
+    let o = eval_on(small_dataset(), &own, &[]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("language heads (test):"), "{}", text(&o));
+    assert!(header(&own).get("heads").is_none(), "{}", header(&own));
+}

@@ -656,6 +656,17 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         "map_cell_m": mmcgan::model::geometric::CELL_M,
         "map_stride_px": mmcgan::model::geometric::GRID_STRIDE_PX,
     });
+    // Only when the models' heads stand in for refitted ones: a header without it
+    // names heads fitted per splitting (every journal before 2026-12-24).
+    let models_heads = !a.refit_heads && super::front::models_heads_apply(&models, &ds);
+    if models_heads {
+        header["heads"] = serde_json::json!(
+            models
+                .files
+                .get(mmcgan::model::predictor::HEADS_FILE)
+                .map(|f| f.sha256.clone())
+        );
+    }
     // Only when set: a header without it names the paper's procedure (no moving average).
     if let Some(h) = a.ema_epochs {
         header["ema_epochs"] = serde_json::json!(h);
@@ -664,12 +675,17 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     let journal = Journal::open(&a.out, a.resume, &header)?;
     let _ = writeln!(
         md,
-        "# MMC-GAN evaluation report\n\nCommand: `{}`\n\nCode: {}. Data set: preset {}, seed {}, {} samples. Models (PV-DM, E): {}. {} trials per configuration, {} epochs of G and D, Adam lr {} (beta {} / {}), lambda {}, batch {}{}.\n",
+        "# MMC-GAN evaluation report\n\nCommand: `{}`\n\nCode: {}. Data set: preset {}, seed {}, {} samples. Models (PV-DM, E{}): {}. {} trials per configuration, {} epochs of G and D, Adam lr {} (beta {} / {}), lambda {}, batch {}{}.\n",
         std::env::args().collect::<Vec<_>>().join(" "),
         code_version(),
         ds.manifest.preset,
         ds.manifest.seed,
         ds.manifest.samples,
+        if models_heads {
+            ", language heads"
+        } else {
+            "; language heads fitted on each splitting's training split"
+        },
         a.models.display(),
         a.trials,
         a.epochs,
@@ -708,6 +724,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                 false,
                 Variant {
                     candle_extractor: a.trainer == TrainerArg::Candle,
+                    models_heads: !a.refit_heads,
                     ..Variant::paper()
                 },
                 a.quiet,
@@ -855,6 +872,7 @@ Not run yet.
                         true,
                         Variant {
                             candle_extractor: a.trainer == TrainerArg::Candle,
+                            models_heads: !a.refit_heads,
                             ..Variant::paper()
                         },
                         a.quiet,

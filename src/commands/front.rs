@@ -20,8 +20,8 @@ use mmcgan::model::gan_training::FeatureSet;
 use mmcgan::model::heads::LanguageHeads;
 use mmcgan::model::pipeline::{self, Splitting};
 use mmcgan::model::predictor::{
-    DatasetRef, EXTRACTOR_FILE, ExtractorPart, HeadsPart, ModelManifest, PVDM_FILE, PvdmPart,
-    RealCorpusRef,
+    DatasetRef, EXTRACTOR_FILE, ExtractorPart, HEADS_FILE, HeadsPart, ModelManifest, PVDM_FILE,
+    PvdmPart, RealCorpusRef,
 };
 use mmcgan::rng::derive_seed;
 use mmcgan::text::pvdm::{Pvdm, PvdmConfig};
@@ -116,6 +116,9 @@ pub struct Variant {
     /// E's training loop on candle's autograd (as the shipped models' E was trained)
     /// instead of `model::cnn`.
     pub candle_extractor: bool,
+    /// Use the reused models' language heads instead of fitting them here, when they
+    /// were fitted on another data set ([`models_heads_apply`]).
+    pub models_heads: bool,
 }
 
 impl Variant {
@@ -133,8 +136,17 @@ impl Variant {
             map_features: false,
             rule_features: false,
             candle_extractor: false,
+            models_heads: false,
         }
     }
+}
+
+/// Whether the heads of the models `m` may stand in for heads fitted on `ds`: they
+/// were fitted on another data set's training split, so no sentence of `ds` (its
+/// test split's included) is in them. On the data set they were fitted on they are
+/// refitted per splitting: its unseen-areas test split must not be read.
+pub fn models_heads_apply(m: &ModelManifest, ds: &Dataset) -> bool {
+    m.language_heads.is_some() && m.dataset.samples_sha256 != ds.manifest.samples_sha256
 }
 
 /// Fits the temperature of `d` on the validation split, measures it on test and
@@ -458,16 +470,40 @@ pub fn front(
     // them: the unseen-areas split must not read sentences of its test areas.
     let reused_heads = reused.as_ref().and_then(|(_, m)| m.language_heads.as_ref());
     let heads_only = variant.heads_only || reused_heads.is_some_and(|h| !h.config.keep_vectors);
+    let models_heads = reused
+        .as_ref()
+        .filter(|(_, m)| variant.models_heads && models_heads_apply(m, ds))
+        .map(|(dir, _)| dir.join(HEADS_FILE));
     let heads = if variant.language_heads || heads_only || reused_heads.is_some() {
-        let h = pipeline::fit_heads(&sv, ds, splitting, !heads_only)
-            .context("fitting the language heads")?;
+        let h = match &models_heads {
+            Some(path) => {
+                let h = LanguageHeads::load(path)
+                    .with_context(|| format!("reading the language heads {}", path.display()))?;
+                if h.config.dim != sv.dim || h.config.keep_vectors == heads_only {
+                    anyhow::bail!(
+                        "{} has config {:?}, but the sentence vectors are {}-d and heads-only is {heads_only}",
+                        path.display(),
+                        h.config,
+                        sv.dim
+                    );
+                }
+                h
+            }
+            None => pipeline::fit_heads(&sv, ds, splitting, !heads_only)
+                .context("fitting the language heads")?,
+        };
         let test_accuracy = h.accuracy((&sv.instruction, &sv.context), &ds.samples, &te);
         if !quiet {
             let list: Vec<String> = test_accuracy
                 .iter()
                 .map(|(n, a)| format!("{n} {:.1} %", 100.0 * a))
                 .collect();
-            eprintln!("language heads (test): {}", list.join(", "));
+            let whose = if models_heads.is_some() {
+                ", the models' own"
+            } else {
+                ""
+            };
+            eprintln!("language heads (test{whose}): {}", list.join(", "));
         }
         let part = HeadsPart {
             config: h.config,

@@ -92,6 +92,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             map_features: a.map_features,
             rule_features: a.rule_features,
             candle_extractor: a.trainer == TrainerArg::Candle,
+            // The shipping command refits the heads on its own (larger) training split.
+            models_heads: false,
         },
         a.quiet,
     )?;
