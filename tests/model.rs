@@ -1239,31 +1239,43 @@ fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own()
             "1",
             "--epochs",
             "2",
-            "--parts",
-            "structures",
-            "--only",
-            "baseline:I+C+V:1",
+            "--extractor-epochs",
+            "1",
         ];
         args.extend_from_slice(extra);
         run(&args)
     };
+    let one_cell = ["--parts", "structures", "--only", "baseline:I+C+V:1"];
     let header = |out: &Path| -> serde_json::Value {
         let lines = std::fs::read_to_string(out.join("trials.jsonl")).expect("jsonl");
         let first = lines.lines().next().expect("a header line");
         serde_json::from_str::<serde_json::Value>(first).expect("header")["header"].clone()
     };
 
+    // Both parts: the standard split and the unseen areas (whose E is retrained).
     let out = tmp.path().join("on-other");
-    let o = eval_on(&other, &out, &[]);
+    let both = ["--parts", "structures,unseen", "--only", "baseline:I+C+V:4"];
+    let o = eval_on(&other, &out, &both);
     assert!(o.status.success(), "{}", text(&o));
-    assert!(
-        text(&o).contains("language heads (test, the models' own)"),
+    assert_eq!(
+        text(&o)
+            .matches("language heads (test, the models' own)")
+            .count(),
+        2,
         "{}",
         text(&o)
     );
     assert_eq!(header(&out)["heads"], heads_sha);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("json"))
+            .expect("report.json");
+    assert_eq!(report["heads"], heads_sha);
     // A journal of the models' heads is not resumed with refitted ones.
-    let o = eval_on(&other, &out, &["--resume", "--refit-heads"]);
+    let o = eval_on(
+        &other,
+        &out,
+        &[&both[..], &["--resume", "--refit-heads"]].concat(),
+    );
     assert!(!o.status.success(), "{}", text(&o));
     assert!(
         text(&o).contains("written for other models"),
@@ -1272,14 +1284,38 @@ fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own()
     );
 
     let refit = tmp.path().join("refit");
-    let o = eval_on(&other, &refit, &["--refit-heads"]);
+    let o = eval_on(
+        &other,
+        &refit,
+        &[&one_cell[..], &["--refit-heads"]].concat(),
+    );
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("language heads (test):"), "{}", text(&o));
     assert!(header(&refit).get("heads").is_none(), "{}", header(&refit));
 
     let own = tmp.path().join("on-own");
-    let o = eval_on(small_dataset(), &own, &[]);
+    let o = eval_on(small_dataset(), &own, &one_cell);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("language heads (test):"), "{}", text(&o));
     assert!(header(&own).get("heads").is_none(), "{}", header(&own));
+
+    // Another data set of the models' seed shares their sentences slot by slot.
+    let same_seed = tmp.path().join("same-seed");
+    let o = run(&[
+        "dataset",
+        "synth",
+        "--out",
+        same_seed.to_str().expect("utf-8"),
+        "--seed",
+        "3",
+        "--samples",
+        &(common::SMALL + 6).to_string(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = tmp.path().join("on-same-seed");
+    let o = eval_on(&same_seed, &out, &one_cell);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("language heads (test):"), "{}", text(&o));
+    assert!(header(&out).get("heads").is_none(), "{}", header(&out));
 }

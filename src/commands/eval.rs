@@ -660,12 +660,12 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     // names heads fitted per splitting (every journal before 2026-12-24).
     let models_heads = !a.refit_heads && super::front::models_heads_apply(&models, &ds);
     if models_heads {
-        header["heads"] = serde_json::json!(
-            models
-                .files
-                .get(mmcgan::model::predictor::HEADS_FILE)
-                .map(|f| f.sha256.clone())
-        );
+        let sha = models
+            .files
+            .get(mmcgan::model::predictor::HEADS_FILE)
+            .map(|f| f.sha256.clone());
+        header["heads"] = serde_json::json!(sha);
+        json.insert("heads".into(), serde_json::json!(sha));
     }
     // Only when set: a header without it names the paper's procedure (no moving average).
     if let Some(h) = a.ema_epochs {
@@ -681,10 +681,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         ds.manifest.preset,
         ds.manifest.seed,
         ds.manifest.samples,
-        if models_heads {
-            ", language heads"
-        } else {
-            "; language heads fitted on each splitting's training split"
+        match (models_heads, models.language_heads.is_some()) {
+            (true, _) => ", language heads",
+            (false, true) => "; language heads fitted on each splitting's training split",
+            (false, false) => "",
         },
         a.models.display(),
         a.trials,

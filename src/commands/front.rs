@@ -143,10 +143,14 @@ impl Variant {
 
 /// Whether the heads of the models `m` may stand in for heads fitted on `ds`: they
 /// were fitted on another data set's training split, so no sentence of `ds` (its
-/// test split's included) is in them. On the data set they were fitted on they are
-/// refitted per splitting: its unseen-areas test split must not be read.
+/// test split's included) is in them. The generator draws slot i's sentences from
+/// (seed, i) whatever the preset or size, so a data set of the same seed shares
+/// sentences with theirs by index: there, as on the data set they were fitted on,
+/// they are refitted per splitting.
 pub fn models_heads_apply(m: &ModelManifest, ds: &Dataset) -> bool {
-    m.language_heads.is_some() && m.dataset.samples_sha256 != ds.manifest.samples_sha256
+    m.language_heads.is_some()
+        && m.dataset.samples_sha256 != ds.manifest.samples_sha256
+        && m.dataset.seed != ds.manifest.seed
 }
 
 /// Fits the temperature of `d` on the validation split, measures it on test and
@@ -227,7 +231,8 @@ pub struct Front {
     pub extractor: Extractor,
     pub extractor_part: ExtractorPart,
     pub extractor_history: Option<extractor_training::ExtractorHistory>,
-    /// The language heads (fitted on this splitting's training split) when used.
+    /// The language heads when used: fitted on this splitting's training split, or the
+    /// reused models' ([`Variant::models_heads`]).
     pub heads: Option<(LanguageHeads, HeadsPart)>,
     /// Whether x_v ends with the areas' map features.
     pub map_features: bool,
@@ -467,7 +472,8 @@ pub fn front(
     };
     let sv = pipeline::sentence_vectors(&pvdm, ds);
     // Fitted on the splitting's own training split even when reusing a model that has
-    // them: the unseen-areas split must not read sentences of its test areas.
+    // them (the unseen-areas split must not read sentences of its test areas), unless
+    // the caller asks for the reused ones and they never read this data set.
     let reused_heads = reused.as_ref().and_then(|(_, m)| m.language_heads.as_ref());
     let heads_only = variant.heads_only || reused_heads.is_some_and(|h| !h.config.keep_vectors);
     let models_heads = reused
