@@ -6,7 +6,7 @@ shapes, the steps of `train_trial`), measures this machine's single-precision ma
 product peak with PyTorch/MKL (large square products, 1 and 2 threads, best of 10),
 and prints the protocol's time if every flop ran at that peak. Run by hand:
 
-    python3 benches/reference/protocol_floor.py models/eval-paper/trials.jsonl out/paper
+    python3 benches/reference/protocol_floor.py models/eval/trials.jsonl out/paper
 
 The count is of the matrix products only (2 flops per multiply-add); Adam, the
 activations, the losses and E's retraining for the unseen areas come on top.
@@ -18,7 +18,7 @@ from collections import Counter
 
 HIDDEN = {1: [100, 200], 2: [100, 200, 400], 3: [100, 200, 400, 1000],
           4: [100, 200, 400, 1000, 1000], 5: [100, 200, 600, 400, 1000, 600, 1000]}
-# D's inputs in models/eval-paper (the shipped pipeline): the language heads' 34 and 8
+# D's inputs in models/eval (the shipped pipeline): the language heads' 34 and 8
 # values, x_v's 200 and the map's 12, the rule's 28 for I+C+V only.
 DIMS = {"I": 34, "I+C": 34 + 8, "V": 200 + 12, "I+C+V": 34 + 8 + 200 + 12 + 28}
 CLASSES = 4
