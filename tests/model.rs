@@ -497,12 +497,24 @@ fn an_extractor_measured_on_another_grid_is_not_reused() {
 
 /// `mmcgan eval` on the small data set with two-epoch trials.
 fn eval(out: &Path, trials: &str, parts: &str, extra: &[&str]) -> std::process::Output {
+    eval_of(models(), small_dataset(), out, trials, parts, extra)
+}
+
+/// [`eval`] of other models on another data set.
+fn eval_of(
+    models: &Path,
+    data: &Path,
+    out: &Path,
+    trials: &str,
+    parts: &str,
+    extra: &[&str],
+) -> std::process::Output {
     let mut args = vec![
         "eval",
         "--models",
-        models().to_str().expect("utf-8"),
+        models.to_str().expect("utf-8"),
         "--data",
-        small_dataset().to_str().expect("utf-8"),
+        data.to_str().expect("utf-8"),
         "--out",
         out.to_str().expect("utf-8"),
         "--trials",
@@ -1213,39 +1225,29 @@ fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own()
     assert!(o.status.success(), "{}", text(&o));
     let heads_sha = manifest(&models)["files"]["language_heads.safetensors"]["sha256"].clone();
     assert!(heads_sha.is_string(), "{}", manifest(&models));
-    let other = tmp.path().join("other");
-    let o = run(&[
-        "dataset",
-        "synth",
-        "--out",
-        other.to_str().expect("utf-8"),
-        "--seed",
-        "4",
-        "--samples",
-        &common::SMALL.to_string(),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let eval_on = |data: &Path, out: &Path, extra: &[&str]| {
-        let mut args = vec![
-            "eval",
-            "--models",
-            models.to_str().expect("utf-8"),
-            "--data",
-            data.to_str().expect("utf-8"),
+    let synth = |out: &Path, seed: u64, samples: usize| {
+        let (seed, samples) = (seed.to_string(), samples.to_string());
+        let o = run(&[
+            "dataset",
+            "synth",
             "--out",
             out.to_str().expect("utf-8"),
-            "--trials",
-            "1",
-            "--epochs",
-            "2",
-            "--extractor-epochs",
-            "1",
-        ];
-        args.extend_from_slice(extra);
-        run(&args)
+            "--seed",
+            &seed,
+            "--samples",
+            &samples,
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
     };
-    let one_cell = ["--parts", "structures", "--only", "baseline:I+C+V:1"];
+    let other = tmp.path().join("other");
+    synth(&other, 4, common::SMALL);
+    // One trial of the cell `only` in `parts`.
+    let eval_on = |data: &Path, out: &Path, (parts, only): (&str, &str), extra: &[&str]| {
+        let extra = [&["--only", only, "--extractor-epochs", "1"][..], extra].concat();
+        eval_of(&models, data, out, "1", parts, &extra)
+    };
+    let one_cell = ("structures", "baseline:I+C+V:1");
     let header = |out: &Path| -> serde_json::Value {
         let lines = std::fs::read_to_string(out.join("trials.jsonl")).expect("jsonl");
         let first = lines.lines().next().expect("a header line");
@@ -1254,8 +1256,8 @@ fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own()
 
     // Both parts: the standard split and the unseen areas (whose E is retrained).
     let out = tmp.path().join("on-other");
-    let both = ["--parts", "structures,unseen", "--only", "baseline:I+C+V:4"];
-    let o = eval_on(&other, &out, &both);
+    let both = ("structures,unseen", "baseline:I+C+V:4");
+    let o = eval_on(&other, &out, both, &[]);
     assert!(o.status.success(), "{}", text(&o));
     assert_eq!(
         text(&o)
@@ -1271,11 +1273,7 @@ fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own()
             .expect("report.json");
     assert_eq!(report["heads"], heads_sha);
     // A journal of the models' heads is not resumed with refitted ones.
-    let o = eval_on(
-        &other,
-        &out,
-        &[&both[..], &["--resume", "--refit-heads"]].concat(),
-    );
+    let o = eval_on(&other, &out, both, &["--resume", "--refit-heads"]);
     assert!(!o.status.success(), "{}", text(&o));
     assert!(
         text(&o).contains("written for other models"),
@@ -1284,37 +1282,22 @@ fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own()
     );
 
     let refit = tmp.path().join("refit");
-    let o = eval_on(
-        &other,
-        &refit,
-        &[&one_cell[..], &["--refit-heads"]].concat(),
-    );
+    let o = eval_on(&other, &refit, one_cell, &["--refit-heads"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("language heads (test):"), "{}", text(&o));
     assert!(header(&refit).get("heads").is_none(), "{}", header(&refit));
 
     let own = tmp.path().join("on-own");
-    let o = eval_on(small_dataset(), &own, &one_cell);
+    let o = eval_on(small_dataset(), &own, one_cell, &[]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("language heads (test):"), "{}", text(&o));
     assert!(header(&own).get("heads").is_none(), "{}", header(&own));
 
     // Another data set of the models' seed shares their sentences slot by slot.
     let same_seed = tmp.path().join("same-seed");
-    let o = run(&[
-        "dataset",
-        "synth",
-        "--out",
-        same_seed.to_str().expect("utf-8"),
-        "--seed",
-        "3",
-        "--samples",
-        &(common::SMALL + 6).to_string(),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
+    synth(&same_seed, 3, common::SMALL + 6);
     let out = tmp.path().join("on-same-seed");
-    let o = eval_on(&same_seed, &out, &one_cell);
+    let o = eval_on(&same_seed, &out, one_cell, &[]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("language heads (test):"), "{}", text(&o));
     assert!(header(&out).get("heads").is_none(), "{}", header(&out));
