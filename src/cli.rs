@@ -468,7 +468,7 @@ pub struct EvalArgs {
     pub report_only: bool,
     /// Fit the language heads on each splitting's training split of DATA, as before
     /// 2026-12-24, instead of using the models' own (which are used, like their PV-DM
-    /// and E, when they were fitted on another data set).
+    /// and E, on a data set of another seed than the one they were fitted on).
     #[arg(long)]
     pub refit_heads: bool,
     /// Epochs of the extractor retrained for the unseen-areas part.
