@@ -280,8 +280,18 @@ pub fn train_trial(
                     let (a, b) = gs.split_at_mut(n);
                     0.5 * (bce(&s[..n], 1.0, 0.5, a) + bce(&s[n..], 0.0, 0.5, b))
                 };
-                let clip = wgan.then_some(training.wgan_clip as f32);
-                fd.backward_step(2 * n, Some(&gs), Some(&gc), &mut adam_d, clip);
+                fd.backward(2 * n, Some(&gs), Some(&gc), true, None);
+                adam_d.step(fd.params_mut());
+                if wgan {
+                    let c = training.wgan_clip as f32;
+                    let clip = |l: &mut super::mlp::Dense| {
+                        for v in l.w.value.iter_mut().chain(l.b.value.iter_mut()) {
+                            *v = v.clamp(-c, c);
+                        }
+                    };
+                    fd.trunk.iter_mut().for_each(clip);
+                    fd.source.iter_mut().for_each(clip);
+                }
                 // G's step: J_G = -J_S, whose G-dependent part is the fake term.
                 let fake = fg.sample(n, cond, &mut rng);
                 let (s_fake, _) = fd.forward(fake, n);
@@ -308,7 +318,8 @@ pub fn train_trial(
                 gc.clear();
                 gc.resize(n * CLASSES, 0.0);
                 let j_c = ce(c, &labels, 1.0, &mut gc, &mut pred);
-                fd.backward_step(n, None, Some(&gc), &mut adam_d, None);
+                fd.backward(n, None, Some(&gc), true, None);
+                adam_d.step(fd.params_mut());
                 (j_s_v, j_c_v, j_g_v, d_fake_v) = (0.0, f64::from(j_c), 0.0, 0.0);
             }
             if let Some(decay) = ema_decay {

@@ -13,7 +13,6 @@
 use gemm::{Parallelism, gemm};
 
 use super::gan::{CLASSES, Discriminator, Generator};
-use super::panel;
 use crate::error::ModelError;
 use crate::rng::Rng;
 
@@ -113,70 +112,61 @@ impl AdamConfig {
         }
     }
 
-    /// The scalars of the next step (the step count advances): for updates that are
-    /// applied elsewhere, as `model::panel` does inside the weights' gradient.
-    pub fn next_scalars(&mut self) -> AdamScalars {
+    /// One update of every parameter from its `grad`.
+    pub fn step<'a>(&mut self, params: impl Iterator<Item = &'a mut Param>) {
         self.t += 1;
         let (b1, b2) = (self.beta1, self.beta2);
         let c1 = 1.0 - b1.powi(self.t);
         let c2 = 1.0 - b2.powi(self.t);
         let (b1f, ob1) = (b1 as f32, (1.0 - b1) as f32);
         let (b2f, ob2) = (b2 as f32, (1.0 - b2) as f32);
-        AdamScalars {
+        let eps = (self.eps * c2.sqrt()) as f32;
+        let step = (self.lr * c2.sqrt() / c1) as f32;
+        let k = AdamScalars {
             b1: b1f,
             ob1,
             b2: b2f,
             ob2,
-            eps: (self.eps * c2.sqrt()) as f32,
-            step: (self.lr * c2.sqrt() / c1) as f32,
-        }
-    }
-
-    /// One update of every parameter from its `grad`.
-    pub fn step<'a>(&mut self, params: impl Iterator<Item = &'a mut Param>) {
-        let k = self.next_scalars();
-        apply_adam(k, params);
-    }
-}
-
-/// One Adam step with the scalars `k` on every parameter from its `grad`.
-pub fn apply_adam<'a>(k: AdamScalars, params: impl Iterator<Item = &'a mut Param>) {
-    #[cfg(target_arch = "x86_64")]
-    let avx = std::arch::is_x86_feature_detected!("avx");
-    for p in params {
-        let n = p.value.len();
-        let (w, g, m, v) = (
-            &mut p.value[..n],
-            &p.grad[..n],
-            &mut p.m[..n],
-            &mut p.v[..n],
-        );
+            eps,
+            step,
+        };
         #[cfg(target_arch = "x86_64")]
-        if avx {
-            // SAFETY: the CPU has AVX, checked before the loop.
-            unsafe { adam_update_avx(k, w, g, m, v) };
-            continue;
+        let avx = std::arch::is_x86_feature_detected!("avx");
+        for p in params {
+            let n = p.value.len();
+            let (w, g, m, v) = (
+                &mut p.value[..n],
+                &p.grad[..n],
+                &mut p.m[..n],
+                &mut p.v[..n],
+            );
+            #[cfg(target_arch = "x86_64")]
+            if avx {
+                // SAFETY: the CPU has AVX, checked before the loop.
+                unsafe { adam_update_avx(k, w, g, m, v) };
+                continue;
+            }
+            adam_update(k, w, g, m, v);
         }
-        adam_update(k, w, g, m, v);
     }
 }
 
 /// The f32 scalars of one Adam step.
 #[derive(Debug, Clone, Copy)]
-pub struct AdamScalars {
-    pub(crate) b1: f32,
-    pub(crate) ob1: f32,
-    pub(crate) b2: f32,
-    pub(crate) ob2: f32,
-    pub(crate) eps: f32,
-    pub(crate) step: f32,
+struct AdamScalars {
+    b1: f32,
+    ob1: f32,
+    b2: f32,
+    ob2: f32,
+    eps: f32,
+    step: f32,
 }
 
 /// Adam's update of one parameter slice in place. Each element takes the same IEEE
 /// operations in any vector width (Rust never fuses a multiply and an add on its
 /// own), so [`adam_update_avx`] gives the same bits.
 #[inline(always)]
-pub(crate) fn adam_update(k: AdamScalars, w: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+fn adam_update(k: AdamScalars, w: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
     let n = w.len();
     let (g, m, v) = (&g[..n], &mut m[..n], &mut v[..n]);
     for i in 0..n {
@@ -302,67 +292,6 @@ pub(crate) fn relu_backward(d: &mut [f32], h: &[f32]) {
     }
 }
 
-/// A trunk layer of D on [`super::panel`]: `y = x W + b`, W kept twice, as its
-/// transpose in panels (`w`, the master copy Adam updates, and what `dy W^T` reads)
-/// and in panels (`forward`, what `x W` reads, rewritten by each fused step).
-#[derive(Debug, Clone)]
-pub struct PanelDense {
-    pub inputs: usize,
-    pub outputs: usize,
-    pub w: Param,
-    pub forward: Vec<f32>,
-    pub b: Param,
-}
-
-impl PanelDense {
-    fn from_dense(d: Dense) -> Self {
-        let (k, n) = (d.inputs, d.outputs);
-        let rows = &d.w.value;
-        let mut t = vec![0.0; k * n];
-        for i in 0..k {
-            for j in 0..n {
-                t[j * k + i] = rows[i * n + j];
-            }
-        }
-        Self {
-            inputs: k,
-            outputs: n,
-            w: Param::new(panel::to_panels(&t, n, k)),
-            forward: panel::to_panels(rows, k, n),
-            b: d.b,
-        }
-    }
-
-    /// W (inputs x outputs, row-major), as candle stores it.
-    pub fn weight_rows(&self) -> Vec<f32> {
-        panel::from_panels(&self.forward, self.inputs, self.outputs)
-    }
-
-    /// The weights' gradient of the last `backward` with `params`, row-major.
-    pub fn weight_grad_rows(&self) -> Vec<f32> {
-        let (k, n) = (self.inputs, self.outputs);
-        let t = panel::from_panels(&self.w.grad, n, k);
-        let mut out = vec![0.0; k * n];
-        for j in 0..n {
-            for i in 0..k {
-                out[i * n + j] = t[j * k + i];
-            }
-        }
-        out
-    }
-
-    /// Rewrites the forward copy from the master one (after the master changed).
-    fn sync(&mut self) {
-        let (k, n) = (self.inputs, self.outputs);
-        for j in 0..n {
-            for i in 0..k {
-                self.forward[panel::panel_index(k, i, j)] =
-                    self.w.value[panel::panel_index(n, j, i)];
-            }
-        }
-    }
-}
-
 /// Which matrix kernel threads to use: one per trial when the protocol runs trials
 /// side by side (`RAYON_NUM_THREADS=1`), else rayon's pool.
 pub fn parallelism() -> Parallelism {
@@ -377,7 +306,7 @@ pub fn parallelism() -> Parallelism {
 /// with the buffers of one forward and backward.
 #[derive(Debug, Clone)]
 pub struct FastD {
-    pub trunk: Vec<PanelDense>,
+    pub trunk: Vec<Dense>,
     pub source: Option<Dense>,
     pub class: Dense,
     pub input_scale: Vec<f32>,
@@ -387,8 +316,6 @@ pub struct FastD {
     c: Vec<f32>,
     grad_h: Vec<f32>,
     grad_tmp: Vec<f32>,
-    /// The weights' gradient kernel's buffers.
-    scratch: (Vec<f32>, Vec<f32>),
     pub par: Parallelism,
 }
 
@@ -406,7 +333,7 @@ impl FastD {
             )
         };
         let trunk = (0..d.config.hidden.len())
-            .map(|i| layer(&format!("trunk{i}")).map(PanelDense::from_dense))
+            .map(|i| layer(&format!("trunk{i}")))
             .collect::<Result<Vec<_>, _>>()?;
         let source = if d.config.method.adversarial() {
             Some(layer("source")?)
@@ -425,7 +352,6 @@ impl FastD {
             c: Vec::new(),
             grad_h: Vec::new(),
             grad_tmp: Vec::new(),
-            scratch: (Vec::new(), Vec::new()),
             par: parallelism(),
         })
     }
@@ -442,7 +368,7 @@ impl FastD {
             Ok(())
         };
         for (i, l) in self.trunk.iter().enumerate() {
-            put(&format!("trunk{i}.weight"), &Param::new(l.weight_rows()))?;
+            put(&format!("trunk{i}.weight"), &l.w)?;
             put(&format!("trunk{i}.bias"), &l.b)?;
         }
         if let Some(l) = &self.source {
@@ -457,33 +383,21 @@ impl FastD {
         self.trunk[0].inputs
     }
 
-    /// Every trainable parameter, in a fixed order; the trunk's weights are their
-    /// master copies (transposed, in panels). Whoever changes values through this
-    /// must call [`FastD::sync`] before the next forward.
+    /// Every trainable parameter, in a fixed order.
     pub fn params_mut(&mut self) -> impl Iterator<Item = &mut Param> {
         self.trunk
             .iter_mut()
+            .chain(self.source.as_mut())
+            .chain(std::iter::once(&mut self.class))
             .flat_map(|l| [&mut l.w, &mut l.b])
-            .chain(
-                self.source
-                    .iter_mut()
-                    .chain(std::iter::once(&mut self.class))
-                    .flat_map(|l| [&mut l.w, &mut l.b]),
-            )
-    }
-
-    /// Rewrites the trunk's forward copies from their master copies.
-    pub fn sync(&mut self) {
-        self.trunk.iter_mut().for_each(PanelDense::sync);
     }
 
     pub fn params(&self) -> impl Iterator<Item = &Param> {
-        self.trunk.iter().flat_map(|l| [&l.w, &l.b]).chain(
-            self.source
-                .iter()
-                .chain(std::iter::once(&self.class))
-                .flat_map(|l| [&l.w, &l.b]),
-        )
+        self.trunk
+            .iter()
+            .chain(self.source.as_ref())
+            .chain(std::iter::once(&self.class))
+            .flat_map(|l| [&l.w, &l.b])
     }
 
     /// The parameter values, to restore later with [`FastD::restore`].
@@ -507,7 +421,6 @@ impl FastD {
         for (p, s) in self.params_mut().zip(snap) {
             p.value.copy_from_slice(s);
         }
-        self.sync();
     }
 
     /// Forward over `x` (n x input_dim, already at D's scale): the source logits (n,
@@ -519,15 +432,7 @@ impl FastD {
         self.acts[0].extend_from_slice(&x[..n * dim]);
         for i in 0..self.trunk.len() {
             let (head, tail) = self.acts.split_at_mut(i + 1);
-            let l = &self.trunk[i];
-            tail[0].resize(n * l.outputs, 0.0);
-            panel::forward(
-                &mut tail[0],
-                &head[i],
-                &l.forward,
-                &l.b.value,
-                (n, l.inputs, l.outputs),
-            );
+            self.trunk[i].forward(&head[i], n, &mut tail[0], par);
             relu_in_place(&mut tail[0]);
         }
         let h = self.acts.last().expect("a trunk");
@@ -541,9 +446,8 @@ impl FastD {
 
     /// Back from the last forward, given the losses' gradients at the source logits
     /// (`gs`, n; ignored without that head) and the class logits (`gc`, n x 4). With
-    /// `params` the parameters' gradients are set (overwritten; the trunk's weights'
-    /// in their master layout, [`PanelDense::weight_grad_rows`] gives them
-    /// row-major); with `dx` the input's gradient is written there.
+    /// `params` the parameters' gradients are set (overwritten); with `dx` the input's
+    /// gradient is written there.
     pub fn backward(
         &mut self,
         n: usize,
@@ -552,55 +456,7 @@ impl FastD {
         params: bool,
         dx: Option<&mut Vec<f32>>,
     ) {
-        let update = if params { Update::Grads } else { Update::None };
-        self.backward_with(n, gs, gc, update, dx);
-    }
-
-    /// Back from the last forward (as [`FastD::backward`] with `params`) and one Adam
-    /// step of every parameter: the trunk's weights inside their gradient's kernel,
-    /// the rest after. With `clip`, the trunk's and the source head's weights and
-    /// biases are then clamped to `[-c, c]` (WGAN's clipping).
-    pub fn backward_step(
-        &mut self,
-        n: usize,
-        gs: Option<&[f32]>,
-        gc: Option<&[f32]>,
-        adam: &mut AdamConfig,
-        clip: Option<f32>,
-    ) {
-        let ks = adam.next_scalars();
-        self.backward_with(n, gs, gc, Update::Adam(ks, clip), None);
-        let rest = self.trunk.iter_mut().map(|l| &mut l.b).chain(
-            self.source
-                .iter_mut()
-                .chain(std::iter::once(&mut self.class))
-                .flat_map(|l| [&mut l.w, &mut l.b]),
-        );
-        apply_adam(ks, rest);
-        if let Some(c) = clip {
-            let clipped = self
-                .trunk
-                .iter_mut()
-                .map(|l| &mut l.b)
-                .chain(self.source.iter_mut().flat_map(|l| [&mut l.w, &mut l.b]));
-            for p in clipped {
-                for v in &mut p.value {
-                    *v = v.clamp(-c, c);
-                }
-            }
-        }
-    }
-
-    fn backward_with(
-        &mut self,
-        n: usize,
-        gs: Option<&[f32]>,
-        gc: Option<&[f32]>,
-        update: Update,
-        dx: Option<&mut Vec<f32>>,
-    ) {
         let par = self.par;
-        let params = !matches!(update, Update::None);
         let last = self.trunk.len();
         let width = self.trunk[last - 1].outputs;
         self.grad_h.clear();
@@ -648,51 +504,21 @@ impl FastD {
         let mut dx = dx;
         for i in (0..last).rev() {
             relu_backward(&mut self.grad_h, &self.acts[i + 1]);
-            let l = &mut self.trunk[i];
-            let shape = (n, l.inputs, l.outputs);
-            // The input's gradient first: it reads the weights before their step.
+            let want_dx = i > 0 || dx.is_some();
             let target = if i == 0 {
                 dx.as_deref_mut()
             } else {
                 Some(&mut self.grad_tmp)
             };
-            if let Some(t) = target {
-                t.resize(n * l.inputs, 0.0);
-                panel::input_gradient(t, &self.grad_h, &l.w.value, shape);
-            }
-            let x = &self.acts[i];
-            match update {
-                Update::None => {}
-                Update::Grads => panel::weight_gradient(
-                    panel::GradientUse::Store(&mut l.w.grad),
-                    x,
-                    &self.grad_h,
-                    shape,
-                    &mut self.scratch,
-                ),
-                Update::Adam(k, clip) => panel::weight_gradient(
-                    panel::GradientUse::Adam {
-                        k,
-                        w: &mut l.w.value,
-                        m: &mut l.w.m,
-                        v: &mut l.w.v,
-                        clip,
-                        forward: Some(&mut l.forward),
-                    },
-                    x,
-                    &self.grad_h,
-                    shape,
-                    &mut self.scratch,
-                ),
-            }
-            if params {
-                l.b.grad.fill(0.0);
-                for row in self.grad_h.chunks_exact(l.outputs).take(n) {
-                    for (g, d) in l.b.grad.iter_mut().zip(row) {
-                        *g += d;
-                    }
-                }
-            }
+            self.trunk[i].backward(
+                &self.acts[i],
+                &self.grad_h,
+                n,
+                if want_dx { target } else { None },
+                params,
+                false,
+                par,
+            );
             if i > 0 {
                 std::mem::swap(&mut self.grad_h, &mut self.grad_tmp);
             }
@@ -716,14 +542,6 @@ impl FastD {
         }
         out
     }
-}
-
-/// What a backward pass does with the parameters.
-#[derive(Debug, Clone, Copy)]
-enum Update {
-    None,
-    Grads,
-    Adam(AdamScalars, Option<f32>),
 }
 
 /// G: four dense layers with batch norm (batch statistics, as in training) and ReLU,
@@ -1199,7 +1017,7 @@ mod tests {
                 let w = d.params.get(&format!("trunk{i}.weight")).unwrap();
                 let b = d.params.get(&format!("trunk{i}.bias")).unwrap();
                 close(
-                    &l.weight_grad_rows(),
+                    &l.w.grad,
                     &grad_of(&grads, w),
                     1e-4,
                     &format!("{method:?} trunk{i}.weight"),
@@ -1311,11 +1129,12 @@ mod tests {
             let fc = fc.to_vec();
             let mut gc = vec![0.0; n * CLASSES];
             cross_entropy(&fc, &y, 1.0, &mut gc, &mut Vec::new());
-            fast.backward_step(n, None, Some(&gc), &mut fadam, None);
+            fast.backward(n, None, Some(&gc), true, None);
+            fadam.step(fast.params_mut());
         }
         let w = d.params.get("trunk0.weight").unwrap();
         close(
-            &fast.trunk[0].weight_rows(),
+            &fast.trunk[0].w.value,
             &w.as_tensor()
                 .flatten_all()
                 .unwrap()

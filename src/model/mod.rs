@@ -12,7 +12,6 @@ pub mod geometric;
 pub mod heads;
 pub mod layers;
 pub mod mlp;
-pub mod panel;
 pub mod params;
 pub mod pipeline;
 pub mod plot;
