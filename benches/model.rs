@@ -10,15 +10,15 @@
 use candle_core::{DType, Device, Tensor};
 use criterion::{Criterion, criterion_group, criterion_main};
 use mmcgan::depth::DepthImage;
+use mmcgan::geometry::Meta;
+use mmcgan::measure::{AreaMap, measure};
 use mmcgan::model::cnn::FastE;
-use mmcgan::model::extractor::Meta;
 use mmcgan::model::extractor::{Extractor, ExtractorConfig, VisualInput};
 use mmcgan::model::frozen::FrozenExtractor;
 use mmcgan::model::gan::{
     Discriminator, DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
 };
 use mmcgan::model::gan_training::{FeatureSet, TrialSpec, train_trial, train_trial_candle};
-use mmcgan::model::geometric::{AreaMap, measure};
 use mmcgan::model::layers::{Adam, cross_entropy, uniform};
 use mmcgan::model::mlp::{AdamConfig, FastD};
 use mmcgan::rng::Rng;
@@ -50,7 +50,7 @@ fn bench(c: &mut Criterion) {
         camera_angle_rad: -0.525594,
     };
     let table = AreaMap {
-        furniture: mmcgan::dataset::catalog::FurnitureKind::Table,
+        furniture: mmcgan::domain::furniture::FurnitureKind::Table,
         size_m: [0.45, 0.533333],
         clearance_m: f64::INFINITY,
         reach_depth_m: 0.225,

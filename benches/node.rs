@@ -116,13 +116,13 @@ fn in_process() {
         )
         .unwrap();
         vdecode.push(t0.elapsed().as_secs_f64() * 1e3);
-        let meta = mmcgan::model::extractor::Meta {
+        let meta = mmcgan::geometry::Meta {
             camera_height_m: 1.1,
             target_height_m: 0.74,
             camera_angle_rad: -0.5 + f64::from(i) * 1e-4,
         };
-        let map = mmcgan::model::geometric::AreaMap {
-            furniture: mmcgan::dataset::catalog::FurnitureKind::Desk,
+        let map = mmcgan::measure::AreaMap {
+            furniture: mmcgan::domain::furniture::FurnitureKind::Desk,
             size_m: [0.55, 0.5],
             clearance_m: f64::INFINITY,
             reach_depth_m: 0.3,
@@ -139,7 +139,7 @@ fn in_process() {
     )
     .unwrap();
     let cfg = *core.predictor.extractor_config();
-    let meta = mmcgan::model::extractor::Meta {
+    let meta = mmcgan::geometry::Meta {
         camera_height_m: 1.1,
         target_height_m: 0.74,
         camera_angle_rad: -0.5,

@@ -375,11 +375,11 @@ pub struct GeometricArgs {
     pub json: Option<PathBuf>,
     /// Also write, for every sample, the map-free plane features (what
     /// `train --plane-features` joins to E's metadata) as CSV here: sample id, then
-    /// the values of model::geometric::plane_features.
+    /// the values of measure::plane_features.
     #[arg(long)]
     pub plane_features_out: Option<PathBuf>,
     /// Write a CSV of every sample: id, then the values of
-    /// model::geometric::map_features (the area's map entry and free space inside it).
+    /// measure::map_features (the area's map entry and free space inside it).
     #[arg(long)]
     pub map_features_out: Option<PathBuf>,
     /// Write a CSV of every sample: id, then the baseline's verdict (class index 0-3,

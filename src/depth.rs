@@ -343,6 +343,56 @@ impl Preprocess {
     }
 }
 
+/// Marks every pixel of a `w` x `h` mask within `radius` (Chebyshev) of a marked one:
+/// the sensor model's edge bands and the measurement's flat holes both grow masks so.
+pub fn dilate(mask: &[bool], w: usize, h: usize, radius: usize) -> Vec<bool> {
+    // Separable, rows then columns; each line is one pass each way that carries the
+    // distance to the last mark, so the cost does not grow with the radius.
+    let mut rows = vec![false; w * h];
+    for v in 0..h {
+        spread(
+            &mask[v * w..(v + 1) * w],
+            &mut rows[v * w..(v + 1) * w],
+            radius,
+        );
+    }
+    let mut out = vec![false; w * h];
+    if w > 0 {
+        for u in 0..w {
+            let column: Vec<bool> = rows[u..].iter().step_by(w).copied().collect();
+            let mut marked = vec![false; h];
+            spread(&column, &mut marked, radius);
+            for (v, m) in marked.into_iter().enumerate() {
+                out[v * w + u] = m;
+            }
+        }
+    }
+    out
+}
+
+/// Sets `out[i]` where some `line[j]` within `radius` of `i` is set (`out` as long as
+/// `line`).
+fn spread(line: &[bool], out: &mut [bool], radius: usize) {
+    let mut last: Option<usize> = None;
+    for (i, &m) in line.iter().enumerate() {
+        if m {
+            last = Some(i);
+        }
+        if last.is_some_and(|l| i - l <= radius) {
+            out[i] = true;
+        }
+    }
+    let mut next: Option<usize> = None;
+    for (i, &m) in line.iter().enumerate().rev() {
+        if m {
+            next = Some(i);
+        }
+        if next.is_some_and(|n| n - i <= radius) {
+            out[i] = true;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -526,5 +576,38 @@ mod tests {
             DepthError::Read { .. }
         ));
         assert!(DepthImage::new(2, 2, vec![0; 3]).is_err());
+    }
+
+    #[test]
+    fn dilation_reaches_radius() {
+        let mut m = vec![false; 25];
+        m[12] = true;
+        let d = dilate(&m, 5, 5, 1);
+        assert_eq!(d.iter().filter(|x| **x).count(), 9);
+    }
+
+    #[test]
+    fn dilation_equals_the_chebyshev_definition() {
+        let mut rng = crate::rng::Rng::new(7);
+        for (w, h, radius, p) in [
+            (13, 7, 0, 0.2),
+            (13, 7, 2, 0.05),
+            (1, 9, 3, 0.2),
+            (31, 17, 10, 0.01),
+        ] {
+            let m: Vec<bool> = (0..w * h).map(|_| rng.chance(p)).collect();
+            let d = dilate(&m, w, h, radius);
+            for v in 0..h {
+                for u in 0..w {
+                    let want = (0..h).any(|y| {
+                        (0..w).any(|x| {
+                            m[y * w + x] && x.abs_diff(u) <= radius && y.abs_diff(v) <= radius
+                        })
+                    });
+                    assert_eq!(d[v * w + u], want, "{w}x{h} r{radius} at ({u}, {v})");
+                }
+            }
+        }
+        assert!(dilate(&[], 0, 0, 3).is_empty());
     }
 }

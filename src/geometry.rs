@@ -7,6 +7,8 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::error::ModelError;
+
 pub type Vec3 = Vector3<f64>;
 
 /// Pinhole intrinsics of a depth camera.
@@ -129,6 +131,51 @@ impl CameraPose {
         let u = k.cx + k.fx * d.dot(&self.right) / z;
         let v = k.cy + k.fy * d.dot(&self.down) / z;
         Some((u, v, z))
+    }
+}
+
+/// The metadata v_meta of one observation (the paper's x_v inputs beside the depth
+/// image): where the camera is and how high the target area lies.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Meta {
+    /// Height of the camera's optical centre above the floor, m.
+    pub camera_height_m: f64,
+    /// Height of the target area's surface above the floor, m.
+    pub target_height_m: f64,
+    /// Head tilt, rad (negative looks down).
+    pub camera_angle_rad: f64,
+}
+
+impl Meta {
+    /// Rejects values no HSR observation can have, naming the field.
+    pub fn check(&self) -> Result<(), ModelError> {
+        let fields = [
+            ("camera height", self.camera_height_m, 0.0, 3.0, "m"),
+            ("target height", self.target_height_m, -0.5, 3.0, "m"),
+            (
+                "camera angle",
+                self.camera_angle_rad,
+                -std::f64::consts::PI,
+                std::f64::consts::PI,
+                "rad",
+            ),
+        ];
+        for (name, v, lo, hi, unit) in fields {
+            if !v.is_finite() || v < lo || v > hi {
+                return Err(ModelError::BadInput(format!(
+                    "{name} {v} {unit} is outside [{lo}, {hi}] {unit}"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn to_array(self) -> [f32; 3] {
+        [
+            self.camera_height_m as f32,
+            self.target_height_m as f32,
+            self.camera_angle_rad as f32,
+        ]
     }
 }
 

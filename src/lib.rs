@@ -1,15 +1,20 @@
 //! MMC-GAN target-area likelihood for a Toyota HSR (Magassouba, Sugiura, Kawai): the
-//! data set generator (`dataset`), the sentence model (`text`), the networks, their
-//! training and inference (`model`), the node's DDS-free logic (`node`), its ROS 2
-//! adapter and messages (`ros`), and rosbag2 bags (`bag`).
+//! placement domain every part shares (`domain`), the free-space measurement of an area
+//! (`measure`) and the geometric baseline on it (`baseline`), the data set generator
+//! (`dataset`), the sentence model (`text`), the networks, their training and inference
+//! (`model`), the node's DDS-free logic (`node`), its ROS 2 adapter and messages
+//! (`ros`), and rosbag2 bags (`bag`).
 
 pub mod bag;
+pub mod baseline;
 pub mod dataset;
 pub mod depth;
 pub mod digest;
+pub mod domain;
 pub mod draw;
 pub mod error;
 pub mod geometry;
+pub mod measure;
 pub mod model;
 pub mod node;
 pub mod rng;

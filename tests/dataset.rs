@@ -6,10 +6,11 @@ mod common;
 use std::path::Path;
 
 use common::{SMALL, copy_dataset, run, small_dataset, text, walk};
-use mmcgan::dataset::catalog::CARRIED;
 use mmcgan::dataset::format::{Dataset, SAMPLES};
-use mmcgan::dataset::label::{Facts, Reason, rule};
-use mmcgan::dataset::language::{InstructionType, LanguageSpec, mentioned_furniture};
+use mmcgan::domain::furniture::find_furniture;
+use mmcgan::domain::language::{InstructionType, LanguageSpec};
+use mmcgan::domain::objects::CARRIED;
+use mmcgan::domain::rule::{Facts, Reason, rule};
 
 fn synth(out: &Path, seed: &str, extra: &[&str], threads: Option<&str>) -> std::process::Output {
     let mut cmd = common::bin();
@@ -140,13 +141,13 @@ fn labels_follow_the_rule_from_the_recorded_facts() {
         assert_eq!(vision < rec.label_clean, by_language, "{}", rec.id);
         // The sentences say what the facts say.
         assert_eq!(
-            mentioned_furniture(&rec.instruction),
+            find_furniture(&rec.instruction),
             f.instruction_furniture,
             "{}",
             rec.instruction
         );
         assert_eq!(
-            mentioned_furniture(&rec.context),
+            find_furniture(&rec.context),
             f.context_furniture,
             "{}",
             rec.context

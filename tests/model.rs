@@ -361,7 +361,7 @@ fn damaged_model_directories_are_refused_by_name() {
 }
 
 #[test]
-fn a_discriminator_measured_on_another_grid_is_refused() {
+fn a_discriminator_measured_otherwise_is_refused() {
     use serde_json::json;
     /// A manifest key set to a value, or removed.
     type Edit<'a> = (&'a str, Option<serde_json::Value>);
@@ -402,8 +402,8 @@ fn a_discriminator_measured_on_another_grid_is_refused() {
     assert_eq!(
         (shipped_cell, shipped_stride),
         (
-            mmcgan::model::geometric::CELL_M,
-            u64::from(mmcgan::model::geometric::GRID_STRIDE_PX)
+            mmcgan::measure::CELL_M,
+            u64::from(mmcgan::measure::GRID_STRIDE_PX)
         ),
         "the shipped D is not on this build's grid"
     );
@@ -439,6 +439,34 @@ fn a_discriminator_measured_on_another_grid_is_refused() {
         assert!(!o.status.success(), "{name}: {}", text(&o));
         assert!(text(&o).contains(message), "{name}: {}", text(&o));
     }
+    // The other constants that shape D's inputs (the rule's thresholds, the
+    // measurement's bands, the catalogue) are recorded too: the shipped record is this
+    // build's, one changed value is refused by name, and a manifest from before the
+    // record loads as it did.
+    let now = serde_json::to_value(mmcgan::model::predictor::input_constants()).expect("json");
+    assert_eq!(
+        shipped_m["input_constants"], now,
+        "the shipped manifest does not record this build's input constants: {now:#}"
+    );
+    let mut other = now.clone();
+    other["rule.head_room_m"] = json!(0.06);
+    let o = predict(
+        &copy("head-room", &[("input_constants", Some(other))]),
+        &a_depth_image(),
+        &area,
+    );
+    assert!(!o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("other input constants: rule.head_room_m 0.06 (this build 0.05)"),
+        "{}",
+        text(&o)
+    );
+    let o = predict(
+        &copy("unrecorded", &[("input_constants", None)]),
+        &a_depth_image(),
+        &area,
+    );
+    assert!(o.status.success(), "{}", text(&o));
 }
 
 #[test]
@@ -491,7 +519,7 @@ fn an_extractor_measured_on_another_grid_is_not_reused() {
     assert_eq!(r["extractor"]["config"]["plane_features"], true);
     assert_eq!(
         r["map_stride_px"].as_u64(),
-        Some(u64::from(mmcgan::model::geometric::GRID_STRIDE_PX))
+        Some(u64::from(mmcgan::measure::GRID_STRIDE_PX))
     );
 }
 
@@ -619,12 +647,12 @@ fn eval_refuses_a_journal_or_an_extractor_of_another_grid() {
     let mut header: serde_json::Value = serde_json::from_str(first).expect("header");
     assert_eq!(
         header["header"]["map_cell_m"].as_f64(),
-        Some(mmcgan::model::geometric::CELL_M),
+        Some(mmcgan::measure::CELL_M),
         "{header}"
     );
     assert_eq!(
         header["header"]["map_stride_px"].as_u64(),
-        Some(u64::from(mmcgan::model::geometric::GRID_STRIDE_PX)),
+        Some(u64::from(mmcgan::measure::GRID_STRIDE_PX)),
         "{header}"
     );
     let resumed = [&["--resume"][..], &only[..]].concat();
@@ -879,8 +907,8 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
         "{out}"
     );
     for (csv, width) in [
-        (&plane, mmcgan::model::geometric::PLANE_FEATURES),
-        (&map, mmcgan::model::geometric::MAP_FEATURES),
+        (&plane, mmcgan::measure::PLANE_FEATURES),
+        (&map, mmcgan::measure::MAP_FEATURES),
     ] {
         let text = std::fs::read_to_string(csv).expect("csv");
         let rows: Vec<Vec<&str>> = text.lines().map(|l| l.split(',').collect()).collect();

@@ -413,7 +413,8 @@ fn markers_for_areas_with_a_pose() {
 /// x_v: the same numbers as the candle forward used in training and evaluation.
 #[test]
 fn frozen_extractor_equals_candle_on_the_shipped_model() {
-    use mmcgan::model::extractor::{Meta, VisualInput};
+    use mmcgan::geometry::Meta;
+    use mmcgan::model::extractor::VisualInput;
     let p = Predictor::load(&root().join("models")).unwrap();
     let areas = AreasFile::load(&root().join("config/areas.toml")).unwrap();
     for a in &areas.areas {

@@ -23,14 +23,15 @@ use serde::{Deserialize, Serialize};
 
 use super::mcap_bag::{BagError, BagInfo, BagWriter};
 use super::{cdr, qos};
-use crate::dataset::catalog::{Catalog, FurnitureKind};
+use crate::dataset::catalog::Catalog;
 use crate::dataset::generate::{GenOptions, Preset, draw_scene, scene_facts};
-use crate::dataset::label::rule;
 use crate::dataset::language;
 use crate::dataset::scene::Scene;
 use crate::dataset::sensor::capture;
+use crate::domain::furniture::FurnitureKind;
+use crate::domain::rule::rule;
 use crate::geometry::hsr;
-use crate::model::geometric::AreaMap;
+use crate::measure::AreaMap;
 use crate::rng::{Rng, derive_seed};
 use crate::ros::dds::{COMMANDS, SENSOR};
 use crate::ros::msgs::{Float64, Header, Image, JointState, XTION_DEPTH_FRAME, time_from_secs};
@@ -539,7 +540,7 @@ impl Accuracy {
                 a.confusion[want][got] += 1;
                 a.correct += usize::from(want == got);
                 // The side the node ranks by, p(A1)+p(A2), not the top class's.
-                let suitable = crate::model::protocol::suitable_by_sum(&s.probabilities);
+                let suitable = crate::domain::class::suitable_by_sum(&s.probabilities);
                 a.correct_binary += usize::from((want < 2) == suitable);
             }
         }

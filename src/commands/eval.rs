@@ -140,8 +140,8 @@ impl Journal {
                         bail!(
                             "{} was written before journals recorded the measurement grid, so its trials may have been measured on another one (this build: {} cm cells at a pixel stride of {}); run without --resume or with another --out",
                             path.display(),
-                            100.0 * mmcgan::model::geometric::CELL_M,
-                            mmcgan::model::geometric::GRID_STRIDE_PX
+                            100.0 * mmcgan::measure::CELL_M,
+                            mmcgan::measure::GRID_STRIDE_PX
                         );
                     }
                     if h != header {
@@ -351,7 +351,7 @@ fn trial_cost(spec: &TrialSpec, layout: mmcgan::model::gan::Layout) -> f64 {
         width = h;
     }
     let adversarial = spec.method.adversarial();
-    madds += width * (mmcgan::model::gan::CLASSES + usize::from(adversarial));
+    madds += width * (mmcgan::domain::class::CLASSES + usize::from(adversarial));
     let passes = if adversarial { 8.0 } else { 3.0 };
     passes * madds as f64
 }
@@ -653,8 +653,8 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             TrainerArg::Candle => "candle",
         },
         // E's digest does not cover where the plane features were measured.
-        "map_cell_m": mmcgan::model::geometric::CELL_M,
-        "map_stride_px": mmcgan::model::geometric::GRID_STRIDE_PX,
+        "map_cell_m": mmcgan::measure::CELL_M,
+        "map_stride_px": mmcgan::measure::GRID_STRIDE_PX,
     });
     // Only when the models' heads stand in for refitted ones: a header without it
     // names heads fitted per splitting (every journal before 2026-12-24).

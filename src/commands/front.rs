@@ -8,8 +8,8 @@ use std::path::Path;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use mmcgan::dataset::catalog::FurnitureKind;
 use mmcgan::dataset::format::Dataset;
+use mmcgan::domain::furniture::FurnitureKind;
 use mmcgan::model::calibration::{self, Calibration};
 use mmcgan::model::extractor::{
     self, Extractor, ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput,

@@ -5,10 +5,11 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::cli::GeometricArgs;
-use mmcgan::dataset::catalog::FurnitureKind;
+use mmcgan::baseline::classify;
 use mmcgan::dataset::format::{Dataset, SampleRecord, Split};
 use mmcgan::depth::Metres;
-use mmcgan::model::geometric::{classify, map_features, measure, plane_features};
+use mmcgan::domain::furniture::FurnitureKind;
+use mmcgan::measure::{map_features, measure, plane_features};
 use mmcgan::model::pipeline::{self, Splitting, meta_of};
 
 /// Accuracy of the baseline on one split.
@@ -183,7 +184,7 @@ impl Oracle {
                 occupied
             };
         }
-        Ok(mmcgan::dataset::label::rule(&f).class.index())
+        Ok(mmcgan::domain::rule::rule(&f).class.index())
     }
 }
 

@@ -3,10 +3,10 @@
 use anyhow::{Context, bail};
 
 use crate::cli::PredictArgs;
-use mmcgan::dataset::catalog::FurnitureKind;
 use mmcgan::depth::DepthImage;
-use mmcgan::model::extractor::Meta;
-use mmcgan::model::geometric::AreaMap;
+use mmcgan::domain::furniture::FurnitureKind;
+use mmcgan::geometry::Meta;
+use mmcgan::measure::AreaMap;
 use mmcgan::model::predictor::{Predictor, check_map};
 use mmcgan::node::config::AreasFile;
 
@@ -98,13 +98,11 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
         .with_context(|| format!("extracting x_v from {}", a.depth.display()))?;
     let s = p.score(&a.instruction, &a.context, &[&area])?;
     let probs = s.probs[0];
-    let class = (0..4)
-        .max_by(|&i, &j| probs[i].total_cmp(&probs[j]))
-        .unwrap_or(0);
+    let class = mmcgan::domain::class::most_likely(&probs);
     let out = serde_json::json!({
         "probabilities": {"A1": probs[0], "A2": probs[1], "A3": probs[2], "A4": probs[3]},
         "predicted": format!("A{}", class + 1),
-        "binarised_score": probs[0] + probs[1],
+        "binarised_score": mmcgan::domain::class::suitability(&probs),
         // E's own head, a diagnostic (D decides); reference scripts compare it.
         "extractor_probabilities": area.extractor_probs,
         "instruction": s.instruction,

@@ -105,8 +105,8 @@ pub struct RealProbe {
 }
 
 pub fn real_probe(pvdm: &Pvdm, real: &mmcgan::text::real::RealSentences) -> RealProbe {
-    use mmcgan::dataset::catalog::FurnitureKind;
-    use mmcgan::dataset::language::mentioned_furniture;
+    use mmcgan::domain::furniture::FurnitureKind;
+    use mmcgan::domain::furniture::find_furniture;
     use rayon::prelude::*;
     let known = |t: &str| pvdm.vocab.get(t).is_some();
     let goal_coverage = mmcgan::text::real::token_coverage(&real.held_out_goals, known);
@@ -115,7 +115,7 @@ pub fn real_probe(pvdm: &Pvdm, real: &mmcgan::text::real::RealSentences) -> Real
         let rows: Vec<(Vec<f32>, u32)> = v
             .par_iter()
             .map(|s| {
-                let y = match mentioned_furniture(s) {
+                let y = match find_furniture(s) {
                     None => 0,
                     Some(k) => {
                         1 + FurnitureKind::ALL.iter().position(|x| *x == k).unwrap_or(0) as u32

@@ -197,8 +197,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         language_heads: f.heads.as_ref().map(|h| h.1.clone()),
         map_features: f.map_features,
         rule_features: f.rule_features,
-        map_cell_m: Some(mmcgan::model::geometric::CELL_M),
-        map_stride_px: Some(mmcgan::model::geometric::GRID_STRIDE_PX),
+        map_cell_m: Some(mmcgan::measure::CELL_M),
+        map_stride_px: Some(mmcgan::measure::GRID_STRIDE_PX),
+        input_constants: Some(mmcgan::model::predictor::input_constants()),
         files,
     };
     let path = a.out.join(MANIFEST);

@@ -7,12 +7,14 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::catalog::FurnitureKind;
-use super::label::{Class, NoiseKind, NoiseModel, Reason};
-use super::language::{ContextType, InstructionType};
+use super::label::{NoiseKind, NoiseModel};
 use super::scene::Layout;
 use super::sensor::XtionModel;
 use crate::depth::DepthImage;
+use crate::domain::class::Class;
+use crate::domain::furniture::FurnitureKind;
+use crate::domain::language::{ContextType, InstructionType};
+use crate::domain::rule::Reason;
 use crate::error::DatasetError;
 
 pub const MANIFEST: &str = "manifest.json";
@@ -46,7 +48,7 @@ pub struct SampleFacts {
     pub instruction_furniture: Option<FurnitureKind>,
     pub context_type: ContextType,
     pub context_furniture: Option<FurnitureKind>,
-    /// Key of the carried object (see `catalog::CARRIED`).
+    /// Key of the carried object (see `domain::objects::CARRIED`).
     pub object: String,
     pub object_size_m: [f64; 3],
     pub free_square_m: f64,
@@ -141,9 +143,9 @@ pub struct Manifest {
 
 impl SampleRecord {
     /// The facts the rule labelled this sample from, as recorded.
-    pub fn rule_facts(&self) -> crate::dataset::label::Facts {
-        use crate::dataset::language::LanguageSpec;
-        crate::dataset::label::Facts {
+    pub fn rule_facts(&self) -> crate::domain::rule::Facts {
+        use crate::domain::language::LanguageSpec;
+        crate::domain::rule::Facts {
             furniture: self.furniture,
             target_height_m: self.target_height_m,
             reach_depth_m: self.facts.reach_depth_m,
@@ -152,7 +154,7 @@ impl SampleRecord {
             clearance_m: self.facts.clearance_m.unwrap_or(f64::INFINITY),
             visible_fraction: self.facts.area_visible_fraction,
             language: LanguageSpec {
-                object: crate::dataset::catalog::CARRIED
+                object: crate::domain::objects::CARRIED
                     .iter()
                     .position(|o| o.key == self.facts.object)
                     .unwrap_or(0),
@@ -169,7 +171,7 @@ impl SampleRecord {
     pub fn vision_class(&self) -> Class {
         let mut f = self.rule_facts();
         f.language = crate::dataset::generate::without_furniture(f.language);
-        crate::dataset::label::rule(&f).class
+        crate::domain::rule::rule(&f).class
     }
 }
 

@@ -29,16 +29,21 @@ use crate::digest::sha256_hex;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
-use super::catalog::{Body, CARRIED, Catalog, FurnitureKind, OBSTACLES};
+use super::catalog::{Body, Catalog, OBSTACLES};
 use super::format::{
     AreaInfo, ClassCounts, DEPTH_DIR, FORMAT_VERSION, MANIFEST, Manifest, SAMPLES, SampleFacts,
     SampleRecord, Split, count_by_split,
 };
-use super::label::{Class, Facts, NoiseKind, NoiseModel, Verdict, noisy_label, reach_limits, rule};
-use super::language::{self, ContextType, InstructionType, LanguageSpec};
+use super::label::{NoiseKind, NoiseModel, noisy_label};
+use super::language;
 use super::render::{Renderer, area_visible_fraction, free_square_in_view};
 use super::scene::{Layout, Scene, sample_obstacles, sample_robot};
 use super::sensor::{XtionModel, capture};
+use crate::domain::class::Class;
+use crate::domain::furniture::FurnitureKind;
+use crate::domain::language::{ContextType, InstructionType, LanguageSpec};
+use crate::domain::objects::CARRIED;
+use crate::domain::rule::{Facts, Verdict, reach_limits, rule};
 use crate::error::DatasetError;
 use crate::rng::{Rng, derive_seed};
 

@@ -11,44 +11,10 @@
 //! those sources is reproduced; the same grammar also feeds the paragraph-vector
 //! corpus.
 
-use serde::{Deserialize, Serialize};
-
-use super::catalog::{CARRIED, FurnitureKind};
+use crate::domain::furniture::{FurnitureKind, find_furniture};
+use crate::domain::language::{ContextType, InstructionType, LanguageSpec};
+use crate::domain::objects::CARRIED;
 use crate::rng::Rng;
-
-/// What the instruction says about the target.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum InstructionType {
-    /// Names a target piece of furniture.
-    #[serde(rename = "I_Y")]
-    Named,
-    /// Names none ("Put away the milk").
-    #[serde(rename = "I_N")]
-    Unnamed,
-}
-
-/// What the context sentence says about the carried object.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ContextType {
-    /// The robot holds the object ("The robot is holding the towel").
-    Holding,
-    /// The object sits on a piece of furniture ("The milk is already on the shelf").
-    OnFurniture,
-    /// The object is somewhere that is no candidate (a room, the floor, a person).
-    Elsewhere,
-}
-
-/// The meaning of an instruction/context pair, from which the text is produced.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct LanguageSpec {
-    /// Index into [`CARRIED`].
-    pub object: usize,
-    pub instruction: InstructionType,
-    pub instruction_furniture: Option<FurnitureKind>,
-    pub context: ContextType,
-    pub context_furniture: Option<FurnitureKind>,
-}
 
 const POLITE: &[(&str, bool)] = &[
     ("", false),
@@ -120,65 +86,6 @@ const ROOMS: &[&str] = &[
     "corridor",
 ];
 
-/// Names people use for each kind of furniture. "Desk drawer" is a drawer, not a desk.
-pub fn furniture_names(kind: FurnitureKind) -> &'static [&'static str] {
-    match kind {
-        FurnitureKind::Table => &[
-            "table",
-            "table",
-            "table",
-            "dining table",
-            "kitchen table",
-            "coffee table",
-            "side table",
-            "wooden table",
-            "small table",
-            "round table",
-            "big table",
-            "low table",
-            "white table",
-        ],
-        FurnitureKind::Desk => &[
-            "desk",
-            "desk",
-            "desk",
-            "office desk",
-            "computer desk",
-            "work desk",
-            "writing desk",
-            "study desk",
-            "workstation",
-            "white desk",
-            "wooden desk",
-        ],
-        FurnitureKind::Shelf => &[
-            "shelf",
-            "shelf",
-            "shelf",
-            "bookshelf",
-            "bookcase",
-            "shelves",
-            "shelving unit",
-            "rack",
-            "wall shelf",
-            "cupboard shelf",
-            "book shelf",
-        ],
-        FurnitureKind::Drawer => &[
-            "drawer",
-            "drawer",
-            "drawer",
-            "dresser drawer",
-            "cabinet drawer",
-            "desk drawer",
-            "chest of drawers",
-            "drawers",
-            "kitchen drawer",
-            "open drawer",
-        ],
-    }
-}
-
 fn pick(rng: &mut Rng, words: &[&'static str]) -> &'static str {
     words[rng.below(words.len())]
 }
@@ -247,7 +154,7 @@ pub fn instruction(spec: &LanguageSpec, rng: &mut Rng) -> String {
     let tail_please = !polite.contains("please") && rng.chance(0.12);
     let mut s = match (spec.instruction, spec.instruction_furniture) {
         (InstructionType::Named, Some(kind)) => {
-            let f = *rng.pick(furniture_names(kind));
+            let f = *rng.pick(kind.names());
             let p = prep(kind, f, rng);
             let fthe = if rng.chance(0.1) { article(f) } else { "the" };
             match rng.below(11) {
@@ -356,7 +263,7 @@ pub fn context(spec: &LanguageSpec, rng: &mut Rng) -> String {
     let obj = object_name(spec, rng);
     let s = match (spec.context, spec.context_furniture) {
         (ContextType::OnFurniture, Some(kind)) => {
-            let f = *rng.pick(furniture_names(kind));
+            let f = *rng.pick(kind.names());
             let at = at_prep(kind);
             match rng.below(8) {
                 0 | 1 => format!("the {obj} is already {at} the {f}"),
@@ -435,36 +342,6 @@ pub fn write_corpus(out: &mut impl std::io::Write, n: usize, seed: u64) -> std::
     Ok(())
 }
 
-/// The furniture kind a sentence names, read back from its words (used to check that
-/// the text carries what the spec says, and by tests).
-pub fn mentioned_furniture(text: &str) -> Option<FurnitureKind> {
-    let lower = text.to_ascii_lowercase();
-    let words: Vec<&str> = lower
-        .split(|c: char| !c.is_ascii_alphanumeric())
-        .filter(|w| !w.is_empty())
-        .collect();
-    let has = |set: &[&str]| words.iter().any(|w| set.contains(w));
-    // "desk drawer" and "chest of drawers" are drawers: test drawers first.
-    if has(&["drawer", "drawers"]) {
-        Some(FurnitureKind::Drawer)
-    } else if has(&[
-        "shelf",
-        "shelves",
-        "bookshelf",
-        "bookcase",
-        "rack",
-        "shelving",
-    ]) {
-        Some(FurnitureKind::Shelf)
-    } else if has(&["desk", "desks", "workstation"]) {
-        Some(FurnitureKind::Desk)
-    } else if has(&["table", "tables", "nightstand"]) || lower.contains("night stand") {
-        Some(FurnitureKind::Table)
-    } else {
-        None
-    }
-}
-
 /// How well the grammar covers real human phrasings (`mmcgan dataset language-stats`).
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Coverage {
@@ -522,7 +399,7 @@ pub fn coverage(real: &[(String, Option<FurnitureKind>)]) -> Coverage {
         }
         if let Some(kind) = target {
             furn += 1;
-            if mentioned_furniture(text) == Some(*kind) {
+            if find_furniture(text) == Some(*kind) {
                 found += 1;
             }
         }
@@ -582,11 +459,7 @@ mod tests {
             let spec = random_spec(&mut rng);
             let text = instruction(&spec, &mut rng);
             assert!(!text.is_empty() && text.len() < 200, "{text}");
-            assert_eq!(
-                mentioned_furniture(&text),
-                spec.instruction_furniture,
-                "{text}"
-            );
+            assert_eq!(find_furniture(&text), spec.instruction_furniture, "{text}");
             let obj = CARRIED[spec.object];
             let lower = text.to_ascii_lowercase();
             assert!(
@@ -596,7 +469,7 @@ mod tests {
                 "{text}"
             );
             let ctx = context(&spec, &mut rng);
-            assert_eq!(mentioned_furniture(&ctx), spec.context_furniture, "{ctx}");
+            assert_eq!(find_furniture(&ctx), spec.context_furniture, "{ctx}");
         }
     }
 

@@ -442,7 +442,8 @@ pub fn area_visible_fraction(cat: &Catalog, scene: &Scene, r: &Renderer) -> f64 
 /// [`area_visible_fraction`]. Recorded for the ceiling of image-based models; no
 /// input or label reads it.
 pub fn free_square_in_view(cat: &Catalog, scene: &Scene, r: &Renderer) -> [f64; 2] {
-    use super::scene::{CELL, EDGE_MARGIN};
+    use super::scene::CELL;
+    use crate::domain::rule::EDGE_MARGIN;
     let a = &cat.areas[scene.area];
     let (sx, sy) = a.size();
     let (nx, ny) = ((sx / CELL).floor() as usize, (sy / CELL).floor() as usize);

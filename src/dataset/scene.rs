@@ -3,7 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::catalog::{Area, Body, Catalog, FurnitureKind, Material, OBSTACLES, Shape};
+use super::catalog::{Area, Body, Catalog, Material, OBSTACLES, Shape};
+use crate::domain::furniture::FurnitureKind;
+use crate::domain::rule::EDGE_MARGIN;
 use crate::geometry::{CameraPose, Vec3, hsr};
 use crate::rng::Rng;
 
@@ -129,8 +131,6 @@ pub struct Scene {
 
 /// Free-space grid resolution, m.
 pub const CELL: f64 = 0.01;
-/// Objects must stay this far from the border of the area (edges and walls count).
-pub const EDGE_MARGIN: f64 = 0.02;
 
 impl Scene {
     /// Maps a point of the instance frame to the world frame.

@@ -9,10 +9,11 @@ use image::{Rgb, RgbImage};
 
 use crate::draw::draw_text;
 
-use super::catalog::FurnitureKind;
 use super::format::{Dataset, SampleRecord, count_by_split};
-use super::label::{Class, Reason};
 use crate::depth::DepthImage;
+use crate::domain::class::Class;
+use crate::domain::furniture::FurnitureKind;
+use crate::domain::rule::Reason;
 use crate::error::DatasetError;
 
 /// `tab:data_coll`: instances, target areas and images per furniture kind.
@@ -99,7 +100,7 @@ pub fn facts_table(samples: &[SampleRecord]) -> String {
     let noisy = samples.iter().filter(|r| r.label != r.label_clean).count();
     let named = samples
         .iter()
-        .filter(|r| r.facts.instruction_type == super::language::InstructionType::Named)
+        .filter(|r| r.facts.instruction_type == crate::domain::language::InstructionType::Named)
         .count();
     let _ = writeln!(
         s,

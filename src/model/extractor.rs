@@ -17,6 +17,7 @@ use super::layers::{BatchNorm1d, Conv2x2, Linear, dropout, max_pool2x2_nhwc};
 use super::params::{ParamSet, WeightsFile};
 use crate::depth::{Metres, Preprocess};
 use crate::error::ModelError;
+use crate::geometry::Meta;
 use crate::rng::Rng;
 
 /// Shapes and regularisation of E.
@@ -61,7 +62,7 @@ pub struct ExtractorConfig {
     #[serde(default)]
     pub space_head: bool,
     /// The free space measured geometrically, without a map (see
-    /// [`crate::model::geometric::plane_features`]), joined to the metadata at the
+    /// [`crate::measure::plane_features`]), joined to the metadata at the
     /// fifth layer: the largest free square in a few windows around the aim point and
     /// the share of each observed. A largest-square search is a global operation that
     /// three 2x2 convolutions do not learn from a few thousand images (free-space
@@ -124,7 +125,7 @@ impl ExtractorConfig {
     /// if on.
     pub fn meta_len(&self) -> usize {
         3 + if self.plane_features {
-            crate::model::geometric::PLANE_FEATURES
+            crate::measure::PLANE_FEATURES
         } else {
             0
         }
@@ -142,50 +143,6 @@ impl ExtractorConfig {
     fn trunk_size(&self) -> (usize, usize) {
         let (h, w) = self.input_size();
         (h / 16, w / 16)
-    }
-}
-
-/// The metadata v_meta of one observation.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Meta {
-    /// Height of the camera's optical centre above the floor, m.
-    pub camera_height_m: f64,
-    /// Height of the target area's surface above the floor, m.
-    pub target_height_m: f64,
-    /// Head tilt, rad (negative looks down).
-    pub camera_angle_rad: f64,
-}
-
-impl Meta {
-    /// Rejects values no HSR observation can have, naming the field.
-    pub fn check(&self) -> Result<(), ModelError> {
-        let fields = [
-            ("camera height", self.camera_height_m, 0.0, 3.0, "m"),
-            ("target height", self.target_height_m, -0.5, 3.0, "m"),
-            (
-                "camera angle",
-                self.camera_angle_rad,
-                -std::f64::consts::PI,
-                std::f64::consts::PI,
-                "rad",
-            ),
-        ];
-        for (name, v, lo, hi, unit) in fields {
-            if !v.is_finite() || v < lo || v > hi {
-                return Err(ModelError::BadInput(format!(
-                    "{name} {v} {unit} is outside [{lo}, {hi}] {unit}"
-                )));
-            }
-        }
-        Ok(())
-    }
-
-    pub fn to_array(self) -> [f32; 3] {
-        [
-            self.camera_height_m as f32,
-            self.target_height_m as f32,
-            self.camera_angle_rad as f32,
-        ]
     }
 }
 
@@ -241,7 +198,7 @@ impl VisualInput {
         }
         let mut joined = meta.to_array().to_vec();
         if config.plane_features {
-            joined.extend(crate::model::geometric::plane_features(frame, meta));
+            joined.extend(crate::measure::plane_features(frame, meta));
         }
         Ok(Self {
             planes,
@@ -299,7 +256,7 @@ pub struct Extractor {
 }
 
 /// Furniture kinds the kind head names.
-pub const KINDS: usize = crate::dataset::catalog::FurnitureKind::ALL.len();
+pub const KINDS: usize = crate::domain::furniture::FurnitureKind::ALL.len();
 
 pub const EXTRACTOR_KIND: &str = "mmcgan-extractor";
 
@@ -633,7 +590,7 @@ pub(crate) mod tests {
         };
         let e = Extractor::new(with, 3).expect("new");
         let v = VisualInput::new(&with, &frame(192, 128, 1.2), META).expect("input");
-        assert_eq!(v.meta.len(), 3 + crate::model::geometric::PLANE_FEATURES);
+        assert_eq!(v.meta.len(), 3 + crate::measure::PLANE_FEATURES);
         assert_eq!(v.meta[..3], META.to_array());
         e.features(&[&v]).expect("features");
         // An input made for the paper's E lacks the plane features.

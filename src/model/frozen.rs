@@ -205,7 +205,8 @@ impl FrozenExtractor {
 mod tests {
     use super::*;
     use crate::depth::Metres;
-    use crate::model::extractor::{ExtractorConfig, Meta};
+    use crate::geometry::Meta;
+    use crate::model::extractor::ExtractorConfig;
 
     #[test]
     fn matches_candles_forward() {

@@ -12,7 +12,7 @@ use super::params::{ParamSet, WeightsFile};
 use crate::error::ModelError;
 use crate::rng::Rng;
 
-pub const CLASSES: usize = 4;
+use crate::domain::class::CLASSES;
 
 /// Counts [true class][predicted class].
 pub type Confusion = [[usize; CLASSES]; CLASSES];

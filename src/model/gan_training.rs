@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::gan::*;
 use super::layers::{Adam, bce_with_logits, cross_entropy};
 use super::protocol::{BinaryConfusion, binary_confusion_of_logits};
+use crate::domain::class::CLASSES;
 use crate::error::ModelError;
 use crate::rng::Rng;
 

@@ -16,8 +16,8 @@ use serde::{Deserialize, Serialize};
 
 use super::params::{ParamSet, WeightsFile};
 use super::probe::{LinearProbe, Target};
-use crate::dataset::catalog::CARRIED;
 use crate::dataset::format::SampleRecord;
+use crate::domain::objects::CARRIED;
 use crate::error::ModelError;
 
 pub const HEADS_KIND: &str = "language-heads";
@@ -282,7 +282,7 @@ impl LanguageHeads {
     pub fn reading(&self, instruction: &[f32], context: &[f32]) -> Vec<HeadReading> {
         let kind = |i: usize| match i {
             0 => "none".to_string(),
-            k => crate::dataset::catalog::FurnitureKind::ALL
+            k => crate::domain::furniture::FurnitureKind::ALL
                 .get(k - 1)
                 .map_or("?".into(), |f| f.name().to_string()),
         };

@@ -12,7 +12,8 @@
 
 use gemm::{Parallelism, gemm};
 
-use super::gan::{CLASSES, Discriminator, Generator};
+use super::gan::{Discriminator, Generator};
+use crate::domain::class::CLASSES;
 use crate::error::ModelError;
 use crate::rng::Rng;
 

@@ -8,7 +8,6 @@ pub mod extractor_training;
 pub mod frozen;
 pub mod gan;
 pub mod gan_training;
-pub mod geometric;
 pub mod heads;
 pub mod layers;
 pub mod mlp;

@@ -4,15 +4,16 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::extractor::{Extractor, ExtractorConfig, Meta, VisualInput};
+use super::extractor::{Extractor, ExtractorConfig, VisualInput};
 use super::gan::Layout;
 use super::gan_training::FeatureSet;
-use super::geometric::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
 use super::heads::LanguageHeads;
 use super::rule_features::{RULE_FEATURES, rule_features};
 use crate::dataset::format::{Dataset, SampleRecord, Split};
 use crate::dataset::language;
 use crate::error::ModelError;
+use crate::geometry::Meta;
+use crate::measure::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
 use crate::text::pvdm::Pvdm;
 
 /// Which of the data set's two splittings to use.

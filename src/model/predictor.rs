@@ -7,18 +7,18 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::extractor::{Extractor, ExtractorConfig, ExtractorTraining, Meta, VisualInput};
+use super::extractor::{Extractor, ExtractorConfig, ExtractorTraining, VisualInput};
 use super::frozen::FrozenExtractor;
 use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Layout, Method};
-use super::geometric::{
-    AreaMap, MAP_FEATURES, MeasuredArea, TextReading, map_features_of, measure,
-};
 use super::heads::LanguageHeads;
 use super::mlp::FastD;
 use super::rule_features::{RULE_FEATURES, rule_features_read};
 use crate::depth::Metres;
 use crate::digest::sha256_hex;
+use crate::domain::language::TextReading;
 use crate::error::ModelError;
+use crate::geometry::Meta;
+use crate::measure::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
 use crate::text::pvdm::{Inference, Pvdm, PvdmConfig};
 
 pub const MANIFEST: &str = "manifest.json";
@@ -146,7 +146,7 @@ pub struct ModelManifest {
     /// ([`HEADS_FILE`]); absent for the paper's x_real.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub language_heads: Option<HeadsPart>,
-    /// Whether x_v ends with the area's map features (`model::geometric::map_features`:
+    /// Whether x_v ends with the area's map features (`measure::map_features`:
     /// the map's furniture, extent, head room and reach, and free space measured inside
     /// the extent); every observation then needs its area's [`AreaMap`].
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
@@ -159,15 +159,63 @@ pub struct ModelManifest {
     /// The grid cell (m) the map features' and E's plane features' free space was
     /// measured on (written always; checked where either is read); absent in
     /// manifests written before it, which measured on
-    /// [`LEGACY_CELL_M`](super::geometric::LEGACY_CELL_M).
+    /// [`LEGACY_CELL_M`](crate::measure::LEGACY_CELL_M).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map_cell_m: Option<f64>,
     /// The pixel stride of that measurement (written always; checked with the cell);
     /// absent in manifests written before it, which measured every
-    /// [`LEGACY_STRIDE_PX`](super::geometric::LEGACY_STRIDE_PX)th pixel.
+    /// [`LEGACY_STRIDE_PX`](crate::measure::LEGACY_STRIDE_PX)th pixel.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub map_stride_px: Option<u32>,
+    /// The other constants of the build that shape the models' inputs
+    /// ([`input_constants`]), checked on load; absent in manifests written before they
+    /// were recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input_constants: Option<BTreeMap<String, serde_json::Value>>,
     pub files: BTreeMap<String, FileEntry>,
+}
+
+/// The constants of this build that shape what D and E are fed, beyond the grid that
+/// `map_cell_m` and `map_stride_px` record: the placement rule's thresholds (D's rule
+/// block and the baseline's verdict), the measurement's bands and windows (the map and
+/// plane features), the rule block's clamp, and digests of the catalogue's objects and
+/// furniture names (which the keyword reader and the heads map to indices). A model
+/// trained under other values would read this build's inputs wrongly though every width
+/// matched.
+pub fn input_constants() -> BTreeMap<String, serde_json::Value> {
+    use crate::domain::furniture::FurnitureKind;
+    use crate::domain::objects::{CARRIED, UNKNOWN_OBJECT};
+    let mut out = BTreeMap::new();
+    for (k, v) in crate::domain::rule::constants() {
+        out.insert(format!("rule.{k}"), v);
+    }
+    for (k, v) in crate::measure::constants() {
+        out.insert(format!("measure.{k}"), v);
+    }
+    out.insert(
+        "rule_features.ratio_max".into(),
+        serde_json::json!(super::rule_features::RATIO_MAX),
+    );
+    out.insert(
+        "objects.unknown_size_m".into(),
+        serde_json::json!(UNKNOWN_OBJECT),
+    );
+    // Serialising a const table of literals cannot fail.
+    let objects = serde_json::to_vec(&CARRIED).unwrap_or_default();
+    out.insert(
+        "objects.catalogue_sha256".into(),
+        serde_json::json!(sha256_hex(&objects)),
+    );
+    let names: Vec<(&str, &[&str], &[&str])> = FurnitureKind::ALL
+        .iter()
+        .map(|k| (k.name(), k.names(), k.other_names()))
+        .collect();
+    let names = serde_json::to_vec(&names).unwrap_or_default();
+    out.insert(
+        "furniture.names_sha256".into(),
+        serde_json::json!(sha256_hex(&names)),
+    );
+    out
 }
 
 pub fn sha256_file(path: &Path) -> Result<FileEntry, ModelError> {
@@ -186,7 +234,7 @@ impl ModelManifest {
     /// measured on this build's grid cell and pixel stride; if not, what was measured
     /// against what this build measures, in words.
     pub fn measurement_grid_matches(&self) -> Result<(), String> {
-        use super::geometric::{CELL_M, GRID_STRIDE_PX, LEGACY_CELL_M, LEGACY_STRIDE_PX};
+        use crate::measure::{CELL_M, GRID_STRIDE_PX, LEGACY_CELL_M, LEGACY_STRIDE_PX};
         let cell = self.map_cell_m.unwrap_or(LEGACY_CELL_M);
         let stride = self.map_stride_px.unwrap_or(LEGACY_STRIDE_PX);
         if (cell - CELL_M).abs() <= 1e-9 && stride == GRID_STRIDE_PX {
@@ -212,6 +260,31 @@ impl ModelManifest {
             100.0 * cell,
             100.0 * CELL_M,
         ))
+    }
+
+    /// Whether the recorded input constants are this build's; if not, which differ, in
+    /// words. Manifests that record none pass (they predate the record).
+    pub fn input_constants_match(&self) -> Result<(), String> {
+        let Some(recorded) = &self.input_constants else {
+            return Ok(());
+        };
+        let now = input_constants();
+        let mut differ = Vec::new();
+        for (k, v) in &now {
+            match recorded.get(k) {
+                Some(r) if r == v => {}
+                Some(r) => differ.push(format!("{k} {r} (this build {v})")),
+                None => differ.push(format!("{k} not recorded (this build {v})")),
+            }
+        }
+        for k in recorded.keys().filter(|k| !now.contains_key(*k)) {
+            differ.push(format!("{k} unknown to this build"));
+        }
+        if differ.is_empty() {
+            Ok(())
+        } else {
+            Err(differ.join("; "))
+        }
     }
 
     pub fn read(dir: &Path) -> Result<Self, ModelError> {
@@ -386,6 +459,12 @@ impl Predictor {
             return Err(mismatch(format!(
                 "these models were trained on free space measured {other}: retrain them \
                  with this build (models/README.md has the command)"
+            )));
+        }
+        if let Err(which) = manifest.input_constants_match() {
+            return Err(mismatch(format!(
+                "these models were trained with other input constants: {which}; retrain \
+                 them with this build (models/README.md has the command)"
             )));
         }
         let c = &discriminator.config;

@@ -8,9 +8,9 @@
 
 use serde::Serialize;
 
-use crate::dataset::catalog::FurnitureKind;
 use crate::dataset::format::SampleRecord;
-use crate::dataset::language::{ContextType, InstructionType};
+use crate::domain::furniture::FurnitureKind;
+use crate::domain::language::{ContextType, InstructionType};
 
 /// Which block of x_real a probe reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -92,7 +92,7 @@ impl Target {
         match self {
             Target::InstructionFurniture | Target::ContextFurniture | Target::HeightBand => 5,
             Target::InstructionType => 2,
-            Target::Object => crate::dataset::catalog::CARRIED.len(),
+            Target::Object => crate::domain::objects::CARRIED.len(),
             Target::ContextType => 3,
             Target::FurnitureInView | Target::SpaceBand | Target::FreeSquareBand => 4,
         }
@@ -117,7 +117,7 @@ impl Target {
             Target::InstructionType => {
                 u32::from(r.facts.instruction_type == InstructionType::Named)
             }
-            Target::Object => crate::dataset::catalog::CARRIED
+            Target::Object => crate::domain::objects::CARRIED
                 .iter()
                 .position(|o| o.key == r.facts.object)
                 .unwrap_or(0) as u32,

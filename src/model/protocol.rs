@@ -5,8 +5,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::gan::{CLASSES, Confusion, Inputs, Method};
+use super::gan::{Confusion, Inputs, Method};
 use super::gan_training::TrialResult;
+use crate::domain::class::{CLASSES, suitable_by_sum};
 
 /// Mean and sample standard deviation (n - 1); sd is 0 for one value.
 pub fn mean_sd(v: &[f64]) -> (f64, f64) {
@@ -40,20 +41,6 @@ pub fn binarised(conf: &Confusion) -> f64 {
 
 /// Counts of [true side][decided side] of A1+A2 (0, suitable) against A3+A4 (1).
 pub type BinaryConfusion = [[usize; 2]; 2];
-
-/// Whether an answer puts the area on the suitable side, as the paper ranks areas
-/// ("simple binarization from four classes to two classes (sum of the two best class
-/// and two worst class probabilities)", its task section) and as the node's
-/// `binarised_score` does. It differs from the most likely class's side when that
-/// class holds less than the other side's two together, e.g. [0.30, 0.25, 0.45, 0.00].
-/// A tie counts as suitable, as a tie of the classes goes to the first; a row with a
-/// NaN counts as unsuitable (a trial whose loss was not finite is flagged as such). D's
-/// and the trials' records decide on D's own probabilities, the calibration record's
-/// "after" figure on the calibrated ones the node answers with (a temperature can move
-/// the sum, unlike the top class).
-pub fn suitable_by_sum(p: &[f32; CLASSES]) -> bool {
-    p[0] + p[1] >= p[2] + p[3]
-}
 
 /// [`BinaryConfusion`] of probabilities against their labels, decided by
 /// [`suitable_by_sum`].

@@ -3,7 +3,7 @@
 //!
 //! Why: the data set's label is the worst of a few factors (free space against the
 //! object's size, head room, reach, a named furniture of another kind, the object's
-//! source; `dataset::label`). Given the map features and the heads' readings, D has to
+//! source; `domain::rule`). Given the map features and the heads' readings, D has to
 //! learn that max of thresholded ratios from 5,000 noisy labels, and it falls short of
 //! the rule itself: on a 6,000-sample large set, gradient boosting on the heads and map
 //! features reached 76.4 / 75.0 % (valid / test), the rule applied to the same measured
@@ -14,20 +14,23 @@
 //! from the data. The factors are computed, not learned, from the same inputs the other
 //! blocks carry: no fact the node does not have at answer time.
 
-use super::geometric::{MeasuredArea, TextReading, classify_read};
-use crate::dataset::catalog::FurnitureKind;
-use crate::dataset::label::{
-    Class, Facts, HEAD_ROOM, MIN_VISIBLE, reach_limits, rule, space_class, space_needed,
+use crate::baseline::classify_read;
+use crate::domain::class::Class;
+use crate::domain::furniture::FurnitureKind;
+use crate::domain::language::TextReading;
+use crate::domain::language::{ContextType, InstructionType, LanguageSpec};
+use crate::domain::rule::{
+    Facts, HEAD_ROOM, MIN_VISIBLE, reach_limits, rule, space_class, space_needed,
 };
-use crate::dataset::language::{ContextType, InstructionType, LanguageSpec};
 use crate::error::ModelError;
+use crate::measure::MeasuredArea;
 
 /// Values of [`rule_features`].
 pub const RULE_FEATURES: usize = 33;
 
 /// Free-space ratios above this read as this (a clear table against a small object is
 /// 10 or more, and D standardises its inputs).
-const RATIO_MAX: f64 = 3.0;
+pub(crate) const RATIO_MAX: f64 = 3.0;
 
 fn one_hot(c: Class, out: &mut [f32]) {
     out[c.index()] += 1.0;
@@ -214,8 +217,8 @@ pub fn rule_features_read(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dataset::catalog::CARRIED;
-    use crate::model::geometric::AreaMap;
+    use crate::domain::objects::CARRIED;
+    use crate::measure::AreaMap;
 
     fn table(free_m: f64) -> MeasuredArea {
         MeasuredArea {

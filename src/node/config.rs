@@ -2,8 +2,8 @@
 //! among, and for each a pre-collected observation, a head pose for live capture, or
 //! both.
 
-use crate::dataset::catalog::FurnitureKind;
-use crate::model::geometric::AreaMap;
+use crate::domain::furniture::FurnitureKind;
+use crate::measure::AreaMap;
 use crate::model::predictor::MAP_MAX_M;
 use std::path::{Path, PathBuf};
 

@@ -8,9 +8,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use crate::depth::{DepthImage, Metres};
+use crate::domain::class;
 use crate::error::{CaptureError, InstructionError, ModelError};
+use crate::geometry::Meta;
 use crate::geometry::{Intrinsics, hsr};
-use crate::model::extractor::Meta;
 use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, MAX_SENTENCE_BYTES, Predictor};
 use crate::ros::msgs::{
     DiagnosticArray, DiagnosticStatus, Header, KeyValue, TargetAreaLikelihood as Tal,
@@ -916,14 +917,12 @@ impl Core {
         for (&i, p) in scored.iter().zip(&s.probs) {
             let a = &self.areas[i];
             let o = a.observation.as_ref().expect("filtered above");
-            let class = (0..4)
-                .max_by(|&x, &y| p[x].total_cmp(&p[y]).then(y.cmp(&x)))
-                .unwrap_or(0);
+            let class = class::most_likely(p);
             ans.areas.push(Tal {
                 area_id: a.spec.id.clone(),
                 furniture: a.spec.furniture.clone(),
                 probabilities: *p,
-                binarised_score: p[0] + p[1],
+                binarised_score: class::suitability(p),
                 predicted_class: class as u8 + 1,
                 rank: 0,
                 observation_stamp: o.stamp.clone(),
@@ -1161,11 +1160,7 @@ impl Core {
 /// Sorts best first by p(A1)+p(A2) (the paper's ranking), ties by p(A1), then by the
 /// areas file's order (the sort is stable), and numbers the ranks from 1.
 pub fn rank(areas: &mut [Tal]) {
-    areas.sort_by(|a, b| {
-        b.binarised_score
-            .total_cmp(&a.binarised_score)
-            .then(b.probabilities[0].total_cmp(&a.probabilities[0]))
-    });
+    areas.sort_by(|a, b| class::best_first(&a.probabilities, &b.probabilities));
     for (i, a) in areas.iter_mut().enumerate() {
         a.rank = i as u32 + 1;
     }

@@ -1,20 +1,15 @@
-//! A geometric baseline to beat (issue 11): what a robotics engineer would write
-//! without learning. The depth frame is back-projected with the camera pose onto the
-//! target plane; the largest free square in the area's window is measured; the named
-//! object's footprint is looked up by keyword; the named furniture and the context's
-//! "already on the K" are matched by keyword; and the paper's labeling rule (the same
-//! function that labels the data set) gives the class from these *estimated* facts.
-//!
-//! It uses what the robot's map knows and the learned model is not given: the area's
-//! furniture kind, its size, its head room and how far back it lies. Its errors are
-//! therefore those of the free-space estimate and of keyword matching.
+//! The free-space measurement of a target area from its depth frame and the camera's
+//! pose: the frame is back-projected onto the target plane, the area's window is laid
+//! on it (aligned to the furniture's front and side edges where the frame shows them),
+//! and the largest free squares (unseen cells counted free, occupied, or free unless a
+//! flat object the sensor loses lies there) and the share in view are read off it. D reads these as its map features, E without a map
+//! as its plane features, and the geometric baseline ([`crate::baseline`]) puts them
+//! through the placement rule. The constants here shape the models' inputs: models
+//! record the grid's cell and stride, and are refused on another.
 
-use crate::dataset::catalog::{CARRIED, FurnitureKind};
-use crate::dataset::label::{Class, Facts, rule};
-use crate::dataset::language::{ContextType, InstructionType, LanguageSpec, furniture_names};
 use crate::depth::Metres;
-use crate::geometry::{CameraPose, Intrinsics, Vec3};
-use crate::model::extractor::Meta;
+use crate::domain::furniture::FurnitureKind;
+use crate::geometry::{CameraPose, Intrinsics, Meta, Vec3};
 
 /// Grid cell on the target plane, m. 1 cm, not 2: the rule's classes turn on the free
 /// square against the object's size, and a 2 cm step put many samples a cell from the
@@ -40,7 +35,7 @@ pub const LEGACY_STRIDE_PX: u32 = 2;
 /// The window's border in cells, counted occupied: the rule's margin, as the labels'
 /// free square counts it (`dataset::scene`).
 fn border_cells() -> usize {
-    (crate::dataset::scene::EDGE_MARGIN / CELL_M).round() as usize
+    (crate::domain::rule::EDGE_MARGIN / CELL_M).round() as usize
 }
 /// Points this close to the target height are the surface. 1 cm keeps the 2-3 cm flat
 /// clutter (plates, laptops, keyboards) out of the surface; validation of the baseline
@@ -77,6 +72,29 @@ const FLAT_HOLE_INCIDENCE_DEG: f64 = 70.0;
 /// silhouette, and the rays above meet the plane behind it.
 const FLAT_HOLE_DEPTH_M: f64 = 0.08;
 
+/// The measurement's constants beyond the grid's cell and stride (which manifests
+/// record on their own), by name, as model manifests record them.
+pub fn constants() -> Vec<(&'static str, serde_json::Value)> {
+    use serde_json::json;
+    vec![
+        ("surface_band_m", json!(SURFACE_BAND_M)),
+        ("edge_search_m", json!(EDGE_SEARCH_M)),
+        ("edge_shift_max_m", json!(EDGE_SHIFT_MAX_M)),
+        ("side_search_m", json!(SIDE_SEARCH_M)),
+        ("side_shift_max_m", json!(SIDE_SHIFT_MAX_M)),
+        ("obstacle_top_m", json!(OBSTACLE_TOP_M)),
+        ("flat_hole_run_px", json!(FLAT_HOLE_RUN_PX)),
+        ("flat_hole_top_m", json!(FLAT_HOLE_TOP_M)),
+        ("flat_hole_clear_px", json!(FLAT_HOLE_CLEAR_PX)),
+        ("flat_hole_incidence_deg", json!(FLAT_HOLE_INCIDENCE_DEG)),
+        ("flat_hole_depth_m", json!(FLAT_HOLE_DEPTH_M)),
+        ("plane_windows_m", json!(PLANE_WINDOWS_M)),
+        ("plane_grid_m", json!(PLANE_GRID_M)),
+        ("plane_top_m", json!(PLANE_TOP_M)),
+        ("map_scale_m", json!(MAP_SCALE_M)),
+    ]
+}
+
 /// What the map knows about an area.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AreaMap {
@@ -111,55 +129,6 @@ impl AreaMap {
             side_edges_m: Some([-inst.width / 2.0 - cy, inst.width / 2.0 - cy]),
         }
     }
-}
-
-/// The baseline's estimate and class.
-#[derive(Debug, Clone, PartialEq)]
-pub struct GeometricVerdict {
-    pub class: Class,
-    pub free_square_m: f64,
-    pub visible_fraction: f64,
-    /// Index into [`CARRIED`] of the object found in the instruction, if any.
-    pub object: Option<usize>,
-    pub named: Option<FurnitureKind>,
-    pub source: Option<FurnitureKind>,
-}
-
-/// Footprint assumed when no object name is found: the catalogue's median.
-const UNKNOWN_OBJECT: [f64; 3] = [0.10, 0.10, 0.15];
-
-fn words(text: &str) -> String {
-    let t: Vec<String> = crate::text::vocab::tokens(text);
-    format!(" {} ", t.join(" "))
-}
-
-/// The longest catalogue name found in the text (so "water bottle" beats "water").
-pub fn find_object(text: &str) -> Option<usize> {
-    let w = words(text);
-    let mut best: Option<(usize, usize)> = None;
-    for (i, o) in CARRIED.iter().enumerate() {
-        for name in o.names {
-            if w.contains(&format!(" {name} ")) && best.is_none_or(|(_, l)| name.len() > l) {
-                best = Some((i, name.len()));
-            }
-        }
-    }
-    best.map(|b| b.0)
-}
-
-/// The furniture kind a text names, by its longest furniture name ("desk drawer" is
-/// a drawer, not a desk).
-pub fn find_furniture(text: &str) -> Option<FurnitureKind> {
-    let w = words(text);
-    let mut best: Option<(FurnitureKind, usize)> = None;
-    for kind in FurnitureKind::ALL {
-        for name in furniture_names(kind) {
-            if w.contains(&format!(" {name} ")) && best.is_none_or(|(_, l)| name.len() > l) {
-                best = Some((kind, name.len()));
-            }
-        }
-    }
-    best.map(|b| b.0)
 }
 
 /// Cells of the target plane around the point the camera is aimed at: which hold a
@@ -468,7 +437,7 @@ fn flat_holes(
     // Nothing but flat surface near: the holes this close to something taller (or to
     // the floor past an edge) are that thing's shadow, edge band or silhouette.
     let nonflat: Vec<bool> = rel.iter().map(|&r| !r.is_nan() && !flat(r)).collect();
-    let near = crate::dataset::sensor::dilate(&nonflat, w, h, FLAT_HOLE_CLEAR_PX);
+    let near = crate::depth::dilate(&nonflat, w, h, FLAT_HOLE_CLEAR_PX);
     for (o, n) in out.iter_mut().zip(near) {
         *o &= !n;
     }
@@ -642,105 +611,11 @@ pub fn map_features_of(m: &MeasuredArea) -> [f32; MAP_FEATURES] {
     out
 }
 
-/// The baseline's class of one observation for an instruction and a context.
-pub fn classify(
-    frame: &Metres,
-    meta: Meta,
-    map: &AreaMap,
-    instruction: &str,
-    context: &str,
-) -> GeometricVerdict {
-    classify_measured(&measure(frame, meta, map), instruction, context)
-}
-
-/// What the keyword matcher reads from the two sentences: the object, the furniture
-/// the instruction names, and the one the context names (the object's source). It
-/// depends on the texts only, so one reading serves every area of an answer.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct TextReading {
-    pub object: Option<usize>,
-    pub named: Option<FurnitureKind>,
-    pub source: Option<FurnitureKind>,
-}
-
-impl TextReading {
-    pub fn of(instruction: &str, context: &str) -> Self {
-        Self {
-            object: find_object(instruction).or_else(|| find_object(context)),
-            named: find_furniture(instruction),
-            // A context that names a furniture says where the object is (its source):
-            // the grammar's holding and elsewhere forms name none.
-            source: find_furniture(context),
-        }
-    }
-}
-
-/// [`classify`] of an area already measured.
-pub fn classify_measured(m: &MeasuredArea, instruction: &str, context: &str) -> GeometricVerdict {
-    classify_read(m, &TextReading::of(instruction, context))
-}
-
-/// [`classify_measured`] with the sentences already read.
-pub fn classify_read(m: &MeasuredArea, text: &TextReading) -> GeometricVerdict {
-    let TextReading {
-        object,
-        named,
-        source,
-    } = *text;
-    let size = object.map_or(UNKNOWN_OBJECT, |i| CARRIED[i].size);
-    let facts = Facts {
-        furniture: m.map.furniture,
-        target_height_m: m.target_height_m,
-        reach_depth_m: m.map.reach_depth_m,
-        free_square_m: m.free_open_m,
-        object_size_m: size,
-        clearance_m: m.map.clearance_m,
-        visible_fraction: m.visible_fraction,
-        language: LanguageSpec {
-            object: object.unwrap_or(0),
-            instruction: if named.is_some() {
-                InstructionType::Named
-            } else {
-                InstructionType::Unnamed
-            },
-            instruction_furniture: named,
-            context: if source.is_some() {
-                ContextType::OnFurniture
-            } else {
-                ContextType::Holding
-            },
-            context_furniture: source,
-        },
-    };
-    GeometricVerdict {
-        class: rule(&facts).class,
-        free_square_m: m.free_open_m,
-        visible_fraction: m.visible_fraction,
-        object,
-        named,
-        source,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn keywords_take_the_longest_name() {
-        assert_eq!(
-            find_furniture("put it in the desk drawer"),
-            Some(FurnitureKind::Drawer)
-        );
-        assert_eq!(
-            find_furniture("Put the cup on the desk."),
-            Some(FurnitureKind::Desk)
-        );
-        assert_eq!(find_furniture("Put away the milk"), None);
-        let w = find_object("bring the water bottle").unwrap();
-        assert_eq!(CARRIED[w].key, "water");
-        assert_eq!(find_object("move it"), None);
-    }
+    use crate::baseline::classify;
+    use crate::domain::class::Class;
 
     /// The depth a camera at `pose` sees of a table top at 0.72 m where `on_top` holds
     /// for the point of the top, and of the floor elsewhere.

@@ -1,0 +1,95 @@
+//! The paper's four classes, A1 (very likely) to A4 (very unlikely), and the order the
+//! node ranks areas in: by p(A1)+p(A2), the paper's binarisation.
+
+use std::cmp::Ordering;
+
+use serde::{Deserialize, Serialize};
+
+/// How many classes an answer has.
+pub const CLASSES: usize = 4;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub enum Class {
+    A1,
+    A2,
+    A3,
+    A4,
+}
+
+impl Class {
+    pub const ALL: [Class; 4] = [Class::A1, Class::A2, Class::A3, Class::A4];
+
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    pub fn from_index(i: usize) -> Option<Class> {
+        Self::ALL.get(i).copied()
+    }
+
+    pub fn name(self) -> &'static str {
+        ["A1", "A2", "A3", "A4"][self.index()]
+    }
+}
+
+/// How suitable an area is as one number: p(A1)+p(A2), the suitable side of the paper's
+/// binarisation ("sum of the two best class and two worst class probabilities", its
+/// task section). The node ranks by it and publishes it as `binarised_score`.
+pub fn suitability(p: &[f32; CLASSES]) -> f32 {
+    p[0] + p[1]
+}
+
+/// Whether an answer puts the area on the suitable side by that sum. It differs from
+/// the most likely class's side when that class holds less than the other side's two
+/// together, e.g. [0.30, 0.25, 0.45, 0.00]. A tie counts as suitable, as a tie of the
+/// classes goes to the first; a row with a NaN counts as unsuitable.
+pub fn suitable_by_sum(p: &[f32; CLASSES]) -> bool {
+    p[0] + p[1] >= p[2] + p[3]
+}
+
+/// The most likely class of an answer, as an index (0 is A1); a tie goes to the
+/// better class.
+pub fn most_likely(p: &[f32; CLASSES]) -> usize {
+    (0..CLASSES)
+        .max_by(|&x, &y| p[x].total_cmp(&p[y]).then(y.cmp(&x)))
+        .unwrap_or(0)
+}
+
+/// The ranking's order, best first: the higher [`suitability`], then the higher p(A1).
+/// Equal answers compare equal, so a stable sort keeps the areas file's order.
+pub fn best_first(a: &[f32; CLASSES], b: &[f32; CLASSES]) -> Ordering {
+    suitability(b)
+        .total_cmp(&suitability(a))
+        .then(b[0].total_cmp(&a[0]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sum_decides_the_side_and_ties_are_suitable() {
+        assert!(suitable_by_sum(&[0.30, 0.25, 0.45, 0.00]));
+        assert!(suitable_by_sum(&[0.25, 0.25, 0.25, 0.25]));
+        assert!(!suitable_by_sum(&[0.5, 0.0, 0.0, 0.5 + 1e-6]));
+        assert!(!suitable_by_sum(&[f32::NAN, 0.5, 0.2, 0.3]));
+    }
+
+    #[test]
+    fn best_first_orders_by_the_sum_then_a1() {
+        let mut v = [
+            [0.1, 0.1, 0.4, 0.4],
+            [0.2, 0.6, 0.1, 0.1],
+            [0.6, 0.2, 0.1, 0.1],
+            [0.1, 0.1, 0.4, 0.4],
+        ];
+        v.sort_by(best_first);
+        assert_eq!(v[0], [0.6, 0.2, 0.1, 0.1]);
+        assert_eq!(v[1], [0.2, 0.6, 0.1, 0.1]);
+        assert_eq!(best_first(&v[2], &v[3]), Ordering::Equal);
+        assert_eq!(most_likely(&[0.1, 0.4, 0.4, 0.1]), 1);
+        assert_eq!(most_likely(&[0.1, 0.2, 0.3, 0.4]), 3);
+        assert_eq!(Class::from_index(3), Some(Class::A4));
+        assert_eq!(Class::from_index(CLASSES), None);
+    }
+}
