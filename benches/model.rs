@@ -18,10 +18,10 @@ use mmcgan::model::frozen::FrozenExtractor;
 use mmcgan::model::gan::{
     Discriminator, DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
 };
-use mmcgan::model::gan_training::{FeatureSet, TrialSpec, train_trial, train_trial_candle};
 use mmcgan::model::layers::{Adam, cross_entropy, uniform};
 use mmcgan::model::mlp::{AdamConfig, FastD};
 use mmcgan::rng::Rng;
+use mmcgan::train::gan::{FeatureSet, TrialSpec, train_trial, train_trial_candle};
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;

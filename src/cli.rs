@@ -19,13 +19,17 @@ pub struct Cli {
 pub enum Command {
     /// Generate, inspect and calibrate the synthetic carry-and-place data set.
     #[command(subcommand)]
+    #[cfg(feature = "train")]
     Dataset(DatasetCommand),
     /// Train, query and check the PV-DM sentence-vector model.
     #[command(subcommand)]
+    #[cfg(feature = "train")]
     Pvdm(PvdmCommand),
     /// Train the pipeline (PV-DM, extractor, G and D) and write a model directory.
+    #[cfg(feature = "train")]
     Train(TrainArgs),
     /// Run the paper's evaluation protocol and write a report (Markdown, JSON, PNG).
+    #[cfg(feature = "train")]
     Eval(EvalArgs),
     /// Score one observation for one instruction with a model directory; prints JSON.
     Predict(PredictArgs),
@@ -33,16 +37,20 @@ pub enum Command {
     /// where cross-validation prefers it) on a data set's validation split, measure
     /// ECE and the calibrated accuracy on its test split, and record them in the
     /// manifest (with a reliability diagram PNG).
+    #[cfg(feature = "train")]
     Calibrate(ModelCalibrateArgs),
     /// A model directory's answers (D's own and calibrated, as the node gives them)
     /// on the validation and test splits of any data set: accuracy, binarised
     /// accuracy, ECE and confusion, as JSON.
+    #[cfg(feature = "train")]
     Score(ScoreArgs),
     /// The geometric baseline (free square from the depth and pose, the rule, keyword
     /// matching) on a data set's validation and test splits.
+    #[cfg(feature = "train")]
     Geometric(GeometricArgs),
     /// Linear probes of what x_inst, x_c and x_v carry (named furniture, object,
     /// context, furniture in view, height band, free space), on a data set's test split.
+    #[cfg(feature = "train")]
     Probe(ProbeArgs),
     /// Run the ROS 2 node: depth, joint states, camera height and instructions in,
     /// ranked A1-A4 likelihoods out on /target_area_likelihood. ROS options follow
@@ -103,6 +111,7 @@ pub struct ReplayArgs {
     pub remap: Vec<String>,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct BagSynthArgs {
     /// The bag directory to write (must not exist).
@@ -111,7 +120,7 @@ pub struct BagSynthArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     #[arg(long, value_enum, default_value = "tour")]
-    pub scenario: mmcgan::bag::synth::Scenario,
+    pub scenario: mmcgan::dataset::scenario::Scenario,
     /// Candidate areas the head visits (1 to 8).
     #[arg(long, default_value_t = 3)]
     pub areas: usize,
@@ -186,6 +195,7 @@ pub enum BagCommand {
     },
     /// Write a scenario bag from the data set generator, with the expected class of
     /// every area for every instruction in its metadata and its areas file beside.
+    #[cfg(feature = "train")]
     Synth(BagSynthArgs),
     /// Publish a bag over DDS as `ros2 bag play` does.
     Play(PlayArgs),
@@ -216,6 +226,7 @@ pub struct InstructArgs {
 }
 
 /// Which loop trains E, G and D.
+#[cfg(feature = "train")]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TrainerArg {
     /// `model::cnn` and `model::mlp`: plain buffers on the gemm kernel (E, D and G
@@ -226,6 +237,7 @@ pub enum TrainerArg {
     Candle,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Data set directory (from `mmcgan dataset synth`).
@@ -333,6 +345,7 @@ pub struct TrainArgs {
     pub quiet: bool,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct ModelCalibrateArgs {
     /// Model directory (its manifest is rewritten with the calibration).
@@ -343,6 +356,7 @@ pub struct ModelCalibrateArgs {
     pub data: PathBuf,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct ScoreArgs {
     /// Model directory.
@@ -362,6 +376,7 @@ pub struct ScoreArgs {
     pub answers_out: Option<PathBuf>,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct GeometricArgs {
     /// Data set directory.
@@ -397,6 +412,7 @@ pub struct GeometricArgs {
     pub oracle: Option<String>,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct ProbeArgs {
     /// Model directory whose PV-DM and E give the features.
@@ -426,6 +442,7 @@ pub struct ProbeArgs {
     pub features_out: Option<PathBuf>,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// Model directory whose PV-DM and E give x_real (from `mmcgan train`).
@@ -530,6 +547,7 @@ pub struct PredictArgs {
     pub context: String,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Subcommand)]
 pub enum PvdmCommand {
     /// Train on a text file (one sentence per line) and write a safetensors model.
@@ -540,6 +558,7 @@ pub enum PvdmCommand {
     Check(PvdmTrainArgs),
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct PvdmTrainArgs {
     /// Training text, one sentence per line.
@@ -564,6 +583,7 @@ pub struct PvdmTrainArgs {
     pub probes: usize,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct PvdmInferArgs {
     #[arg(long)]
@@ -572,6 +592,7 @@ pub struct PvdmInferArgs {
     pub text: String,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Subcommand)]
 pub enum DatasetCommand {
     /// Generate a data set directory (manifest.json, samples.jsonl, depth/*.png).
@@ -588,6 +609,7 @@ pub enum DatasetCommand {
     LanguageStats(LanguageStatsArgs),
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct CalibrateArgs {
     /// Directory of the real reference frames.
@@ -603,6 +625,7 @@ pub struct CalibrateArgs {
     pub rounds: usize,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct LanguageStatsArgs {
     /// ALFRED goal table (tab-separated, with task_type, parent_target, task_desc).
@@ -613,6 +636,7 @@ pub struct LanguageStatsArgs {
     pub alfred: PathBuf,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct SynthArgs {
     /// Output directory; must not exist or be empty (see --force).
@@ -644,6 +668,7 @@ pub struct SynthArgs {
     pub quiet: bool,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct StatsArgs {
     /// The data set directory.
@@ -656,6 +681,7 @@ pub struct StatsArgs {
     pub sheet_samples: usize,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct SensorStatsArgs {
     /// Directory of the real reference frames.
@@ -671,6 +697,7 @@ pub struct SensorStatsArgs {
     pub seed: u64,
 }
 
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct CorpusArgs {
     /// Output text file, one sentence per line.
@@ -684,6 +711,7 @@ pub struct CorpusArgs {
 
 /// A finite, positive number of epochs (`--ema-epochs`), refused before anything is
 /// trained rather than by the first trial.
+#[cfg(feature = "train")]
 fn positive_epochs(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(h) if h.is_finite() && h > 0.0 => Ok(h),

@@ -7,12 +7,15 @@
 
 pub mod bag;
 pub mod baseline;
+#[cfg(feature = "train")]
 pub mod dataset;
 pub mod depth;
 pub mod digest;
 pub mod domain;
 pub mod draw;
 pub mod error;
+#[cfg(feature = "train")]
+pub mod eval;
 pub mod geometry;
 pub mod measure;
 pub mod model;
@@ -20,3 +23,5 @@ pub mod node;
 pub mod rng;
 pub mod ros;
 pub mod text;
+#[cfg(feature = "train")]
+pub mod train;

@@ -35,6 +35,7 @@ fn main() -> ExitCode {
     // the kernel. Measured on the paper preset: a baseline trial (100 epochs) took
     // 129 s with both levels of threads, 77 s on one thread beside another trial.
     // candle reads the variable once, so it is set here, before any thread exists.
+    #[cfg(feature = "train")]
     if let cli::Command::Eval(a) = &args.command
         && a.jobs != Some(1)
         && std::env::var_os("RAYON_NUM_THREADS").is_none()

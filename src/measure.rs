@@ -111,26 +111,6 @@ pub struct AreaMap {
     pub side_edges_m: Option<[f64; 2]>,
 }
 
-impl AreaMap {
-    /// The map entry of a catalogue area on its instance, as the data set's manifest
-    /// and records state it (the reach is the area's centre beyond the furniture's
-    /// front edge; the side edges are the instance's, from the area's centre).
-    pub fn of_catalog(
-        a: &crate::dataset::catalog::Area,
-        inst: &crate::dataset::catalog::Instance,
-    ) -> Self {
-        let (d, w) = a.size();
-        let (_, cy) = a.centre();
-        Self {
-            furniture: a.kind,
-            size_m: [d, w],
-            clearance_m: a.clearance,
-            reach_depth_m: a.centre().0,
-            side_edges_m: Some([-inst.width / 2.0 - cy, inst.width / 2.0 - cy]),
-        }
-    }
-}
-
 /// Cells of the target plane around the point the camera is aimed at: which hold a
 /// point of the surface, which a point standing on it.
 struct PlaneGrid {

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use mmcgan::bag::{BagReader, BagWriter, cdr, synth};
+use mmcgan::bag::{BagReader, BagWriter, cdr, expected};
 use mmcgan::ros::msgs::TargetAreaLikelihoodArray as Answer;
 
 const BAGS: [&str; 2] = ["tour", "faults"];
@@ -131,9 +131,9 @@ fn committed_bags_replay_to_their_golden_answers() {
             "{out}"
         );
         let info = BagReader::open(&b).unwrap().info;
-        let expected = synth::expected_of(&info).unwrap().unwrap();
+        let expected = expected::expected_of(&info).unwrap().unwrap();
         assert_eq!(expected.len(), answers.len());
-        let recount = synth::Accuracy::of(&answers, &expected);
+        let recount = expected::Accuracy::of(&answers, &expected);
         assert_eq!(acc["correct"].as_u64(), Some(recount.correct as u64));
         if name == "faults" {
             // The instruction before any observation, the bad frame and camera height,

@@ -185,7 +185,7 @@ case $sub in
       *) shift;;
     esac; done
     echo "ok: cargo $sub";;
-  build|fmt|clippy) echo "ok: cargo $sub";;
+  build|check|fmt|clippy) echo "ok: cargo $sub";;
   *) echo "docs check: cargo $sub is not known here" >&2; exit 2;;
 esac"#,
     ),

@@ -169,7 +169,7 @@ fn a_clear_table_beats_the_same_table_cluttered() {
         // The map entry as the data set's manifest and catalogue give it.
         let map = AreaMap {
             reach_depth_m: rec.facts.reach_depth_m,
-            ..AreaMap::of_catalog(a, &cat.instances[a.instance])
+            ..a.map_entry(&cat.instances[a.instance])
         };
         let feature = |scene| {
             let img = capture(cat, scene, &opts.sensor, 5);

@@ -1100,8 +1100,8 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
     // scored in training: the predictor's classes must give the manifest's test
     // confusion, and its calibrated probabilities the manifest's validation NLL.
     use mmcgan::dataset::format::{Dataset, Split};
-    use mmcgan::model::pipeline::{self, Splitting};
     use mmcgan::model::predictor::Predictor;
+    use mmcgan::train::pipeline::{self, Splitting};
 
     let tmp = tempfile::tempdir().expect("tmp");
     let data = tmp.path().join("ds");

@@ -2,11 +2,11 @@
 //! and MCAP files (profile "ros2", schemas "ros2msg", CDR messages).
 
 pub mod cdr;
+pub mod expected;
 pub mod mcap_bag;
 pub mod qos;
 pub mod reader;
 pub mod schemas;
-pub mod synth;
 
 pub use mcap_bag::{BagError, BagInfo, BagWriter, RawMessage, TopicInfo};
 pub use reader::{BagReader, OnDamage, ReadSummary};

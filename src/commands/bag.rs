@@ -3,13 +3,15 @@
 use anyhow::Context as _;
 
 use crate::cli::{BagCommand, DamageArg};
-use mmcgan::bag::synth::{SynthOptions, synth};
 use mmcgan::bag::{BagError, BagReader};
+#[cfg(feature = "train")]
+use mmcgan::dataset::scenario::{SynthOptions, synth};
 use mmcgan::ros::bag_dds;
 
 pub fn run(c: BagCommand) -> anyhow::Result<()> {
     match c {
         BagCommand::Info { bag, on_damage } => info(&bag, on_damage),
+        #[cfg(feature = "train")]
         BagCommand::Synth(a) => {
             let o = SynthOptions {
                 seed: a.seed,
@@ -30,7 +32,7 @@ pub fn run(c: BagCommand) -> anyhow::Result<()> {
                 "Expected classes:  {} instruction(s) x {} area(s) in custom_data {}",
                 r.expected.len(),
                 r.areas.len(),
-                mmcgan::bag::synth::EXPECTED_KEY
+                mmcgan::bag::expected::EXPECTED_KEY
             );
             Ok(())
         }

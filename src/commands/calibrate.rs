@@ -5,9 +5,9 @@ use anyhow::{Context, bail};
 use super::front::{RELIABILITY_PNG, calibrate_into, calibration_summary};
 use crate::cli::ModelCalibrateArgs;
 use mmcgan::dataset::format::Dataset;
-use mmcgan::model::gan_training::FeatureSet;
-use mmcgan::model::pipeline::{self, Splitting};
 use mmcgan::model::predictor::{MANIFEST, MANIFEST_VERSION, Predictor};
+use mmcgan::train::gan::FeatureSet;
+use mmcgan::train::pipeline::{self, Splitting};
 
 /// x_real of every sample of `ds` as the predictor's own PV-DM, heads, map and rule
 /// features and E make it (what `mmcgan train` made for its D), split by `splitting`.

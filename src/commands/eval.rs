@@ -12,11 +12,11 @@ use super::front::{Variant, bar, code_version, front, trial_seed};
 use crate::cli::EvalArgs;
 use crate::cli::TrainerArg;
 use mmcgan::dataset::format::Dataset;
+use mmcgan::eval::plot;
+use mmcgan::eval::protocol::{self, CellSummary, cell, summarise, welch_t};
 use mmcgan::model::gan::{GanTraining, Inputs, Method};
-use mmcgan::model::gan_training::{TrialResult, TrialSpec, train_trial, train_trial_candle};
-use mmcgan::model::pipeline::Splitting;
-use mmcgan::model::plot;
-use mmcgan::model::protocol::{self, CellSummary, cell, summarise, welch_t};
+use mmcgan::train::gan::{TrialResult, TrialSpec, train_trial, train_trial_candle};
+use mmcgan::train::pipeline::Splitting;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Part {
@@ -215,7 +215,7 @@ fn run_trials(
     specs: &[TrialSpec],
     splitting: &str,
     training: &GanTraining,
-    features: Option<&mmcgan::model::gan_training::FeatureSet>,
+    features: Option<&mmcgan::train::gan::FeatureSet>,
     journal: &Journal,
     jobs: usize,
     label: &'static str,
@@ -539,7 +539,7 @@ fn comparisons(cells: &Cells, splitting: &str) -> String {
 }
 
 fn curves(dir: &std::path::Path, name: &str, t: &TrialResult) -> anyhow::Result<()> {
-    let col = |f: &dyn Fn(&mmcgan::model::gan_training::EpochRecord) -> f64| -> Vec<f64> {
+    let col = |f: &dyn Fn(&mmcgan::train::gan::EpochRecord) -> f64| -> Vec<f64> {
         t.epochs.iter().map(f).collect()
     };
     let title = format!(

@@ -10,21 +10,22 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use mmcgan::dataset::format::Dataset;
 use mmcgan::domain::furniture::FurnitureKind;
-use mmcgan::model::calibration::{self, Calibration};
+use mmcgan::eval::calibration;
+use mmcgan::model::calibration::{Calibration, softmax_t};
 use mmcgan::model::extractor::{
     self, Extractor, ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput,
 };
-use mmcgan::model::extractor_training::{self, train_extractor};
 use mmcgan::model::gan::{self, Inputs, Method};
-use mmcgan::model::gan_training::FeatureSet;
 use mmcgan::model::heads::LanguageHeads;
-use mmcgan::model::pipeline::{self, Splitting};
 use mmcgan::model::predictor::{
     DatasetRef, EXTRACTOR_FILE, ExtractorPart, HEADS_FILE, HeadsPart, ModelManifest, PVDM_FILE,
     PvdmPart, RealCorpusRef,
 };
 use mmcgan::rng::derive_seed;
 use mmcgan::text::pvdm::{Pvdm, PvdmConfig};
+use mmcgan::train::extractor::{self as extractor_training, train_extractor};
+use mmcgan::train::gan::FeatureSet;
+use mmcgan::train::pipeline::{self, Splitting};
 
 pub fn bar(len: u64, msg: &'static str, quiet: bool) -> ProgressBar {
     if quiet {
@@ -163,7 +164,7 @@ pub fn calibrate_into(
     let (vl, tl) = (f.logits(d, &f.valid)?, f.logits(d, &f.test)?);
     let (vy, ty) = (f.labels(&f.valid), f.labels(&f.test));
     let c = calibration::calibrate((&vl, &vy), (&tl, &ty));
-    let before: Vec<[f32; 4]> = tl.iter().map(|l| calibration::softmax_t(l, 1.0)).collect();
+    let before: Vec<[f32; 4]> = tl.iter().map(|l| softmax_t(l, 1.0)).collect();
     let after: Vec<[f32; 4]> = tl.iter().map(|l| c.probs(l)).collect();
     let path = dir.join(RELIABILITY_PNG);
     calibration::plot_reliability(

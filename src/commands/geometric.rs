@@ -10,7 +10,7 @@ use mmcgan::dataset::format::{Dataset, SampleRecord, Split};
 use mmcgan::depth::Metres;
 use mmcgan::domain::furniture::FurnitureKind;
 use mmcgan::measure::{map_features, measure, plane_features};
-use mmcgan::model::pipeline::{self, Splitting, meta_of};
+use mmcgan::train::pipeline::{self, Splitting, meta_of};
 
 /// Accuracy of the baseline on one split.
 #[derive(Debug, Clone, Serialize)]

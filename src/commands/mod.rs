@@ -1,17 +1,26 @@
 //! One module per verb; each exposes `run(args)`.
 
 pub mod bag;
+#[cfg(feature = "train")]
 pub mod calibrate;
+#[cfg(feature = "train")]
 pub mod dataset;
+#[cfg(feature = "train")]
 pub mod eval;
+#[cfg(feature = "train")]
 pub mod front;
+#[cfg(feature = "train")]
 pub mod geometric;
 pub mod instruct;
 pub mod predict;
+#[cfg(feature = "train")]
 pub mod probe;
+#[cfg(feature = "train")]
 pub mod pvdm;
 pub mod replay;
+#[cfg(feature = "train")]
 pub mod score;
+#[cfg(feature = "train")]
 pub mod train;
 
 use crate::cli::{Cli, Command};
@@ -35,14 +44,22 @@ pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
         no_ros_args(verb.split(['(', ' ', '{']).next().unwrap_or(""), ros_args)?;
     }
     match cli.command {
+        #[cfg(feature = "train")]
         Command::Dataset(cmd) => dataset::run(cmd),
+        #[cfg(feature = "train")]
         Command::Pvdm(cmd) => pvdm::run(cmd),
+        #[cfg(feature = "train")]
         Command::Train(a) => train::run(a),
+        #[cfg(feature = "train")]
         Command::Eval(a) => eval::run(a),
         Command::Predict(a) => predict::run(a),
+        #[cfg(feature = "train")]
         Command::Probe(a) => probe::run(a),
+        #[cfg(feature = "train")]
         Command::Geometric(a) => geometric::run(a),
+        #[cfg(feature = "train")]
         Command::Calibrate(a) => calibrate::run(a),
+        #[cfg(feature = "train")]
         Command::Score(a) => score::run(a),
         // The node's ROS adapter is in the library (src/ros/node.rs): NodeArgs has no
         // options of its own, everything comes after --ros-args.

@@ -4,11 +4,11 @@ use anyhow::Context;
 
 use crate::cli::ProbeArgs;
 use mmcgan::dataset::format::{Dataset, Split};
+use mmcgan::eval::probe::{self, Block, Target};
 use mmcgan::model::extractor::Extractor;
-use mmcgan::model::pipeline::{self, Splitting};
 use mmcgan::model::predictor::{EXTRACTOR_FILE, PVDM_FILE};
-use mmcgan::model::probe::{self, Block, Target};
 use mmcgan::text::pvdm::Pvdm;
+use mmcgan::train::pipeline::{self, Splitting};
 
 pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
     let splitting = Splitting::parse(&a.splitting).with_context(|| {
@@ -67,7 +67,7 @@ pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
 fn write_features(
     path: &std::path::Path,
     ds: &Dataset,
-    f: &mmcgan::model::gan_training::FeatureSet,
+    f: &mmcgan::train::gan::FeatureSet,
     sv_dim: usize,
 ) -> anyhow::Result<()> {
     let with = |ext: &str| {

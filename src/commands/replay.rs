@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context as _, bail};
 
-use mmcgan::bag::synth::{Accuracy, expected_of};
+use mmcgan::bag::expected::{Accuracy, expected_of};
 use mmcgan::bag::{BagReader, BagWriter, cdr};
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;

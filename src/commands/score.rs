@@ -7,10 +7,11 @@ use super::calibrate::predictor_features;
 use crate::cli::ScoreArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::domain::class::CLASSES;
-use mmcgan::model::calibration::{self, softmax_t};
-use mmcgan::model::pipeline::Splitting;
+use mmcgan::eval::calibration;
+use mmcgan::eval::protocol::{binarised, binary_accuracy, binary_confusion};
+use mmcgan::model::calibration::softmax_t;
 use mmcgan::model::predictor::Predictor;
-use mmcgan::model::protocol::{binarised, binary_accuracy, binary_confusion};
+use mmcgan::train::pipeline::Splitting;
 
 /// Accuracy, binarised accuracy, ECE and confusion of one split's probabilities.
 fn split_scores(probs: &[[f32; CLASSES]], labels: &[u32]) -> serde_json::Value {

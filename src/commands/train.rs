@@ -8,15 +8,13 @@ use crate::cli::{TrainArgs, TrainerArg};
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::extractor::ExtractorTarget;
 use mmcgan::model::gan::{self, GanTraining, Inputs, Method};
-use mmcgan::model::gan_training::{
-    TrainingRecord, TrialResult, TrialSpec, train_trial, train_trial_candle,
-};
-use mmcgan::model::pipeline::Splitting;
 use mmcgan::model::predictor::{
     DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, HEADS_FILE, MANIFEST,
     MANIFEST_VERSION, ModelManifest, PVDM_FILE, sha256_file,
 };
 use mmcgan::text::pvdm::PvdmConfig;
+use mmcgan::train::gan::{TrainingRecord, TrialResult, TrialSpec, train_trial, train_trial_candle};
+use mmcgan::train::pipeline::Splitting;
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     if a.ema_epochs.is_some() && a.trainer == TrainerArg::Candle {
@@ -185,11 +183,11 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             best_epoch: r.best_epoch,
             valid_acc: r.valid_acc,
             test_acc: r.test_acc,
-            test_binarised_acc: mmcgan::model::protocol::binarised(&r.confusion),
+            test_binarised_acc: mmcgan::eval::protocol::binarised(&r.confusion),
             test_binarised_sum_acc: r
                 .binary
                 .as_ref()
-                .map(mmcgan::model::protocol::binary_accuracy),
+                .map(mmcgan::eval::protocol::binary_accuracy),
             test_confusion: r.confusion,
             parameters: d.params.count(),
         },

@@ -10,6 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::domain::furniture::FurnitureKind;
+use crate::measure::AreaMap;
 use crate::rng::Rng;
 
 /// How a surface answers the Xtion's infrared pattern.
@@ -83,6 +84,21 @@ impl Area {
     }
     pub fn centre(&self) -> (f64, f64) {
         (0.5 * (self.x0 + self.x1), 0.5 * (self.y0 + self.y1))
+    }
+
+    /// The map entry of this area on its instance, as the data set's manifest and
+    /// records state it (the reach is the area's centre beyond the furniture's front
+    /// edge; the side edges are the instance's, from the area's centre).
+    pub fn map_entry(&self, inst: &Instance) -> AreaMap {
+        let (d, w) = self.size();
+        let (_, cy) = self.centre();
+        AreaMap {
+            furniture: self.kind,
+            size_m: [d, w],
+            clearance_m: self.clearance,
+            reach_depth_m: self.centre().0,
+            side_edges_m: Some([-inst.width / 2.0 - cy, inst.width / 2.0 - cy]),
+        }
     }
 }
 

@@ -5,6 +5,7 @@
 //! change to the renderer cannot move the deployed node's inputs.
 
 pub mod class;
+pub mod facts;
 pub mod furniture;
 pub mod language;
 pub mod objects;

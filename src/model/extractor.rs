@@ -251,7 +251,11 @@ pub struct Extractor {
     bn5: BatchNorm1d,
     fc6: Linear,
     out: Linear,
+    // E's auxiliary heads: loaded with the file (so every tensor in it is checked) and
+    // read only by training.
+    #[cfg_attr(not(feature = "train"), allow(dead_code))]
     pub(crate) kind: Option<Linear>,
+    #[cfg_attr(not(feature = "train"), allow(dead_code))]
     pub(crate) space: Option<Linear>,
 }
 

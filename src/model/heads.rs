@@ -11,14 +11,18 @@
 //! only, frozen with PV-DM); their class probabilities, and the object's expected size
 //! under the object head, are appended to the sentence's block.
 
+#[cfg(feature = "train")]
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::params::{ParamSet, WeightsFile};
-use super::probe::{LinearProbe, Target};
+#[cfg(feature = "train")]
 use crate::dataset::format::SampleRecord;
+use crate::domain::facts::Target;
 use crate::domain::objects::CARRIED;
 use crate::error::ModelError;
+#[cfg(feature = "train")]
+use crate::eval::probe::LinearProbe;
 
 pub const HEADS_KIND: &str = "language-heads";
 
@@ -60,6 +64,7 @@ struct Head {
 }
 
 impl Head {
+    #[cfg(feature = "train")]
     fn from_probe(p: &LinearProbe) -> Self {
         let f = |v: &[f64]| v.iter().map(|x| *x as f32).collect();
         Self {
@@ -177,6 +182,7 @@ impl LanguageHeads {
         CONTEXT_TARGETS.iter().map(|t| self.classes(*t)).sum()
     }
 
+    #[cfg(feature = "train")]
     /// Fits every head on the rows `train` of `xi` and `xc` (one `dim` row per record
     /// of `records`), labelled by the records' facts.
     pub fn fit(
@@ -328,6 +334,7 @@ impl LanguageHeads {
     }
 
     /// Accuracy of every head (named by its target) on the rows `idx`.
+    #[cfg(feature = "train")]
     pub fn accuracy(
         &self,
         sv: (&[f32], &[f32]),

@@ -1,20 +1,17 @@
-//! The networks of MMC-GAN (the paper's method sections) on candle: the extractor
-//! CNN, the generator and the discriminators, their training and the inference API.
+//! The networks of MMC-GAN (the paper's method sections): the extractor CNN, the
+//! generator and the discriminators (on candle, and on the gemm kernel for speed), the
+//! language heads and the rule block, and the inference API (the predictor with its
+//! manifest, and the calibration it applies). Training (`crate::train`) and
+//! evaluation (`crate::eval`) build on these; nothing here depends on them.
 
 pub mod calibration;
 pub mod cnn;
 pub mod extractor;
-pub mod extractor_training;
 pub mod frozen;
 pub mod gan;
-pub mod gan_training;
 pub mod heads;
 pub mod layers;
 pub mod mlp;
 pub mod params;
-pub mod pipeline;
-pub mod plot;
 pub mod predictor;
-pub mod probe;
-pub mod protocol;
 pub mod rule_features;

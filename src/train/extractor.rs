@@ -1,17 +1,17 @@
 //! Training of the extractor E on the depth images and their metadata (the paper's
 //! "extractor" section): the loop that keeps the best validation epoch, its record,
 //! the targets of E's optional heads, and accuracy; the network is in
-//! [`super::extractor`].
+//! [`crate::model::extractor`].
 
 use serde::{Deserialize, Serialize};
 
 use candle_core::{D, Device, Tensor};
 
-use super::cnn::FastE;
-use super::extractor::*;
-use super::layers::cross_entropy;
-use super::mlp::AdamConfig;
 use crate::error::ModelError;
+use crate::model::cnn::FastE;
+use crate::model::extractor::*;
+use crate::model::layers::cross_entropy;
+use crate::model::mlp::AdamConfig;
 use crate::rng::Rng;
 
 /// Accuracies and loss per epoch, and where the best validation accuracy was.
@@ -38,7 +38,7 @@ pub struct AuxTargets {
 /// best accuracy on `valid` (the first such epoch). `progress` is called after each
 /// epoch with (epoch, train loss, valid accuracy). The heads beside the class head
 /// learn from `aux` (one entry per training input). The steps run on
-/// [`super::cnn::FastE`]; [`train_extractor_candle`] is the same loop on candle's
+/// [`crate::model::cnn::FastE`]; [`train_extractor_candle`] is the same loop on candle's
 /// autograd (the same draws and steps, other rounding).
 pub fn train_extractor(
     config: ExtractorConfig,
@@ -76,7 +76,7 @@ pub fn train_extractor_candle(
     check_aux(&config, train.0.len(), aux)?;
     let start = std::time::Instant::now();
     let e = Extractor::new(config, training.seed)?;
-    let adam = super::layers::Adam::new(
+    let adam = crate::model::layers::Adam::new(
         e.params.trainable(),
         training.lr,
         training.beta1,
@@ -194,7 +194,7 @@ impl StepLoop for FastLoop<'_> {
 
 struct CandleLoop<'a> {
     e: &'a Extractor,
-    adam: super::layers::Adam,
+    adam: crate::model::layers::Adam,
     aux: &'a AuxTargets,
 }
 

@@ -1,4 +1,4 @@
-//! Scenario bags from the data set generator: the robot stands among furniture, its
+//! Scenario bags from the data set generator (`mmcgan bag synth`): the robot stands among furniture, its
 //! head visits several candidate areas in turn (depth at the camera's rate, joint
 //! states, camera height, with the timing of a real HSR), and an operator sends
 //! contexts and instructions. The generator knows the scene of every area, so the
@@ -16,18 +16,17 @@
 //! While the head turns, the first half of the move shows the area it leaves, the
 //! second half the one it approaches.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::mcap_bag::{BagError, BagInfo, BagWriter};
-use super::{cdr, qos};
-use crate::dataset::catalog::Catalog;
-use crate::dataset::generate::{GenOptions, Preset, draw_scene, scene_facts};
-use crate::dataset::language;
-use crate::dataset::scene::Scene;
-use crate::dataset::sensor::capture;
+use super::catalog::Catalog;
+use super::generate::{GenOptions, Preset, draw_scene, scene_facts};
+use super::language;
+use super::scene::Scene;
+use super::sensor::capture;
+use crate::bag::expected::{EXPECTED_KEY, Expected};
+use crate::bag::{BagError, BagInfo, BagWriter, cdr, qos};
 use crate::domain::furniture::FurnitureKind;
 use crate::domain::rule::rule;
 use crate::geometry::hsr;
@@ -36,8 +35,6 @@ use crate::rng::{Rng, derive_seed};
 use crate::ros::dds::{COMMANDS, SENSOR};
 use crate::ros::msgs::{Float64, Header, Image, JointState, XTION_DEPTH_FRAME, time_from_secs};
 
-/// metadata.yaml `custom_data` key of the expected classes (a JSON list of [`Expected`]).
-pub const EXPECTED_KEY: &str = "mmcgan.expected";
 /// metadata.yaml `custom_data` key of the scenario's description (JSON [`SynthOptions`]).
 pub const SCENARIO_KEY: &str = "mmcgan.scenario";
 
@@ -92,18 +89,6 @@ impl SynthOptions {
         }
         Ok(())
     }
-}
-
-/// The rule's class of each area for one instruction (the i-th on the instruction
-/// topic).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Expected {
-    pub index: usize,
-    pub log_time_ns: u64,
-    pub instruction: String,
-    pub context: String,
-    /// Area id to class name (A1..A4), every area of the scenario.
-    pub classes: BTreeMap<String, String>,
 }
 
 /// One area of the scenario: its scene, where the head looks to see it, its frame.
@@ -243,7 +228,7 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
         stops.push(Stop {
             id: area.id.clone(),
             kind: area.kind,
-            map: AreaMap::of_catalog(area, &cat.instances[area.instance]),
+            map: area.map_entry(&cat.instances[area.instance]),
             height: area.height,
             // The areas stand around the robot 0.8 rad apart, within the pan range.
             pan: (1.2 - 0.8 * j as f64 + scene.robot.head_pan)
@@ -488,81 +473,4 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
         areas: stops.iter().map(|s| s.id.clone()).collect(),
         expected,
     })
-}
-
-/// Reads the expected classes a synthesised bag carries, if any.
-pub fn expected_of(info: &BagInfo) -> Result<Option<Vec<Expected>>, String> {
-    match info.custom_data.get(EXPECTED_KEY) {
-        None => Ok(None),
-        Some(s) => serde_json::from_str(s)
-            .map(Some)
-            .map_err(|e| format!("custom_data {EXPECTED_KEY}: {e}")),
-    }
-}
-
-/// How the answers to a bag's instructions compare with its expected classes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-pub struct Accuracy {
-    /// Instructions answered that have expected classes.
-    pub instructions: usize,
-    /// (instruction, area) pairs scored by the node, and the pairs left unscored.
-    pub scored: usize,
-    pub unscored: usize,
-    /// Scored pairs whose predicted class is the expected one, and those on the right
-    /// side of A1+A2 against A3+A4 as the paper binarises (by the sum).
-    pub correct: usize,
-    pub correct_binary: usize,
-    /// Row: expected A1..A4; column: predicted.
-    pub confusion: [[usize; 4]; 4],
-}
-
-impl Accuracy {
-    pub fn of(
-        answers: &[crate::ros::msgs::TargetAreaLikelihoodArray],
-        expected: &[Expected],
-    ) -> Self {
-        let mut a = Self::default();
-        for (ans, exp) in answers.iter().zip(expected) {
-            a.instructions += 1;
-            a.unscored += ans.unscored.len();
-            for s in &ans.areas {
-                let Some(want) = exp.classes.get(&s.area_id) else {
-                    continue;
-                };
-                let want = match want.as_str() {
-                    "A1" => 0,
-                    "A2" => 1,
-                    "A3" => 2,
-                    _ => 3,
-                };
-                let got = usize::from(s.predicted_class.clamp(1, 4)) - 1;
-                a.scored += 1;
-                a.confusion[want][got] += 1;
-                a.correct += usize::from(want == got);
-                // The side the node ranks by, p(A1)+p(A2), not the top class's.
-                let suitable = crate::domain::class::suitable_by_sum(&s.probabilities);
-                a.correct_binary += usize::from((want < 2) == suitable);
-            }
-        }
-        a
-    }
-
-    pub fn line(&self) -> String {
-        let pct = |n: usize| {
-            if self.scored == 0 {
-                0.0
-            } else {
-                100.0 * n as f64 / self.scored as f64
-            }
-        };
-        format!(
-            "accuracy against the expected classes: {:.1} % ({} of {} scored area(s) over {} instruction(s)), binarised {:.1} %, {} area(s) unscored",
-            pct(self.correct),
-            self.correct,
-            self.scored,
-            self.instructions,
-            pct(self.correct_binary),
-            self.unscored
-        )
-    }
 }

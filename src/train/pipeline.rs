@@ -4,17 +4,17 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::extractor::{Extractor, ExtractorConfig, VisualInput};
-use super::gan::Layout;
-use super::gan_training::FeatureSet;
-use super::heads::LanguageHeads;
-use super::rule_features::{RULE_FEATURES, rule_features};
 use crate::dataset::format::{Dataset, SampleRecord, Split};
 use crate::dataset::language;
 use crate::error::ModelError;
 use crate::geometry::Meta;
 use crate::measure::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
+use crate::model::extractor::{Extractor, ExtractorConfig, VisualInput};
+use crate::model::gan::Layout;
+use crate::model::heads::LanguageHeads;
+use crate::model::rule_features::{RULE_FEATURES, rule_features};
 use crate::text::pvdm::Pvdm;
+use crate::train::gan::FeatureSet;
 
 /// Which of the data set's two splittings to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -132,7 +132,7 @@ fn side_edges(ds: &Dataset, area: &crate::dataset::format::AreaInfo) -> Option<[
             && a.kind == area.furniture
             && (d - area.size_m[0]).abs() <= 1e-5
             && (w - area.size_m[1]).abs() <= 1e-5;
-        same.then(|| AreaMap::of_catalog(a, inst).side_edges_m)?
+        same.then(|| a.map_entry(inst).side_edges_m)?
     });
     if found.is_none() && !WARNED.swap(true, std::sync::atomic::Ordering::Relaxed) {
         eprintln!(

@@ -1,15 +1,15 @@
 //! Training of G and D on x_real (the paper's equations 3, 4, 5 and, for WGAN, 9): the
 //! feature set, one trial of a method, its record and the evaluation; the networks
-//! themselves are in [`super::gan`].
+//! themselves are in [`crate::model::gan`].
 
 use candle_core::{D, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::gan::*;
-use super::layers::{Adam, bce_with_logits, cross_entropy};
-use super::protocol::{BinaryConfusion, binary_confusion_of_logits};
 use crate::domain::class::CLASSES;
 use crate::error::ModelError;
+use crate::eval::protocol::{BinaryConfusion, binary_confusion_of_logits};
+use crate::model::gan::*;
+use crate::model::layers::{Adam, bce_with_logits, cross_entropy};
 use crate::rng::Rng;
 
 /// x_real of every sample with labels and split membership.
@@ -165,7 +165,7 @@ fn networks(
 
 /// Trains D (and G) for one trial; returns the record and D at its best epoch.
 ///
-/// The networks run on [`super::mlp`] (plain buffers on the `gemm` kernel); the
+/// The networks run on [`crate::model::mlp`] (plain buffers on the `gemm` kernel); the
 /// trial is the same as [`train_trial_candle`]'s, step for step and draw for draw
 /// (a test compares their first epochs), but floats round differently, so the same
 /// seed gives nearby rather than identical records.
@@ -174,7 +174,9 @@ pub fn train_trial(
     training: &GanTraining,
     data: &FeatureSet,
 ) -> Result<(TrialResult, Discriminator), ModelError> {
-    use super::mlp::{AdamConfig, FastD, FastG, bce, cross_entropy as ce, mean, mean_sigmoid};
+    use crate::model::mlp::{
+        AdamConfig, FastD, FastG, bce, cross_entropy as ce, mean, mean_sigmoid,
+    };
     let start = std::time::Instant::now();
     let (d, g, scale) = networks(spec, data)?;
     let dim = scale.len();
@@ -285,7 +287,7 @@ pub fn train_trial(
                 adam_d.step(fd.params_mut());
                 if wgan {
                     let c = training.wgan_clip as f32;
-                    let clip = |l: &mut super::mlp::Dense| {
+                    let clip = |l: &mut crate::model::mlp::Dense| {
                         for v in l.w.value.iter_mut().chain(l.b.value.iter_mut()) {
                             *v = v.clamp(-c, c);
                         }
@@ -459,7 +461,7 @@ fn argmax(row: &[f32; CLASSES]) -> usize {
     best
 }
 
-/// [`train_trial`] written in candle tensor ops, as it was before [`super::mlp`]: the
+/// [`train_trial`] written in candle tensor ops, as it was before [`crate::model::mlp`]: the
 /// reference the fast trial is compared against in the tests.
 pub fn train_trial_candle(
     spec: TrialSpec,
@@ -707,7 +709,7 @@ fn improves(acc: f64, nll: f64, best: Option<(f64, f64)>) -> bool {
 /// Everything `mmcgan train` records besides the weights (learning curves).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainingRecord {
-    pub extractor: Option<super::extractor_training::ExtractorHistory>,
+    pub extractor: Option<crate::train::extractor::ExtractorHistory>,
     pub trials: Vec<TrialResult>,
 }
 

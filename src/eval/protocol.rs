@@ -5,9 +5,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::gan::{Confusion, Inputs, Method};
-use super::gan_training::TrialResult;
 use crate::domain::class::{CLASSES, suitable_by_sum};
+use crate::model::gan::{Confusion, Inputs, Method};
+use crate::train::gan::TrialResult;
 
 /// Mean and sample standard deviation (n - 1); sd is 0 for one value.
 pub fn mean_sd(v: &[f64]) -> (f64, f64) {
