@@ -18,10 +18,10 @@ mod peer;
 use peer::Peer;
 
 use mmcgan::depth::DepthImage;
+use mmcgan::interfaces::msgs::{Image, JointState, TargetAreaLikelihoodArray as Answer};
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
-use mmcgan::ros::msgs::{Image, JointState, TargetAreaLikelihoodArray as Answer};
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;

@@ -11,7 +11,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use mmcgan::depth::DepthImage;
-use mmcgan::ros::msgs::Image;
+use mmcgan::interfaces::msgs::Image;
 
 #[path = "../tests/common/areas.rs"]
 mod areas;

@@ -23,7 +23,7 @@ mod peer;
 use peer::Peer;
 
 use mmcgan::depth::DepthImage;
-use mmcgan::ros::msgs::{Image, JointState, TargetAreaLikelihoodArray as Answer};
+use mmcgan::interfaces::msgs::{Image, JointState, TargetAreaLikelihoodArray as Answer};
 
 const INNER: &str = "MMCGAN_SOAK_IN_NETNS";
 

@@ -17,15 +17,16 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use mmcgan::bag::{BagReader, BagWriter, OnDamage, cdr};
+use mmcgan::bag::{BagReader, BagWriter, OnDamage};
 use mmcgan::depth::{DepthImage, Metres};
+use mmcgan::interfaces::cdr;
+use mmcgan::interfaces::msgs::{Clock, Float64, Image, JointState};
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
-use mmcgan::node::dispatch;
+use mmcgan::node::event;
 use mmcgan::rng::Rng;
 use mmcgan::ros::args::RosArgs;
-use mmcgan::ros::msgs::{Clock, Float64, Image, JointState};
 
 const TARGETS: [&str; 9] = [
     "cdr", "image", "mcap", "metadata", "db3", "areas", "params", "png", "core",
@@ -413,7 +414,7 @@ fn target<'a>(name: &str, work: &'a Path, core: &'a mut Option<Core>) -> Step<'a
                                 m = x;
                             }
                         }
-                        dispatch::on_depth(c, &m, t);
+                        event::on_depth(c, &m, t);
                     }
                     1 => {
                         let mut j = joints();
@@ -430,7 +431,7 @@ fn target<'a>(name: &str, work: &'a Path, core: &'a mut Option<Core>) -> Step<'a
                         if rng.chance(0.3) {
                             j.position.pop();
                         }
-                        dispatch::on_joint_states(c, &j, t);
+                        event::on_joint_states(c, &j, t);
                     }
                     2 => c.on_camera_height(
                         [f64::NAN, -1.0, 1e308, 1.1, rng.range(-5.0, 5.0)][rng.below(5)],
@@ -463,8 +464,8 @@ fn target<'a>(name: &str, work: &'a Path, core: &'a mut Option<Core>) -> Step<'a
                         let ctx = text_of(rng, "The robot is holding the milk.");
                         *last = format!("{i}\n{ctx}").into_bytes();
                         let before = c.instructions_answered();
-                        let e = dispatch::Event::request(i, ctx, Instant::now());
-                        let a = dispatch::apply(c, e, t, rng.chance(0.1));
+                        let e = event::Event::request(i, ctx, Instant::now());
+                        let a = event::apply(c, e, t, rng.chance(0.1));
                         assert_eq!(a.map(|a| a.sequence), Some(before + 1));
                     }
                     _ => {

@@ -17,6 +17,7 @@ pub mod error;
 #[cfg(feature = "train")]
 pub mod eval;
 pub mod geometry;
+pub mod interfaces;
 pub mod measure;
 pub mod model;
 pub mod node;

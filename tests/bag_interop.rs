@@ -10,8 +10,9 @@ use common::python_deps;
 use std::path::PathBuf;
 use std::process::Command;
 
-use mmcgan::bag::{BagReader, cdr};
-use mmcgan::ros::msgs::{
+use mmcgan::bag::BagReader;
+use mmcgan::interfaces::cdr;
+use mmcgan::interfaces::msgs::{
     Clock, Header, Image, JointState, TargetAreaLikelihood, TargetAreaLikelihoodArray,
     UnscoredArea, time_from_secs,
 };

@@ -11,8 +11,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use mmcgan::bag::{BagReader, BagWriter, cdr, expected};
-use mmcgan::ros::msgs::TargetAreaLikelihoodArray as Answer;
+use mmcgan::bag::{BagReader, BagWriter, expected};
+use mmcgan::interfaces::cdr;
+use mmcgan::interfaces::msgs::TargetAreaLikelihoodArray as Answer;
 
 const BAGS: [&str; 2] = ["tour", "faults"];
 
@@ -149,7 +150,7 @@ fn committed_bags_replay_to_their_golden_answers() {
             assert_eq!(last.status, Answer::STATUS_OK, "{:?}", last);
             // The area captured after /camera_height went silent has its height from
             // the kinematics; those captured before, from the topic.
-            use mmcgan::ros::msgs::TargetAreaLikelihood as Tal;
+            use mmcgan::interfaces::msgs::TargetAreaLikelihood as Tal;
             let derived = |a: &Tal| a.camera_height_source == Tal::SOURCE_DERIVED;
             assert!(
                 last.areas.iter().filter(|a| derived(a)).count() == 1

@@ -101,7 +101,10 @@ fn cyclone_dds_peer_gets_the_ranked_answer() {
     same_ranking(svc, &want);
 }
 
-fn same_ranking(got: &serde_json::Value, want: &mmcgan::ros::msgs::TargetAreaLikelihoodArray) {
+fn same_ranking(
+    got: &serde_json::Value,
+    want: &mmcgan::interfaces::msgs::TargetAreaLikelihoodArray,
+) {
     let areas = got["areas"].as_array().unwrap();
     assert_eq!(areas.len(), want.areas.len());
     for (g, w) in areas.iter().zip(&want.areas) {

@@ -8,14 +8,14 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use mmcgan::depth::DepthImage;
-use mmcgan::model::predictor::Predictor;
-use mmcgan::node::config::AreasFile;
-use mmcgan::node::core::{Core, Settings};
-use mmcgan::node::dispatch;
-use mmcgan::ros::msgs::{
+use mmcgan::interfaces::msgs::{
     DiagnosticStatus, Image, JointState, TargetAreaLikelihood as Tal,
     TargetAreaLikelihoodArray as Answer, UnscoredArea,
 };
+use mmcgan::model::predictor::Predictor;
+use mmcgan::node::config::AreasFile;
+use mmcgan::node::core::{Core, Settings};
+use mmcgan::node::event;
 
 fn core_with(areas: &Path) -> Core {
     let p = Predictor::load(&root().join("models")).unwrap();
@@ -175,12 +175,12 @@ fn live_capture_follows_the_head() {
     // kinematics (arm lift 0.2, tilt -0.515 -> 0.752 + 0.1 + ...).
     let lift = 0.2;
     let tilt = -0.515294;
-    dispatch::on_joint_states(&mut core, &joints(0.5, tilt, Some(lift)), 2.0);
+    event::on_joint_states(&mut core, &joints(0.5, tilt, Some(lift)), 2.0);
     // A frame 20 ms after the head moved is not taken: it has not settled.
-    dispatch::on_depth(&mut core, &depth_msg("desk-3-left.png", 2.01), 2.02);
+    event::on_depth(&mut core, &depth_msg("desk-3-left.png", 2.01), 2.02);
     let a = ask(&mut core, "Put the book on the desk.", 2.03);
     assert!(a.unscored.iter().any(|u| u.area_id == "live-desk"), "{a:?}");
-    dispatch::on_depth(&mut core, &depth_msg("desk-3-left.png", 2.01), 2.12);
+    event::on_depth(&mut core, &depth_msg("desk-3-left.png", 2.01), 2.12);
     let a = ask(&mut core, "Put the book on the desk.", 2.13);
     assert_eq!(a.status, Answer::STATUS_PARTIAL, "{}", a.message);
     let d = a
@@ -199,8 +199,8 @@ fn live_capture_follows_the_head() {
 
     // A camera height topic wins over the kinematics once the area is captured again.
     core.on_camera_height(1.142363, 3.0);
-    dispatch::on_joint_states(&mut core, &joints(0.5, tilt, Some(lift)), 3.2);
-    dispatch::on_depth(&mut core, &depth_msg("desk-3-left.png", 3.21), 3.21);
+    event::on_joint_states(&mut core, &joints(0.5, tilt, Some(lift)), 3.2);
+    event::on_depth(&mut core, &depth_msg("desk-3-left.png", 3.21), 3.21);
     let a = ask(&mut core, "Put the book on the desk.", 3.3);
     let d = a.areas.iter().find(|t| t.area_id == "live-desk").unwrap();
     assert_eq!(d.camera_height_source, Tal::SOURCE_MEASURED);
@@ -229,8 +229,8 @@ fn live_capture_follows_the_head() {
             .to_string()
             .contains("no area")
     );
-    dispatch::on_joint_states(&mut core, &joints(-0.8, 0.195, Some(0.3)), 10.0);
-    dispatch::on_depth(&mut core, &depth_msg("shelf-2-level-2.png", 10.1), 10.11);
+    event::on_joint_states(&mut core, &joints(-0.8, 0.195, Some(0.3)), 10.0);
+    event::on_depth(&mut core, &depth_msg("shelf-2-level-2.png", 10.1), 10.11);
     let a = ask(&mut core, "Put the book on the desk.", 10.2);
     assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
     assert_eq!(a.areas.len(), 3);
@@ -240,7 +240,7 @@ fn live_capture_follows_the_head() {
 fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
     let dir = tempfile::tempdir().unwrap();
     let mut core = core_with(&live_config(dir.path()));
-    dispatch::on_joint_states(&mut core, &joints(0.0, -0.5, None), 0.0);
+    event::on_joint_states(&mut core, &joints(0.0, -0.5, None), 0.0);
     let good = depth_msg("desk-3-left.png", 1.0);
     let mut wrong_enc = good.clone();
     wrong_enc.encoding = "rgb8".into();
@@ -275,7 +275,7 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
         (absurd, "1073741824x480"),
     ];
     for (img, want) in cases {
-        dispatch::on_depth(&mut core, &img, 1.0);
+        event::on_depth(&mut core, &img, 1.0);
         let d = core.diagnostics("n", 1.0, "");
         let depth = d.status.iter().find(|s| s.name.ends_with("depth")).unwrap();
         assert_eq!(depth.level, DiagnosticStatus::ERROR);
@@ -290,12 +290,12 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
     // Joint states whose arrays disagree, or NaN.
     let mut js = joints(0.5, -0.515294, Some(0.2));
     js.position.pop();
-    dispatch::on_joint_states(&mut core, &js, 1.0);
+    event::on_joint_states(&mut core, &js, 1.0);
     let mut js = joints(0.5, f64::NAN, Some(0.2));
-    dispatch::on_joint_states(&mut core, &js, 1.0);
+    event::on_joint_states(&mut core, &js, 1.0);
     js.position[1] = -0.515294;
     // No frame was ever good: the head on the desk captures nothing.
-    dispatch::on_joint_states(&mut core, &js, 1.0);
+    event::on_joint_states(&mut core, &js, 1.0);
     let a = ask(&mut core, "Put the book on the desk.", 1.1);
     let u = a
         .unscored
@@ -304,10 +304,10 @@ fn bad_frames_and_joints_are_reported_and_the_last_good_frame_kept() {
         .unwrap();
     assert_eq!(u.reason, UnscoredArea::REASON_NO_OBSERVATION);
     // A good frame now, then a bad one: the good one stays and is captured.
-    dispatch::on_depth(&mut core, &good, 1.2);
+    event::on_depth(&mut core, &good, 1.2);
     let mut wrong = good.clone();
     wrong.encoding = "bgr8".into();
-    dispatch::on_depth(&mut core, &wrong, 1.25);
+    event::on_depth(&mut core, &wrong, 1.25);
     let a = ask(&mut core, "Put the book on the desk.", 1.3);
     assert!(a.areas.iter().any(|t| t.area_id == "live-desk"), "{a:?}");
     // A camera height that cannot be.
@@ -373,7 +373,7 @@ fn an_area_without_its_map_entry_stops_start_up_by_name() {
 
 #[test]
 fn markers_for_areas_with_a_pose() {
-    use mmcgan::ros::msgs::Marker;
+    use mmcgan::interfaces::msgs::Marker;
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("areas.toml");
     let live = "[[area]]\nid = \"live\"\nfurniture = \"desk\"\ntarget_height = 0.74\nsize = [0.45, 0.55]\nreach = 0.22\n\
@@ -456,14 +456,14 @@ fn absurd_joint_readings_are_refused_where_they_enter() {
     let dir = tempfile::tempdir().unwrap();
     let mut core = core_with(&live_config(dir.path()));
     let tilt = -0.515294;
-    dispatch::on_joint_states(&mut core, &joints(0.5, tilt, Some(0.2)), 1.0);
+    event::on_joint_states(&mut core, &joints(0.5, tilt, Some(0.2)), 1.0);
     for (pan, tilt, lift, name) in [
         (0.5, tilt, Some(1e16), "arm_lift_joint"),
         (0.5, tilt, Some(-0.5), "arm_lift_joint"),
         (100.0, tilt, Some(0.2), "head_pan_joint"),
         (0.5, -3.0, Some(0.2), "head_tilt_joint"),
     ] {
-        dispatch::on_joint_states(&mut core, &joints(pan, tilt, lift), 1.05);
+        event::on_joint_states(&mut core, &joints(pan, tilt, lift), 1.05);
         let d = core.diagnostics("n", 1.05, "");
         let j = d
             .status
@@ -478,7 +478,7 @@ fn absurd_joint_readings_are_refused_where_they_enter() {
     }
     // The frame is captured with the last good reading (arm lift 0.2 m), and the
     // area whose height is estimated gets a plane fit, not an abort.
-    dispatch::on_depth(&mut core, &depth_msg("desk-3-left.png", 1.2), 1.2);
+    event::on_depth(&mut core, &depth_msg("desk-3-left.png", 1.2), 1.2);
     let a = ask(&mut core, "Put the book on the desk.", 1.3);
     let d = a
         .areas
@@ -551,16 +551,16 @@ fn huge_strings_and_pose_less_captures_are_refused_with_a_reason() {
     );
 }
 
-/// The node's shutdown path through the one dispatch it shares with replay: past the
+/// The node's shutdown path through the one event path it shares with replay: past the
 /// drain, a context still applies in order, an instruction gets one unscored answer
 /// that says why and uses that context, and frames are no longer captured.
 #[test]
 fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
-    use mmcgan::node::dispatch::{Event, SHUTTING_DOWN};
+    use mmcgan::node::event::{Event, SHUTTING_DOWN};
     let dir = tempfile::tempdir().unwrap();
     let mut core = core_with(&live_config(dir.path()));
     let now = Instant::now();
-    let first = dispatch::apply(
+    let first = event::apply(
         &mut core,
         Event::instruction(Ok("Put the cup on the table.".into()), now),
         1.0,
@@ -569,23 +569,23 @@ fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
     .unwrap();
     assert_ne!(first.status, Answer::STATUS_ERROR, "{}", first.message);
     // The head on the live desk, settled, then frames while stopping: not captured.
-    dispatch::apply(
+    event::apply(
         &mut core,
         Event::joints(&joints(0.5, -0.515, Some(0.2))),
         1.0,
         true,
     );
-    dispatch::apply(
+    event::apply(
         &mut core,
         Event::joints(&joints(0.5, -0.515, Some(0.2))),
         3.0,
         true,
     );
     let frame = Event::Frame(Box::new(depth_msg("desk-3-left.png", 3.0)));
-    assert!(dispatch::apply(&mut core, frame, 3.0, true).is_none());
+    assert!(event::apply(&mut core, frame, 3.0, true).is_none());
     let ctx = Event::context(Ok("The robot is holding the book.".into()));
-    assert!(dispatch::apply(&mut core, ctx, 3.1, true).is_none());
-    let late = dispatch::apply(
+    assert!(event::apply(&mut core, ctx, 3.1, true).is_none());
+    let late = event::apply(
         &mut core,
         Event::instruction(Ok("Put the book on the desk.".into()), now),
         3.2,
@@ -603,7 +603,7 @@ fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
         "The robot is holding the cup.".into(),
         now,
     );
-    let r = dispatch::apply(&mut core, req, 3.22, true).unwrap();
+    let r = event::apply(&mut core, req, 3.22, true).unwrap();
     assert_eq!(
         (r.status, r.message.as_str()),
         (Answer::STATUS_ERROR, SHUTTING_DOWN)
@@ -611,12 +611,12 @@ fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
     assert_eq!(r.context, "The robot is holding the cup.");
     // Refused for its context's length: the answer says so and shows the clip.
     let req = Event::request("Put the cup on the desk.".into(), "c".repeat(5000), now);
-    let r = dispatch::apply(&mut core, req, 3.23, false).unwrap();
+    let r = event::apply(&mut core, req, 3.23, false).unwrap();
     assert!(r.message.contains("context is 5000 bytes"), "{}", r.message);
     assert!(r.context.starts_with("ccc") && r.context.len() < 300);
     // Neither changed the node's context.
     assert_eq!(
-        dispatch::apply(
+        event::apply(
             &mut core,
             Event::instruction(Ok("Put it away.".into()), now),
             3.24,
@@ -626,7 +626,7 @@ fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
         .context,
         "The robot is holding the book."
     );
-    let before = dispatch::apply(
+    let before = event::apply(
         &mut core,
         Event::instruction(Ok("Put the book on the desk.".into()), now),
         3.25,
@@ -639,8 +639,8 @@ fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
     );
     // Still running, the same frame is captured: the stop was what kept it out.
     let frame = Event::Frame(Box::new(depth_msg("desk-3-left.png", 3.3)));
-    dispatch::apply(&mut core, frame, 3.3, false);
-    let a = dispatch::apply(
+    event::apply(&mut core, frame, 3.3, false);
+    let a = event::apply(
         &mut core,
         Event::instruction(Ok("Put the book on the desk.".into()), now),
         3.4,

@@ -17,7 +17,7 @@ use futures::StreamExt;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::{Name, Node, Publisher, QosProfile};
 
-use mmcgan::ros::msgs::{
+use mmcgan::interfaces::msgs::{
     DiagnosticArray, DiagnosticStatus, Image, JointState, TargetAreaLikelihood as Tal,
     TargetAreaLikelihoodArray as Answer, time_from_secs,
 };
@@ -124,7 +124,7 @@ fn node_answers_over_dds() {
         "TargetAreaLikelihoodArray",
         COMMANDS,
     );
-    let markers = peer.subscription::<mmcgan::ros::msgs::MarkerArray>(
+    let markers = peer.subscription::<mmcgan::interfaces::msgs::MarkerArray>(
         "/target_area_markers",
         "visualization_msgs",
         "MarkerArray",
@@ -291,7 +291,7 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
     );
     let joints: Publisher<JointState> =
         peer.publisher("/joint_states", "sensor_msgs", "JointState", COMMANDS);
-    let height: Publisher<mmcgan::ros::msgs::Float64> =
+    let height: Publisher<mmcgan::interfaces::msgs::Float64> =
         peer.publisher("/camera_height", "std_msgs", "Float64", COMMANDS);
     // Wrong types on known names: a String where joint states are read, joint states
     // where instructions are (the node either does not match them or counts them
@@ -308,7 +308,7 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
         "JointState",
         COMMANDS,
     );
-    let clock: Publisher<mmcgan::ros::msgs::Clock> =
+    let clock: Publisher<mmcgan::interfaces::msgs::Clock> =
         peer.publisher("/clock", "rosgraph_msgs", "Clock", COMMANDS);
     let wrong_clock: Publisher<String> = peer.publisher("/clock", "std_msgs", "String", COMMANDS);
     // Deep enough for every answer of the run: the test reads them only after it
@@ -342,7 +342,7 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
                 tokio::time::timeout(bounded, wrong_instr.wait_for_subscription(node_ref)).await;
             for v in [f64::NAN, f64::INFINITY, -1e300, 1e300] {
                 height
-                    .async_publish(mmcgan::ros::msgs::Float64 { data: v })
+                    .async_publish(mmcgan::interfaces::msgs::Float64 { data: v })
                     .await
                     .unwrap();
             }
@@ -394,8 +394,8 @@ fn a_flooding_peer_cannot_stop_or_starve_the_node() {
                     .await
                     .unwrap();
                 clock
-                    .async_publish(mmcgan::ros::msgs::Clock {
-                        clock: mmcgan::ros::msgs::Time {
+                    .async_publish(mmcgan::interfaces::msgs::Clock {
+                        clock: mmcgan::interfaces::msgs::Time {
                             sec: i32::MIN,
                             nanosec: u32::MAX,
                         },
@@ -670,7 +670,7 @@ fn two_nodes_in_two_namespaces_answer_only_their_own() {
 /// published on the answer topic.
 #[test]
 fn rank_areas_serves_two_clients_at_once() {
-    use mmcgan::ros::msgs::{RankAreasRequest, RankAreasResponse};
+    use mmcgan::interfaces::msgs::{RankAreasRequest, RankAreasResponse};
     use ros2_client::{ServiceMapping, ServiceTypeName};
     if std::env::var_os(INNER).is_none() {
         return in_netns("rank_areas_serves_two_clients_at_once");
@@ -858,7 +858,7 @@ fn sim_time_parameters_and_rosout() {
     let node = start_node(&["--ros-args", "--params-file", params.to_str().unwrap()]);
     let mut peer = Peer::new(17, "test_peer");
     let instr: Publisher<String> = peer.publisher("/instruction", "std_msgs", "String", COMMANDS);
-    let clock: Publisher<mmcgan::ros::msgs::Clock> = peer.publisher(
+    let clock: Publisher<mmcgan::interfaces::msgs::Clock> = peer.publisher(
         "/clock",
         "rosgraph_msgs",
         "Clock",
@@ -916,7 +916,7 @@ fn sim_time_parameters_and_rosout() {
             // Sim time: the answer is stamped with /clock's time.
             for _ in 0..5 {
                 clock
-                    .async_publish(mmcgan::ros::msgs::Clock {
+                    .async_publish(mmcgan::interfaces::msgs::Clock {
                         clock: time_from_secs(1234.5),
                     })
                     .await

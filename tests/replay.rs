@@ -8,8 +8,9 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use common::bags::{BagBuilder, DEPTH, IMAGE, JOINT_STATE, at, hsr_joints};
-use mmcgan::bag::{BagReader, cdr};
-use mmcgan::ros::msgs::{TargetAreaLikelihoodArray as Answer, time_from_secs};
+use mmcgan::bag::BagReader;
+use mmcgan::interfaces::cdr;
+use mmcgan::interfaces::msgs::{TargetAreaLikelihoodArray as Answer, time_from_secs};
 
 fn scenario(dir: &Path) -> (PathBuf, PathBuf) {
     scenario_in(dir, "")

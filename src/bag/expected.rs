@@ -51,7 +51,7 @@ pub struct Accuracy {
 
 impl Accuracy {
     pub fn of(
-        answers: &[crate::ros::msgs::TargetAreaLikelihoodArray],
+        answers: &[crate::interfaces::msgs::TargetAreaLikelihoodArray],
         expected: &[Expected],
     ) -> Self {
         let mut a = Self::default();

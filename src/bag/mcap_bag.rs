@@ -338,7 +338,8 @@ fn metadata_yaml(b: &BagInfo) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bag::{BagReader, cdr};
+    use crate::bag::BagReader;
+    use crate::interfaces::cdr;
 
     #[test]
     fn round_trip_and_errors() {

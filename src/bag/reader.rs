@@ -891,7 +891,8 @@ fn read_sqlite<E: From<BagError>>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bag::{BagWriter, cdr};
+    use crate::bag::BagWriter;
+    use crate::interfaces::cdr;
 
     /// A bag of `n` strings in small chunks (about five messages each), written in
     /// reverse time order within each group of three.

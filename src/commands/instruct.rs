@@ -6,9 +6,9 @@ use std::time::Duration;
 
 use anyhow::{Context as _, bail};
 
+use mmcgan::interfaces::msgs::{RankAreasRequest, TargetAreaLikelihoodArray};
 use mmcgan::node::core::source_name;
 use mmcgan::ros::client::{Ranked, rank_areas};
-use mmcgan::ros::msgs::{RankAreasRequest, TargetAreaLikelihoodArray};
 
 use crate::cli::InstructArgs;
 

@@ -78,7 +78,7 @@ pub fn check(cli: &Cli, ros_args: &[String]) -> anyhow::Result<String> {
     use mmcgan::ros::args::RosArgs;
     let verb = format!("{:?}", cli.command);
     let verb = verb.split(['(', ' ', '{']).next().unwrap_or("").to_string();
-    use mmcgan::node::dispatch::{DEFAULT_NODE_NAME, Topics};
+    use mmcgan::ros::topics::{DEFAULT_NODE_NAME, Topics};
     match &cli.command {
         Command::Node(_) => mmcgan::ros::node::check_args(ros_args),
         Command::Instruct(a) => {

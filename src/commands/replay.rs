@@ -8,13 +8,15 @@ use std::time::Instant;
 use anyhow::{Context as _, bail};
 
 use mmcgan::bag::expected::{Accuracy, expected_of};
-use mmcgan::bag::{BagReader, BagWriter, cdr};
+use mmcgan::bag::{BagReader, BagWriter};
+use mmcgan::interfaces::cdr;
+use mmcgan::interfaces::msgs::TargetAreaLikelihoodArray;
 use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Level, Settings};
-use mmcgan::node::dispatch::{self, DEFAULT_NODE_NAME, Event, Topics};
+use mmcgan::node::event;
 use mmcgan::ros::args::RosArgs;
-use mmcgan::ros::msgs::TargetAreaLikelihoodArray;
+use mmcgan::ros::topics::{DEFAULT_NODE_NAME, Topics, decode};
 
 use crate::cli::ReplayArgs;
 
@@ -94,8 +96,8 @@ pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
         match inputs[m.topic] {
             Some(input) => {
                 // Named as the node names it (after --remap), as the node would log it.
-                let event = Event::decode(input, topics.name(input), &m.data, Instant::now());
-                if let Some(ans) = dispatch::apply(&mut core, event, now, false) {
+                let e = decode(input, topics.name(input), &m.data, Instant::now());
+                if let Some(ans) = event::apply(&mut core, e, now, false) {
                     counts[usize::from(ans.status.min(2))] += 1;
                     bag.write(
                         topic,

@@ -26,14 +26,17 @@ use super::language;
 use super::scene::Scene;
 use super::sensor::capture;
 use crate::bag::expected::{EXPECTED_KEY, Expected};
-use crate::bag::{BagError, BagInfo, BagWriter, cdr, qos};
+use crate::bag::{BagError, BagInfo, BagWriter, qos};
 use crate::domain::furniture::FurnitureKind;
 use crate::domain::rule::rule;
 use crate::geometry::hsr;
+use crate::interfaces::cdr;
+use crate::interfaces::msgs::{
+    Float64, Header, Image, JointState, XTION_DEPTH_FRAME, time_from_secs,
+};
 use crate::measure::AreaMap;
 use crate::rng::{Rng, derive_seed};
 use crate::ros::dds::{COMMANDS, SENSOR};
-use crate::ros::msgs::{Float64, Header, Image, JointState, XTION_DEPTH_FRAME, time_from_secs};
 
 /// metadata.yaml `custom_data` key of the scenario's description (JSON [`SynthOptions`]).
 pub const SCENARIO_KEY: &str = "mmcgan.scenario";

@@ -12,11 +12,11 @@ use crate::domain::class;
 use crate::error::{CaptureError, InstructionError, ModelError};
 use crate::geometry::Meta;
 use crate::geometry::{Intrinsics, hsr};
-use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, MAX_SENTENCE_BYTES, Predictor};
-use crate::ros::msgs::{
+use crate::interfaces::msgs::{
     DiagnosticArray, DiagnosticStatus, Header, KeyValue, TargetAreaLikelihood as Tal,
     TargetAreaLikelihoodArray as Answer, Time, UnscoredArea, time_from_secs,
 };
+use crate::model::predictor::{AreaFeature, DEFAULT_CONTEXT, MAX_SENTENCE_BYTES, Predictor};
 
 use super::config::{AreaSpec, AreasFile, TargetHeight};
 use super::plane::estimate_support;
@@ -351,7 +351,7 @@ impl Core {
     }
 
     /// The frame size the extractor takes (a frame of another size is refused before
-    /// it is decoded: [`super::dispatch::depth_metres`]).
+    /// it is decoded: [`super::event::depth_metres`]).
     pub fn frame_size(&self) -> (u32, u32) {
         (self.intrinsics.width, self.intrinsics.height)
     }
@@ -379,7 +379,7 @@ impl Core {
         }
     }
 
-    /// The joints the camera pose needs, as [`super::dispatch::head_joints`] reads them from one
+    /// The joints the camera pose needs, as [`super::event::head_joints`] reads them from one
     /// message (the node reads them where the message arrives, so that its queues hold
     /// three numbers whatever size of message a peer sent).
     pub fn on_head_joints(&mut self, joints: Result<HeadJoints, String>, now: f64) {

@@ -2,7 +2,7 @@
 //! green for likely (p(A1)+p(A2) near 1) through red, grey when not scored, and a
 //! label with the rank and score.
 
-use crate::ros::msgs::{
+use crate::interfaces::msgs::{
     ColorRGBA, Header, Marker, MarkerArray, TargetAreaLikelihoodArray as Answer,
 };
 use ros2_interfaces_jazzy::geometry_msgs::msg::{Point, Pose, Quaternion, Vector3};

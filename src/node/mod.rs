@@ -4,7 +4,7 @@
 
 pub mod config;
 pub mod core;
-pub mod dispatch;
+pub mod event;
 pub mod inbox;
 pub mod markers;
 pub mod plane;

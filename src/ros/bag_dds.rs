@@ -16,8 +16,8 @@ use ros2_client::{MessageTypeName, QosProfile};
 use rustdds::{QosPolicies, RepresentationIdentifier, TopicKind};
 
 use crate::bag::{BagError, BagReader, BagWriter, OnDamage, qos};
+use crate::interfaces::msgs::{Clock, time_from_secs};
 use crate::ros::dds::{self, CLOCK, COMMANDS, DIAGNOSTICS, SENSOR};
-use crate::ros::msgs::{Clock, time_from_secs};
 
 /// What `play` does (the flags of `mmcgan bag play`).
 #[derive(Debug, Clone)]
@@ -450,15 +450,13 @@ fn write_timing(
 /// discovery: the node's names in any namespace (`/robot2/instruction`, a node's
 /// `.../capture`), from the node's own role table.
 fn known(topic: &str) -> Option<(&'static str, QosProfile)> {
-    use crate::node::dispatch::{
-        ANSWER_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, Input, MARKERS_TOPIC,
-    };
+    use crate::ros::topics::{ANSWER_TOPIC, CLOCK_TOPIC, DIAGNOSTICS_TOPIC, Input, MARKERS_TOPIC};
     // A relative name in the code matches itself under any namespace.
     let under_ns = |relative: &str| {
         // `~/x` is the node's own: `.../target_area_node/x` (a renamed node's topics
         // are given with their type, or found in discovery).
         let relative = match relative.strip_prefix("~/") {
-            Some(r) => format!("{}/{r}", crate::node::dispatch::DEFAULT_NODE_NAME),
+            Some(r) => format!("{}/{r}", crate::ros::topics::DEFAULT_NODE_NAME),
             None => relative.to_string(),
         };
         topic

@@ -7,10 +7,10 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail};
 use ros2_client::{Name, NodeName, NodeOptions, ServiceMapping, ServiceTypeName};
 
-use crate::node::dispatch::DEFAULT_NODE_NAME;
+use crate::interfaces::msgs::{RankAreasRequest, RankAreasResponse, TargetAreaLikelihoodArray};
 use crate::ros::args::RosArgs;
 use crate::ros::dds;
-use crate::ros::msgs::{RankAreasRequest, RankAreasResponse, TargetAreaLikelihoodArray};
+use crate::ros::topics::DEFAULT_NODE_NAME;
 
 /// Where a call goes, from the ROS arguments alone (no DDS): the caller's node name
 /// and namespace, and the service's resolved name.

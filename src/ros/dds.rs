@@ -83,5 +83,14 @@ pub fn markers_type() -> MessageTypeName {
     MessageTypeName::new("visualization_msgs", "MarkerArray")
 }
 pub fn answer_type() -> MessageTypeName {
-    MessageTypeName::new(super::msgs::PACKAGE, "TargetAreaLikelihoodArray")
+    MessageTypeName::new(
+        crate::interfaces::msgs::PACKAGE,
+        "TargetAreaLikelihoodArray",
+    )
 }
+
+// The node's own messages are plain serde structs in `interfaces`; ros2-client
+// publishes and reads them once they say they are messages.
+impl ros2_client::Message for crate::interfaces::msgs::TargetAreaLikelihoodArray {}
+impl ros2_client::Message for crate::interfaces::msgs::RankAreasRequest {}
+impl ros2_client::Message for crate::interfaces::msgs::RankAreasResponse {}

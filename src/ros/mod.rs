@@ -7,5 +7,5 @@ pub mod args;
 pub mod bag_dds;
 pub mod client;
 pub mod dds;
-pub mod msgs;
 pub mod node;
+pub mod topics;

@@ -1,7 +1,7 @@
 //! The ROS 2 node on the HSR (`mmcgan node`): its whole ROS adapter. Parameters
 //! (declared, checked, set at run time), logging to the terminal and /rosout, the
 //! subscriptions into the bounded [`Inbox`], and the loop that hands each input to the
-//! DDS-free core through [`dispatch`], the same path `mmcgan replay` takes. Subscriptions feed one thread that owns
+//! DDS-free core through [`event`], the same path `mmcgan replay` takes. Subscriptions feed one thread that owns
 //! the [`Core`] (so inputs are handled in arrival order and every instruction gets
 //! exactly one answer); it publishes answers, diagnostics and logs.
 
@@ -19,19 +19,20 @@ use ros2_client::{
     ServiceTypeName,
 };
 
-use crate::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
-use crate::node::config::AreasFile;
-use crate::node::core::{Core, ECHO_BYTES, Level, Settings, clip};
-use crate::node::dispatch::{self, Event, Input, Topics};
-use crate::node::inbox::{Inbox, InboxLimits};
-use crate::ros::args::{ParamValue, RosArgs};
-use crate::ros::dds;
-use crate::ros::msgs::{
+use crate::interfaces::msgs::{
     Clock, DiagnosticArray, Float64, Image, JointState, MarkerArray, RankAreasRequest,
     RankAreasResponse, TargetAreaLikelihoodArray, secs_of, time_from_secs,
 };
+use crate::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
+use crate::node::config::AreasFile;
+use crate::node::core::{Core, ECHO_BYTES, Level, Settings, clip};
+use crate::node::event::{self, Event};
+use crate::node::inbox::{Inbox, InboxLimits};
+use crate::ros::args::{ParamValue, RosArgs};
+use crate::ros::dds;
+use crate::ros::topics::{Input, Topics};
 
-pub use crate::node::dispatch::DEFAULT_NODE_NAME;
+use crate::ros::topics::DEFAULT_NODE_NAME;
 /// On Ctrl-C the queued inputs are handled for at most this long.
 const SHUTDOWN_DRAIN: Duration = Duration::from_secs(3);
 
@@ -608,7 +609,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
                     match q.try_push_command(Command::Rank(id, e)) {
                         Ok(()) => waited = false,
                         Err(Command::Rank(id, e)) if q.commands_closed() => {
-                            let answer = dispatch::answer_after_stop(e, wall_now());
+                            let answer = event::answer_after_stop(e, wall_now());
                             let _ = server.send_response(id, RankAreasResponse { answer });
                         }
                         Err(Command::Rank(id, e)) => {
@@ -801,13 +802,13 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
                 count: u.count,
                 error: u.last_error,
             };
-            dispatch::apply(&mut core, e, t, late);
+            event::apply(&mut core, e, t, late);
         }
         for s in batch.sensors {
-            dispatch::apply(&mut core, s, now(use_sim_time, sim_now), late);
+            event::apply(&mut core, s, now(use_sim_time, sim_now), late);
         }
         if let Some(img) = batch.frame {
-            dispatch::apply(
+            event::apply(
                 &mut core,
                 Event::Frame(img),
                 now(use_sim_time, sim_now),
@@ -820,9 +821,9 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
                 left += 1;
             }
             let ans = match c {
-                Command::Core(e) => dispatch::apply(&mut core, e, t, late),
+                Command::Core(e) => event::apply(&mut core, e, t, late),
                 Command::Rank(id, e) => {
-                    let ans = dispatch::apply(&mut core, e, t, late);
+                    let ans = event::apply(&mut core, e, t, late);
                     if let Some(a) = &ans {
                         let _ = replies.send((id, RankAreasResponse { answer: a.clone() }));
                     }

@@ -6,8 +6,9 @@
 
 use std::path::Path;
 
-use mmcgan::bag::{BagInfo, BagWriter, cdr};
-use mmcgan::ros::msgs::JointState;
+use mmcgan::bag::{BagInfo, BagWriter};
+use mmcgan::interfaces::cdr;
+use mmcgan::interfaces::msgs::JointState;
 
 /// The node's depth topic in the root namespace.
 pub const DEPTH: &str = "/head_rgbd_sensor/depth_registered/image_rect_raw";

@@ -8,7 +8,7 @@ use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use mmcgan::depth::DepthImage;
-use mmcgan::ros::msgs::Image;
+use mmcgan::interfaces::msgs::Image;
 
 pub const SMALL: usize = 24;
 

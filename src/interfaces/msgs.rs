@@ -163,8 +163,6 @@ impl TargetAreaLikelihoodArray {
     }
 }
 
-impl ros2_client::Message for TargetAreaLikelihoodArray {}
-
 /// mmcgan_msgs/srv/RankAreas request (`msg/srv/RankAreas.srv`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RankAreasRequest {
@@ -173,15 +171,11 @@ pub struct RankAreasRequest {
     pub context: String,
 }
 
-impl ros2_client::Message for RankAreasRequest {}
-
 /// mmcgan_msgs/srv/RankAreas response.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RankAreasResponse {
     pub answer: TargetAreaLikelihoodArray,
 }
-
-impl ros2_client::Message for RankAreasResponse {}
 
 /// A `builtin_interfaces/Time` from seconds (negative or non-finite: zero).
 pub fn time_from_secs(t: f64) -> Time {

@@ -89,11 +89,11 @@ impl<'a> Cursor<'a> {
 }
 
 /// sensor_msgs/Image decoded by hand from the ROS layout: the tests' oracle for the
-/// serde path ([`crate::ros::msgs::Image`], whose `data` is one copy too), which the
+/// serde path ([`crate::interfaces::msgs::Image`], whose `data` is one copy too), which the
 /// node and replay use.
 #[cfg(test)]
-fn decode_image(data: &[u8]) -> Result<crate::ros::msgs::Image, String> {
-    use crate::ros::msgs::{Header, Image, Time};
+fn decode_image(data: &[u8]) -> Result<crate::interfaces::msgs::Image, String> {
+    use crate::interfaces::msgs::{Header, Image, Time};
     let mut c = Cursor::new(data)?;
     let sec = c.u32("header.stamp.sec")? as i32;
     let nanosec = c.u32("header.stamp.nanosec")?;
@@ -125,7 +125,7 @@ mod tests {
 
     #[test]
     fn image_decoder_equals_serde() {
-        use crate::ros::msgs::{Header, Image, Time};
+        use crate::interfaces::msgs::{Header, Image, Time};
         for (frame_id, encoding, w, h) in [
             ("head_rgbd_sensor_rgb_frame", "16UC1", 4u32, 3u32),
             ("", "32FC1", 2, 2),
