@@ -32,18 +32,30 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The documentation files: the README, the model directory's, and `docs/`.
+/// The documentation files: the README, the changelog, the model directory's, `docs/`
+/// and its decision records.
 fn doc_files() -> Vec<PathBuf> {
     let r = root();
-    let mut files = vec![r.join("README.md"), r.join("models/README.md")];
-    let mut docs: Vec<PathBuf> = fs::read_dir(r.join("docs"))
-        .expect("docs/ exists")
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "md"))
-        .collect();
-    docs.sort();
+    let mut files = vec![
+        r.join("README.md"),
+        r.join("CHANGELOG.md"),
+        r.join("models/README.md"),
+    ];
+    let pages = |dir: &Path| -> Vec<PathBuf> {
+        let mut v: Vec<PathBuf> = fs::read_dir(dir)
+            .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "md"))
+            .collect();
+        v.sort();
+        v
+    };
+    let docs = pages(&r.join("docs"));
     assert!(docs.len() >= 6, "docs/ has its pages: {docs:?}");
+    let decisions = pages(&r.join("docs/decisions"));
+    assert!(decisions.len() >= 2, "docs/decisions/ has its records: {decisions:?}");
     files.extend(docs);
+    files.extend(decisions);
     files
 }
 
