@@ -53,7 +53,10 @@ fn doc_files() -> Vec<PathBuf> {
     let docs = pages(&r.join("docs"));
     assert!(docs.len() >= 6, "docs/ has its pages: {docs:?}");
     let decisions = pages(&r.join("docs/decisions"));
-    assert!(decisions.len() >= 2, "docs/decisions/ has its records: {decisions:?}");
+    assert!(
+        decisions.len() >= 2,
+        "docs/decisions/ has its records: {decisions:?}"
+    );
     files.extend(docs);
     files.extend(decisions);
     files

@@ -115,7 +115,7 @@ pub fn python_deps(import: &str, requirement: &str) -> PathBuf {
             .status();
         assert!(
             st.is_ok_and(|s| s.success()) && probe(),
-            "could not install {requirement} (pip install {requirement}), or set MMCGAN_SKIP_INTEROP=1"
+            "could not install {requirement} (pip install {requirement}); `cargo test -- --skip interop` leaves out the tests that need it"
         );
     }
     dir
@@ -129,6 +129,7 @@ pub const INNER: &str = "MMCGAN_TEST_IN_NETNS";
 /// extra environment `env`; asserts that it passed.
 pub fn in_netns(test: &str, domain: &str, env: &[(&str, &std::ffi::OsStr)]) {
     let exe = std::env::current_exe().unwrap();
+    let test = full_test_name(&exe, test);
     let mut c = Command::new("timeout");
     c.args([
         "150",
@@ -139,7 +140,13 @@ pub fn in_netns(test: &str, domain: &str, env: &[(&str, &std::ffi::OsStr)]) {
         "ip link set lo up && exec \"$0\" \"$@\"",
     ])
     .arg(&exe)
-    .args([test, "--exact", "--nocapture", "--test-threads", "1"])
+    .args([
+        test.as_str(),
+        "--exact",
+        "--nocapture",
+        "--test-threads",
+        "1",
+    ])
     .env(INNER, "1")
     .env("ROS_DOMAIN_ID", domain);
     for (k, v) in env {
@@ -156,8 +163,33 @@ pub fn in_netns(test: &str, domain: &str, env: &[(&str, &std::ffi::OsStr)]) {
     assert!(out.status.success() && text.contains("1 passed"), "{text}");
 }
 
+/// The libtest name of `test` in the binary `exe` (`node_dds::x` for `x`): the tests
+/// are modules of a few binaries, and the inner run picks its one test by `--exact`.
+fn full_test_name(exe: &Path, test: &str) -> String {
+    let out = Command::new(exe)
+        .arg("--list")
+        .output()
+        .expect("list the test binary's tests");
+    let list = String::from_utf8_lossy(&out.stdout);
+    let names: Vec<&str> = list
+        .lines()
+        .filter_map(|l| l.strip_suffix(": test"))
+        .filter(|n| *n == test || n.ends_with(&format!("::{test}")))
+        .collect();
+    assert_eq!(
+        names.len(),
+        1,
+        "one test named {test} in {}: {names:?}",
+        exe.display()
+    );
+    names[0].to_string()
+}
+
 /// Bags written in tests.
 pub mod bags;
+
+/// A DDS peer of the node (publishers, the answer subscription).
+pub mod peer;
 
 /// Area fixtures for the node tests, as `[[area]]` entries of an areas file.
 pub mod areas;

@@ -4,17 +4,14 @@
 //! answered exactly once and a clean exit. Memory, CPU and latency are reported
 //! (the 600 s run: `cargo bench --bench soak`), not asserted.
 
-mod common;
-use common::INNER;
+use crate::common::INNER;
 
-#[path = "../benches/soak.rs"]
-#[allow(dead_code)]
-mod driver;
+use crate::soak_driver as driver;
 
 #[test]
 fn a_short_soak_answers_every_instruction_once() {
     if std::env::var_os(INNER).is_none() {
-        return common::in_netns("a_short_soak_answers_every_instruction_once", "35", &[]);
+        return crate::common::in_netns("a_short_soak_answers_every_instruction_once", "35", &[]);
     }
     let r = driver::soak(std::path::Path::new(env!("CARGO_BIN_EXE_mmcgan")), 20.0, 35);
     driver::print(&r);

@@ -1,13 +1,12 @@
 //! `mmcgan replay` over a bag made here: live capture from the depth stream, answers
 //! in order with their statuses, deterministic across runs.
 
-mod common;
-use common::{areas, depth_msg, root};
+use crate::common::{areas, depth_msg, root};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::bags::{BagBuilder, DEPTH, IMAGE, JOINT_STATE, at, hsr_joints};
+use crate::common::bags::{BagBuilder, DEPTH, IMAGE, JOINT_STATE, at, hsr_joints};
 use mmcgan::bag::BagReader;
 use mmcgan::interfaces::cdr;
 use mmcgan::interfaces::msgs::{TargetAreaLikelihoodArray as Answer, time_from_secs};

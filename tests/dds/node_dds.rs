@@ -2,12 +2,8 @@
 //! a private network namespace the test makes itself (no packet leaves it). The outer
 //! test re-runs this binary under `unshare -rn` with lo up; the inner run does the work.
 
-mod common;
-// Not in `common`: benches/soak.rs, which tests/soak.rs includes, takes it by path too.
-#[path = "common/peer.rs"]
-mod peer;
-use common::{INNER, areas, depth_msg, root};
-use peer::Peer;
+use crate::common::peer::Peer;
+use crate::common::{INNER, areas, depth_msg, root};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -23,7 +19,7 @@ use mmcgan::interfaces::msgs::{
 };
 
 fn in_netns(test: &str) {
-    common::in_netns(test, "17", &[]);
+    crate::common::in_netns(test, "17", &[]);
 }
 
 const COMMANDS: QosProfile = QosProfile {

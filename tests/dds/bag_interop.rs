@@ -1,11 +1,10 @@
 //! Our bags open in rosbags (an independent rosbag2 implementation, PyPI) and its
 //! bags open here: standard types and the node's own answer type, whose definition
 //! travels in the bag's schema. rosbags is installed into target/pydeps when missing
-//! (MMCGAN_SKIP_INTEROP=1 leaves this test out).
+//! (`cargo test -- --skip interop` leaves these tests out).
 
-mod common;
-use common::bags::{BagBuilder, DEPTH, IMAGE, JOINT_STATE};
-use common::python_deps;
+use crate::common::bags::{BagBuilder, DEPTH, IMAGE, JOINT_STATE};
+use crate::common::python_deps;
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -37,9 +36,6 @@ fn script(args: &[&str]) -> String {
 
 #[test]
 fn rosbags_reads_our_bag() {
-    if std::env::var_os("MMCGAN_SKIP_INTEROP").is_some() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("ours");
     let mut b = BagBuilder::create(&bag);
@@ -117,9 +113,6 @@ fn rosbags_reads_our_bag() {
 
 #[test]
 fn we_read_a_rosbags_bag() {
-    if std::env::var_os("MMCGAN_SKIP_INTEROP").is_some() {
-        return;
-    }
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("theirs");
     script(&["write", bag.to_str().unwrap()]);

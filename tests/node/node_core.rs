@@ -1,8 +1,7 @@
 //! The node's logic on the shipped models and the default config, without DDS:
 //! answers, ranking, live capture, metadata sources and bad input.
 
-mod common;
-use common::{areas, depth_msg, root};
+use crate::common::{areas, depth_msg, root};
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

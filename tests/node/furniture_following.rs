@@ -3,8 +3,7 @@
 //! furniture ranks a suitable area of that kind first, and a clear table beats the
 //! same table cluttered.
 
-mod common;
-use common::root;
+use crate::common::root;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -39,7 +38,7 @@ const OBSERVED: [(&str, &str); 7] = [
 fn suitability() -> BTreeMap<(String, &'static str), Class> {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("set");
-    let o = common::run(&[
+    let o = crate::common::run(&[
         "dataset",
         "synth",
         "--out",
@@ -52,7 +51,7 @@ fn suitability() -> BTreeMap<(String, &'static str), Class> {
         "quota",
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", common::text(&o));
+    assert!(o.status.success(), "{}", crate::common::text(&o));
     let ds = Dataset::open(&out).unwrap();
     let mut m = BTreeMap::new();
     for (id, area) in OBSERVED {

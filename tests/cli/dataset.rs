@@ -1,11 +1,9 @@
 //! The data set generator end to end: determinism, the format round trip, the label
 //! rule against the recorded facts, `stats`, and bad input.
 
-mod common;
-
 use std::path::Path;
 
-use common::{SMALL, copy_dataset, run, small_dataset, text, walk};
+use crate::common::{SMALL, copy_dataset, run, small_dataset, text, walk};
 use mmcgan::dataset::format::{Dataset, SAMPLES};
 use mmcgan::domain::furniture::find_furniture;
 use mmcgan::domain::language::{InstructionType, LanguageSpec};
@@ -13,7 +11,7 @@ use mmcgan::domain::objects::CARRIED;
 use mmcgan::domain::rule::{Facts, Reason, rule};
 
 fn synth(out: &Path, seed: &str, extra: &[&str], threads: Option<&str>) -> std::process::Output {
-    let mut cmd = common::bin();
+    let mut cmd = crate::common::bin();
     cmd.args([
         "dataset",
         "synth",
@@ -259,7 +257,7 @@ fn bad_arguments_fail_clearly_and_leave_nothing_behind() {
     assert!(!o.status.success());
     assert!(text(&o).contains("unknown preset 'huge'"), "{}", text(&o));
 
-    let o = common::run(&[
+    let o = crate::common::run(&[
         "dataset",
         "synth",
         "--out",
@@ -297,7 +295,7 @@ fn bad_arguments_fail_clearly_and_leave_nothing_behind() {
     // `--out .` in an empty directory writes the data set there.
     let here = tmp.path().join("here");
     std::fs::create_dir_all(&here).expect("mkdir");
-    let o = common::bin()
+    let o = crate::common::bin()
         .current_dir(&here)
         .args([
             "dataset",

@@ -1,11 +1,10 @@
 //! An independent DDS implementation (Eclipse Cyclone DDS, Python binding from PyPI)
 //! sends an instruction to `mmcgan node` and decodes the answer with types generated
 //! from msg/; the probabilities must equal the node logic's own. Runs in a private
-//! network namespace made by the test. `.ci/run` installs cyclonedds; elsewhere set
-//! MMCGAN_SKIP_INTEROP=1 to leave this test out.
+//! network namespace made by the test. The binding is installed into target/pydeps
+//! when missing (`.ci/run` installs it); `cargo test -- --skip interop` leaves it out.
 
-mod common;
-use common::{python_deps, root};
+use crate::common::{INNER, python_deps, root};
 
 use std::process::{Command, Stdio};
 use std::time::Instant;
@@ -14,43 +13,17 @@ use mmcgan::model::predictor::Predictor;
 use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
 
-const INNER: &str = "MMCGAN_TEST_IN_NETNS";
 const TEXT: &str = "Put the cup on the table, please.";
 
 #[test]
 fn cyclone_dds_peer_gets_the_ranked_answer() {
-    if std::env::var_os("MMCGAN_SKIP_INTEROP").is_some() {
-        eprintln!("MMCGAN_SKIP_INTEROP set: Cyclone DDS interop left out");
-        return;
-    }
     if std::env::var_os(INNER).is_none() {
         let pydeps = python_deps("cyclonedds.domain", "cyclonedds==11.0.1");
-        let out = Command::new("timeout")
-            .args([
-                "120",
-                "unshare",
-                "-rn",
-                "sh",
-                "-c",
-                "ip link set lo up && exec \"$0\" \"$@\"",
-            ])
-            .arg(std::env::current_exe().unwrap())
-            .args([
-                "cyclone_dds_peer_gets_the_ranked_answer",
-                "--exact",
-                "--nocapture",
-            ])
-            .env(INNER, "1")
-            .env("PYTHONPATH", &pydeps)
-            .output()
-            .unwrap();
-        let text = format!(
-            "{}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
+        return crate::common::in_netns(
+            "cyclone_dds_peer_gets_the_ranked_answer",
+            "23",
+            &[("PYTHONPATH", pydeps.as_os_str())],
         );
-        assert!(out.status.success() && text.contains("1 passed"), "{text}");
-        return;
     }
     let mut node = Command::new(env!("CARGO_BIN_EXE_mmcgan"))
         .args(["node", "--ros-args", "--log-level", "warn"])

@@ -3,9 +3,8 @@
 //! running node and recorded, equal to the offline run; damaged copies; copies that
 //! the independent `rosbags` library writes (MCAP and SQLite3) replay the same.
 
-mod common;
-use common::bags::BagBuilder;
-use common::{INNER, python_deps, root};
+use crate::common::bags::BagBuilder;
+use crate::common::{INNER, python_deps, root};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -431,7 +430,11 @@ fn finish(mut child: Child, secs: u64) -> Output {
 #[test]
 fn live_play_to_the_node_equals_the_offline_replay() {
     if std::env::var_os(INNER).is_none() {
-        return common::in_netns("live_play_to_the_node_equals_the_offline_replay", "23", &[]);
+        return crate::common::in_netns(
+            "live_play_to_the_node_equals_the_offline_replay",
+            "23",
+            &[],
+        );
     }
     let dir = tempfile::tempdir().unwrap();
     for name in BAGS {
@@ -523,7 +526,7 @@ fn live_play_to_the_node_equals_the_offline_replay() {
 #[test]
 fn play_rate_topics_and_loop() {
     if std::env::var_os(INNER).is_none() {
-        return common::in_netns("play_rate_topics_and_loop", "24", &[]);
+        return crate::common::in_netns("play_rate_topics_and_loop", "24", &[]);
     }
     let dir = tempfile::tempdir().unwrap();
     let b = dir.path().join("strings");

@@ -3,9 +3,7 @@
 //! abort would end the test binary). Longer runs: `cargo run --release --example fuzz
 //! -- all --iterations N --seed S --crashes DIR`.
 
-#[path = "../examples/fuzz.rs"]
-#[allow(dead_code)]
-mod harness;
+use crate::fuzz_harness as harness;
 
 #[test]
 fn every_fuzz_target_survives_a_short_run() {

@@ -2,13 +2,11 @@
 //! directory that is reproducible and checked on load, `predict` answers or names the
 //! bad input, `eval` runs the protocol and writes its tables.
 
-mod common;
-
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use common::{run, small_dataset, text};
+use crate::common::{run, small_dataset, text};
 
 /// Tiny settings: the real networks, a few epochs.
 fn train_into(out: &Path) -> std::process::Output {
@@ -210,7 +208,7 @@ fn predict_command(
         instruction,
     ];
     args.extend_from_slice(extra);
-    let mut c = common::bin();
+    let mut c = crate::common::bin();
     c.args(args);
     c
 }
@@ -1269,7 +1267,7 @@ fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own()
         assert!(o.status.success(), "{}", text(&o));
     };
     let other = tmp.path().join("other");
-    synth(&other, 4, common::SMALL);
+    synth(&other, 4, crate::common::SMALL);
     // One trial of the cell `only` in `parts`.
     let eval_on = |data: &Path, out: &Path, (parts, only): (&str, &str), extra: &[&str]| {
         let extra = [&["--only", only, "--extractor-epochs", "1"][..], extra].concat();
@@ -1323,7 +1321,7 @@ fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own()
 
     // Another data set of the models' seed shares their sentences slot by slot.
     let same_seed = tmp.path().join("same-seed");
-    synth(&same_seed, 3, common::SMALL + 6);
+    synth(&same_seed, 3, crate::common::SMALL + 6);
     let out = tmp.path().join("on-same-seed");
     let o = eval_on(&same_seed, &out, one_cell, &[]);
     assert!(o.status.success(), "{}", text(&o));

@@ -1,8 +1,6 @@
 //! `mmcgan pvdm`: training to a file and inference in separate processes.
 
-mod common;
-
-use common::{run, text};
+use crate::common::{run, text};
 
 #[test]
 fn inference_is_the_same_in_every_process_and_reports_odd_input() {
