@@ -20,8 +20,7 @@ use peer::Peer;
 use mmcgan::depth::DepthImage;
 use mmcgan::interfaces::msgs::{Image, JointState, TargetAreaLikelihoodArray as Answer};
 use mmcgan::model::predictor::Predictor;
-use mmcgan::node::config::AreasFile;
-use mmcgan::node::core::{Core, Settings};
+use mmcgan::node::core::Settings;
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -46,7 +45,7 @@ fn report(what: &str, v: &mut [f64]) {
 /// An areas file of 37 areas (the paper's count of target areas), cycling through
 /// the six shipped observations.
 fn areas37(dir: &std::path::Path) -> PathBuf {
-    let shipped = AreasFile::load(&root().join("config/areas.toml")).unwrap();
+    let shipped = mmcgan::config::load_areas(&root().join("config/areas.toml")).unwrap();
     let mut text = String::new();
     for i in 0..37 {
         let a = &shipped.areas[i % shipped.areas.len()];
@@ -72,10 +71,9 @@ const INSTRUCTIONS: [&str; 4] = [
 fn in_process() {
     let dir = tempfile::tempdir().unwrap();
     let p = areas37(dir.path());
-    let mut core = Core::new(
+    let mut core = mmcgan::config::core_from_files(
         Predictor::load(&root().join("models")).unwrap(),
-        p.clone(),
-        AreasFile::load(&p).unwrap(),
+        &p,
         Settings::default(),
     )
     .unwrap();

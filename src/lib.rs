@@ -7,6 +7,7 @@
 
 pub mod bag;
 pub mod baseline;
+pub mod config;
 #[cfg(feature = "train")]
 pub mod dataset;
 pub mod depth;

@@ -8,7 +8,6 @@ use mmcgan::domain::furniture::FurnitureKind;
 use mmcgan::geometry::Meta;
 use mmcgan::measure::AreaMap;
 use mmcgan::model::predictor::{Predictor, check_map};
-use mmcgan::node::config::AreasFile;
 
 pub fn run(a: PredictArgs) -> anyhow::Result<()> {
     let p = Predictor::load(&a.models)
@@ -54,7 +53,7 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
     let map = match map {
         Some(m) => Some(m),
         None if p.needs_map() || a.area.is_some() => {
-            let file = AreasFile::load(&a.areas).with_context(|| {
+            let file = mmcgan::config::load_areas(&a.areas).with_context(|| {
                 format!(
                     "reading the areas file {} for the area's map entry",
                     a.areas.display()

@@ -12,7 +12,6 @@ use mmcgan::bag::{BagReader, BagWriter};
 use mmcgan::interfaces::cdr;
 use mmcgan::interfaces::msgs::TargetAreaLikelihoodArray;
 use mmcgan::model::predictor::Predictor;
-use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Level, Settings};
 use mmcgan::node::event;
 use mmcgan::ros::args::RosArgs;
@@ -71,14 +70,22 @@ pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
     });
     let predictor = Predictor::load(&a.models)
         .with_context(|| format!("loading the models in {}", a.models.display()))?;
-    let areas = AreasFile::load(&areas_path)?;
+    let areas = mmcgan::config::load_areas(&areas_path)?;
     println!(
         "areas from {} ({} area(s))",
         areas_path.display(),
         areas.areas.len()
     );
-    let mut core = Core::new(predictor, areas_path.clone(), areas, Settings::default())
-        .map_err(anyhow::Error::msg)?;
+    let c = predictor.extractor_config();
+    let frames =
+        mmcgan::config::observation_frames(&areas, &areas_path, (c.frame_width, c.frame_height))?;
+    let mut core = Core::new(
+        predictor,
+        areas_path.clone(),
+        areas,
+        frames,
+        Settings::default(),
+    )?;
     let started = Instant::now();
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut bag = BagWriter::create(&out.join("answers"))?;

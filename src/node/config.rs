@@ -135,14 +135,12 @@ pub struct CaptureSpec {
 }
 
 impl AreasFile {
-    /// Reads and checks the file; observation paths become absolute. Every error names
-    /// the file and the key.
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
-            path: path.to_path_buf(),
-            why: e.to_string(),
-        })?;
-        let mut file: AreasFile = toml::from_str(&text).map_err(|e| ConfigError::Read {
+    /// Parses and checks the text of the areas file at `path`; observation paths
+    /// become absolute, from the file's folder. Every error names the file and the key.
+    /// It reads nothing: [`crate::config::load_areas`] reads the file and checks that
+    /// the observations it names exist.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let mut file: AreasFile = toml::from_str(text).map_err(|e| ConfigError::Read {
             path: path.to_path_buf(),
             why: e.to_string(),
         })?;
@@ -231,12 +229,6 @@ impl AreasFile {
                 if o.depth.is_relative() {
                     o.depth = base.join(&o.depth);
                 }
-                if !o.depth.is_file() {
-                    return Err(err(
-                        key("observation.depth"),
-                        format!("{} is not a file", o.depth.display()),
-                    ));
-                }
             }
             if let Some(p) = &a.pose
                 && !(p.x.is_finite()
@@ -271,7 +263,7 @@ mod tests {
         std::fs::write(dir.path().join("a.png"), b"x").unwrap();
         let p = dir.path().join("areas.toml");
         std::fs::write(&p, text).unwrap();
-        AreasFile::load(&p)
+        crate::config::load_areas(&p)
     }
 
     #[test]

@@ -5,7 +5,7 @@
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use crate::depth::{DepthImage, Metres};
 use crate::domain::class;
@@ -169,7 +169,19 @@ struct Stats {
     contexts_rejected: u64,
     undecodable: u64,
     /// What the node's input queues dropped by their rules (set by the node).
-    input_drops: super::inbox::Dropped,
+    input_drops: Dropped,
+}
+
+/// Counts of inputs the node's input lanes dropped by their rule (the ROS adapter's
+/// inbox counts them; the diagnostics report them).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Dropped {
+    /// Frames replaced by a newer one before the consumer took them.
+    pub frames: u64,
+    /// Sensor messages dropped from a full lane.
+    pub sensors: u64,
+    /// Times a producer found the command lane full and had to wait (nothing lost).
+    pub command_waits: u64,
 }
 
 const LATENCY_WINDOW: usize = 200;
@@ -218,17 +230,77 @@ pub struct Core {
     stats: Stats,
     logs: Vec<(Level, String)>,
     throttle: Vec<(String, f64)>,
+    /// How long ago an instant was: the answer's latency from its instruction's
+    /// arrival ([`Core::with_clock`]).
+    elapsed: Elapsed,
+}
+
+/// How long ago an instant was. The core reads no clock of its own but this one: the
+/// monotonic clock's `Instant::elapsed` by default, a fixed one where a test or a
+/// deterministic replay wants equal latencies.
+pub type Elapsed = fn(Instant) -> Duration;
+
+/// Why the core cannot start on an areas file.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error(
+        "areas file {}: area[{index}] ({id}): these models read the area's map entry: give size = [along, across] and reach (m), and furniture one of table, drawer, desk, shelf (got {furniture:?})",
+        path.display()
+    )]
+    NoMapEntry {
+        path: PathBuf,
+        index: usize,
+        id: String,
+        furniture: String,
+    },
+    #[error("areas file {}: area[{index}] ({id}).observation.depth {}: {error}", path.display(), depth.display())]
+    Observation {
+        path: PathBuf,
+        index: usize,
+        id: String,
+        depth: PathBuf,
+        // Boxed: a depth error is large, and start-up fails at most once.
+        error: Box<ObservationError>,
+    },
+    #[error("{areas} areas but {frames} observation frames")]
+    Frames { areas: usize, frames: usize },
+    #[error(
+        "area[{index}] ({id}): a frame is given where the areas file has no observation, or none where it has one"
+    )]
+    FrameMismatch { index: usize, id: String },
+}
+
+/// What is wrong with an area's pre-collected observation. Each prints its source's
+/// message (not also as `source()`, as `crate::error`'s do).
+#[derive(Debug, thiserror::Error)]
+pub enum ObservationError {
+    #[error("{0}")]
+    Depth(crate::error::DepthError),
+    #[error("target_height \"estimate\": {0}")]
+    Estimate(String),
+    #[error("{0}")]
+    Model(ModelError),
 }
 
 impl Core {
-    /// Loads the pre-collected observations of the areas file (x_v computed once each).
-    /// A file that cannot be used stops start-up, naming the area and the file.
+    /// Computes x_v of the pre-collected observations of the areas file (once each),
+    /// from their depth images (`frames`, one per area in the file's order, None for
+    /// an area captured live: `crate::config::observation_frames` reads them). An
+    /// observation that cannot be used stops start-up, naming the area and the file,
+    /// which `areas_file` names.
     pub fn new(
         predictor: Predictor,
         areas_file: PathBuf,
         areas: AreasFile,
+        frames: Vec<Option<DepthImage>>,
         settings: Settings,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, StartError> {
+        if frames.len() != areas.areas.len() {
+            return Err(StartError::Frames {
+                areas: areas.areas.len(),
+                frames: frames.len(),
+            });
+        }
         let c = predictor.extractor_config();
         let intrinsics = Intrinsics {
             width: c.frame_width,
@@ -236,30 +308,33 @@ impl Core {
             ..Intrinsics::XTION
         };
         let mut out = Vec::new();
-        for (i, spec) in areas.areas.into_iter().enumerate() {
+        for (i, (spec, frame)) in areas.areas.into_iter().zip(frames).enumerate() {
             // A model that reads the map cannot score an area the map does not describe;
             // say so at start-up, not at the first capture.
             if predictor.needs_map() && spec.map().is_none() {
-                return Err(format!(
-                    "areas file {}: area[{i}] ({}): these models read the area's map entry: give size = [along, across] and reach (m), and furniture one of table, drawer, desk, shelf (got {:?})",
-                    areas_file.display(),
-                    spec.id,
-                    spec.furniture
-                ));
+                return Err(StartError::NoMapEntry {
+                    path: areas_file.clone(),
+                    index: i,
+                    id: spec.id.clone(),
+                    furniture: spec.furniture.clone(),
+                });
             }
-            let observation = match &spec.observation {
-                None => None,
-                Some(o) => {
-                    let at = |why: String| {
-                        format!(
-                            "areas file {}: area[{i}] ({}).observation.depth {}: {why}",
-                            areas_file.display(),
-                            spec.id,
-                            o.depth.display()
-                        )
+            let observation = match (&spec.observation, frame) {
+                (None, None) => None,
+                (None, Some(_)) | (Some(_), None) => {
+                    return Err(StartError::FrameMismatch {
+                        index: i,
+                        id: spec.id.clone(),
+                    });
+                }
+                (Some(o), Some(img)) => {
+                    let at = |error: ObservationError| StartError::Observation {
+                        path: areas_file.clone(),
+                        index: i,
+                        id: spec.id.clone(),
+                        depth: o.depth.clone(),
+                        error: Box::new(error),
                     };
-                    let img = DepthImage::read_png_checked(&o.depth, c.frame_width, c.frame_height)
-                        .map_err(|e| at(e.to_string()))?;
                     let metres = img.to_metres();
                     let (target, source) = match spec.target_height {
                         TargetHeight::Metres(h) => (h, Tal::SOURCE_CONFIGURED),
@@ -270,7 +345,7 @@ impl Core {
                                 o.camera_height,
                                 o.camera_angle,
                             )
-                            .map_err(|e| at(format!("target_height \"estimate\": {e}")))?;
+                            .map_err(|e| at(ObservationError::Estimate(e)))?;
                             (fit.height_m, Tal::SOURCE_ESTIMATED)
                         }
                     };
@@ -281,7 +356,7 @@ impl Core {
                     };
                     let feature = predictor
                         .area_feature(&metres, meta, spec.map().as_ref())
-                        .map_err(|e| at(e.to_string()))?;
+                        .map_err(|e| at(ObservationError::Model(e)))?;
                     Some(Observation {
                         feature,
                         meta,
@@ -314,7 +389,14 @@ impl Core {
             stats: Stats::default(),
             logs: Vec::new(),
             throttle: Vec::new(),
+            elapsed: |t| t.elapsed(),
         })
+    }
+
+    /// The core with `elapsed` as its clock for answer latencies.
+    pub fn with_clock(mut self, elapsed: Elapsed) -> Self {
+        self.elapsed = elapsed;
+        self
     }
 
     /// Log lines since the last call, for the terminal and /rosout.
@@ -342,7 +424,7 @@ impl Core {
     }
 
     /// The input queues' drop counts, for /diagnostics.
-    pub fn set_input_drops(&mut self, d: super::inbox::Dropped) {
+    pub fn set_input_drops(&mut self, d: Dropped) {
         self.stats.input_drops = d;
     }
 
@@ -849,7 +931,7 @@ impl Core {
                 ),
             );
         }
-        let ms = received.elapsed().as_secs_f64() * 1e3;
+        let ms = (self.elapsed)(received).as_secs_f64() * 1e3;
         ans.latency_ms = ms as f32;
         self.stats.latencies.push_back(ms);
         if self.stats.latencies.len() > LATENCY_WINDOW {

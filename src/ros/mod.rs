@@ -7,5 +7,6 @@ pub mod args;
 pub mod bag_dds;
 pub mod client;
 pub mod dds;
+pub mod inbox;
 pub mod node;
 pub mod topics;

@@ -24,12 +24,11 @@ use crate::interfaces::msgs::{
     RankAreasResponse, TargetAreaLikelihoodArray, secs_of, time_from_secs,
 };
 use crate::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
-use crate::node::config::AreasFile;
 use crate::node::core::{Core, ECHO_BYTES, Level, Settings, clip};
 use crate::node::event::{self, Event};
-use crate::node::inbox::{Inbox, InboxLimits};
 use crate::ros::args::{ParamValue, RosArgs};
 use crate::ros::dds;
+use crate::ros::inbox::{Inbox, InboxLimits};
 use crate::ros::topics::{Input, Topics};
 
 use crate::ros::topics::DEFAULT_NODE_NAME;
@@ -391,12 +390,15 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             models_dir.display()
         )
     })?;
-    let areas = AreasFile::load(&areas_path).context("parameter areas_file")?;
+    let areas = crate::config::load_areas(&areas_path).context("parameter areas_file")?;
     let mut settings = Settings::default();
     for (n, v) in &current {
         apply_setting(&mut settings, n, v);
     }
-    let core = Core::new(predictor, areas_path.clone(), areas, settings).map_err(|e| anyhow!(e))?;
+    let c = predictor.extractor_config();
+    let frames =
+        crate::config::observation_frames(&areas, &areas_path, (c.frame_width, c.frame_height))?;
+    let core = Core::new(predictor, areas_path.clone(), areas, frames, settings)?;
     let diag_period = match current.get("diagnostics_period_s") {
         Some(ParameterValue::Double(d)) => *d,
         _ => unreachable!("diagnostics_period_s is a declared double"),

@@ -2,7 +2,7 @@
 //! tests) resolve them: which topic plays which role once the node's name, namespace
 //! and remaps are applied, and how a message of each role, as CDR, becomes the core's
 //! [`Event`]. Only the transport differs: the node gets messages from its DDS
-//! subscriptions (through the bounded lanes of [`crate::node::inbox`]), replay gets
+//! subscriptions (through the bounded lanes of [`crate::ros::inbox`]), replay gets
 //! CDR from a bag.
 
 use std::time::Instant;

@@ -17,7 +17,6 @@ use mmcgan::depth::{DepthImage, Metres};
 use mmcgan::interfaces::cdr;
 use mmcgan::interfaces::msgs::{Clock, Float64, Image, JointState};
 use mmcgan::model::predictor::Predictor;
-use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
 use mmcgan::node::event;
 use mmcgan::rng::Rng;
@@ -309,7 +308,7 @@ fn target<'a>(name: &str, work: &'a Path, core: &'a mut Option<Core>) -> Step<'a
                 let t = text_of(rng, &seed);
                 std::fs::write(&p, &t).unwrap();
                 *last = t.into_bytes();
-                let _ = AreasFile::load(&p);
+                let _ = mmcgan::config::load_areas(&p);
             })
         }
         "params" => {
@@ -348,8 +347,7 @@ fn target<'a>(name: &str, work: &'a Path, core: &'a mut Option<Core>) -> Step<'a
             let c = core.get_or_insert_with(|| {
                 let areas = root().join("config/areas.toml");
                 let p = Predictor::load(&root().join("models")).expect("shipped models");
-                let f = AreasFile::load(&areas).expect("default areas");
-                Core::new(p, areas, f, Settings::default()).expect("core")
+                mmcgan::config::core_from_files(p, &areas, Settings::default()).expect("core")
             });
             let frame = depth_msg();
             let words = [

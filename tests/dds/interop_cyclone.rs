@@ -10,8 +10,7 @@ use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use mmcgan::model::predictor::Predictor;
-use mmcgan::node::config::AreasFile;
-use mmcgan::node::core::{Core, Settings};
+use mmcgan::node::core::Settings;
 
 const TEXT: &str = "Put the cup on the table, please.";
 
@@ -51,10 +50,9 @@ fn cyclone_dds_peer_gets_the_ranked_answer() {
 
     // The same instruction through the node logic in this process.
     let areas = root().join("config/areas.toml");
-    let mut core = Core::new(
+    let mut core = mmcgan::config::core_from_files(
         Predictor::load(&root().join("models")).unwrap(),
-        areas.clone(),
-        AreasFile::load(&areas).unwrap(),
+        &areas,
         Settings::default(),
     )
     .unwrap();

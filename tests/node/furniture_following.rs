@@ -18,8 +18,7 @@ use mmcgan::domain::rule::rule;
 use mmcgan::geometry::Meta;
 use mmcgan::measure::AreaMap;
 use mmcgan::model::predictor::Predictor;
-use mmcgan::node::config::AreasFile;
-use mmcgan::node::core::{Core, Settings};
+use mmcgan::node::core::Settings;
 use mmcgan::rng::Rng;
 
 /// The generator's samples behind `config/observations` (config/observations/make.sh).
@@ -75,8 +74,7 @@ fn named_furniture_ranks_a_suitable_area_of_that_kind_first() {
     let suitable = suitability();
     let areas = root().join("config/areas.toml");
     let p = Predictor::load(&root().join("models")).unwrap();
-    let f = AreasFile::load(&areas).unwrap();
-    let mut core = Core::new(p, areas.clone(), f, Settings::default()).unwrap();
+    let mut core = mmcgan::config::core_from_files(p, &areas, Settings::default()).unwrap();
     let kind_of = |id: &str| id.split('-').next().unwrap().to_string();
     let phrasings: [(&str, Phrase); 3] = [
         ("put", |o, k| format!("Put the {o} on the {k}.")),

@@ -12,14 +12,12 @@ use mmcgan::interfaces::msgs::{
     TargetAreaLikelihoodArray as Answer, UnscoredArea,
 };
 use mmcgan::model::predictor::Predictor;
-use mmcgan::node::config::AreasFile;
 use mmcgan::node::core::{Core, Settings};
 use mmcgan::node::event;
 
 fn core_with(areas: &Path) -> Core {
     let p = Predictor::load(&root().join("models")).unwrap();
-    let f = AreasFile::load(areas).unwrap();
-    Core::new(p, areas.to_path_buf(), f, Settings::default()).unwrap()
+    mmcgan::config::core_from_files(p, areas, Settings::default()).unwrap()
 }
 
 fn ask(core: &mut Core, text: &str, now: f64) -> Answer {
@@ -360,14 +358,33 @@ fn an_area_without_its_map_entry_stops_start_up_by_name() {
     std::fs::write(&p, fixed_table("") + bare).unwrap();
     let predictor = Predictor::load(&root().join("models")).unwrap();
     assert!(predictor.needs_map());
-    let f = AreasFile::load(&p).unwrap();
-    let Err(err) = Core::new(predictor, p.clone(), f, Settings::default()) else {
+    let Err(err) = mmcgan::config::core_from_files(predictor, &p, Settings::default()) else {
         panic!("an area without its map entry was accepted");
     };
+    let err = err.to_string();
     assert!(
         err.contains("area[1] (bare)") && err.contains("size") && err.contains("reach"),
         "{err}"
     );
+}
+
+#[test]
+fn the_core_reads_latency_off_the_clock_it_is_given() {
+    // The core reads no clock of its own: an answer's latency is what its clock says
+    // of the instruction's arrival, and the diagnostics' percentiles follow.
+    let areas = root().join("config/areas.toml");
+    let mut core = core_with(&areas).with_clock(|_| std::time::Duration::from_micros(7250));
+    let a = ask(&mut core, "Put the cup on the table.", 1.0);
+    assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
+    assert_eq!(a.latency_ms, 7.25);
+    let d = core.diagnostics("/target_area_node", 2.0, "models");
+    let p50 = d
+        .status
+        .iter()
+        .flat_map(|s| &s.values)
+        .find(|kv| kv.key == "latency_ms_p50")
+        .map(|kv| kv.value.clone());
+    assert_eq!(p50.as_deref(), Some("7.250"));
 }
 
 #[test]
@@ -415,7 +432,7 @@ fn frozen_extractor_equals_candle_on_the_shipped_model() {
     use mmcgan::geometry::Meta;
     use mmcgan::model::extractor::VisualInput;
     let p = Predictor::load(&root().join("models")).unwrap();
-    let areas = AreasFile::load(&root().join("config/areas.toml")).unwrap();
+    let areas = mmcgan::config::load_areas(&root().join("config/areas.toml")).unwrap();
     for a in &areas.areas {
         let o = a.observation.as_ref().unwrap();
         let img = DepthImage::read_png(&o.depth).unwrap();

@@ -1,5 +1,5 @@
 //! The node's input queues (issue 12): what the subscriptions hand to the thread that
-//! owns the [`super::core::Core`], bounded per kind of input so that no peer can make
+//! owns the [`crate::node::core::Core`], bounded per kind of input so that no peer can make
 //! the node hold more than a fixed amount, and so that instructions never wait behind
 //! a backlog of frames.
 //!
@@ -23,6 +23,8 @@
 use std::collections::VecDeque;
 use std::sync::{Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
+
+use crate::node::core::Dropped;
 
 /// Lane sizes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -71,17 +73,6 @@ pub struct Undecodable {
     pub topic: String,
     pub count: u64,
     pub last_error: String,
-}
-
-/// Counts of inputs the lanes dropped by their rule.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct Dropped {
-    /// Frames replaced by a newer one before the consumer took them.
-    pub frames: u64,
-    /// Sensor messages dropped from a full lane.
-    pub sensors: u64,
-    /// Times a producer found the command lane full and had to wait (nothing lost).
-    pub command_waits: u64,
 }
 
 struct Lanes<F, S, C> {
