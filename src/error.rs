@@ -137,9 +137,10 @@ pub enum ModelError {
     /// An input the networks cannot take, named so the caller can fix it.
     #[error("bad input: {0}")]
     BadInput(String),
-    /// The tensor library's message, kept as text so it is printed once.
+    /// The tensor library's error, printed in this message and not also as `source()`
+    /// (the module's rule), so it is printed once.
     #[error("tensor computation failed: {0}")]
-    Tensor(String),
+    Tensor(candle_core::Error),
     #[error(transparent)]
     Depth(#[from] DepthError),
     #[error(transparent)]
@@ -150,7 +151,7 @@ pub enum ModelError {
 
 impl From<candle_core::Error> for ModelError {
     fn from(e: candle_core::Error) -> Self {
-        ModelError::Tensor(e.to_string())
+        ModelError::Tensor(e)
     }
 }
 
@@ -181,7 +182,7 @@ pub enum CaptureError {
         max_m: f64,
     },
     #[error("target height estimate: {0}")]
-    TargetHeight(String),
+    TargetHeight(PlaneError),
     /// The extractor refused the frame or its metadata.
     #[error("{0}")]
     Extractor(String),
@@ -228,6 +229,34 @@ pub enum InstructionError {
     Model(String),
 }
 
+/// Why no support plane was found in a depth frame (`node::plane`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlaneError {
+    #[error("frame is {width}x{height}, the camera model {model_width}x{model_height}")]
+    FrameSize {
+        width: u32,
+        height: u32,
+        model_width: u32,
+        model_height: u32,
+    },
+    #[error("camera height {value} m is outside ({min}, {max}] m")]
+    CameraHeight { value: f64, min: f64, max: f64 },
+    #[error("camera tilt {0} rad is outside [-pi/2, pi/2]")]
+    Tilt(f64),
+    #[error("only {0} valid points above the floor")]
+    FewPoints(usize),
+    #[error(
+        "no horizontal surface: the most populated height ({height_m:.2} m) has {points} sampled points, fewer than {min}"
+    )]
+    NoSurface {
+        height_m: f64,
+        points: usize,
+        min: usize,
+    },
+    #[error("the surface at {height_m:.2} m is tilted {tilt_deg:.0} deg from horizontal")]
+    Tilted { height_m: f64, tilt_deg: f64 },
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -252,6 +281,6 @@ mod tests {
             stale.to_string(),
             "the last depth frame is 1.23 s old (max_frame_age_s 0.5)"
         );
-        assert!(!CaptureError::TargetHeight("no plane".into()).is_missing_input());
+        assert!(!CaptureError::TargetHeight(PlaneError::FewPoints(0)).is_missing_input());
     }
 }

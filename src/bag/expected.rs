@@ -23,13 +23,16 @@ pub struct Expected {
     pub classes: BTreeMap<String, String>,
 }
 
+/// A bag's expected classes that cannot be read.
+#[derive(Debug, thiserror::Error)]
+#[error("custom_data {EXPECTED_KEY}: {0}")]
+pub struct ExpectedError(serde_json::Error);
+
 /// Reads the expected classes a synthesised bag carries, if any.
-pub fn expected_of(info: &BagInfo) -> Result<Option<Vec<Expected>>, String> {
+pub fn expected_of(info: &BagInfo) -> Result<Option<Vec<Expected>>, ExpectedError> {
     match info.custom_data.get(EXPECTED_KEY) {
         None => Ok(None),
-        Some(s) => serde_json::from_str(s)
-            .map(Some)
-            .map_err(|e| format!("custom_data {EXPECTED_KEY}: {e}")),
+        Some(s) => serde_json::from_str(s).map(Some).map_err(ExpectedError),
     }
 }
 

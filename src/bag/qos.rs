@@ -32,14 +32,19 @@ pub fn offered_yaml(q: &QosProfile) -> String {
     )
 }
 
+/// A topic's `offered_qos_profiles` that is not YAML.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("offered_qos_profiles: {0}")]
+pub struct QosError(yaml_rust2::ScanError);
+
 /// The first offered profile of a topic, or None when none was recorded (as
 /// `ros2 bag play`, the caller then uses its default).
-pub fn parse_offered(text: &str) -> Result<Option<QosProfile>, String> {
+pub fn parse_offered(text: &str) -> Result<Option<QosProfile>, QosError> {
     let text = text.trim();
     if text.is_empty() || text == "[]" || text == "''" || text == "\"\"" {
         return Ok(None);
     }
-    let docs = YamlLoader::load_from_str(text).map_err(|e| format!("offered_qos_profiles: {e}"))?;
+    let docs = YamlLoader::load_from_str(text).map_err(QosError)?;
     let Some(first) = docs
         .first()
         .and_then(|d| d.as_vec())

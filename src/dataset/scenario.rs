@@ -76,19 +76,29 @@ pub struct SynthOptions {
     pub dwell_s: f64,
 }
 
+/// A scenario option outside what a scenario can be made with, by its flag.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("--{flag} {value}: {range}")]
+pub struct OptionError {
+    pub flag: &'static str,
+    pub value: f64,
+    pub range: &'static str,
+}
+
 impl SynthOptions {
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), OptionError> {
+        let bad = |flag, value, range| Err(OptionError { flag, value, range });
         if !(1..=8).contains(&self.areas) {
-            return Err(format!("--areas {}: 1 to 8", self.areas));
+            return bad("areas", self.areas as f64, "1 to 8");
         }
         if !(1..=100).contains(&self.instructions) {
-            return Err(format!("--instructions {}: 1 to 100", self.instructions));
+            return bad("instructions", self.instructions as f64, "1 to 100");
         }
         if !(self.depth_hz.is_finite() && (1.0..=60.0).contains(&self.depth_hz)) {
-            return Err(format!("--depth-hz {}: 1 to 60", self.depth_hz));
+            return bad("depth-hz", self.depth_hz, "1 to 60");
         }
         if !(self.dwell_s.is_finite() && (0.5..=30.0).contains(&self.dwell_s)) {
-            return Err(format!("--dwell {}: 0.5 to 30 s", self.dwell_s));
+            return bad("dwell", self.dwell_s, "0.5 to 30 s");
         }
         Ok(())
     }
@@ -193,9 +203,9 @@ pub struct SynthReport {
 
 /// Writes the scenario bag `out` (a directory that must not exist).
 pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
-    o.check().map_err(|why| BagError::Usage {
+    o.check().map_err(|e| BagError::Usage {
         path: out.to_path_buf(),
-        why,
+        why: e.to_string(),
     })?;
     let opts = GenOptions::new(Preset::Paper, o.seed);
     let cat = Catalog::paper();
@@ -303,9 +313,9 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
     // Every message as (log time ns, order, topic, bytes), sorted at the end.
     let mut msgs: Vec<(u64, usize, usize, Vec<u8>)> = Vec::new();
     let ns = |s: f64| T0_NS + (s * 1e9).round() as u64;
-    let enc_err = |why: String| BagError::Usage {
+    let enc_err = |e: crate::interfaces::cdr::CdrError| BagError::Usage {
         path: out.to_path_buf(),
-        why,
+        why: e.to_string(),
     };
     let push = |msgs: &mut Vec<_>, log: f64, topic: usize, data: Vec<u8>| {
         let n = msgs.len();
@@ -428,7 +438,10 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
     for (log, _, topic, data) in &msgs {
         bag.write(*topic, *log, data)?;
     }
-    let json_err = |e: serde_json::Error| enc_err(e.to_string());
+    let json_err = |e: serde_json::Error| BagError::Usage {
+        path: out.to_path_buf(),
+        why: e.to_string(),
+    };
     bag.set_custom_data(
         EXPECTED_KEY,
         &serde_json::to_string(&expected).map_err(json_err)?,

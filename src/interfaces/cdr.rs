@@ -4,25 +4,39 @@
 use byteorder::{BigEndian, LittleEndian};
 use serde::{Serialize, de::DeserializeOwned};
 
-pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, String> {
-    let body = cdr_encoding::to_vec::<T, LittleEndian>(value).map_err(|e| e.to_string())?;
+/// Why a CDR payload could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum CdrError {
+    #[error("{len} bytes: shorter than the CDR header")]
+    TooShort { len: usize },
+    #[error("unknown CDR encapsulation {0:02x} {1:02x}")]
+    UnknownEncapsulation(u8, u8),
+    /// The body does not fit the type (or the value cannot be written as CDR).
+    #[error(transparent)]
+    Body(#[from] cdr_encoding::Error),
+}
+
+/// `value` as a little-endian CDR payload with its encapsulation header.
+pub fn encode<T: Serialize>(value: &T) -> Result<Vec<u8>, CdrError> {
+    let body = cdr_encoding::to_vec::<T, LittleEndian>(value)?;
     let mut out = Vec::with_capacity(body.len() + 4);
     out.extend_from_slice(&[0, 1, 0, 0]);
     out.extend_from_slice(&body);
     Ok(out)
 }
 
-pub fn decode<T: DeserializeOwned>(data: &[u8]) -> Result<T, String> {
+/// A CDR payload of either byte order, by its encapsulation header.
+pub fn decode<T: DeserializeOwned>(data: &[u8]) -> Result<T, CdrError> {
     if data.len() < 4 {
-        return Err(format!("{} bytes: shorter than the CDR header", data.len()));
+        return Err(CdrError::TooShort { len: data.len() });
     }
     let body = &data[4..];
     let r = match (data[0], data[1]) {
         (0, 1) => cdr_encoding::from_bytes::<T, LittleEndian>(body),
         (0, 0) => cdr_encoding::from_bytes::<T, BigEndian>(body),
-        (a, b) => return Err(format!("unknown CDR encapsulation {a:02x} {b:02x}")),
+        (a, b) => return Err(CdrError::UnknownEncapsulation(a, b)),
     };
-    r.map(|(v, _)| v).map_err(|e| e.to_string())
+    Ok(r.map(|(v, _)| v)?)
 }
 
 /// A CDR body reader for the hand-written decoder below: alignment is relative to
@@ -212,6 +226,7 @@ mod tests {
         assert!(
             decode::<String>(b"\x07\x07\x00\x00abcd")
                 .unwrap_err()
+                .to_string()
                 .contains("encapsulation")
         );
     }

@@ -218,6 +218,52 @@ pub fn input_constants() -> BTreeMap<String, serde_json::Value> {
     out
 }
 
+/// Models measured on another grid than this build's, in words: "on 2 cm cells at a
+/// pixel stride of 1 ..., and this build measures on 1 cm cells at a stride of 1".
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub struct GridMismatch {
+    /// What the models were measured on (the legacy values where not recorded).
+    pub cell_m: f64,
+    pub stride_px: u32,
+    pub cell_recorded: bool,
+    pub stride_recorded: bool,
+}
+
+impl std::fmt::Display for GridMismatch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        use crate::measure::{CELL_M, GRID_STRIDE_PX};
+        let unrecorded = match (self.cell_recorded, self.stride_recorded) {
+            (false, false) => {
+                " (neither recorded: models written before they were measured on 2 cm cells, \
+                 every second pixel)"
+            }
+            (false, true) => {
+                " (the cell not recorded: models written before it was measured on 2 cm cells)"
+            }
+            (true, false) => {
+                " (the stride not recorded: models written before it was measured every second \
+                 pixel)"
+            }
+            (true, true) => "",
+        };
+        write!(
+            f,
+            "on {} cm cells at a pixel stride of {}{unrecorded}, and this build measures on {} \
+             cm cells at a stride of {GRID_STRIDE_PX}",
+            100.0 * self.cell_m,
+            self.stride_px,
+            100.0 * CELL_M,
+        )
+    }
+}
+
+/// The recorded input constants that differ from this build's, each in words.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{}", differ.join("; "))]
+pub struct ConstantsMismatch {
+    pub differ: Vec<String>,
+}
+
 pub fn sha256_file(path: &Path) -> Result<FileEntry, ModelError> {
     let bytes = std::fs::read(path).map_err(|error| ModelError::Io {
         path: path.to_path_buf(),
@@ -231,40 +277,25 @@ pub fn sha256_file(path: &Path) -> Result<FileEntry, ModelError> {
 
 impl ModelManifest {
     /// Whether the free space these models read (map features, E's plane features) was
-    /// measured on this build's grid cell and pixel stride; if not, what was measured
-    /// against what this build measures, in words.
-    pub fn measurement_grid_matches(&self) -> Result<(), String> {
+    /// measured on this build's grid cell and pixel stride; if not, what was measured.
+    pub fn measurement_grid_matches(&self) -> Result<(), GridMismatch> {
         use crate::measure::{CELL_M, GRID_STRIDE_PX, LEGACY_CELL_M, LEGACY_STRIDE_PX};
         let cell = self.map_cell_m.unwrap_or(LEGACY_CELL_M);
         let stride = self.map_stride_px.unwrap_or(LEGACY_STRIDE_PX);
         if (cell - CELL_M).abs() <= 1e-9 && stride == GRID_STRIDE_PX {
             return Ok(());
         }
-        let unrecorded = match (self.map_cell_m, self.map_stride_px) {
-            (None, None) => {
-                " (neither recorded: models written before they were measured on 2 cm cells, \
-                 every second pixel)"
-            }
-            (None, Some(_)) => {
-                " (the cell not recorded: models written before it was measured on 2 cm cells)"
-            }
-            (Some(_), None) => {
-                " (the stride not recorded: models written before it was measured every second \
-                 pixel)"
-            }
-            _ => "",
-        };
-        Err(format!(
-            "on {} cm cells at a pixel stride of {stride}{unrecorded}, and this build \
-             measures on {} cm cells at a stride of {GRID_STRIDE_PX}",
-            100.0 * cell,
-            100.0 * CELL_M,
-        ))
+        Err(GridMismatch {
+            cell_m: cell,
+            stride_px: stride,
+            cell_recorded: self.map_cell_m.is_some(),
+            stride_recorded: self.map_stride_px.is_some(),
+        })
     }
 
-    /// Whether the recorded input constants are this build's; if not, which differ, in
-    /// words. Manifests that record none pass (they predate the record).
-    pub fn input_constants_match(&self) -> Result<(), String> {
+    /// Whether the recorded input constants are this build's; if not, which differ.
+    /// Manifests that record none pass (they predate the record).
+    pub fn input_constants_match(&self) -> Result<(), ConstantsMismatch> {
         let Some(recorded) = &self.input_constants else {
             return Ok(());
         };
@@ -283,7 +314,7 @@ impl ModelManifest {
         if differ.is_empty() {
             Ok(())
         } else {
-            Err(differ.join("; "))
+            Err(ConstantsMismatch { differ })
         }
     }
 

@@ -216,6 +216,43 @@ pub struct HeadJoints {
     pub lift: Option<f64>,
 }
 
+/// A message the transport could not decode, in its decoder's words (CDR's in replay,
+/// the DDS reader's in the live node): the core counts it, logs it and, for an
+/// instruction, answers with it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct DecodeError(pub String);
+
+impl From<crate::interfaces::cdr::CdrError> for DecodeError {
+    fn from(e: crate::interfaces::cdr::CdrError) -> Self {
+        Self(e.to_string())
+    }
+}
+
+/// Joint states whose names and positions differ in count: which position is which
+/// is unknown, so none is used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("joint states rejected: {names} names but {positions} positions")]
+pub struct JointsError {
+    pub names: usize,
+    pub positions: usize,
+}
+
+/// Why a depth image message is no frame for the extractor.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// Compared before any decoding: a frame of another size costs a comparison.
+    #[error("frame is {width}x{height}, the extractor takes {want_width}x{want_height}")]
+    Size {
+        width: u32,
+        height: u32,
+        want_width: u32,
+        want_height: u32,
+    },
+    #[error("{0}")]
+    Depth(crate::error::DepthError),
+}
+
 pub struct Core {
     pub predictor: Predictor,
     pub areas: Vec<Area>,
@@ -277,7 +314,7 @@ pub enum ObservationError {
     #[error("{0}")]
     Depth(crate::error::DepthError),
     #[error("target_height \"estimate\": {0}")]
-    Estimate(String),
+    Estimate(crate::error::PlaneError),
     #[error("{0}")]
     Model(ModelError),
 }
@@ -440,7 +477,7 @@ impl Core {
 
     /// A depth frame in metres, stamped `stamp`, or why it could not be read. Bad
     /// frames are counted, logged and kept out; the last good frame stays.
-    pub fn on_depth_frame(&mut self, frame: Result<Metres, String>, stamp: Time, now: f64) {
+    pub fn on_depth_frame(&mut self, frame: Result<Metres, FrameError>, stamp: Time, now: f64) {
         self.stats.depth.tick(now);
         match frame {
             Ok(metres) => {
@@ -464,13 +501,13 @@ impl Core {
     /// The joints the camera pose needs, as [`super::event::head_joints`] reads them from one
     /// message (the node reads them where the message arrives, so that its queues hold
     /// three numbers whatever size of message a peer sent).
-    pub fn on_head_joints(&mut self, joints: Result<HeadJoints, String>, now: f64) {
+    pub fn on_head_joints(&mut self, joints: Result<HeadJoints, JointsError>, now: f64) {
         self.stats.joints.tick(now);
         let HeadJoints { pan, tilt, lift } = match joints {
             Ok(j) => j,
-            Err(msg) => {
+            Err(e) => {
                 self.stats.joints_rejected += 1;
-                let msg = clip(&msg, ECHO_BYTES);
+                let msg = clip(&e.to_string(), ECHO_BYTES);
                 self.log_throttled("joints", now, msg.clone());
                 self.stats.joints_last_error = Some(msg);
                 return;
@@ -575,7 +612,7 @@ impl Core {
     }
 
     /// The context sentence for the next instructions; empty resets to the default.
-    pub fn on_context(&mut self, text: Result<String, String>, now: f64) {
+    pub fn on_context(&mut self, text: Result<String, DecodeError>, now: f64) {
         match text {
             Ok(t) if t.trim().is_empty() => {
                 self.context = None;
@@ -616,7 +653,7 @@ impl Core {
                     now,
                     format!(
                         "context message could not be decoded: {}",
-                        clip(&e, ECHO_BYTES)
+                        clip(&e.0, ECHO_BYTES)
                     ),
                 );
             }
@@ -627,11 +664,11 @@ impl Core {
     /// observation.
     pub fn on_capture(
         &mut self,
-        text: Result<String, String>,
+        text: Result<String, DecodeError>,
         now: f64,
     ) -> Result<(), CaptureError> {
         let r = match text {
-            Err(e) => Err(CaptureError::Undecodable(clip(&e, ECHO_BYTES))),
+            Err(e) => Err(CaptureError::Undecodable(clip(&e.0, ECHO_BYTES))),
             Ok(id) => {
                 let id = id.trim();
                 match self.areas.iter().position(|a| a.spec.id == id) {
@@ -801,7 +838,7 @@ impl Core {
     /// can be scored.
     pub fn on_instruction(
         &mut self,
-        text: Result<String, String>,
+        text: Result<String, DecodeError>,
         now: f64,
         received: Instant,
     ) -> Answer {
@@ -812,7 +849,7 @@ impl Core {
     /// given and not blank, is used for this answer only; the node's context stays.
     pub fn on_request(
         &mut self,
-        text: Result<String, String>,
+        text: Result<String, DecodeError>,
         context: Option<String>,
         now: f64,
         received: Instant,
@@ -825,7 +862,7 @@ impl Core {
     /// counted and numbered like every other, so each still gets exactly one answer.
     pub fn refuse_instruction(
         &mut self,
-        text: Result<String, String>,
+        text: Result<String, DecodeError>,
         now: f64,
         received: Instant,
         reason: &str,
@@ -837,7 +874,7 @@ impl Core {
     /// answer; blank: the node's).
     pub fn refuse_request(
         &mut self,
-        text: Result<String, String>,
+        text: Result<String, DecodeError>,
         context: Option<String>,
         now: f64,
         received: Instant,
@@ -849,7 +886,7 @@ impl Core {
 
     fn answer(
         &mut self,
-        text: Result<String, String>,
+        text: Result<String, DecodeError>,
         own_context: Option<String>,
         now: f64,
         received: Instant,
@@ -896,7 +933,7 @@ impl Core {
             ..Answer::default()
         };
         let result = text
-            .map_err(|e| InstructionError::Undecodable(clip(&e, ECHO_BYTES)))
+            .map_err(|e| InstructionError::Undecodable(clip(&e.0, ECHO_BYTES)))
             .and_then(|t| match refuse {
                 Some(why) => Err(InstructionError::Refused(why)),
                 None => self.score(&t, &context, &mut ans),

@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use super::core::{Core, ECHO_BYTES, HeadJoints, clip};
+use super::core::{Core, DecodeError, ECHO_BYTES, FrameError, HeadJoints, JointsError, clip};
 use crate::depth::Metres;
 use crate::interfaces::msgs::{Image, JointState, TargetAreaLikelihoodArray as Answer};
 use crate::model::predictor::MAX_SENTENCE_BYTES;
@@ -17,7 +17,7 @@ use crate::model::predictor::MAX_SENTENCE_BYTES;
 #[derive(Debug)]
 pub enum Event {
     Frame(Box<Image>),
-    Joints(Result<HeadJoints, String>),
+    Joints(Result<HeadJoints, JointsError>),
     CameraHeight(f64),
     /// A message that could not be decoded: `count` of them on `topic`, the last
     /// one's error.
@@ -26,9 +26,9 @@ pub enum Event {
         count: u64,
         error: String,
     },
-    Context(Result<String, String>),
-    Capture(Result<String, String>),
-    Instruction(Result<String, String>, Instant),
+    Context(Result<String, DecodeError>),
+    Capture(Result<String, DecodeError>),
+    Instruction(Result<String, DecodeError>, Instant),
     /// An instruction with its own context (a `rank_areas` service request; an empty
     /// context means the node's). Made by [`Event::request`], so both fit the models.
     Request {
@@ -59,13 +59,12 @@ fn bounded(text: String) -> String {
 
 /// Reads head pan, head tilt and arm lift by name; a message whose names and
 /// positions differ in count is refused (which position is which is unknown).
-pub fn head_joints(js: &JointState) -> Result<HeadJoints, String> {
+pub fn head_joints(js: &JointState) -> Result<HeadJoints, JointsError> {
     if js.name.len() != js.position.len() {
-        return Err(format!(
-            "joint states rejected: {} names but {} positions",
-            js.name.len(),
-            js.position.len()
-        ));
+        return Err(JointsError {
+            names: js.name.len(),
+            positions: js.position.len(),
+        });
     }
     let get = |n: &str| js.name.iter().position(|x| x == n).map(|i| js.position[i]);
     Ok(HeadJoints {
@@ -78,13 +77,15 @@ pub fn head_joints(js: &JointState) -> Result<HeadJoints, String> {
 /// A depth image message (16UC1 mm or 32FC1 m) in metres. Its size is compared with
 /// `size` (what the extractor takes) before any decoding: a frame of another size
 /// costs a comparison, not a conversion.
-pub fn depth_metres(img: &Image, size: (u32, u32)) -> Result<Metres, String> {
+pub fn depth_metres(img: &Image, size: (u32, u32)) -> Result<Metres, FrameError> {
     let (w, h) = size;
     if img.width != w || img.height != h {
-        return Err(format!(
-            "frame is {}x{}, the extractor takes {w}x{h}",
-            img.width, img.height
-        ));
+        return Err(FrameError::Size {
+            width: img.width,
+            height: img.height,
+            want_width: w,
+            want_height: h,
+        });
     }
     Metres::from_image_msg(
         &img.encoding,
@@ -94,7 +95,7 @@ pub fn depth_metres(img: &Image, size: (u32, u32)) -> Result<Metres, String> {
         img.is_bigendian != 0,
         &img.data,
     )
-    .map_err(|e| e.to_string())
+    .map_err(FrameError::Depth)
 }
 
 /// A depth image message to the core, decoded as the node decodes it.
@@ -113,18 +114,18 @@ impl Event {
         Event::Joints(head_joints(js))
     }
 
-    pub fn undecodable(topic: &str, error: &str) -> Self {
+    pub fn undecodable(topic: &str, error: &impl std::fmt::Display) -> Self {
         Event::Undecodable {
             topic: topic.to_string(),
             count: 1,
-            error: clip(error, ECHO_BYTES),
+            error: clip(&error.to_string(), ECHO_BYTES),
         }
     }
 
-    pub fn instruction(text: Result<String, String>, received: Instant) -> Self {
+    pub fn instruction(text: Result<String, DecodeError>, received: Instant) -> Self {
         match text {
             Ok(s) if s.len() > MAX_SENTENCE_BYTES => Event::too_long(&s, "instruction", received),
-            r => Event::Instruction(r.map_err(|e| clip(&e, ECHO_BYTES)), received),
+            r => Event::Instruction(r.map_err(|e| DecodeError(clip(&e.0, ECHO_BYTES))), received),
         }
     }
 
@@ -163,12 +164,18 @@ impl Event {
         }
     }
 
-    pub fn context(text: Result<String, String>) -> Self {
-        Event::Context(text.map(bounded).map_err(|e| clip(&e, ECHO_BYTES)))
+    pub fn context(text: Result<String, DecodeError>) -> Self {
+        Event::Context(
+            text.map(bounded)
+                .map_err(|e| DecodeError(clip(&e.0, ECHO_BYTES))),
+        )
     }
 
-    pub fn capture(text: Result<String, String>) -> Self {
-        Event::Capture(text.map(bounded).map_err(|e| clip(&e, ECHO_BYTES)))
+    pub fn capture(text: Result<String, DecodeError>) -> Self {
+        Event::Capture(
+            text.map(bounded)
+                .map_err(|e| DecodeError(clip(&e.0, ECHO_BYTES))),
+        )
     }
 }
 

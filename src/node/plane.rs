@@ -5,6 +5,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::depth::Metres;
+use crate::error::PlaneError;
 use crate::geometry::{CameraPose, Intrinsics, Vec3};
 
 /// A fitted horizontal surface.
@@ -41,12 +42,14 @@ pub fn estimate_support(
     k: &Intrinsics,
     camera_height: f64,
     tilt: f64,
-) -> Result<PlaneFit, String> {
+) -> Result<PlaneFit, PlaneError> {
     if frame.width != k.width || frame.height != k.height {
-        return Err(format!(
-            "frame is {}x{}, the camera model {}x{}",
-            frame.width, frame.height, k.width, k.height
-        ));
+        return Err(PlaneError::FrameSize {
+            width: frame.width,
+            height: frame.height,
+            model_width: k.width,
+            model_height: k.height,
+        });
     }
     // The height histogram is sized from the camera height: it is checked here, not
     // only by the callers, so no value can size an allocation.
@@ -54,12 +57,14 @@ pub fn estimate_support(
         && camera_height > MIN_SURFACE_M
         && camera_height <= MAX_CAMERA_M)
     {
-        return Err(format!(
-            "camera height {camera_height} m is outside ({MIN_SURFACE_M}, {MAX_CAMERA_M}] m"
-        ));
+        return Err(PlaneError::CameraHeight {
+            value: camera_height,
+            min: MIN_SURFACE_M,
+            max: MAX_CAMERA_M,
+        });
     }
     if !(tilt.is_finite() && tilt.abs() <= std::f64::consts::FRAC_PI_2) {
-        return Err(format!("camera tilt {tilt} rad is outside [-pi/2, pi/2]"));
+        return Err(PlaneError::Tilt(tilt));
     }
     // The head is aimed at the area, so the surface under the image centre is the
     // one meant; the whole frame is the fallback. On generated frames the centre
@@ -81,7 +86,7 @@ fn fit_window(
     camera_height: f64,
     tilt: f64,
     (u0, u1, v0, v1): (u32, u32, u32, u32),
-) -> Result<PlaneFit, String> {
+) -> Result<PlaneFit, PlaneError> {
     let pose = CameraPose::from_pan_tilt(Vec3::new(0.0, 0.0, camera_height), 0.0, tilt);
     let mut pts: Vec<Vec3> = Vec::new();
     for v in (v0..v1).step_by(4) {
@@ -97,7 +102,7 @@ fn fit_window(
         }
     }
     if pts.len() < MIN_INLIERS {
-        return Err(format!("only {} valid points above the floor", pts.len()));
+        return Err(PlaneError::FewPoints(pts.len()));
     }
     let bins = ((camera_height + 0.5) / BIN_M).ceil() as usize + 2;
     let mut hist = vec![0usize; bins];
@@ -108,17 +113,19 @@ fn fit_window(
     let (peak, _) = (1..bins - 1)
         .map(|i| (i, hist[i - 1] + hist[i] + hist[i + 1]))
         .max_by_key(|&(i, n)| (n, std::cmp::Reverse(i)))
-        .ok_or("no height bins")?;
+        // There are at least three bins (`bins` adds two to a positive count).
+        .ok_or(PlaneError::FewPoints(pts.len()))?;
     let centre = (peak as f64 + 0.5) * BIN_M;
     let band: Vec<&Vec3> = pts
         .iter()
         .filter(|p| (p.z - centre).abs() <= BAND_M)
         .collect();
     if band.len() < MIN_INLIERS {
-        return Err(format!(
-            "no horizontal surface: the most populated height ({centre:.2} m) has {} sampled points, fewer than {MIN_INLIERS}",
-            band.len()
-        ));
+        return Err(PlaneError::NoSurface {
+            height_m: centre,
+            points: band.len(),
+            min: MIN_INLIERS,
+        });
     }
     // Plane through the centroid; the normal is the eigenvector of the smallest
     // eigenvalue of the scatter matrix.
@@ -134,16 +141,16 @@ fn fit_window(
         .iter()
         .enumerate()
         .min_by(|a, b| a.1.total_cmp(b.1))
-        .ok_or("no eigenvalues")?;
+        // A 3x3 matrix has three eigenvalues.
+        .ok_or(PlaneError::FewPoints(band.len()))?;
     let normal = eig.eigenvectors.column(imin).into_owned();
     let tilt_rad = normal.z.abs().min(1.0).acos();
     let rms_m = (eig.eigenvalues[imin].max(0.0) / n).sqrt();
     if tilt_rad > MAX_TILT_RAD {
-        return Err(format!(
-            "the surface at {:.2} m is tilted {:.0} deg from horizontal",
-            c.z,
-            tilt_rad.to_degrees()
-        ));
+        return Err(PlaneError::Tilted {
+            height_m: c.z,
+            tilt_deg: tilt_rad.to_degrees(),
+        });
     }
     Ok(PlaneFit {
         height_m: c.z,
@@ -204,6 +211,7 @@ mod tests {
         assert!(
             estimate_support(&frame, &k, 1.0, -0.5)
                 .unwrap_err()
+                .to_string()
                 .contains("valid points")
         );
         let small = Metres {
@@ -214,6 +222,7 @@ mod tests {
         assert!(
             estimate_support(&small, &k, 1.0, -0.5)
                 .unwrap_err()
+                .to_string()
                 .contains("4x4")
         );
         // A camera height no robot has (the kinematics of an absurd arm lift) is an
@@ -231,7 +240,7 @@ mod tests {
             (1.0, 7.0),
         ] {
             let e = estimate_support(&flat, &k, h, tilt).unwrap_err();
-            assert!(e.contains("outside"), "{h} {tilt}: {e}");
+            assert!(e.to_string().contains("outside"), "{h} {tilt}: {e}");
         }
     }
 }

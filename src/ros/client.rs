@@ -4,13 +4,46 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::{anyhow, bail};
 use ros2_client::{Name, NodeName, NodeOptions, ServiceMapping, ServiceTypeName};
 
 use crate::interfaces::msgs::{RankAreasRequest, RankAreasResponse, TargetAreaLikelihoodArray};
-use crate::ros::args::RosArgs;
-use crate::ros::dds;
+use crate::ros::args::{RosArgs, RosArgsError};
+use crate::ros::dds::{self, DdsError};
 use crate::ros::topics::DEFAULT_NODE_NAME;
+
+/// Why a call got no answer. ros2-client's own errors are kept in their Debug words
+/// (`why`), as its types print them.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    #[error("the timeout must be positive")]
+    ZeroTimeout,
+    #[error(transparent)]
+    RosArgs(#[from] RosArgsError),
+    #[error(transparent)]
+    Dds(#[from] DdsError),
+    /// Making the caller's node, its client or the runtime that spins it.
+    #[error("{what}: {why}")]
+    Setup { what: String, why: String },
+    #[error("calling {service}: {why}")]
+    Call { service: String, why: String },
+    #[error(
+        "no answer from {service} within {:.1} s: is `mmcgan node` running on this DDS domain ({domain}) as {node}?",
+        timeout.as_secs_f64()
+    )]
+    Timeout {
+        service: String,
+        timeout: Duration,
+        domain: u16,
+        node: String,
+    },
+}
+
+fn setup(what: &str, e: impl std::fmt::Debug) -> ClientError {
+    ClientError::Setup {
+        what: what.to_string(),
+        why: format!("{e:?}"),
+    }
+}
 
 /// Where a call goes, from the ROS arguments alone (no DDS): the caller's node name
 /// and namespace, and the service's resolved name.
@@ -23,9 +56,13 @@ pub struct Plan {
 
 /// Checks a call's arguments as [`rank_areas`] will use them: the ROS arguments, the
 /// node's name (`node`, default [`DEFAULT_NODE_NAME`]) and the timeout.
-pub fn plan(ros_args: &[String], node: Option<&str>, timeout: Duration) -> anyhow::Result<Plan> {
+pub fn plan(
+    ros_args: &[String],
+    node: Option<&str>,
+    timeout: Duration,
+) -> Result<Plan, ClientError> {
     if timeout.is_zero() {
-        bail!("the timeout must be positive");
+        return Err(ClientError::ZeroTimeout);
     }
     let node_name = node.unwrap_or(DEFAULT_NODE_NAME);
     let ros = RosArgs::parse(ros_args)?;
@@ -53,36 +90,46 @@ pub fn rank_areas(
     node: Option<&str>,
     request: RankAreasRequest,
     timeout: Duration,
-) -> anyhow::Result<Ranked> {
+) -> Result<Ranked, ClientError> {
     let node_name = node.unwrap_or(DEFAULT_NODE_NAME);
     let Plan {
         caller: name,
         namespace: ns,
         service,
     } = plan(ros_args, node, timeout)?;
-    let ctx = dds::context().map_err(|e| anyhow!(e))?;
+    let ctx = dds::context()?;
     let mut dds_node = ctx
         .new_node(
-            NodeName::new(&ns, &name).map_err(|e| anyhow!("{e:?}"))?,
+            NodeName::new(&ns, &name).map_err(|e| setup("node name", e))?,
             NodeOptions::new()
                 .enable_rosout(false)
                 .start_parameter_services(false),
         )
-        .map_err(|e| anyhow!("cannot create a node: {e:?}"))?;
+        .map_err(|e| setup("cannot create a node", e))?;
+    let call_error = |e: &dyn std::fmt::Debug| ClientError::Call {
+        service: service.clone(),
+        why: format!("{e:?}"),
+    };
     let client = dds_node
         .create_client::<RankAreasRequest, RankAreasResponse>(
             ServiceMapping::Enhanced,
-            &Name::parse(&service).map_err(|e| anyhow!("service {service}: {e:?}"))?,
+            &Name::parse(&service).map_err(|e| call_error(&e))?,
             &ServiceTypeName::new("mmcgan_msgs", "RankAreas"),
             dds::COMMANDS,
             dds::COMMANDS,
         )
-        .map_err(|e| anyhow!("calling {service}: {e:?}"))?;
+        .map_err(|e| call_error(&e))?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .enable_all()
-        .build()?;
-    rt.spawn(dds_node.spinner().map_err(|e| anyhow!("{e:?}"))?.spin());
+        .build()
+        .map_err(|e| setup("the client's runtime", e))?;
+    rt.spawn(
+        dds_node
+            .spinner()
+            .map_err(|e| setup("the client's spinner", e))?
+            .spin(),
+    );
     let started = Instant::now();
     let answer = rt.block_on(async {
         tokio::time::timeout(timeout, async {
@@ -91,7 +138,7 @@ pub fn rank_areas(
                 .async_call_service(request)
                 .await
                 .map(|r| r.answer)
-                .map_err(|e| anyhow!("calling {service}: {e:?}"))
+                .map_err(|e| call_error(&e))
         })
         .await
     });
@@ -99,10 +146,11 @@ pub fn rank_areas(
     drop(rt);
     match answer {
         Ok(r) => Ok(Ranked { answer: r?, waited }),
-        Err(_) => bail!(
-            "no answer from {service} within {:.1} s: is `mmcgan node` running on this DDS domain ({}) as {node_name}?",
-            timeout.as_secs_f64(),
-            dds::domain_id().unwrap_or(0),
-        ),
+        Err(_) => Err(ClientError::Timeout {
+            service,
+            timeout,
+            domain: dds::domain_id().unwrap_or(0),
+            node: node_name.to_string(),
+        }),
     }
 }

@@ -7,8 +7,20 @@ use ros2_client::{Context, ContextOptions, MessageTypeName, QosProfile};
 /// The HSR's Xtion depth topic, the node's default depth input.
 pub const DEPTH_TOPIC: &str = "/head_rgbd_sensor/depth_registered/image_rect_raw";
 
+/// Why the DDS participant could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum DdsError {
+    #[error("ROS_DOMAIN_ID {0:?} is not a domain id (0 to 232)")]
+    DomainId(String),
+    #[error("cannot create the DDS participant on domain {domain}: {error:?}")]
+    Participant {
+        domain: u16,
+        error: ros2_client::CreateError,
+    },
+}
+
 /// The DDS domain of `ROS_DOMAIN_ID` (0 when unset), as every ROS 2 tool uses.
-pub fn domain_id() -> Result<u16, String> {
+pub fn domain_id() -> Result<u16, DdsError> {
     match std::env::var("ROS_DOMAIN_ID") {
         Err(_) => Ok(0),
         Ok(v) if v.trim().is_empty() => Ok(0),
@@ -17,11 +29,12 @@ pub fn domain_id() -> Result<u16, String> {
             .parse::<u16>()
             .ok()
             .filter(|d| *d <= 232)
-            .ok_or_else(|| format!("ROS_DOMAIN_ID {v:?} is not a domain id (0 to 232)")),
+            .ok_or(DdsError::DomainId(v)),
     }
 }
 
-pub fn context() -> Result<Context, String> {
+/// The participant on [`domain_id`]'s domain.
+pub fn context() -> Result<Context, DdsError> {
     // ros2-client warns once per process when ROS_DISTRO is unset; it only names the
     // type-hash flavour, and we speak Jazzy's.
     if std::env::var_os("ROS_DISTRO").is_none() {
@@ -30,7 +43,7 @@ pub fn context() -> Result<Context, String> {
     }
     let d = domain_id()?;
     Context::with_options(ContextOptions::new().domain_id(d))
-        .map_err(|e| format!("cannot create the DDS participant on domain {d}: {e:?}"))
+        .map_err(|error| DdsError::Participant { domain: d, error })
 }
 
 /// Sensor data (rclcpp's `SensorDataQoS`): best effort, volatile, keep last 5. A best

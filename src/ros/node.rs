@@ -24,7 +24,7 @@ use crate::interfaces::msgs::{
     RankAreasResponse, TargetAreaLikelihoodArray, secs_of, time_from_secs,
 };
 use crate::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
-use crate::node::core::{Core, ECHO_BYTES, Level, Settings, clip};
+use crate::node::core::{Core, DecodeError, ECHO_BYTES, Level, Settings, clip};
 use crate::node::event::{self, Event};
 use crate::ros::args::{ParamValue, RosArgs};
 use crate::ros::dds;
@@ -479,7 +479,8 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         Ok(s) => q.push_sensor(s),
         Err(e) => undecodable(q, topic, &e),
     };
-    let text = |r: Result<String, ros2_client::ReadError>| r.map_err(|e| format!("{e:?}"));
+    let text =
+        |r: Result<String, ros2_client::ReadError>| r.map_err(|e| DecodeError(format!("{e:?}")));
     {
         let n = t_depth.clone();
         subscribe!(

@@ -165,9 +165,11 @@ pub fn decode(input: Input, topic: &str, data: &[u8], received: Instant) -> Even
             Ok(h) => Event::CameraHeight(h.data),
             Err(e) => Event::undecodable(topic, &e),
         },
-        Input::Instruction => Event::instruction(cdr::decode::<String>(data), received),
-        Input::Context => Event::context(cdr::decode::<String>(data)),
-        Input::Capture => Event::capture(cdr::decode::<String>(data)),
+        Input::Instruction => {
+            Event::instruction(cdr::decode::<String>(data).map_err(Into::into), received)
+        }
+        Input::Context => Event::context(cdr::decode::<String>(data).map_err(Into::into)),
+        Input::Capture => Event::capture(cdr::decode::<String>(data).map_err(Into::into)),
     }
 }
 

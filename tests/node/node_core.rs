@@ -112,12 +112,17 @@ fn default_config_ranks_every_area() {
 fn every_bad_instruction_gets_one_error_answer() {
     let mut core = core_with(&root().join("config/areas.toml"));
     let long = "put it on the table ".repeat(300);
-    let cases: Vec<(Result<String, String>, &str)> = vec![
+    let cases: Vec<(Result<String, mmcgan::node::core::DecodeError>, &str)> = vec![
         (Ok(String::new()), "empty"),
         (Ok("   ".into()), "empty"),
         (Ok(long), "bytes"),
         (Ok("zzzq xxyyq".into()), "no word"),
-        (Err("invalid utf-8 sequence".into()), "could not be decoded"),
+        (
+            Err(mmcgan::node::core::DecodeError(
+                "invalid utf-8 sequence".into(),
+            )),
+            "could not be decoded",
+        ),
     ];
     for (i, (text, want)) in cases.into_iter().enumerate() {
         let a = core.on_instruction(text, 1.0, Instant::now());
