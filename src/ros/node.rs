@@ -1,9 +1,12 @@
 //! The ROS 2 node on the HSR (`mmcgan node`): its whole ROS adapter. Parameters
 //! (declared, checked, set at run time), logging to the terminal and /rosout, the
 //! subscriptions into the bounded [`Inbox`], and the loop that hands each input to the
-//! DDS-free core through [`event`], the same path `mmcgan replay` takes. Subscriptions feed one thread that owns
-//! the [`Core`] (so inputs are handled in arrival order and every instruction gets
-//! exactly one answer); it publishes answers, diagnostics and logs.
+//! DDS-free core through [`event`], the same path `mmcgan replay` takes.
+//! Subscriptions feed one thread that owns the [`Core`] (so inputs are handled in
+//! arrival order and every instruction gets exactly one answer); it publishes answers,
+//! diagnostics and logs. [`run`] reads as setup (`startup`, `load_core`), wiring
+//! (`wire`: subscriptions, the service, publishers), the loop (`serve`) and
+//! `shut_down`.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -29,9 +32,8 @@ use crate::node::event::{self, Event};
 use crate::ros::args::{ParamValue, RosArgs};
 use crate::ros::dds;
 use crate::ros::inbox::{Inbox, InboxLimits};
-use crate::ros::topics::{Input, Topics};
+use crate::ros::topics::{DEFAULT_NODE_NAME, Input, Topics};
 
-use crate::ros::topics::DEFAULT_NODE_NAME;
 /// On Ctrl-C the queued inputs are handled for at most this long.
 const SHUTDOWN_DRAIN: Duration = Duration::from_secs(3);
 
@@ -368,16 +370,62 @@ pub fn check_args(ros_args: &[String]) -> anyhow::Result<String> {
 /// Runs the node with the ROS arguments that followed `--ros-args`, until Ctrl-C or
 /// SIGTERM.
 pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
-    let Startup {
-        ros,
-        node_name,
-        namespace,
-        mut current,
-        min_level,
-        use_sim_time,
-        topics,
-        given: _,
-    } = startup(ros_args)?;
+    let s = startup(ros_args)?;
+    let (core, models_dir, areas_path) = load_core(&s.current)?;
+    let names = Names::of(&s.topics);
+    let inbox: Arc<NodeInbox> = Arc::new(Inbox::new(InboxLimits::default()));
+    let sim_clock = Arc::new(AtomicU64::new(0f64.to_bits()));
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    let _guard = rt.enter();
+    let wired = wire(&s, &names, &core, &rt, &inbox, &sim_clock)?;
+    let logger = Logger {
+        handle: wired.node.logging_handle(),
+        name: if s.namespace == "/" {
+            s.node_name.clone()
+        } else {
+            format!(
+                "{}.{}",
+                s.namespace.trim_start_matches('/').replace('/', "."),
+                s.node_name
+            )
+        },
+        min: s.min_level,
+        stdout: !s.ros.disable_stdout,
+        rosout: !s.ros.disable_rosout,
+    };
+    let model_line = model_line(&core);
+    announce(
+        &logger,
+        &s,
+        &names,
+        &core,
+        &wired,
+        &models_dir,
+        &areas_path,
+        &model_line,
+    )?;
+    stop_on_signals(&rt, &inbox);
+    serve(
+        core,
+        s,
+        &names,
+        &wired,
+        &inbox,
+        &sim_clock,
+        &logger,
+        &model_line,
+    );
+    shut_down(wired, rt);
+    Ok(())
+}
+
+/// The models and the core on the areas file, as the parameters name them.
+fn load_core(
+    current: &std::collections::HashMap<String, ParameterValue>,
+) -> anyhow::Result<(Core, PathBuf, PathBuf)> {
     let text = |name: &str| match current.get(name) {
         Some(ParameterValue::String(s)) => s.clone(),
         _ => unreachable!("{name} is a declared string"),
@@ -392,38 +440,82 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     })?;
     let areas = crate::config::load_areas(&areas_path).context("parameter areas_file")?;
     let mut settings = Settings::default();
-    for (n, v) in &current {
+    for (n, v) in current {
         apply_setting(&mut settings, n, v);
     }
     let c = predictor.extractor_config();
     let frames =
         crate::config::observation_frames(&areas, &areas_path, (c.frame_width, c.frame_height))?;
     let core = Core::new(predictor, areas_path.clone(), areas, frames, settings)?;
-    let diag_period = match current.get("diagnostics_period_s") {
-        Some(ParameterValue::Double(d)) => *d,
-        _ => unreachable!("diagnostics_period_s is a declared double"),
-    };
+    Ok((core, models_dir, areas_path))
+}
 
-    let name = |i: Input| topics.name(i).to_string();
-    let t_depth = name(Input::Depth);
-    let t_joints = name(Input::Joints);
-    let t_height = name(Input::CameraHeight);
-    let t_instruction = name(Input::Instruction);
-    let t_context = name(Input::Context);
-    let t_capture = name(Input::Capture);
-    let t_answer = topics.answer.clone();
-    let t_diag = topics.diagnostics.clone();
-    let t_markers = topics.markers.clone();
-    let t_clock = topics.clock.clone();
+/// The node's resolved topic and service names, as the loop and the log use them.
+struct Names {
+    depth: String,
+    joints: String,
+    height: String,
+    instruction: String,
+    context: String,
+    capture: String,
+    answer: String,
+    diagnostics: String,
+    markers: String,
+    clock: String,
+    rank: String,
+}
 
-    let ctx = dds::context().map_err(|e| anyhow!(e))?;
-    let inbox: Arc<NodeInbox> = Arc::new(Inbox::new(InboxLimits::default()));
-    let sim_clock = Arc::new(AtomicU64::new(0f64.to_bits()));
+impl Names {
+    fn of(topics: &Topics) -> Self {
+        let name = |i: Input| topics.name(i).to_string();
+        Self {
+            depth: name(Input::Depth),
+            joints: name(Input::Joints),
+            height: name(Input::CameraHeight),
+            instruction: name(Input::Instruction),
+            context: name(Input::Context),
+            capture: name(Input::Capture),
+            answer: topics.answer.clone(),
+            diagnostics: topics.diagnostics.clone(),
+            markers: topics.markers.clone(),
+            clock: topics.clock.clone(),
+            rank: topics.rank_areas.clone(),
+        }
+    }
+}
+
+/// Where the loop sends the answer to a `rank_areas` request.
+type Replies = tokio::sync::mpsc::UnboundedSender<(RmwRequestId, RankAreasResponse)>;
+
+/// The node on DDS: its subscriptions and service running on the runtime, and what
+/// the loop publishes on.
+struct Wired {
+    node: Node,
+    answers: Publisher<TargetAreaLikelihoodArray>,
+    markers: Option<Publisher<MarkerArray>>,
+    diagnostics: Publisher<DiagnosticArray>,
+    /// The loop's answers to service requests, to the task that owns the server.
+    replies: Replies,
+    rank_task: tokio::task::JoinHandle<()>,
+}
+
+/// Makes the DDS node with its declared parameters, subscribes every input to its lane
+/// of `inbox` (the clock to `sim_clock`), serves `rank_areas`, creates the publishers
+/// and starts the spinner, all on `rt` (entered by the caller).
+fn wire(
+    s: &Startup,
+    names: &Names,
+    core: &Core,
+    rt: &tokio::runtime::Runtime,
+    inbox: &Arc<NodeInbox>,
+    sim_clock: &Arc<AtomicU64>,
+) -> anyhow::Result<Wired> {
+    let ctx = dds::context()?;
     let mut options = NodeOptions::new()
-        .enable_rosout(!ros.disable_rosout)
+        .enable_rosout(!s.ros.disable_rosout)
         .start_parameter_services(true);
     for (name, _, _) in declared() {
-        options = options.declare_parameter(name, current[name].clone());
+        options = options.declare_parameter(name, s.current[name].clone());
     }
     options = options.parameter_validator(Box::new(|name, v| check_param(name, v).map(|_| ())));
     let pin = inbox.clone();
@@ -435,30 +527,85 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     }));
     let mut node = ctx
         .new_node(
-            NodeName::new(&namespace, &node_name).map_err(|e| anyhow!("node name: {e:?}"))?,
+            NodeName::new(&s.namespace, &s.node_name).map_err(|e| anyhow!("node name: {e:?}"))?,
             options,
         )
         .map_err(|e| anyhow!("cannot create the node: {e:?}"))?;
-    if use_sim_time {
+    if s.use_sim_time {
         node.set_parameter("use_sim_time", ParameterValue::Boolean(true))
             .map_err(|e| anyhow!("use_sim_time: {e}"))?;
     }
+    subscribe_inputs(&mut node, names, rt, inbox, sim_clock)?;
+    let (replies, rank_task) = serve_rank_areas(&mut node, &names.rank, rt, inbox)?;
+    let (t_answer, t_diag, t_markers) = (&names.answer, &names.diagnostics, &names.markers);
+    let answer_topic = topic(&mut node, t_answer, dds::answer_type(), &dds::COMMANDS)?;
+    let answers: Publisher<TargetAreaLikelihoodArray> = node
+        .create_publisher(&answer_topic, None)
+        .map_err(|e| anyhow!("publishing {t_answer}: {e:?}"))?;
+    let markers: Option<Publisher<MarkerArray>> =
+        if core.areas.iter().any(|a| a.spec.pose.is_some()) {
+            let t = topic(&mut node, t_markers, dds::markers_type(), &dds::DIAGNOSTICS)?;
+            Some(
+                node.create_publisher(&t, None)
+                    .map_err(|e| anyhow!("publishing {t_markers}: {e:?}"))?,
+            )
+        } else {
+            None
+        };
+    let diag_topic = topic(
+        &mut node,
+        t_diag,
+        dds::diagnostics_type(),
+        &dds::DIAGNOSTICS,
+    )?;
+    let diagnostics: Publisher<DiagnosticArray> = node
+        .create_publisher(&diag_topic, None)
+        .map_err(|e| anyhow!("publishing {t_diag}: {e:?}"))?;
+    rt.spawn(
+        node.spinner()
+            .map_err(|e| anyhow!("spinner: {e:?}"))?
+            .spin(),
+    );
+    Ok(Wired {
+        node,
+        answers,
+        markers,
+        diagnostics,
+        replies,
+        rank_task,
+    })
+}
 
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()?;
-    let _guard = rt.enter();
-    let make = |node: &mut Node, name: &str, ty, qos: &ros2_client::QosProfile| {
-        let n = Name::parse(name).map_err(|e| anyhow!("topic {name}: {e:?}"))?;
-        node.create_topic(&n, ty, qos)
-            .map_err(|e| anyhow!("topic {name}: {e:?}"))
-    };
+/// A topic of the node by its resolved name.
+fn topic(
+    node: &mut Node,
+    name: &str,
+    ty: ros2_client::MessageTypeName,
+    qos: &ros2_client::QosProfile,
+) -> anyhow::Result<rustdds::Topic> {
+    let n = Name::parse(name).map_err(|e| anyhow!("topic {name}: {e:?}"))?;
+    node.create_topic(&n, ty, qos)
+        .map_err(|e| anyhow!("topic {name}: {e:?}"))
+}
+
+/// Subscribes every input topic to its lane of `inbox` (the clock to `sim_clock`),
+/// each on a task of `rt`.
+fn subscribe_inputs(
+    node: &mut Node,
+    names: &Names,
+    rt: &tokio::runtime::Runtime,
+    inbox: &Arc<NodeInbox>,
+    sim_clock: &Arc<AtomicU64>,
+) -> anyhow::Result<()> {
+    let (t_depth, t_joints, t_height) = (&names.depth, &names.joints, &names.height);
+    let (t_instruction, t_context, t_capture) =
+        (&names.instruction, &names.context, &names.capture);
+    let t_clock = &names.clock;
     // Each subscription feeds its lane of the inbox: `$push` is an async block over
     // the inbox `$q` and the decoded sample or error `$r`.
     macro_rules! subscribe {
         ($ty:ty, $name:expr, $mt:expr, $qos:expr, |$q:ident, $r:ident| $push:expr) => {{
-            let t = make(&mut node, $name, $mt, &$qos)?;
+            let t = topic(node, $name, $mt, &$qos)?;
             let sub = node
                 .create_subscription::<$ty>(&t, Some($qos))
                 .map_err(|e| anyhow!("subscribing to {}: {e:?}", $name))?;
@@ -485,7 +632,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         let n = t_depth.clone();
         subscribe!(
             Image,
-            &t_depth,
+            t_depth,
             dds::image_type(),
             dds::SENSOR,
             |q, r| match r {
@@ -496,7 +643,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         let n = t_joints.clone();
         subscribe!(
             JointState,
-            &t_joints,
+            t_joints,
             dds::joint_state_type(),
             dds::SENSOR,
             |q, r| sensor(
@@ -508,7 +655,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         let n = t_height.clone();
         subscribe!(
             Float64,
-            &t_height,
+            t_height,
             dds::float64_type(),
             dds::SENSOR,
             |q, r| sensor(
@@ -520,7 +667,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         );
         subscribe!(
             String,
-            &t_context,
+            t_context,
             dds::string_type(),
             dds::COMMANDS,
             |q, r| {
@@ -529,7 +676,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         );
         subscribe!(
             String,
-            &t_capture,
+            t_capture,
             dds::string_type(),
             dds::COMMANDS,
             |q, r| {
@@ -538,7 +685,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         );
         subscribe!(
             String,
-            &t_instruction,
+            t_instruction,
             dds::string_type(),
             dds::COMMANDS,
             |q, r| {
@@ -555,7 +702,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         let clock = sim_clock.clone();
         subscribe!(
             Clock,
-            &t_clock,
+            t_clock,
             dds::clock_type(),
             dds::CLOCK,
             |q, r| match r {
@@ -564,12 +711,23 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             }
         );
     }
+    Ok(())
+}
+
+/// The planner's `rank_areas` service on a task of `rt`: requests go into `inbox`'s
+/// command lane; the loop sends each answer back through the returned channel.
+fn serve_rank_areas(
+    node: &mut Node,
+    t_rank: &str,
+    rt: &tokio::runtime::Runtime,
+    inbox: &Arc<NodeInbox>,
+) -> anyhow::Result<(Replies, tokio::task::JoinHandle<()>)> {
     // The planner's service: requests go through the command lane like instructions
     // (in order, never dropped); the loop hands each answer back through `replies`
     // to this task, which owns the server.
     let (replies, mut reply_rx) =
         tokio::sync::mpsc::unbounded_channel::<(RmwRequestId, RankAreasResponse)>();
-    let t_rank = topics.rank_areas.clone();
+    let t_rank = t_rank.to_string();
     let rank_task = {
         let name = Name::parse(&t_rank).map_err(|e| anyhow!("service {t_rank}: {e:?}"))?;
         let server = node
@@ -628,56 +786,13 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             }
         })
     };
-    let answer_topic = make(&mut node, &t_answer, dds::answer_type(), &dds::COMMANDS)?;
-    let answers: Publisher<TargetAreaLikelihoodArray> = node
-        .create_publisher(&answer_topic, None)
-        .map_err(|e| anyhow!("publishing {t_answer}: {e:?}"))?;
-    let markers: Option<Publisher<MarkerArray>> =
-        if core.areas.iter().any(|a| a.spec.pose.is_some()) {
-            let t = make(
-                &mut node,
-                &t_markers,
-                dds::markers_type(),
-                &dds::DIAGNOSTICS,
-            )?;
-            Some(
-                node.create_publisher(&t, None)
-                    .map_err(|e| anyhow!("publishing {t_markers}: {e:?}"))?,
-            )
-        } else {
-            None
-        };
-    let diag_topic = make(
-        &mut node,
-        &t_diag,
-        dds::diagnostics_type(),
-        &dds::DIAGNOSTICS,
-    )?;
-    let diagnostics: Publisher<DiagnosticArray> = node
-        .create_publisher(&diag_topic, None)
-        .map_err(|e| anyhow!("publishing {t_diag}: {e:?}"))?;
-    rt.spawn(
-        node.spinner()
-            .map_err(|e| anyhow!("spinner: {e:?}"))?
-            .spin(),
-    );
+    Ok((replies, rank_task))
+}
 
-    let logger = Logger {
-        handle: node.logging_handle(),
-        name: if namespace == "/" {
-            node_name.clone()
-        } else {
-            format!(
-                "{}.{node_name}",
-                namespace.trim_start_matches('/').replace('/', ".")
-            )
-        },
-        min: min_level,
-        stdout: !ros.disable_stdout,
-        rosout: !ros.disable_rosout,
-    };
+/// What the models are, in one line (the start-up log and the diagnostics).
+fn model_line(core: &Core) -> String {
     let m = &core.predictor.manifest;
-    let model_line = format!(
+    format!(
         "PV-DM {} words, extractor, discriminator {} {} structure ({}); data set seed {}; calibration {}",
         core.predictor.pvdm.vocab.len(),
         m.discriminator.method.title(),
@@ -688,8 +803,36 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             || "none (D's softmax as trained)".to_string(),
             |c| c.describe()
         )
-    );
-    let start = if use_sim_time { 0.0 } else { wall_now() };
+    )
+}
+
+/// The start-up lines: who the node is, what it loaded, what it listens to and
+/// publishes, and the remaps that name none of its topics.
+#[allow(clippy::too_many_arguments)]
+fn announce(
+    logger: &Logger,
+    s: &Startup,
+    names: &Names,
+    core: &Core,
+    wired: &Wired,
+    models_dir: &std::path::Path,
+    areas_path: &std::path::Path,
+    model_line: &str,
+) -> anyhow::Result<()> {
+    let Names {
+        depth: t_depth,
+        joints: t_joints,
+        height: t_height,
+        instruction: t_instruction,
+        context: t_context,
+        capture: t_capture,
+        answer: t_answer,
+        diagnostics: t_diag,
+        markers: t_markers,
+        rank: t_rank,
+        ..
+    } = names;
+    let start = if s.use_sim_time { 0.0 } else { wall_now() };
     let live = core
         .areas
         .iter()
@@ -703,9 +846,9 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     for line in [
         format!(
             "node {} on DDS domain {}{}",
-            crate::ros::args::fully_qualified(&node_name, &namespace),
+            crate::ros::args::fully_qualified(&s.node_name, &s.namespace),
             dds::domain_id().unwrap_or(0),
-            if use_sim_time {
+            if s.use_sim_time {
                 ", use_sim_time: following /clock"
             } else {
                 ""
@@ -726,7 +869,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         ),
         format!(
             "publishing: {t_answer} (mmcgan_msgs/TargetAreaLikelihoodArray), {t_diag}{}",
-            if markers.is_some() {
+            if wired.markers.is_some() {
                 format!(", {t_markers} (visualization_msgs/MarkerArray)")
             } else {
                 String::new()
@@ -738,15 +881,18 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     ] {
         logger.log(Level::Info, start, &line);
     }
-    for r in Topics::unmatched_remaps(&ros, &node_name, &namespace)? {
+    for r in Topics::unmatched_remaps(&s.ros, &s.node_name, &s.namespace)? {
         logger.log(
             Level::Warn,
             start,
             &format!("remapping {r} names none of this node's topics or services; ignored"),
         );
     }
+    Ok(())
+}
 
-    // Ctrl-C and SIGTERM end the loop after the inputs already queued are answered.
+/// Ctrl-C and SIGTERM end the loop after the inputs already queued are answered.
+fn stop_on_signals(rt: &tokio::runtime::Runtime, inbox: &Arc<NodeInbox>) {
     let sin = inbox.clone();
     rt.spawn(async move {
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()).ok();
@@ -756,9 +902,40 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         }
         sin.shut_down();
     });
+}
 
-    let mut core = core;
-    let mut use_sim_time = use_sim_time;
+/// The loop that owns the core: each batch from the inbox handed over in order
+/// (undecodable counts, sensors, the newest frame, then commands), answers published,
+/// logs and diagnostics out, until a shutdown has drained the commands.
+#[allow(clippy::too_many_arguments)]
+fn serve(
+    mut core: Core,
+    s: Startup,
+    names: &Names,
+    wired: &Wired,
+    inbox: &NodeInbox,
+    sim_clock: &AtomicU64,
+    logger: &Logger,
+    model_line: &str,
+) {
+    let Startup {
+        mut current,
+        mut use_sim_time,
+        ..
+    } = s;
+    let Wired {
+        node,
+        answers,
+        markers,
+        diagnostics,
+        replies,
+        ..
+    } = wired;
+    let (t_answer, t_diag, t_markers) = (&names.answer, &names.diagnostics, &names.markers);
+    let diag_period = match current.get("diagnostics_period_s") {
+        Some(ParameterValue::Double(d)) => *d,
+        _ => unreachable!("diagnostics_period_s is a declared double"),
+    };
     let now = |sim: bool, sim_now: f64| if sim { sim_now } else { wall_now() };
     let mut period = Duration::from_secs_f64(diag_period);
     let mut next_diag = Instant::now() + period;
@@ -865,7 +1042,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             };
             if let Some(ans) = ans {
                 if let (Some(p), Some(m)) =
-                    (&markers, crate::node::markers::markers(&ans, &core.areas))
+                    (markers, crate::node::markers::markers(&ans, &core.areas))
                     && let Err(e) = p.publish(m)
                 {
                     logger.log(
@@ -889,7 +1066,7 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
         }
         if Instant::now() >= next_diag {
             core.set_input_drops(inbox.dropped());
-            let d = core.diagnostics(&logger.name, t, &model_line);
+            let d = core.diagnostics(&logger.name, t, model_line);
             if let Err(e) = diagnostics.publish(d) {
                 logger.log(
                     Level::Warn,
@@ -923,15 +1100,25 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
             break;
         }
     }
-    // The service task sends the replies still queued, then ends (its channel closes).
+}
+
+/// Lets the service task send the replies still queued, stops the spinner, and gives
+/// the last answers time to leave before the participant goes.
+fn shut_down(wired: Wired, rt: tokio::runtime::Runtime) {
+    let Wired {
+        node,
+        answers,
+        diagnostics,
+        replies,
+        rank_task,
+        ..
+    } = wired;
     drop(replies);
     let _ = rt.block_on(async { tokio::time::timeout(Duration::from_secs(2), rank_task).await });
     node.stop_spinner();
-    // Give the last answers time to leave before the participant goes.
     std::thread::sleep(Duration::from_millis(200));
     drop(answers);
     drop(diagnostics);
     drop(node);
     rt.shutdown_timeout(Duration::from_millis(500));
-    Ok(())
 }
