@@ -2,9 +2,7 @@
 //! the best validation epoch, mean and sample sd, non-converged trials counted) and
 //! its tables on our data, as Markdown, JSON and PNG.
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::io::Write as _;
 
 use anyhow::{Context, bail};
 
@@ -12,8 +10,13 @@ use super::front::{Variant, bar, code_version, front, trial_seed};
 use crate::cli::EvalArgs;
 use crate::cli::TrainerArg;
 use mmcgan::dataset::format::Dataset;
+use mmcgan::eval::journal::{Journal, key};
 use mmcgan::eval::plot;
-use mmcgan::eval::protocol::{self, CellSummary, cell, summarise, welch_t};
+use mmcgan::eval::protocol::{self, cell};
+use mmcgan::eval::report::{
+    best_by_valid, binarised_pair, comparisons, confusion_table, count_note, group, results_table,
+    structures_table, summaries, summary,
+};
 use mmcgan::model::gan::{GanTraining, Inputs, Method};
 use mmcgan::train::gan::{TrialResult, TrialSpec, train_trial, train_trial_candle};
 use mmcgan::train::pipeline::Splitting;
@@ -93,123 +96,6 @@ fn cells_only(only: &[String]) -> anyhow::Result<Vec<(Method, Inputs, usize)>> {
         .collect()
 }
 
-/// trials.jsonl: every finished trial is appended at once, so an interrupted run
-/// loses only the trials in flight, and `--resume` runs only what is missing.
-struct Journal {
-    path: std::path::PathBuf,
-    done: std::collections::HashMap<String, TrialResult>,
-    extractors: std::collections::HashMap<String, serde_json::Value>,
-    file: std::sync::Mutex<std::fs::File>,
-}
-
-fn key(splitting: &str, epochs: usize, spec: &TrialSpec) -> String {
-    format!(
-        "{splitting}/{}/{}/{}/{}/{epochs}",
-        spec.method.name(),
-        spec.inputs.name(),
-        spec.structure,
-        spec.seed
-    )
-}
-
-impl Journal {
-    /// `header` names the models, data, seed and training loop; resuming under another
-    /// is refused.
-    fn open(
-        dir: &std::path::Path,
-        resume: bool,
-        header: &serde_json::Value,
-    ) -> anyhow::Result<Self> {
-        let path = dir.join("trials.jsonl");
-        let mut done = std::collections::HashMap::new();
-        let mut extractors = std::collections::HashMap::new();
-        if resume && path.exists() {
-            let text = std::fs::read_to_string(&path)
-                .with_context(|| format!("reading {}", path.display()))?;
-            for (i, line) in text.lines().enumerate() {
-                // A line cut by an interrupted write is the only damage expected.
-                let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
-                    eprintln!("{}: line {} is not JSON, ignored", path.display(), i + 1);
-                    continue;
-                };
-                if let Some(h) = v.get("header") {
-                    // A journal written before the header named the measurement grid
-                    // may hold trials measured on 2 cm cells or every second pixel, and
-                    // its extractor digest cannot tell: refused, not guessed.
-                    if h.get("map_cell_m").is_none() {
-                        bail!(
-                            "{} was written before journals recorded the measurement grid, so its trials may have been measured on another one (this build: {} cm cells at a pixel stride of {}); run without --resume or with another --out",
-                            path.display(),
-                            100.0 * mmcgan::measure::CELL_M,
-                            mmcgan::measure::GRID_STRIDE_PX
-                        );
-                    }
-                    if h != header {
-                        bail!(
-                            "{} was written for other models, data, seed or training loop ({h}, now {header}); run without --resume or with another --out",
-                            path.display()
-                        );
-                    }
-                    continue;
-                }
-                let splitting = v["splitting"].as_str().unwrap_or("").to_string();
-                if let Some(e) = v.get("extractor") {
-                    extractors.insert(splitting, e.clone());
-                    continue;
-                }
-                let epochs = v["epochs"].as_u64().unwrap_or(0) as usize;
-                if let Ok(t) = serde_json::from_value::<TrialResult>(v["trial"].clone()) {
-                    let spec = TrialSpec {
-                        method: t.method,
-                        inputs: t.inputs,
-                        structure: t.structure,
-                        seed: t.seed,
-                    };
-                    done.insert(key(&splitting, epochs, &spec), t);
-                }
-            }
-            eprintln!(
-                "resuming: {} finished trials in {}",
-                done.len(),
-                path.display()
-            );
-        } else {
-            std::fs::write(
-                &path,
-                format!("{}\n", serde_json::json!({ "header": header })),
-            )
-            .with_context(|| format!("creating {}", path.display()))?;
-        }
-        let file = std::fs::OpenOptions::new()
-            .append(true)
-            .open(&path)
-            .with_context(|| format!("opening {}", path.display()))?;
-        Ok(Self {
-            path,
-            done,
-            extractors,
-            file: std::sync::Mutex::new(file),
-        })
-    }
-
-    fn append(&self, value: &serde_json::Value) -> anyhow::Result<()> {
-        let mut f = self
-            .file
-            .lock()
-            .map_err(|_| anyhow::anyhow!("journal lock poisoned"))?;
-        writeln!(f, "{value}").with_context(|| format!("appending to {}", self.path.display()))?;
-        f.flush()?;
-        Ok(())
-    }
-
-    fn missing(&self, splitting: &str, epochs: usize, specs: &[TrialSpec]) -> usize {
-        specs
-            .iter()
-            .filter(|s| !self.done.contains_key(&key(splitting, epochs, s)))
-            .count()
-    }
-}
-
 #[allow(clippy::too_many_arguments)]
 fn run_trials(
     specs: &[TrialSpec],
@@ -281,11 +167,7 @@ fn run_trials(
                                     train_trial_candle(*spec, training, features)?
                                 }
                             };
-                            journal.append(&serde_json::json!({
-                                "splitting": splitting,
-                                "epochs": training.epochs,
-                                "trial": r,
-                            }))?;
+                            journal.append_trial(splitting, training.epochs, &r)?;
                             Ok(r)
                         };
                         match run() {
@@ -354,188 +236,6 @@ fn trial_cost(spec: &TrialSpec, layout: mmcgan::model::gan::Layout) -> f64 {
     madds += width * (mmcgan::domain::class::CLASSES + usize::from(adversarial));
     let passes = if adversarial { 8.0 } else { 3.0 };
     passes * madds as f64
-}
-
-type Cells = BTreeMap<(Method, Inputs, usize), Vec<TrialResult>>;
-
-fn group(results: Vec<TrialResult>) -> Cells {
-    let mut cells = Cells::new();
-    for r in results {
-        cells
-            .entry((r.method, r.inputs, r.structure))
-            .or_default()
-            .push(r);
-    }
-    cells
-}
-
-fn summaries(cells: &Cells, splitting: &str) -> Vec<CellSummary> {
-    cells
-        .values()
-        .filter_map(|v| summarise(splitting, &v.iter().collect::<Vec<_>>()))
-        .collect()
-}
-
-fn summary(cells: &Cells, key: (Method, Inputs, usize), splitting: &str) -> Option<CellSummary> {
-    let trials: Vec<&TrialResult> = cells.get(&key)?.iter().collect();
-    summarise(splitting, &trials)
-}
-
-/// The trial with the best validation accuracy of a configuration (first on ties).
-fn best_by_valid(trials: &[TrialResult]) -> Option<&TrialResult> {
-    protocol::best_by_valid(&trials.iter().collect::<Vec<_>>())
-}
-
-/// " (n=k)" when a configuration has fewer trials than asked (a partial run).
-fn count_note(c: &CellSummary, expected: usize) -> String {
-    if c.trials < expected {
-        format!(" (n={})", c.trials)
-    } else {
-        String::new()
-    }
-}
-
-fn results_table(cells: &Cells, splitting: &str, expected: usize) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "| Method | I valid | I test | I+C valid | I+C test | V valid | V test | I+C+V valid | I+C+V test |"
-    );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
-    for m in Method::ALL {
-        let _ = write!(s, "| {} |", m.title());
-        for i in Inputs::ALL {
-            match summary(cells, (m, i, 4), splitting) {
-                Some(c) => {
-                    let _ = write!(
-                        s,
-                        " {} | {}{} |",
-                        cell(c.valid_mean, c.valid_sd, c.not_converged),
-                        cell(c.test_mean, c.test_sd, c.not_converged),
-                        count_note(&c, expected)
-                    );
-                }
-                None => {
-                    let _ = write!(s, " - | - |");
-                }
-            }
-        }
-        let _ = writeln!(s);
-    }
-    s
-}
-
-fn structures_table(cells: &Cells, splitting: &str, expected: usize) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "| Method | (1) max | (2) max | (3) max | (4) max | (1) mean | (2) mean | (3) mean | (4) mean |"
-    );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
-    for m in Method::ALL {
-        let _ = write!(s, "| {} |", m.title());
-        let sums: Vec<Option<CellSummary>> = (1..=4)
-            .map(|k| summary(cells, (m, Inputs::ICV, k), splitting))
-            .collect();
-        for c in &sums {
-            let _ = match c {
-                Some(c) => write!(s, " {:.1} |", 100.0 * c.test_max),
-                None => write!(s, " - |"),
-            };
-        }
-        for c in &sums {
-            let _ = match c {
-                Some(c) => write!(
-                    s,
-                    " {}{} |",
-                    cell(c.test_mean, c.test_sd, c.not_converged),
-                    count_note(c, expected)
-                ),
-                None => write!(s, " - |"),
-            };
-        }
-        let _ = writeln!(s);
-    }
-    s
-}
-
-fn confusion_table(pct: &[[f64; 4]; 4]) -> String {
-    let mut s = String::from("| true \\ predicted | A1 | A2 | A3 | A4 |\n|---|---|---|---|---|\n");
-    for (i, row) in pct.iter().enumerate() {
-        let _ = writeln!(
-            s,
-            "| A{} | {:.0} | {:.0} | {:.0} | {:.0} |",
-            i + 1,
-            row[0],
-            row[1],
-            row[2],
-            row[3]
-        );
-    }
-    s
-}
-
-fn comparisons(cells: &Cells, splitting: &str) -> String {
-    let tests = |m, i| -> Option<Vec<f64>> {
-        cells.get(&(m, i, 4)).map(|v| {
-            // Only trials that learnt: a cell where none did has nothing to compare
-            // (its table entry falls back to all trials, flagged, but a t over
-            // majority-class answers would read as a finding).
-            v.iter()
-                .filter(|t| t.converged())
-                .map(|t| t.test_acc)
-                .collect()
-        })
-    };
-    let mut s = String::new();
-    let mut line = |name: String, a: Option<Vec<f64>>, b: Option<Vec<f64>>| {
-        // Cells this run did not have (another --parts or --only) are not mentioned.
-        let (Some(a), Some(b)) = (a, b) else {
-            return;
-        };
-        // A t statistic needs two converged trials and a spread on both sides.
-        if a.len() < 2 || b.len() < 2 {
-            let _ = writeln!(
-                s,
-                "- {name}: not compared ({} vs {} converged trials)",
-                a.len(),
-                b.len()
-            );
-            return;
-        }
-        let (ma, _) = protocol::mean_sd(&a);
-        let (mb, _) = protocol::mean_sd(&b);
-        let t = welch_t(&a, &b);
-        let t = if t.is_finite() {
-            format!("Welch t = {t:.2}")
-        } else {
-            "no spread for a t".to_string()
-        };
-        let _ = writeln!(
-            s,
-            "- {name}: {:+.1} points ({t}, {} vs {} converged trials)",
-            100.0 * (ma - mb),
-            a.len(),
-            b.len()
-        );
-    };
-    for m in [Method::Gan, Method::Cgan, Method::Wgan] {
-        line(
-            format!("{} against Baseline, I+C+V test ({splitting})", m.title()),
-            tests(m, Inputs::ICV),
-            tests(Method::Baseline, Inputs::ICV),
-        );
-    }
-    for m in Method::ALL {
-        for other in [Inputs::I, Inputs::IC, Inputs::V] {
-            line(
-                format!("{}: I+C+V against {}, test", m.title(), other.name()),
-                tests(m, Inputs::ICV),
-                tests(m, other),
-            );
-        }
-    }
-    s
 }
 
 fn curves(dir: &std::path::Path, name: &str, t: &TrialResult) -> anyhow::Result<()> {
@@ -673,6 +373,19 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         json.insert("ema_epochs".into(), serde_json::json!(h));
     }
     let journal = Journal::open(&a.out, a.resume, &header)?;
+    for line in &journal.skipped_lines {
+        eprintln!(
+            "{}: line {line} is not JSON, ignored",
+            journal.path().display()
+        );
+    }
+    if journal.resumed {
+        eprintln!(
+            "resuming: {} finished trials in {}",
+            journal.done.len(),
+            journal.path().display()
+        );
+    }
     let _ = writeln!(
         md,
         "# MMC-GAN evaluation report\n\nCommand: `{}`\n\nCode: {}. Data set: preset {}, seed {}, {} samples. Models (PV-DM, E{}): {}. {} trials per configuration, {} epochs of G and D, Adam lr {} (beta {} / {}), lambda {}, batch {}{}.\n",
@@ -879,8 +592,7 @@ Not run yet.
                     )
                 })??;
                 let part = serde_json::to_value(&f.extractor_part)?;
-                journal
-                    .append(&serde_json::json!({"splitting": "unseen-areas", "extractor": part}))?;
+                journal.append_extractor("unseen-areas", &part)?;
                 (Some(f.features), part)
             }
         };
@@ -935,16 +647,4 @@ Not run yet.
     println!("{md}");
     eprintln!("wrote {}", a.out.join("report.md").display());
     Ok(())
-}
-
-/// A binarised accuracy as the paper decides it (the sum), with the top class's side in
-/// brackets; records made before the sum was kept show the latter alone.
-fn binarised_pair(sum: Option<f64>, top: f64) -> String {
-    match sum {
-        Some(v) => format!("{:.1} ({:.1})", 100.0 * v, 100.0 * top),
-        None => format!(
-            "({:.1}, by the top class; the sum was not recorded)",
-            100.0 * top
-        ),
-    }
 }

@@ -1,8 +1,10 @@
-//! Evaluation: the paper's protocol over trials and its tables, fitting the
+//! Evaluation: the paper's protocol over trials, its journal and its tables, fitting the
 //! calibration and measuring it (ECE, reliability), linear probes of the feature
 //! blocks, and the report's plots. Behind the `train` feature: the node never links it.
 
 pub mod calibration;
+pub mod journal;
 pub mod plot;
 pub mod probe;
 pub mod protocol;
+pub mod report;

@@ -1,0 +1,304 @@
+//! The protocol's report: the trials grouped by configuration, the paper's tables
+//! (`tab:results`, `tab:results2`, the confusion matrix) laid out on our results as
+//! Markdown, and its comparisons with Welch's t.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use crate::eval::protocol::{self, CellSummary, cell, summarise, welch_t};
+use crate::model::gan::{Inputs, Method};
+use crate::train::gan::TrialResult;
+
+/// The trials of each configuration (method, inputs, structure).
+pub type Cells = BTreeMap<(Method, Inputs, usize), Vec<TrialResult>>;
+
+/// The trials grouped by configuration.
+pub fn group(results: Vec<TrialResult>) -> Cells {
+    let mut cells = Cells::new();
+    for r in results {
+        cells
+            .entry((r.method, r.inputs, r.structure))
+            .or_default()
+            .push(r);
+    }
+    cells
+}
+
+/// The protocol's summary of every configuration.
+pub fn summaries(cells: &Cells, splitting: &str) -> Vec<CellSummary> {
+    cells
+        .values()
+        .filter_map(|v| summarise(splitting, &v.iter().collect::<Vec<_>>()))
+        .collect()
+}
+
+/// The protocol's summary of one configuration, if the run has it.
+pub fn summary(
+    cells: &Cells,
+    key: (Method, Inputs, usize),
+    splitting: &str,
+) -> Option<CellSummary> {
+    let trials: Vec<&TrialResult> = cells.get(&key)?.iter().collect();
+    summarise(splitting, &trials)
+}
+
+/// The trial with the best validation accuracy of a configuration (first on ties).
+pub fn best_by_valid(trials: &[TrialResult]) -> Option<&TrialResult> {
+    protocol::best_by_valid(&trials.iter().collect::<Vec<_>>())
+}
+
+/// " (n=k)" when a configuration has fewer trials than asked (a partial run).
+pub fn count_note(c: &CellSummary, expected: usize) -> String {
+    if c.trials < expected {
+        format!(" (n={})", c.trials)
+    } else {
+        String::new()
+    }
+}
+
+/// `tab:results`: valid and test per method and inputs at structure (4), as Markdown.
+pub fn results_table(cells: &Cells, splitting: &str, expected: usize) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| Method | I valid | I test | I+C valid | I+C test | V valid | V test | I+C+V valid | I+C+V test |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for m in Method::ALL {
+        let _ = write!(s, "| {} |", m.title());
+        for i in Inputs::ALL {
+            match summary(cells, (m, i, 4), splitting) {
+                Some(c) => {
+                    let _ = write!(
+                        s,
+                        " {} | {}{} |",
+                        cell(c.valid_mean, c.valid_sd, c.not_converged),
+                        cell(c.test_mean, c.test_sd, c.not_converged),
+                        count_note(&c, expected)
+                    );
+                }
+                None => {
+                    let _ = write!(s, " - | - |");
+                }
+            }
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+/// `tab:results2`: test per method and structure on I+C+V, the maximum over the
+/// trials then the mean, as Markdown.
+pub fn structures_table(cells: &Cells, splitting: &str, expected: usize) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "| Method | (1) max | (2) max | (3) max | (4) max | (1) mean | (2) mean | (3) mean | (4) mean |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    for m in Method::ALL {
+        let _ = write!(s, "| {} |", m.title());
+        let sums: Vec<Option<CellSummary>> = (1..=4)
+            .map(|k| summary(cells, (m, Inputs::ICV, k), splitting))
+            .collect();
+        for c in &sums {
+            let _ = match c {
+                Some(c) => write!(s, " {:.1} |", 100.0 * c.test_max),
+                None => write!(s, " - |"),
+            };
+        }
+        for c in &sums {
+            let _ = match c {
+                Some(c) => write!(
+                    s,
+                    " {}{} |",
+                    cell(c.test_mean, c.test_sd, c.not_converged),
+                    count_note(c, expected)
+                ),
+                None => write!(s, " - |"),
+            };
+        }
+        let _ = writeln!(s);
+    }
+    s
+}
+
+/// A row-normalised confusion matrix (percent) as Markdown.
+pub fn confusion_table(pct: &[[f64; 4]; 4]) -> String {
+    let mut s = String::from("| true \\ predicted | A1 | A2 | A3 | A4 |\n|---|---|---|---|---|\n");
+    for (i, row) in pct.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "| A{} | {:.0} | {:.0} | {:.0} | {:.0} |",
+            i + 1,
+            row[0],
+            row[1],
+            row[2],
+            row[3]
+        );
+    }
+    s
+}
+
+/// The paper's comparisons at structure (4) with Welch's t over the converged
+/// trials: each GAN variant against the baseline on I+C+V, and I+C+V against each
+/// single modality.
+pub fn comparisons(cells: &Cells, splitting: &str) -> String {
+    let tests = |m, i| -> Option<Vec<f64>> {
+        cells.get(&(m, i, 4)).map(|v| {
+            // Only trials that learnt: a cell where none did has nothing to compare
+            // (its table entry falls back to all trials, flagged, but a t over
+            // majority-class answers would read as a finding).
+            v.iter()
+                .filter(|t| t.converged())
+                .map(|t| t.test_acc)
+                .collect()
+        })
+    };
+    let mut s = String::new();
+    let mut line = |name: String, a: Option<Vec<f64>>, b: Option<Vec<f64>>| {
+        // Cells this run did not have (another --parts or --only) are not mentioned.
+        let (Some(a), Some(b)) = (a, b) else {
+            return;
+        };
+        // A t statistic needs two converged trials and a spread on both sides.
+        if a.len() < 2 || b.len() < 2 {
+            let _ = writeln!(
+                s,
+                "- {name}: not compared ({} vs {} converged trials)",
+                a.len(),
+                b.len()
+            );
+            return;
+        }
+        let (ma, _) = protocol::mean_sd(&a);
+        let (mb, _) = protocol::mean_sd(&b);
+        let t = welch_t(&a, &b);
+        let t = if t.is_finite() {
+            format!("Welch t = {t:.2}")
+        } else {
+            "no spread for a t".to_string()
+        };
+        let _ = writeln!(
+            s,
+            "- {name}: {:+.1} points ({t}, {} vs {} converged trials)",
+            100.0 * (ma - mb),
+            a.len(),
+            b.len()
+        );
+    };
+    for m in [Method::Gan, Method::Cgan, Method::Wgan] {
+        line(
+            format!("{} against Baseline, I+C+V test ({splitting})", m.title()),
+            tests(m, Inputs::ICV),
+            tests(Method::Baseline, Inputs::ICV),
+        );
+    }
+    for m in Method::ALL {
+        for other in [Inputs::I, Inputs::IC, Inputs::V] {
+            line(
+                format!("{}: I+C+V against {}, test", m.title(), other.name()),
+                tests(m, Inputs::ICV),
+                tests(m, other),
+            );
+        }
+    }
+    s
+}
+
+/// A binarised accuracy as the paper decides it (the sum), with the top class's side in
+/// brackets; records made before the sum was kept show the latter alone.
+pub fn binarised_pair(sum: Option<f64>, top: f64) -> String {
+    match sum {
+        Some(v) => format!("{:.1} ({:.1})", 100.0 * v, 100.0 * top),
+        None => format!(
+            "({:.1}, by the top class; the sum was not recorded)",
+            100.0 * top
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trial(
+        method: Method,
+        inputs: Inputs,
+        structure: usize,
+        seed: u64,
+        test: f64,
+    ) -> TrialResult {
+        TrialResult {
+            method,
+            inputs,
+            structure,
+            seed,
+            epochs: Vec::new(),
+            best_epoch: 1,
+            valid_acc: test + 0.01,
+            test_acc: test,
+            confusion: [[5, 0, 0, 0], [0, 5, 0, 0], [0, 0, 5, 0], [0, 0, 0, 5]],
+            binary: None,
+            failure: None,
+            seconds: 1.0,
+        }
+    }
+
+    fn cells() -> Cells {
+        let mut v = Vec::new();
+        for (seed, (b, c)) in [(0.80, 0.70), (0.82, 0.72), (0.78, 0.74)]
+            .into_iter()
+            .enumerate()
+        {
+            v.push(trial(Method::Baseline, Inputs::ICV, 4, seed as u64, b));
+            v.push(trial(Method::Cgan, Inputs::ICV, 4, seed as u64, c));
+        }
+        // One trial only: a partial cell.
+        v.push(trial(Method::Baseline, Inputs::I, 4, 0, 0.5));
+        group(v)
+    }
+
+    #[test]
+    fn the_results_table_has_a_row_per_method_and_marks_partial_cells() {
+        let t = results_table(&cells(), "standard", 3);
+        let rows: Vec<&str> = t.lines().collect();
+        assert_eq!(rows.len(), 2 + Method::ALL.len(), "{t}");
+        let baseline = rows.iter().find(|r| r.starts_with("| Baseline")).unwrap();
+        // I: one trial of three asked, so flagged; I+C and V: not run.
+        assert!(baseline.contains("50.0 ± 0.0 (n=1)"), "{baseline}");
+        assert!(baseline.contains("| - | - |"), "{baseline}");
+        // I+C+V: the mean of 80, 82 and 78 with its sample sd.
+        assert!(baseline.contains("80.0 ± 2.0 |"), "{baseline}");
+        let wgan = rows.iter().find(|r| r.starts_with("| WGAN")).unwrap();
+        assert_eq!(wgan.matches(" - |").count(), 8, "{wgan}");
+    }
+
+    #[test]
+    fn comparisons_give_the_difference_and_welch_t_of_converged_trials() {
+        let c = comparisons(&cells(), "standard");
+        let line = c
+            .lines()
+            .find(|l| l.starts_with("- CGAN against Baseline"))
+            .unwrap_or_else(|| panic!("{c}"));
+        assert!(line.contains("-8.0 points"), "{line}");
+        assert!(line.contains("Welch t = -4.90"), "{line}");
+        // Baseline I+C+V against I: a single I trial has no spread to compare.
+        assert!(
+            c.contains("- Baseline: I+C+V against I, test: not compared (3 vs 1 converged trials)"),
+            "{c}"
+        );
+        // Configurations the run did not have are not mentioned.
+        assert!(!c.contains("WGAN against"), "{c}");
+    }
+
+    #[test]
+    fn the_structures_table_takes_the_max_and_the_mean() {
+        let t = structures_table(&cells(), "standard", 3);
+        let cgan = t.lines().find(|r| r.starts_with("| CGAN")).unwrap();
+        // (1)-(3) not run; (4): max 74.0, mean 72.0 ± 2.0.
+        assert!(cgan.contains("| - | - | - | 74.0 |"), "{cgan}");
+        assert!(cgan.ends_with("72.0 ± 2.0 |"), "{cgan}");
+        assert_eq!(binarised_pair(Some(0.91), 0.902), "91.0 (90.2)");
+    }
+}
