@@ -8,7 +8,7 @@ use std::path::Path;
 use crate::depth::DepthImage;
 use crate::model::predictor::Predictor;
 use crate::node::config::{AreasFile, ConfigError};
-use crate::node::core::{Core, ObservationError, Settings, StartError};
+use crate::node::core::{self, Core, ObservationError, Settings, StartError};
 
 /// Why a core could not be made from files.
 #[derive(Debug, thiserror::Error)]
@@ -26,34 +26,29 @@ pub fn load_areas(path: &Path) -> Result<AreasFile, ConfigError> {
         path: path.to_path_buf(),
         why: e.to_string(),
     })?;
-    let file = AreasFile::parse(&text, path)?;
-    for (i, a) in file.areas.iter().enumerate() {
-        if let Some(o) = &a.observation
-            && !o.depth.is_file()
-        {
-            return Err(ConfigError::Key {
-                path: path.to_path_buf(),
-                key: format!("area[{i}] ({}).observation.depth", a.id),
-                why: format!("{} is not a file", o.depth.display()),
-            });
-        }
-    }
-    Ok(file)
+    AreasFile::parse(&text, path, Path::is_file)
 }
 
 /// The depth image of each area's observation, in the file's order (None for an area
-/// captured live), each checked to be `size` (what the extractor takes). An image
-/// that cannot be used stops start-up, naming the area and the file.
+/// captured live), each checked to be the size `predictor`'s extractor takes. An area
+/// these models cannot score (no map entry, where they read it) or an image that
+/// cannot be used stops start-up, naming the area and the file, area by area in the
+/// order `Core::new` checks them.
 pub fn observation_frames(
+    predictor: &Predictor,
     areas: &AreasFile,
     areas_path: &Path,
-    size: (u32, u32),
 ) -> Result<Vec<Option<DepthImage>>, StartError> {
+    let c = predictor.extractor_config();
+    let size = (c.frame_width, c.frame_height);
     areas
         .areas
         .iter()
         .enumerate()
         .map(|(i, spec)| {
+            if let Some(e) = core::missing_map(predictor, areas_path, i, spec) {
+                return Err(e);
+            }
             let Some(o) = &spec.observation else {
                 return Ok(None);
             };
@@ -78,8 +73,7 @@ pub fn core_from_files(
     settings: Settings,
 ) -> Result<Core, LoadError> {
     let areas = load_areas(path)?;
-    let c = predictor.extractor_config();
-    let frames = observation_frames(&areas, path, (c.frame_width, c.frame_height))?;
+    let frames = observation_frames(&predictor, &areas, path)?;
     Ok(Core::new(
         predictor,
         path.to_path_buf(),

@@ -255,6 +255,10 @@ pub enum PlaneError {
     },
     #[error("the surface at {height_m:.2} m is tilted {tilt_deg:.0} deg from horizontal")]
     Tilted { height_m: f64, tilt_deg: f64 },
+    /// A step of the fit that cannot fail on finite input did (no height bins, no
+    /// eigenvalues): named, not hidden.
+    #[error("{0}")]
+    Degenerate(&'static str),
 }
 
 #[cfg(test)]

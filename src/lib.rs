@@ -1,9 +1,11 @@
 //! MMC-GAN target-area likelihood for a Toyota HSR (Magassouba, Sugiura, Kawai): the
 //! placement domain every part shares (`domain`), the free-space measurement of an area
-//! (`measure`) and the geometric baseline on it (`baseline`), the data set generator
-//! (`dataset`), the sentence model (`text`), the networks, their training and inference
-//! (`model`), the node's DDS-free logic (`node`), its ROS 2 adapter and messages
-//! (`ros`), and rosbag2 bags (`bag`).
+//! (`measure`) and the geometric baseline on it (`baseline`), the sentence model
+//! (`text`), the networks and inference (`model`), the node's logic without DDS, files
+//! or clocks (`node`) and what configures it from disk (`config`), the wire types
+//! (`interfaces`), the ROS 2 adapter (`ros`), and rosbag2 bags (`bag`); behind the
+//! default `train` feature, the data set generator (`dataset`), training (`train`)
+//! and evaluation (`eval`).
 
 pub mod bag;
 pub mod baseline;

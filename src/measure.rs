@@ -30,10 +30,13 @@ pub const LEGACY_CELL_M: f64 = 0.02;
 /// against 82.7 %. The edge searches and the flat holes keep every second pixel
 /// (the edges moved no sample on validation). Models record it (`map_stride_px`).
 pub const GRID_STRIDE_PX: u32 = 1;
+/// Free squares above this are all "plenty", m: E's space head and the plane and
+/// map features scale free squares by it.
+pub const SPACE_HEAD_MAX_M: f64 = 0.6;
 /// The stride of models whose manifest does not name one.
 pub const LEGACY_STRIDE_PX: u32 = 2;
 /// The window's border in cells, counted occupied: the rule's margin, as the labels'
-/// free square counts it (`dataset::scene`).
+/// free square counts it ([`crate::domain::rule::EDGE_MARGIN`]).
 fn border_cells() -> usize {
     (crate::domain::rule::EDGE_MARGIN / CELL_M).round() as usize
 }
@@ -92,6 +95,7 @@ pub fn constants() -> Vec<(&'static str, serde_json::Value)> {
         ("plane_grid_m", json!(PLANE_GRID_M)),
         ("plane_top_m", json!(PLANE_TOP_M)),
         ("map_scale_m", json!(MAP_SCALE_M)),
+        ("space_head_max_m", json!(SPACE_HEAD_MAX_M)),
     ]
 }
 
@@ -524,7 +528,7 @@ pub const PLANE_FEATURES: usize = 3 * PLANE_WINDOWS_M.len();
 
 /// Map-free free-space measurements for the extractor's metadata: per window of
 /// [`PLANE_WINDOWS_M`], the largest free square counting unseen cells free and
-/// counting them occupied (side / [`crate::model::extractor::SPACE_HEAD_MAX_M`],
+/// counting them occupied (side / [`SPACE_HEAD_MAX_M`],
 /// clamped to 1), and the share of the window observed. What the geometric baseline
 /// computes with the map's window, given to the network so that it need not learn a
 /// largest-square search from 5,000 images; all zero when the camera does not look
@@ -535,7 +539,7 @@ pub fn plane_features(frame: &Metres, meta: Meta) -> [f32; PLANE_FEATURES] {
     else {
         return out;
     };
-    let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
+    let scale = SPACE_HEAD_MAX_M;
     for (i, w) in PLANE_WINDOWS_M.iter().enumerate() {
         let (open, visible) = grid.free_square(*w, false, false);
         let (seen, _) = grid.free_square(*w, true, false);
@@ -558,7 +562,7 @@ const MAP_SCALE_M: f64 = 1.0;
 /// reads 1) and whether it is open above, the reach depth beyond the front edge, and,
 /// measured as the geometric baseline measures it, the largest free square counting
 /// unseen cells free and counting them occupied (side /
-/// [`crate::model::extractor::SPACE_HEAD_MAX_M`], clamped to 1), the share of the
+/// [`SPACE_HEAD_MAX_M`], clamped to 1), the share of the
 /// area observed, and the free square counting unseen cells free unless a flat hole
 /// lies on them ([`MeasuredArea::free_flat_m`], scaled likewise). The map-free [`plane_features`] cannot know where an area ends on a
 /// longer board; the map can, and the node's area list states it.
@@ -583,7 +587,7 @@ pub fn map_features_of(m: &MeasuredArea) -> [f32; MAP_FEATURES] {
     };
     out[7] = f32::from(u8::from(open));
     out[8] = (map.reach_depth_m / MAP_SCALE_M) as f32;
-    let scale = crate::model::extractor::SPACE_HEAD_MAX_M;
+    let scale = SPACE_HEAD_MAX_M;
     out[9] = (m.free_open_m / scale).min(1.0) as f32;
     out[10] = (m.free_seen_m / scale).min(1.0) as f32;
     out[11] = m.visible_fraction as f32;

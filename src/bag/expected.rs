@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use super::mcap_bag::BagInfo;
+use crate::domain::class::Class;
 
 /// metadata.yaml `custom_data` key of the expected classes (a JSON list of [`Expected`]).
 pub const EXPECTED_KEY: &str = "mmcgan.expected";
@@ -62,14 +63,15 @@ impl Accuracy {
             a.instructions += 1;
             a.unscored += ans.unscored.len();
             for s in &ans.areas {
-                let Some(want) = exp.classes.get(&s.area_id) else {
+                // An area the bag expects nothing of, or a class name that is none of
+                // A1-A4, is no pair to score.
+                let Some(want) = exp
+                    .classes
+                    .get(&s.area_id)
+                    .and_then(|c| Class::from_name(c))
+                    .map(Class::index)
+                else {
                     continue;
-                };
-                let want = match want.as_str() {
-                    "A1" => 0,
-                    "A2" => 1,
-                    "A3" => 2,
-                    _ => 3,
                 };
                 let got = usize::from(s.predicted_class.clamp(1, 4)) - 1;
                 a.scored += 1;

@@ -13,7 +13,7 @@ use mmcgan::domain::furniture::FurnitureKind;
 use mmcgan::eval::calibration;
 use mmcgan::model::calibration::{Calibration, softmax_t};
 use mmcgan::model::extractor::{
-    self, Extractor, ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput,
+    Extractor, ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput,
 };
 use mmcgan::model::gan::{self, Inputs, Method};
 use mmcgan::model::heads::LanguageHeads;
@@ -412,8 +412,8 @@ pub fn front(
                         .map(|&i| {
                             let f = &ds.samples[i].facts;
                             [
-                                (f.free_square_m / extractor::SPACE_HEAD_MAX_M).clamp(0.0, 1.0)
-                                    as f32,
+                                (f.free_square_m / mmcgan::measure::SPACE_HEAD_MAX_M)
+                                    .clamp(0.0, 1.0) as f32,
                                 f.area_visible_fraction.clamp(0.0, 1.0) as f32,
                             ]
                         })

@@ -76,9 +76,7 @@ pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
         areas_path.display(),
         areas.areas.len()
     );
-    let c = predictor.extractor_config();
-    let frames =
-        mmcgan::config::observation_frames(&areas, &areas_path, (c.frame_width, c.frame_height))?;
+    let frames = mmcgan::config::observation_frames(&predictor, &areas, &areas_path)?;
     let mut core = Core::new(
         predictor,
         areas_path.clone(),

@@ -397,7 +397,7 @@ impl Renderer {
 /// top of whatever stands there (the surface or an obstacle on it) must be inside the
 /// image and the first thing its ray meets. Shelf levels seen from above, drawers
 /// seen from the side and areas behind tall clutter score low. The label rule does not
-/// judge the free space of an area mostly out of view (`label::MIN_VISIBLE`).
+/// judge the free space of an area mostly out of view (`domain::rule::MIN_VISIBLE`).
 pub fn area_visible_fraction(cat: &Catalog, scene: &Scene, r: &Renderer) -> f64 {
     let a = &cat.areas[scene.area];
     let step = 0.02;

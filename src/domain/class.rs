@@ -30,6 +30,11 @@ impl Class {
     pub fn name(self) -> &'static str {
         ["A1", "A2", "A3", "A4"][self.index()]
     }
+
+    /// The class [`Class::name`] names ("A1" to "A4").
+    pub fn from_name(name: &str) -> Option<Class> {
+        Self::ALL.into_iter().find(|c| c.name() == name)
+    }
 }
 
 /// How suitable an area is as one number: p(A1)+p(A2), the suitable side of the paper's
@@ -90,6 +95,8 @@ mod tests {
         assert_eq!(most_likely(&[0.1, 0.4, 0.4, 0.1]), 1);
         assert_eq!(most_likely(&[0.1, 0.2, 0.3, 0.4]), 3);
         assert_eq!(Class::from_index(3), Some(Class::A4));
+        assert_eq!(Class::from_name("A2"), Some(Class::A2));
+        assert_eq!(Class::from_name("A5"), None);
         assert_eq!(Class::from_index(CLASSES), None);
     }
 }

@@ -86,7 +86,7 @@ impl Target {
         match self {
             Target::InstructionFurniture | Target::ContextFurniture | Target::HeightBand => 5,
             Target::InstructionType => 2,
-            Target::Object => crate::domain::objects::CARRIED.len(),
+            Target::Object => super::objects::CARRIED.len(),
             Target::ContextType => 3,
             Target::FurnitureInView | Target::SpaceBand | Target::FreeSquareBand => 4,
         }

@@ -90,9 +90,7 @@ impl FurnitureKind {
             ],
         }
     }
-}
 
-impl FurnitureKind {
     /// Words people use for the kind that the grammar does not say: plurals, and the
     /// bedside table. The reader knows them and the grammar never draws them, so every
     /// generated sentence reads as it did before they were added.

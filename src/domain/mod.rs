@@ -1,8 +1,9 @@
 //! The placement domain, which the node, the generator, training and evaluation share:
 //! the furniture kinds and their names, the objects to carry, what the two sentences
-//! mean, the classes A1-A4 with the ranking by p(A1)+p(A2), and the placement rule with
-//! its thresholds. It depends on nothing else of the crate but the tokenizer, so a
-//! change to the renderer cannot move the deployed node's inputs.
+//! mean, the classes A1-A4 with the ranking by p(A1)+p(A2), the placement rule with
+//! its thresholds, and the facts of a sample the language heads and probes predict.
+//! It depends on nothing else of the crate but the tokenizer, so a change to the
+//! renderer cannot move the deployed node's inputs.
 
 pub mod class;
 pub mod facts;

@@ -16,10 +16,10 @@
 //!
 //! The space needed is the carried object's larger footprint side plus the gripper's
 //! clearance on both sides. The depth image shows the free space (where it is in
-//! view: hence the visibility row), the head room and the furniture kind; the metadata gives the target height; the instruction names
-//! the object (and so its size) and any furniture; the context says where the object
-//! is. So a perfect model is possible up to the label noise.
-
+//! view: hence the visibility row), the head room and the furniture kind; the metadata
+//! gives the target height; the instruction names the object (and so its size) and any
+//! furniture; the context says where the object is. So a perfect model is possible up
+//! to the label noise.
 //!
 //! The generator adds the paper's label noise on top (`dataset::label`).
 

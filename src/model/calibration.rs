@@ -1,6 +1,7 @@
 //! Calibrated likelihoods: temperature scaling of D's class logits (Guo et al. 2017,
-//! "On Calibration of Modern Neural Networks"), fitted on the validation split, with
-//! the expected calibration error and a reliability diagram to show what it did.
+//! "On Calibration of Modern Neural Networks"), fitted on the validation split (by
+//! `eval::calibration`, which also measures the expected calibration error and draws
+//! the reliability diagram).
 //!
 //! One scalar T divides every logit, which moves how sure the probabilities are but
 //! not the ranking of classes. Where validation says D's class priors are off too, a

@@ -54,7 +54,7 @@ pub struct ExtractorConfig {
     #[serde(default)]
     pub kind_head: bool,
     /// A regression head on x_v for the area's free space: the side of its largest
-    /// free square (m, clamped to [`SPACE_HEAD_MAX_M`], scaled to [0, 1]) and the
+    /// free square (m, clamped to [`SPACE_HEAD_MAX_M`](crate::measure::SPACE_HEAD_MAX_M), scaled to [0, 1]) and the
     /// share of it in view. The class labels ask E for free space only through the
     /// object's size, which E never sees; this asks for it in metres, so x_v
     /// carries it and D can weigh it against the object the instruction names. Not
@@ -72,8 +72,6 @@ pub struct ExtractorConfig {
     pub plane_features: bool,
 }
 
-/// Free squares above this are all "plenty" to the space head, m.
-pub const SPACE_HEAD_MAX_M: f64 = 0.6;
 /// Weight of the space head's squared error beside the cross-entropies (its targets
 /// lie in [0, 1], so its error is an order of magnitude smaller).
 pub const SPACE_HEAD_WEIGHT: f64 = 5.0;

@@ -1,6 +1,6 @@
 //! The generator G, the discriminator D with its two outputs (p(real) and the class),
 //! the DNN baseline, what they read (x_real's layout, the inputs) and the training
-//! hyper-parameters a model records; their training is in [`crate::train::gan`].
+//! hyper-parameters a model records; their training is in `crate::train::gan`.
 
 use std::path::Path;
 

@@ -1,6 +1,6 @@
 //! Language heads: what the sentence vectors say, made explicit for D.
 //!
-//! The probes (`model::probe`) read the named furniture, I_Y / I_N, the object, the
+//! The probes (`eval::probe`) read the named furniture, I_Y / I_N, the object, the
 //! context type and the context's furniture from x_inst and x_c at 96-100 % on test,
 //! yet D on the raw 200-d vectors lets the sentence change little: a gradient-boosted
 //! learner on the shipped x_real is 57.5 % on validation, and 68.5 % when the same
@@ -11,18 +11,12 @@
 //! only, frozen with PV-DM); their class probabilities, and the object's expected size
 //! under the object head, are appended to the sentence's block.
 
-#[cfg(feature = "train")]
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::params::{ParamSet, WeightsFile};
-#[cfg(feature = "train")]
-use crate::dataset::format::SampleRecord;
 use crate::domain::facts::Target;
 use crate::domain::objects::CARRIED;
 use crate::error::ModelError;
-#[cfg(feature = "train")]
-use crate::eval::probe::LinearProbe;
 
 pub const HEADS_KIND: &str = "language-heads";
 
@@ -55,27 +49,16 @@ fn keep_vectors_default() -> bool {
 
 /// One head: standardisation and a softmax layer, in f32 for inference.
 #[derive(Debug, Clone, PartialEq)]
-struct Head {
-    classes: usize,
-    mean: Vec<f32>,
-    scale: Vec<f32>,
+pub(crate) struct Head {
+    pub(crate) classes: usize,
+    pub(crate) mean: Vec<f32>,
+    pub(crate) scale: Vec<f32>,
     /// classes x (dim + 1), the last column the bias.
-    weights: Vec<f32>,
+    pub(crate) weights: Vec<f32>,
 }
 
 impl Head {
-    #[cfg(feature = "train")]
-    fn from_probe(p: &LinearProbe) -> Self {
-        let f = |v: &[f64]| v.iter().map(|x| *x as f32).collect();
-        Self {
-            classes: p.classes,
-            mean: f(&p.mean),
-            scale: f(&p.scale),
-            weights: f(&p.weights),
-        }
-    }
-
-    fn probabilities(&self, x: &[f32], out: &mut Vec<f32>) {
+    pub(crate) fn probabilities(&self, x: &[f32], out: &mut Vec<f32>) {
         let z: Vec<f32> = x
             .iter()
             .zip(&self.mean)
@@ -108,10 +91,10 @@ pub struct HeadReading {
 #[derive(Debug, Clone, PartialEq)]
 pub struct LanguageHeads {
     pub config: HeadsConfig,
-    instruction: Vec<Head>,
-    context: Vec<Head>,
+    pub(crate) instruction: Vec<Head>,
+    pub(crate) context: Vec<Head>,
     /// Size (m, three sides) of each object class, from the catalogue.
-    object_sizes: Vec<[f32; 3]>,
+    pub(crate) object_sizes: Vec<[f32; 3]>,
 }
 
 impl LanguageHeads {
@@ -180,66 +163,6 @@ impl LanguageHeads {
     /// Values appended to x_c: the probabilities of every head of [`CONTEXT_TARGETS`].
     pub fn context_len(&self) -> usize {
         CONTEXT_TARGETS.iter().map(|t| self.classes(*t)).sum()
-    }
-
-    #[cfg(feature = "train")]
-    /// Fits every head on the rows `train` of `xi` and `xc` (one `dim` row per record
-    /// of `records`), labelled by the records' facts.
-    pub fn fit(
-        xi: &[f32],
-        xc: &[f32],
-        dim: usize,
-        records: &[SampleRecord],
-        train: &[usize],
-        keep_vectors: bool,
-    ) -> Result<Self, ModelError> {
-        if xi.len() != records.len() * dim || xc.len() != records.len() * dim {
-            return Err(ModelError::BadInput(format!(
-                "language heads: {} records, {} and {} sentence values of {dim}",
-                records.len(),
-                xi.len(),
-                xc.len()
-            )));
-        }
-        if train.is_empty() {
-            return Err(ModelError::BadInput(
-                "language heads: the training split is empty".into(),
-            ));
-        }
-        let rows = |x: &[f32]| -> Vec<f32> {
-            train
-                .iter()
-                .flat_map(|&i| x[i * dim..(i + 1) * dim].iter().copied())
-                .collect()
-        };
-        let (ti, tc) = (rows(xi), rows(xc));
-        let jobs: Vec<(bool, Target)> = INSTRUCTION_TARGETS
-            .iter()
-            .map(|t| (true, *t))
-            .chain(CONTEXT_TARGETS.iter().map(|t| (false, *t)))
-            .collect();
-        let heads: Vec<(bool, Head)> = jobs
-            .par_iter()
-            .map(|&(on_instruction, t)| {
-                let y: Vec<u32> = train.iter().map(|&i| t.class_of(&records[i])).collect();
-                let x = if on_instruction { &ti } else { &tc };
-                (
-                    on_instruction,
-                    Head::from_probe(&LinearProbe::fit(x, &y, dim, t.classes())),
-                )
-            })
-            .collect();
-        let (instruction, context): (Vec<_>, Vec<_>) = heads.into_iter().partition(|h| h.0);
-        Ok(Self {
-            config: HeadsConfig {
-                dim,
-                objects: CARRIED.len(),
-                keep_vectors,
-            },
-            instruction: instruction.into_iter().map(|h| h.1).collect(),
-            context: context.into_iter().map(|h| h.1).collect(),
-            object_sizes: CARRIED.iter().map(|o| o.size.map(|v| v as f32)).collect(),
-        })
     }
 
     fn check(&self, x: &[f32]) -> Result<(), ModelError> {
@@ -331,47 +254,6 @@ impl LanguageHeads {
             }
         }
         out
-    }
-
-    /// Accuracy of every head (named by its target) on the rows `idx`.
-    #[cfg(feature = "train")]
-    pub fn accuracy(
-        &self,
-        sv: (&[f32], &[f32]),
-        records: &[SampleRecord],
-        idx: &[usize],
-    ) -> Vec<(String, f64)> {
-        let dim = self.config.dim;
-        let on = INSTRUCTION_TARGETS
-            .iter()
-            .zip(&self.instruction)
-            .map(|(t, h)| (*t, h, sv.0))
-            .chain(
-                CONTEXT_TARGETS
-                    .iter()
-                    .zip(&self.context)
-                    .map(|(t, h)| (*t, h, sv.1)),
-            );
-        on.map(|(t, h, x)| {
-            let right = idx
-                .iter()
-                .filter(|&&i| {
-                    let mut p = Vec::new();
-                    h.probabilities(&x[i * dim..(i + 1) * dim], &mut p);
-                    let best = p
-                        .iter()
-                        .enumerate()
-                        .fold(
-                            (0, f32::NEG_INFINITY),
-                            |b, (k, v)| if *v > b.1 { (k, *v) } else { b },
-                        )
-                        .0;
-                    best as u32 == t.class_of(&records[i])
-                })
-                .count();
-            (t.name().to_string(), right as f64 / idx.len().max(1) as f64)
-        })
-        .collect()
     }
 
     fn shapes(config: HeadsConfig) -> Vec<(String, Vec<usize>)> {

@@ -2,7 +2,8 @@
 //! generator and the discriminators (on candle, and on the gemm kernel for speed), the
 //! language heads and the rule block, and the inference API (the predictor with its
 //! manifest, and the calibration it applies). Training (`crate::train`) and
-//! evaluation (`crate::eval`) build on these; nothing here depends on them.
+//! evaluation (`crate::eval`) build on these (the heads are fitted in
+//! `train::heads`); nothing here depends on them.
 
 pub mod calibration;
 pub mod cnn;

@@ -136,10 +136,14 @@ pub struct CaptureSpec {
 
 impl AreasFile {
     /// Parses and checks the text of the areas file at `path`; observation paths
-    /// become absolute, from the file's folder. Every error names the file and the key.
-    /// It reads nothing: [`crate::config::load_areas`] reads the file and checks that
-    /// the observations it names exist.
-    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+    /// become absolute, from the file's folder, and `is_file` says whether each is a
+    /// file. Every error names the file and the key. It reads nothing itself:
+    /// [`crate::config::load_areas`] reads the file and passes the file system's check.
+    pub fn parse(
+        text: &str,
+        path: &Path,
+        is_file: impl Fn(&Path) -> bool,
+    ) -> Result<Self, ConfigError> {
         let mut file: AreasFile = toml::from_str(text).map_err(|e| ConfigError::Read {
             path: path.to_path_buf(),
             why: e.to_string(),
@@ -228,6 +232,12 @@ impl AreasFile {
                 }
                 if o.depth.is_relative() {
                     o.depth = base.join(&o.depth);
+                }
+                if !is_file(&o.depth) {
+                    return Err(err(
+                        key("observation.depth"),
+                        format!("{} is not a file", o.depth.display()),
+                    ));
                 }
             }
             if let Some(p) = &a.pose

@@ -10,8 +10,7 @@ use std::time::{Duration, Instant};
 use crate::depth::{DepthImage, Metres};
 use crate::domain::class;
 use crate::error::{CaptureError, InstructionError, ModelError};
-use crate::geometry::Meta;
-use crate::geometry::{Intrinsics, hsr};
+use crate::geometry::{Intrinsics, Meta, hsr};
 use crate::interfaces::msgs::{
     DiagnosticArray, DiagnosticStatus, Header, KeyValue, TargetAreaLikelihood as Tal,
     TargetAreaLikelihoodArray as Answer, Time, UnscoredArea, time_from_secs,
@@ -319,6 +318,22 @@ pub enum ObservationError {
     Model(ModelError),
 }
 
+/// An area that models reading the map cannot score: the map does not describe it.
+/// Said at start-up, not at the first capture.
+pub fn missing_map(
+    predictor: &Predictor,
+    areas_file: &std::path::Path,
+    index: usize,
+    spec: &AreaSpec,
+) -> Option<StartError> {
+    (predictor.needs_map() && spec.map().is_none()).then(|| StartError::NoMapEntry {
+        path: areas_file.to_path_buf(),
+        index,
+        id: spec.id.clone(),
+        furniture: spec.furniture.clone(),
+    })
+}
+
 impl Core {
     /// Computes x_v of the pre-collected observations of the areas file (once each),
     /// from their depth images (`frames`, one per area in the file's order, None for
@@ -346,15 +361,8 @@ impl Core {
         };
         let mut out = Vec::new();
         for (i, (spec, frame)) in areas.areas.into_iter().zip(frames).enumerate() {
-            // A model that reads the map cannot score an area the map does not describe;
-            // say so at start-up, not at the first capture.
-            if predictor.needs_map() && spec.map().is_none() {
-                return Err(StartError::NoMapEntry {
-                    path: areas_file.clone(),
-                    index: i,
-                    id: spec.id.clone(),
-                    furniture: spec.furniture.clone(),
-                });
+            if let Some(e) = missing_map(&predictor, &areas_file, i, &spec) {
+                return Err(e);
             }
             let observation = match (&spec.observation, frame) {
                 (None, None) => None,

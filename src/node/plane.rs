@@ -113,8 +113,7 @@ fn fit_window(
     let (peak, _) = (1..bins - 1)
         .map(|i| (i, hist[i - 1] + hist[i] + hist[i + 1]))
         .max_by_key(|&(i, n)| (n, std::cmp::Reverse(i)))
-        // There are at least three bins (`bins` adds two to a positive count).
-        .ok_or(PlaneError::FewPoints(pts.len()))?;
+        .ok_or(PlaneError::Degenerate("no height bins"))?;
     let centre = (peak as f64 + 0.5) * BIN_M;
     let band: Vec<&Vec3> = pts
         .iter()
@@ -141,8 +140,7 @@ fn fit_window(
         .iter()
         .enumerate()
         .min_by(|a, b| a.1.total_cmp(b.1))
-        // A 3x3 matrix has three eigenvalues.
-        .ok_or(PlaneError::FewPoints(band.len()))?;
+        .ok_or(PlaneError::Degenerate("no eigenvalues"))?;
     let normal = eig.eigenvectors.column(imin).into_owned();
     let tilt_rad = normal.z.abs().min(1.0).acos();
     let rms_m = (eig.eigenvalues[imin].max(0.0) / n).sqrt();

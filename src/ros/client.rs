@@ -11,8 +11,8 @@ use crate::ros::args::{RosArgs, RosArgsError};
 use crate::ros::dds::{self, DdsError};
 use crate::ros::topics::DEFAULT_NODE_NAME;
 
-/// Why a call got no answer. ros2-client's own errors are kept in their Debug words
-/// (`why`), as its types print them.
+/// Why a call got no answer. ros2-client's own errors are kept in the words their
+/// types print (Debug).
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
     #[error("the timeout must be positive")]
@@ -22,8 +22,8 @@ pub enum ClientError {
     #[error(transparent)]
     Dds(#[from] DdsError),
     /// Making the caller's node, its client or the runtime that spins it.
-    #[error("{what}: {why}")]
-    Setup { what: String, why: String },
+    #[error("{0}")]
+    Setup(String),
     #[error("calling {service}: {why}")]
     Call { service: String, why: String },
     #[error(
@@ -36,13 +36,6 @@ pub enum ClientError {
         domain: u16,
         node: String,
     },
-}
-
-fn setup(what: &str, e: impl std::fmt::Debug) -> ClientError {
-    ClientError::Setup {
-        what: what.to_string(),
-        why: format!("{e:?}"),
-    }
 }
 
 /// Where a call goes, from the ROS arguments alone (no DDS): the caller's node name
@@ -100,12 +93,12 @@ pub fn rank_areas(
     let ctx = dds::context()?;
     let mut dds_node = ctx
         .new_node(
-            NodeName::new(&ns, &name).map_err(|e| setup("node name", e))?,
+            NodeName::new(&ns, &name).map_err(|e| ClientError::Setup(format!("{e:?}")))?,
             NodeOptions::new()
                 .enable_rosout(false)
                 .start_parameter_services(false),
         )
-        .map_err(|e| setup("cannot create a node", e))?;
+        .map_err(|e| ClientError::Setup(format!("cannot create a node: {e:?}")))?;
     let call_error = |e: &dyn std::fmt::Debug| ClientError::Call {
         service: service.clone(),
         why: format!("{e:?}"),
@@ -113,7 +106,8 @@ pub fn rank_areas(
     let client = dds_node
         .create_client::<RankAreasRequest, RankAreasResponse>(
             ServiceMapping::Enhanced,
-            &Name::parse(&service).map_err(|e| call_error(&e))?,
+            &Name::parse(&service)
+                .map_err(|e| ClientError::Setup(format!("service {service}: {e:?}")))?,
             &ServiceTypeName::new("mmcgan_msgs", "RankAreas"),
             dds::COMMANDS,
             dds::COMMANDS,
@@ -123,11 +117,11 @@ pub fn rank_areas(
         .worker_threads(1)
         .enable_all()
         .build()
-        .map_err(|e| setup("the client's runtime", e))?;
+        .map_err(|e| ClientError::Setup(e.to_string()))?;
     rt.spawn(
         dds_node
             .spinner()
-            .map_err(|e| setup("the client's spinner", e))?
+            .map_err(|e| ClientError::Setup(format!("{e:?}")))?
             .spin(),
     );
     let started = Instant::now();

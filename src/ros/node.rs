@@ -22,6 +22,7 @@ use ros2_client::{
     ServiceTypeName,
 };
 
+use crate::config::LoadError;
 use crate::interfaces::msgs::{
     Clock, DiagnosticArray, Float64, Image, JointState, MarkerArray, RankAreasRequest,
     RankAreasResponse, TargetAreaLikelihoodArray, secs_of, time_from_secs,
@@ -375,12 +376,13 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     let names = Names::of(&s.topics);
     let inbox: Arc<NodeInbox> = Arc::new(Inbox::new(InboxLimits::default()));
     let sim_clock = Arc::new(AtomicU64::new(0f64.to_bits()));
+    let node = make_node(&s, &inbox)?;
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()?;
     let _guard = rt.enter();
-    let wired = wire(&s, &names, &core, &rt, &inbox, &sim_clock)?;
+    let wired = wire(node, &names, &core, &rt, &inbox, &sim_clock)?;
     let logger = Logger {
         handle: wired.node.logging_handle(),
         name: if s.namespace == "/" {
@@ -438,15 +440,15 @@ fn load_core(
             models_dir.display()
         )
     })?;
-    let areas = crate::config::load_areas(&areas_path).context("parameter areas_file")?;
     let mut settings = Settings::default();
     for (n, v) in current {
         apply_setting(&mut settings, n, v);
     }
-    let c = predictor.extractor_config();
-    let frames =
-        crate::config::observation_frames(&areas, &areas_path, (c.frame_width, c.frame_height))?;
-    let core = Core::new(predictor, areas_path.clone(), areas, frames, settings)?;
+    let core =
+        crate::config::core_from_files(predictor, &areas_path, settings).map_err(|e| match e {
+            LoadError::Areas(e) => anyhow::Error::new(e).context("parameter areas_file"),
+            LoadError::Start(e) => e.into(),
+        })?;
     Ok((core, models_dir, areas_path))
 }
 
@@ -499,17 +501,9 @@ struct Wired {
     rank_task: tokio::task::JoinHandle<()>,
 }
 
-/// Makes the DDS node with its declared parameters, subscribes every input to its lane
-/// of `inbox` (the clock to `sim_clock`), serves `rank_areas`, creates the publishers
-/// and starts the spinner, all on `rt` (entered by the caller).
-fn wire(
-    s: &Startup,
-    names: &Names,
-    core: &Core,
-    rt: &tokio::runtime::Runtime,
-    inbox: &Arc<NodeInbox>,
-    sim_clock: &Arc<AtomicU64>,
-) -> anyhow::Result<Wired> {
+/// The DDS participant and the node with its declared parameters, their checks and
+/// their set action (into `inbox`'s command lane).
+fn make_node(s: &Startup, inbox: &Arc<NodeInbox>) -> anyhow::Result<Node> {
     let ctx = dds::context()?;
     let mut options = NodeOptions::new()
         .enable_rosout(!s.ros.disable_rosout)
@@ -525,7 +519,7 @@ fn wire(
         pin.try_push_command(Command::Param(name.to_string(), v.clone()))
             .map_err(|_| "the node's command queue is full; try again".to_string())
     }));
-    let mut node = ctx
+    let node = ctx
         .new_node(
             NodeName::new(&s.namespace, &s.node_name).map_err(|e| anyhow!("node name: {e:?}"))?,
             options,
@@ -535,6 +529,20 @@ fn wire(
         node.set_parameter("use_sim_time", ParameterValue::Boolean(true))
             .map_err(|e| anyhow!("use_sim_time: {e}"))?;
     }
+    Ok(node)
+}
+
+/// Subscribes every input of `node` to its lane of `inbox` (the clock to `sim_clock`),
+/// serves `rank_areas`, creates the publishers and starts the spinner, all on `rt`
+/// (entered by the caller).
+fn wire(
+    mut node: Node,
+    names: &Names,
+    core: &Core,
+    rt: &tokio::runtime::Runtime,
+    inbox: &Arc<NodeInbox>,
+    sim_clock: &Arc<AtomicU64>,
+) -> anyhow::Result<Wired> {
     subscribe_inputs(&mut node, names, rt, inbox, sim_clock)?;
     let (replies, rank_task) = serve_rank_areas(&mut node, &names.rank, rt, inbox)?;
     let (t_answer, t_diag, t_markers) = (&names.answer, &names.diagnostics, &names.markers);

@@ -710,7 +710,8 @@ pub fn cosine(a: &[f32], b: &[f32]) -> f32 {
     if n > 0.0 { dot(a, b) / n } else { 0.0 }
 }
 
-#[cfg(test)]
+// The tests train on the grammar corpus, which is the generator's.
+#[cfg(all(test, feature = "train"))]
 mod tests {
     use super::*;
 

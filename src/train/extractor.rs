@@ -30,7 +30,7 @@ pub struct ExtractorHistory {
 pub struct AuxTargets {
     /// Furniture kind in view (0..[`KINDS`]).
     pub kinds: Option<Vec<u32>>,
-    /// Free square / [`SPACE_HEAD_MAX_M`] clamped to 1, and the share in view.
+    /// Free square / [`SPACE_HEAD_MAX_M`](crate::measure::SPACE_HEAD_MAX_M) clamped to 1, and the share in view.
     pub spaces: Option<Vec<[f32; 2]>>,
 }
 

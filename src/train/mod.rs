@@ -4,4 +4,5 @@
 
 pub mod extractor;
 pub mod gan;
+pub mod heads;
 pub mod pipeline;

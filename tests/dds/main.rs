@@ -1,7 +1,7 @@
 //! Everything over DDS, each test inside a private network namespace it makes
 //! itself (no packet leaves it): the node as a process, interop with Cyclone DDS and
-//! with rosbags, and the short soak. `cargo test -- --skip interop` leaves out the two
-//! that need Python packages from PyPI.
+//! with rosbags, and the short soak. `cargo test -- --skip interop` leaves out the tests
+//! that need Python packages from PyPI (here and in the `node` binary).
 
 #[path = "../common/mod.rs"]
 mod common;

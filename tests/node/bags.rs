@@ -356,7 +356,7 @@ fn damaged_bags_say_where_and_how_much_was_read() {
 }
 
 #[test]
-fn rosbags_copies_in_mcap_and_sqlite3_replay_the_same() {
+fn rosbags_interop_copies_in_mcap_and_sqlite3_replay_the_same() {
     let py = python_deps("rosbags", "rosbags==0.11.9");
     let dir = tempfile::tempdir().unwrap();
     let src = bag("faults");

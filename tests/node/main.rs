@@ -1,6 +1,6 @@
-//! The node's logic without DDS: the core, replay over bags (and the golden bags),
-//! the answer following the named furniture, and the support-plane estimate; the live
-//! bag play into the node runs in a private network namespace.
+//! The node's logic and its bags: the core, replay over bags (and the golden bags),
+//! the answer following the named furniture, the support-plane estimate, and bags
+//! played into a live node over DDS (in a private network namespace).
 
 #[path = "../common/mod.rs"]
 mod common;
