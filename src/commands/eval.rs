@@ -343,6 +343,15 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             a.models.display()
         );
     }
+    if models.extractor.config.plane_features
+        && let Err(which) = models.input_constants_match()
+    {
+        bail!(
+            "the extractor in {} was trained on plane features measured with other input constants ({which}); train it again with this build before evaluating (mmcgan train --reuse {} --retrain-extractor keeps its PV-DM)",
+            a.models.display(),
+            a.models.display()
+        );
+    }
     let mut header = serde_json::json!({
         "pvdm": models.files.get(mmcgan::model::predictor::PVDM_FILE).map(|f| f.sha256.clone()),
         "extractor": models.files.get(mmcgan::model::predictor::EXTRACTOR_FILE).map(|f| f.sha256.clone()),
@@ -647,4 +656,57 @@ Not run yet.
     println!("{md}");
     eprintln!("wrote {}", a.out.join("report.md").display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parts_and_cells_are_parsed_or_refused_by_name() {
+        assert_eq!(
+            parts("results, unseen").unwrap(),
+            vec![Part::Results, Part::Unseen]
+        );
+        let e = parts("results,tables").unwrap_err().to_string();
+        assert!(e.contains("unknown part \"tables\""), "{e}");
+        assert_eq!(
+            cells_only(&["baseline:I+C+V:1".into(), "cgan:V:4".into()]).unwrap(),
+            vec![
+                (Method::Baseline, Inputs::ICV, 1),
+                (Method::Cgan, Inputs::V, 4)
+            ]
+        );
+        for bad in ["baseline:I+C+V:5", "dnn:I:1", "baseline:I", "cgan:X:2"] {
+            let e = cells_only(&[bad.into()]).unwrap_err().to_string();
+            assert!(e.contains(&format!("--only {bad:?}")), "{e}");
+        }
+    }
+
+    #[test]
+    fn the_schedule_runs_the_paper_s_main_cell_first_trial_by_trial() {
+        let s = specs(&[Part::Results, Part::Structures], 2, 7);
+        // Tier 0: I+C+V at (4) for every method; 1: the other inputs; 2: (1)-(3).
+        assert_eq!(s.len(), 2 * (4 + 4 * 3 + 4 * 3));
+        let first: Vec<(Method, Inputs, usize)> = s[..8]
+            .iter()
+            .map(|t| (t.method, t.inputs, t.structure))
+            .collect();
+        let tier0: Vec<(Method, Inputs, usize)> =
+            Method::ALL.iter().map(|&m| (m, Inputs::ICV, 4)).collect();
+        // Trial 0 of every configuration of the tier, then trial 1.
+        assert_eq!(first[..4], tier0[..]);
+        assert_eq!(first[4..], tier0[..]);
+        assert_ne!(s[0].seed, s[4].seed);
+        assert!(
+            s[8..32]
+                .iter()
+                .all(|t| t.structure == 4 && t.inputs != Inputs::ICV)
+        );
+        assert!(s[32..].iter().all(|t| t.structure < 4));
+        // The unseen-areas part schedules its own trials elsewhere.
+        assert!(specs(&[Part::Unseen], 2, 7).is_empty());
+        // The same seed gives the same schedule.
+        assert_eq!(s, specs(&[Part::Results, Part::Structures], 2, 7));
+    }
 }

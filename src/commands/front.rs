@@ -278,6 +278,18 @@ pub fn front(
             dir.display()
         );
     }
+    if let Some((dir, m)) = &reused
+        && !retrain_extractor
+        && m.extractor.config.plane_features
+        && let Err(which) = m.input_constants_match()
+    {
+        // The same for the measurement's other constants.
+        anyhow::bail!(
+            "the E in {} reads plane features measured with other input constants ({which}): \
+             train E again with this build (add --retrain-extractor, which keeps its PV-DM)",
+            dir.display()
+        );
+    }
     let front_dataset = reused
         .as_ref()
         .filter(|_| !retrain_extractor)

@@ -66,32 +66,17 @@ pub fn noisy_label(v: &Verdict, noise: &NoiseModel, rng: &mut Rng) -> (Class, No
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::domain::furniture::FurnitureKind;
-    use crate::domain::language::{ContextType, InstructionType, LanguageSpec};
-    use crate::domain::rule::{Facts, rule};
-
-    fn facts() -> Facts {
-        Facts {
-            furniture: FurnitureKind::Table,
-            target_height_m: 0.72,
-            reach_depth_m: 0.3,
-            free_square_m: 0.5,
-            object_size_m: [0.07, 0.07, 0.2],
-            clearance_m: f64::INFINITY,
-            visible_fraction: 0.9,
-            language: LanguageSpec {
-                object: 0,
-                instruction: InstructionType::Unnamed,
-                instruction_furniture: None,
-                context: ContextType::Holding,
-                context_furniture: None,
-            },
-        }
-    }
 
     #[test]
     fn noise_rates_match_the_model() {
-        let v = rule(&facts());
+        // An A1 the rule gave with no mismatch to forgive: only the swap moves it.
+        let v = Verdict {
+            class: Class::A1,
+            space_needed_m: 0.15,
+            space_ratio: 2.0,
+            reasons: Vec::new(),
+            lenient_class: Class::A1,
+        };
         let mut rng = Rng::new(8);
         let n = 20_000;
         let swapped = (0..n)
