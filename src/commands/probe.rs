@@ -4,7 +4,7 @@ use anyhow::Context;
 
 use crate::cli::ProbeArgs;
 use mmcgan::dataset::format::{Dataset, Split};
-use mmcgan::eval::probe::{self, Block, Target};
+use mmcgan::eval::probe::{self, Block};
 use mmcgan::model::extractor::Extractor;
 use mmcgan::model::predictor::{EXTRACTOR_FILE, PVDM_FILE};
 use mmcgan::text::pvdm::Pvdm;
@@ -146,7 +146,7 @@ pub fn real_probe(pvdm: &Pvdm, real: &mmcgan::text::real::RealSentences) -> Real
     }
 }
 
-/// Every probe of [`Target::ALL`] over x_real rows `[x_inst, x_c, x_v]` laid out as
+/// Every probe of [`probe::PROBES`] over x_real rows `[x_inst, x_c, x_v]` laid out as
 /// `layout`, each probe on the first `block` values of its block (the raw PV-DM or E
 /// vector, not what the language heads add).
 pub fn probe_features(
@@ -158,7 +158,7 @@ pub fn probe_features(
 ) -> Vec<probe::ProbeResult> {
     let train = pipeline::indices(ds, splitting, Split::Train);
     let test = pipeline::indices(ds, splitting, Split::Test);
-    Target::ALL
+    probe::PROBES
         .iter()
         .map(|&(b, t)| {
             let offset = match b {

@@ -4,29 +4,6 @@
 //! the rule's height and space bands). How a data set's record gives each fact is the
 //! evaluation's (`eval::probe`).
 
-use serde::Serialize;
-
-/// Which block of x_real a probe reads.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub enum Block {
-    #[serde(rename = "x_inst")]
-    Instruction,
-    #[serde(rename = "x_c")]
-    Context,
-    #[serde(rename = "x_v")]
-    Visual,
-}
-
-impl Block {
-    pub fn name(self) -> &'static str {
-        match self {
-            Block::Instruction => "x_inst",
-            Block::Context => "x_c",
-            Block::Visual => "x_v",
-        }
-    }
-}
-
 /// A fact of a sample a probe predicts, with its classes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Target {
@@ -56,18 +33,6 @@ pub enum Target {
 }
 
 impl Target {
-    pub const ALL: [(Block, Target); 9] = [
-        (Block::Instruction, Target::InstructionFurniture),
-        (Block::Instruction, Target::InstructionType),
-        (Block::Instruction, Target::Object),
-        (Block::Context, Target::ContextType),
-        (Block::Context, Target::ContextFurniture),
-        (Block::Visual, Target::FurnitureInView),
-        (Block::Visual, Target::HeightBand),
-        (Block::Visual, Target::SpaceBand),
-        (Block::Visual, Target::FreeSquareBand),
-    ];
-
     pub fn name(self) -> &'static str {
         match self {
             Target::InstructionFurniture => "named furniture (or none)",

@@ -9,9 +9,43 @@
 use serde::Serialize;
 
 use crate::dataset::format::SampleRecord;
-pub use crate::domain::facts::{Block, Target};
+use crate::domain::facts::Target;
 use crate::domain::furniture::FurnitureKind;
 use crate::domain::language::{ContextType, InstructionType};
+
+/// Which block of x_real a probe reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Block {
+    #[serde(rename = "x_inst")]
+    Instruction,
+    #[serde(rename = "x_c")]
+    Context,
+    #[serde(rename = "x_v")]
+    Visual,
+}
+
+impl Block {
+    pub fn name(self) -> &'static str {
+        match self {
+            Block::Instruction => "x_inst",
+            Block::Context => "x_c",
+            Block::Visual => "x_v",
+        }
+    }
+}
+
+/// Every probe: the block of x_real it reads and the fact it predicts.
+pub const PROBES: [(Block, Target); 9] = [
+    (Block::Instruction, Target::InstructionFurniture),
+    (Block::Instruction, Target::InstructionType),
+    (Block::Instruction, Target::Object),
+    (Block::Context, Target::ContextType),
+    (Block::Context, Target::ContextFurniture),
+    (Block::Visual, Target::FurnitureInView),
+    (Block::Visual, Target::HeightBand),
+    (Block::Visual, Target::SpaceBand),
+    (Block::Visual, Target::FreeSquareBand),
+];
 
 impl Target {
     /// The class of a sample for this target.

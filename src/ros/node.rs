@@ -452,7 +452,9 @@ fn load_core(
     Ok((core, models_dir, areas_path))
 }
 
-/// The node's resolved topic and service names, as the loop and the log use them.
+/// The node's resolved topic and service names, as the loop and the log use them: a
+/// copy of [`Topics`]' by field, owned apart from the [`Startup`] whose parameters the
+/// loop takes by value.
 struct Names {
     depth: String,
     joints: String,
