@@ -335,19 +335,10 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     // E is frozen: an E that learnt from plane features measured on another grid
     // would be fed inputs it never saw.
     if models.extractor.config.plane_features
-        && let Err(why) = models.measurement_grid_matches()
+        && let Err(otherwise) = models.measured_as_this_build()
     {
         bail!(
-            "the extractor in {} was trained on plane features measured {why}; train it again with this build before evaluating (mmcgan train --reuse {} --retrain-extractor keeps its PV-DM)",
-            a.models.display(),
-            a.models.display()
-        );
-    }
-    if models.extractor.config.plane_features
-        && let Err(which) = models.input_constants_match()
-    {
-        bail!(
-            "the extractor in {} was trained on plane features measured with other input constants ({which}); train it again with this build before evaluating (mmcgan train --reuse {} --retrain-extractor keeps its PV-DM)",
+            "the extractor in {} was trained on plane features {otherwise}; train it again with this build before evaluating (mmcgan train --reuse {} --retrain-extractor keeps its PV-DM)",
             a.models.display(),
             a.models.display()
         );

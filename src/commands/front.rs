@@ -268,25 +268,14 @@ pub fn front(
     if let Some((dir, m)) = &reused
         && !retrain_extractor
         && m.extractor.config.plane_features
-        && let Err(other) = m.measurement_grid_matches()
+        && let Err(otherwise) = m.measured_as_this_build()
     {
         // The reused E reads plane features, and a manifest written here records this
-        // build's grid: E would be fed free space measured otherwise than it learnt.
+        // build's grid and constants: E would be fed free space measured otherwise
+        // than it learnt.
         anyhow::bail!(
-            "the E in {} reads plane features measured {other}: train E again with this \
+            "the E in {} reads plane features {otherwise}: train E again with this \
              build (add --retrain-extractor, which keeps its PV-DM)",
-            dir.display()
-        );
-    }
-    if let Some((dir, m)) = &reused
-        && !retrain_extractor
-        && m.extractor.config.plane_features
-        && let Err(which) = m.input_constants_match()
-    {
-        // The same for the measurement's other constants.
-        anyhow::bail!(
-            "the E in {} reads plane features measured with other input constants ({which}): \
-             train E again with this build (add --retrain-extractor, which keeps its PV-DM)",
             dir.display()
         );
     }

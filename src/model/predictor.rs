@@ -264,6 +264,16 @@ pub struct ConstantsMismatch {
     pub differ: Vec<String>,
 }
 
+/// Free space measured otherwise than this build measures it, in words that follow
+/// "measured" or "features": on another grid, or with other input constants.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MeasuredOtherwise {
+    #[error("measured {0}")]
+    Grid(GridMismatch),
+    #[error("measured with other input constants ({0})")]
+    Constants(ConstantsMismatch),
+}
+
 pub fn sha256_file(path: &Path) -> Result<FileEntry, ModelError> {
     let bytes = std::fs::read(path).map_err(|error| ModelError::Io {
         path: path.to_path_buf(),
@@ -291,6 +301,16 @@ impl ModelManifest {
             cell_recorded: self.map_cell_m.is_some(),
             stride_recorded: self.map_stride_px.is_some(),
         })
+    }
+
+    /// Whether the free space these models read was measured as this build measures
+    /// it: on its grid ([`Self::measurement_grid_matches`]) and with its input
+    /// constants ([`Self::input_constants_match`]), checked in that order.
+    pub fn measured_as_this_build(&self) -> Result<(), MeasuredOtherwise> {
+        self.measurement_grid_matches()
+            .map_err(MeasuredOtherwise::Grid)?;
+        self.input_constants_match()
+            .map_err(MeasuredOtherwise::Constants)
     }
 
     /// Whether the recorded input constants are this build's; if not, which differ.
