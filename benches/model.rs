@@ -1,6 +1,6 @@
 //! Speed of the networks on the CPU: E forward (one observation, as the node computes
 //! x_v once per area: the frozen E the node runs, and candle's, `_candle`), a training
-//! step of E (batch 64; on `model::cnn` as training runs it, and in candle, `_candle`),
+//! step of E (batch 64; on `train::cnn` as training runs it, and in candle, `_candle`),
 //! D(4) on 37 cached areas (one instruction's scoring) and one CGAN epoch (D and G,
 //! batch 50), D and G both on `model::mlp` (what training and the node run) and in
 //! candle (`_candle`). Compare with benches/reference/networks_torch.py, the same
@@ -12,16 +12,15 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use mmcgan::depth::DepthImage;
 use mmcgan::geometry::Meta;
 use mmcgan::measure::{AreaMap, measure};
-use mmcgan::model::cnn::FastE;
-use mmcgan::model::extractor::{Extractor, ExtractorConfig, VisualInput};
-use mmcgan::model::frozen::FrozenExtractor;
-use mmcgan::model::gan::{
-    Discriminator, DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
-};
-use mmcgan::model::layers::{Adam, cross_entropy, uniform};
+use mmcgan::model::extractor::{ExtractorConfig, VisualInput};
+use mmcgan::model::gan::{DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden};
 use mmcgan::model::mlp::{AdamConfig, FastD};
 use mmcgan::rng::Rng;
+use mmcgan::train::cnn::FastE;
 use mmcgan::train::gan::{FeatureSet, TrialSpec, train_trial, train_trial_candle};
+use mmcgan::train::reference::extractor::Extractor;
+use mmcgan::train::reference::gan::Discriminator;
+use mmcgan::train::reference::layers::{Adam, cross_entropy, uniform};
 
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
@@ -58,7 +57,7 @@ fn bench(c: &mut Criterion) {
     };
     g.bench_function("measure_area", |b| b.iter(|| measure(&frame, meta, &table)));
     // The frozen E, as the node runs a capture, then candle's forward.
-    let frozen = FrozenExtractor::new(&e).expect("frozen E");
+    let frozen = e.frozen().expect("frozen E");
     let one_input = VisualInput {
         planes: one.flatten_all().expect("x").to_vec1().expect("x"),
         meta: vec![1.0; 3],
@@ -69,7 +68,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("extractor_forward_1_candle", |b| {
         b.iter(|| e.forward(&one, &meta1, None).expect("fwd"))
     });
-    // The step as training runs it (model::cnn), then on candle's autograd.
+    // The step as training runs it (train::cnn), then on candle's autograd.
     let xs: Vec<f32> = batch.flatten_all().expect("x").to_vec1().expect("x");
     let inputs: Vec<VisualInput> = xs
         .chunks_exact(h * w * 2)

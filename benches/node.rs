@@ -142,6 +142,14 @@ fn in_process() {
         target_height_m: 0.74,
         camera_angle_rad: -0.5,
     };
+    // The same E on candle, which training runs (the node does not load it).
+    let candle_e = mmcgan::train::reference::extractor::Extractor::load(
+        &core
+            .predictor
+            .dir
+            .join(mmcgan::model::predictor::EXTRACTOR_FILE),
+    )
+    .unwrap();
     let (mut vp, mut vi, mut ve, mut vf) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for _ in 0..300 {
         let t0 = Instant::now();
@@ -151,10 +159,10 @@ fn in_process() {
         let input = mmcgan::model::extractor::VisualInput::new(&cfg, &m, meta).unwrap();
         vi.push(t0.elapsed().as_secs_f64() * 1e3);
         let t0 = Instant::now();
-        std::hint::black_box(core.predictor.extractor.features(&[&input]).unwrap());
+        std::hint::black_box(candle_e.features(&[&input]).unwrap());
         ve.push(t0.elapsed().as_secs_f64() * 1e3);
         let t0 = Instant::now();
-        std::hint::black_box(core.predictor.frozen.features(&input).unwrap());
+        std::hint::black_box(core.predictor.extractor.features(&input).unwrap());
         vf.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     report("capture: preprocess alone", &mut vp);

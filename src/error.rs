@@ -137,8 +137,9 @@ pub enum ModelError {
     /// An input the networks cannot take, named so the caller can fix it.
     #[error("bad input: {0}")]
     BadInput(String),
-    /// The tensor library's error, printed in this message and not also as `source()`
-    /// (the module's rule), so it is printed once.
+    /// The tensor library's error (training's candle networks), printed in this
+    /// message and not also as `source()` (the module's rule), so it is printed once.
+    #[cfg(feature = "train")]
     #[error("tensor computation failed: {0}")]
     Tensor(candle_core::Error),
     #[error(transparent)]
@@ -149,6 +150,7 @@ pub enum ModelError {
     Dataset(#[from] DatasetError),
 }
 
+#[cfg(feature = "train")]
 impl From<candle_core::Error> for ModelError {
     fn from(e: candle_core::Error) -> Self {
         ModelError::Tensor(e)

@@ -5,18 +5,42 @@ use anyhow::{Context, bail};
 use super::front::{RELIABILITY_PNG, calibrate_into, calibration_summary};
 use crate::cli::ModelCalibrateArgs;
 use mmcgan::dataset::format::Dataset;
-use mmcgan::model::predictor::{MANIFEST, MANIFEST_VERSION, Predictor};
+use mmcgan::model::predictor::{
+    DISCRIMINATOR_FILE, EXTRACTOR_FILE, MANIFEST, MANIFEST_VERSION, Predictor,
+};
 use mmcgan::train::gan::FeatureSet;
 use mmcgan::train::pipeline::{self, Splitting};
+use mmcgan::train::reference::extractor::Extractor;
+use mmcgan::train::reference::gan::Discriminator;
+
+/// A loaded model directory's E and D on candle: the training path, on which `mmcgan
+/// train` made D's features and fitted the shipped calibration (the plain forwards
+/// the node answers with agree with it to float rounding, not bit for bit).
+pub struct Reference {
+    pub extractor: Extractor,
+    pub discriminator: Discriminator,
+}
+
+impl Reference {
+    pub fn load(p: &Predictor) -> anyhow::Result<Self> {
+        let (e, d) = (p.dir.join(EXTRACTOR_FILE), p.dir.join(DISCRIMINATOR_FILE));
+        Ok(Self {
+            extractor: Extractor::load(&e).with_context(|| format!("loading {}", e.display()))?,
+            discriminator: Discriminator::load(&d)
+                .with_context(|| format!("loading {}", d.display()))?,
+        })
+    }
+}
 
 /// x_real of every sample of `ds` as the predictor's own PV-DM, heads, map and rule
 /// features and E make it (what `mmcgan train` made for its D), split by `splitting`.
 pub fn predictor_features(
     p: &Predictor,
+    e: &Extractor,
     ds: &Dataset,
     splitting: Splitting,
 ) -> anyhow::Result<FeatureSet> {
-    let visual = pipeline::visual_inputs(ds, &p.extractor.config)?;
+    let visual = pipeline::visual_inputs(ds, &e.config)?;
     let sv = pipeline::sentence_vectors(&p.pvdm, ds);
     let maps = if p.needs_map() {
         Some(pipeline::map_rows(ds)?)
@@ -28,7 +52,7 @@ pub fn predictor_features(
         p.heads.as_ref(),
         maps.as_deref(),
         p.manifest.rule_features,
-        &p.extractor,
+        e,
         ds,
         &visual,
         splitting,
@@ -50,8 +74,9 @@ pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
     }
     let splitting = Splitting::parse(&want.splitting)
         .with_context(|| format!("the manifest's splitting {:?} is unknown", want.splitting))?;
-    let f = predictor_features(&p, &ds, splitting)?;
-    let c = calibrate_into(&a.models, &p.discriminator, &f)?;
+    let r = Reference::load(&p)?;
+    let f = predictor_features(&p, &r.extractor, &ds, splitting)?;
+    let c = calibrate_into(&a.models, &r.discriminator, &f)?;
     let mut manifest = p.manifest.clone();
     manifest.calibration = Some(c);
     // The bias is a version 2 field: a reader of version 1 must refuse it, not drop it.

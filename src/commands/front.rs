@@ -12,10 +12,8 @@ use mmcgan::dataset::format::Dataset;
 use mmcgan::domain::furniture::FurnitureKind;
 use mmcgan::eval::calibration;
 use mmcgan::model::calibration::{Calibration, softmax_t};
-use mmcgan::model::extractor::{
-    Extractor, ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput,
-};
-use mmcgan::model::gan::{self, Inputs, Method};
+use mmcgan::model::extractor::{ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput};
+use mmcgan::model::gan::{Inputs, Method};
 use mmcgan::model::heads::LanguageHeads;
 use mmcgan::model::predictor::{
     DatasetRef, EXTRACTOR_FILE, ExtractorPart, HEADS_FILE, HeadsPart, ModelManifest, PVDM_FILE,
@@ -26,6 +24,8 @@ use mmcgan::text::pvdm::{Pvdm, PvdmConfig};
 use mmcgan::train::extractor::{self as extractor_training, train_extractor};
 use mmcgan::train::gan::FeatureSet;
 use mmcgan::train::pipeline::{self, Splitting};
+use mmcgan::train::reference::extractor::Extractor;
+use mmcgan::train::reference::gan::Discriminator;
 
 pub fn bar(len: u64, msg: &'static str, quiet: bool) -> ProgressBar {
     if quiet {
@@ -115,7 +115,7 @@ pub struct Variant {
     /// The labelling rule's factors, after the map features.
     pub rule_features: bool,
     /// E's training loop on candle's autograd (as the shipped models' E was trained)
-    /// instead of `model::cnn`.
+    /// instead of `train::cnn`.
     pub candle_extractor: bool,
     /// Use the reused models' language heads instead of fitting them here, when they
     /// were fitted on another data set ([`models_heads_apply`]).
@@ -158,7 +158,7 @@ pub fn models_heads_apply(m: &ModelManifest, ds: &Dataset) -> bool {
 /// draws the reliability diagram into `dir/reliability.png`.
 pub fn calibrate_into(
     dir: &Path,
-    d: &gan::Discriminator,
+    d: &Discriminator,
     f: &FeatureSet,
 ) -> anyhow::Result<Calibration> {
     let (vl, tl) = (f.logits(d, &f.valid)?, f.logits(d, &f.test)?);

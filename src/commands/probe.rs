@@ -5,10 +5,10 @@ use anyhow::Context;
 use crate::cli::ProbeArgs;
 use mmcgan::dataset::format::{Dataset, Split};
 use mmcgan::eval::probe::{self, Block};
-use mmcgan::model::extractor::Extractor;
 use mmcgan::model::predictor::{EXTRACTOR_FILE, PVDM_FILE};
 use mmcgan::text::pvdm::Pvdm;
 use mmcgan::train::pipeline::{self, Splitting};
+use mmcgan::train::reference::extractor::Extractor;
 
 pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
     let splitting = Splitting::parse(&a.splitting).with_context(|| {

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 
-use super::calibrate::predictor_features;
+use super::calibrate::{Reference, predictor_features};
 use crate::cli::ScoreArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::domain::class::CLASSES;
@@ -49,7 +49,8 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
     // samples were partly training samples of the one the models learnt on.
     let same_splitting = (!trained_on || p.manifest.dataset.splitting == splitting.name())
         && (!front_trained_on || front.splitting == splitting.name());
-    let f = predictor_features(&p, &ds, splitting)?;
+    let r = Reference::load(&p)?;
+    let f = predictor_features(&p, &r.extractor, &ds, splitting)?;
     let mut out = serde_json::Map::new();
     out.insert("models".into(), a.models.display().to_string().into());
     out.insert("data".into(), a.data.display().to_string().into());
@@ -65,7 +66,7 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
     out.insert("same_splitting_as_training".into(), same_splitting.into());
     let mut csv = String::from("split,id,label,p_a1,p_a2,p_a3,p_a4\n");
     for (name, idx) in [("valid", &f.valid), ("test", &f.test)] {
-        let logits = f.logits(&p.discriminator, idx)?;
+        let logits = f.logits(&r.discriminator, idx)?;
         let labels = f.labels(idx);
         let own: Vec<[f32; CLASSES]> = logits.iter().map(|l| softmax_t(l, 1.0)).collect();
         let calibrated: Vec<[f32; CLASSES]> = match &p.manifest.calibration {

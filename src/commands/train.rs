@@ -15,6 +15,7 @@ use mmcgan::model::predictor::{
 use mmcgan::text::pvdm::PvdmConfig;
 use mmcgan::train::gan::{TrainingRecord, TrialResult, TrialSpec, train_trial, train_trial_candle};
 use mmcgan::train::pipeline::Splitting;
+use mmcgan::train::reference::gan::Discriminator;
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     if a.ema_epochs.is_some() && a.trainer == TrainerArg::Candle {
@@ -101,7 +102,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         ..GanTraining::paper()
     };
     let b = bar(a.trials as u64, "D trials", a.quiet);
-    let mut best: Option<(TrialResult, gan::Discriminator)> = None;
+    let mut best: Option<(TrialResult, Discriminator)> = None;
     let mut results = Vec::new();
     for t in 0..a.trials {
         let spec = TrialSpec {

@@ -8,17 +8,12 @@
 //! counts and widths open; ours are chosen so that 100 epochs train in minutes on two
 //! CPU cores (see [`ExtractorConfig::paper`]).
 
-use std::path::Path;
-
-use candle_core::{D, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::layers::{BatchNorm1d, Conv2x2, Linear, dropout, max_pool2x2_nhwc};
-use super::params::{ParamSet, WeightsFile};
+use super::weights::Shape;
 use crate::depth::{Metres, Preprocess};
 use crate::error::ModelError;
 use crate::geometry::Meta;
-use crate::rng::Rng;
 
 /// Shapes and regularisation of E.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -138,9 +133,61 @@ impl ExtractorConfig {
     }
 
     /// (h, w) after the three stride-2 convolutions and the pool.
-    fn trunk_size(&self) -> (usize, usize) {
+    pub(crate) fn trunk_size(&self) -> (usize, usize) {
         let (h, w) = self.input_size();
         (h / 16, w / 16)
+    }
+
+    /// A config E can be built from: a dropout rate and an input large enough for
+    /// the trunk (a file's header is read into one of these before anything else).
+    pub fn check(&self) -> Result<(), ModelError> {
+        if !(0.0..1.0).contains(&self.dropout) {
+            return Err(ModelError::BadInput(format!(
+                "extractor dropout {} is not a rate in [0, 1)",
+                self.dropout
+            )));
+        }
+        let (ih, iw) = self.input_size();
+        if ih < 16 || iw < 16 {
+            return Err(ModelError::BadInput(format!(
+                "extractor input {iw}x{ih} is too small for three stride-2 convolutions and a pool (16x16 at least)"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Every tensor of E's file, name and shape, in the order E's parameters are
+    /// created (the trainable ones, then the batch-norm running statistics); convolution
+    /// weights are (4 c_in, c_out) over a block's (dy, dx, c) values, dense ones (in,
+    /// out).
+    pub fn tensors(&self) -> Vec<Shape> {
+        let [c1, c2, c3] = self.channels;
+        let (th, tw) = self.trunk_size();
+        let layer = |name: &str, inputs: usize, outputs: usize| {
+            [
+                (format!("{name}.weight"), vec![inputs, outputs]),
+                (format!("{name}.bias"), vec![outputs]),
+            ]
+        };
+        let mut v = Vec::new();
+        v.extend(layer("conv1", 4 * self.planes(), c1));
+        v.extend(layer("conv2", 4 * c1, c2));
+        v.extend(layer("conv3", 4 * c2, c3));
+        v.extend(layer("fc4", th * tw * c3, self.fc4));
+        v.extend(layer("fc5", self.fc4 + self.meta_len(), self.fc5));
+        v.push(("bn5.weight".into(), vec![self.fc5]));
+        v.push(("bn5.bias".into(), vec![self.fc5]));
+        v.extend(layer("fc6", self.fc5, self.feature_dim));
+        v.extend(layer("out", self.feature_dim, self.classes));
+        if self.kind_head {
+            v.extend(layer("kind", self.feature_dim, KINDS));
+        }
+        if self.space_head {
+            v.extend(layer("space", self.feature_dim, 2));
+        }
+        v.push(("bn5.running_mean".into(), vec![self.fc5]));
+        v.push(("bn5.running_var".into(), vec![self.fc5]));
+        v
     }
 }
 
@@ -154,7 +201,7 @@ pub struct VisualInput {
 
 impl VisualInput {
     /// An input built for another extractor is named, not a panic further in.
-    pub(crate) fn check_size(&self, planes: usize, meta: usize) -> Result<(), ModelError> {
+    pub fn check_size(&self, planes: usize, meta: usize) -> Result<(), ModelError> {
         if self.planes.len() != planes || self.meta.len() != meta {
             return Err(ModelError::BadInput(format!(
                 "visual input has {} plane values and {} metadata values, the extractor takes {planes} and {meta}",
@@ -238,210 +285,10 @@ pub fn height_plane(config: &ExtractorConfig, frame: &Metres, meta: Meta) -> Vec
         .collect()
 }
 
-/// E with its weights.
-#[derive(Debug, Clone)]
-pub struct Extractor {
-    pub config: ExtractorConfig,
-    pub params: ParamSet,
-    conv: [Conv2x2; 3],
-    fc4: Linear,
-    fc5: Linear,
-    bn5: BatchNorm1d,
-    fc6: Linear,
-    out: Linear,
-    // E's auxiliary heads: loaded with the file (so every tensor in it is checked) and
-    // read only by training.
-    #[cfg_attr(not(feature = "train"), allow(dead_code))]
-    pub(crate) kind: Option<Linear>,
-    #[cfg_attr(not(feature = "train"), allow(dead_code))]
-    pub(crate) space: Option<Linear>,
-}
-
 /// Furniture kinds the kind head names.
 pub const KINDS: usize = crate::domain::furniture::FurnitureKind::ALL.len();
 
 pub const EXTRACTOR_KIND: &str = "mmcgan-extractor";
-
-type Pair<'a> = (&'a candle_core::Var, &'a candle_core::Var);
-
-/// Borrowed weights of E, layer by layer.
-pub(crate) struct Layers<'a> {
-    pub conv: Vec<Pair<'a>>,
-    pub fc4: Pair<'a>,
-    pub fc5: Pair<'a>,
-    /// gamma, beta, running mean, running variance.
-    pub bn: (
-        &'a candle_core::Var,
-        &'a candle_core::Var,
-        &'a candle_core::Var,
-        &'a candle_core::Var,
-    ),
-    pub fc6: Pair<'a>,
-    pub out: Pair<'a>,
-}
-
-impl Extractor {
-    pub fn new(config: ExtractorConfig, seed: u64) -> Result<Self, ModelError> {
-        if !(0.0..1.0).contains(&config.dropout) {
-            return Err(ModelError::BadInput(format!(
-                "extractor dropout {} is not a rate in [0, 1)",
-                config.dropout
-            )));
-        }
-        let mut rng = Rng::for_stream(seed, &[0xE]);
-        let mut p = ParamSet::new();
-        let [c1, c2, c3] = config.channels;
-        let conv = [
-            Conv2x2::new(&mut p, "conv1", config.planes(), c1, &mut rng)?,
-            Conv2x2::new(&mut p, "conv2", c1, c2, &mut rng)?,
-            Conv2x2::new(&mut p, "conv3", c2, c3, &mut rng)?,
-        ];
-        let (ih, iw) = config.input_size();
-        if ih < 16 || iw < 16 {
-            return Err(ModelError::BadInput(format!(
-                "extractor input {iw}x{ih} is too small for three stride-2 convolutions and a pool (16x16 at least)"
-            )));
-        }
-        let (th, tw) = config.trunk_size();
-        let fc4 = Linear::new(&mut p, "fc4", th * tw * c3, config.fc4, &mut rng)?;
-        let fc5 = Linear::new(
-            &mut p,
-            "fc5",
-            config.fc4 + config.meta_len(),
-            config.fc5,
-            &mut rng,
-        )?;
-        let bn5 = BatchNorm1d::new(&mut p, "bn5", config.fc5)?;
-        let fc6 = Linear::new(&mut p, "fc6", config.fc5, config.feature_dim, &mut rng)?;
-        let out = Linear::new(&mut p, "out", config.feature_dim, config.classes, &mut rng)?;
-        let kind = if config.kind_head {
-            Some(Linear::new(
-                &mut p,
-                "kind",
-                config.feature_dim,
-                KINDS,
-                &mut rng,
-            )?)
-        } else {
-            None
-        };
-        let space = if config.space_head {
-            Some(Linear::new(
-                &mut p,
-                "space",
-                config.feature_dim,
-                2,
-                &mut rng,
-            )?)
-        } else {
-            None
-        };
-        Ok(Self {
-            config,
-            params: p,
-            conv,
-            fc4,
-            fc5,
-            bn5,
-            fc6,
-            out,
-            kind,
-            space,
-        })
-    }
-
-    /// Class logits and x_v. `dropout_rng` set means training (dropout on, batch
-    /// statistics in BN).
-    ///
-    /// # Shapes
-    /// planes (n, h, w, planes), meta (n, meta_len) -> logits (n, classes), x_v (n, feature_dim)
-    pub fn forward(
-        &self,
-        planes: &Tensor,
-        meta: &Tensor,
-        dropout_rng: Option<&mut Rng>,
-    ) -> candle_core::Result<(Tensor, Tensor)> {
-        let train = dropout_rng.is_some();
-        let n = planes.dim(0)?;
-        let mut x = self.conv[0].forward(planes)?.relu()?;
-        if let Some(rng) = dropout_rng {
-            x = dropout(&x, self.config.dropout, rng)?;
-        }
-        x = self.conv[1].forward(&x)?.relu()?;
-        x = self.conv[2].forward(&x)?.relu()?;
-        let x = max_pool2x2_nhwc(&x)?.reshape((n, ()))?;
-        let x = self.fc4.forward(&x)?.relu()?;
-        let x = Tensor::cat(&[&x, meta], 1)?;
-        let x = self.bn5.forward(&self.fc5.forward(&x)?, train)?.relu()?;
-        let feature = self.fc6.forward(&x)?.relu()?;
-        let logits = self.out.forward(&feature)?;
-        Ok((logits, feature))
-    }
-
-    /// x_v and class probabilities of observations, in evaluation mode, in batches.
-    pub fn features(&self, inputs: &[&VisualInput]) -> Result<(Vec<f32>, Vec<f32>), ModelError> {
-        let (mut feats, mut probs) = (Vec::new(), Vec::new());
-        for chunk in inputs.chunks(64) {
-            let (planes, meta) = self.batch(chunk)?;
-            let (logits, f) = self.forward(&planes, &meta, None)?;
-            feats.extend(f.flatten_all()?.to_vec1::<f32>()?);
-            probs.extend(
-                candle_nn::ops::softmax(&logits, D::Minus1)?
-                    .flatten_all()?
-                    .to_vec1::<f32>()?,
-            );
-        }
-        Ok((feats, probs))
-    }
-
-    pub(crate) fn batch(&self, inputs: &[&VisualInput]) -> Result<(Tensor, Tensor), ModelError> {
-        let (h, w) = self.config.input_size();
-        let c = self.config.planes();
-        let mut planes = Vec::with_capacity(inputs.len() * h * w * c);
-        let m = self.config.meta_len();
-        let mut meta = Vec::with_capacity(inputs.len() * m);
-        for v in inputs {
-            v.check_size(h * w * c, m)?;
-            planes.extend_from_slice(&v.planes);
-            meta.extend_from_slice(&v.meta);
-        }
-        let n = inputs.len();
-        Ok((
-            Tensor::from_vec(planes, (n, h, w, c), &Device::Cpu)?,
-            Tensor::from_vec(meta, (n, m), &Device::Cpu)?,
-        ))
-    }
-
-    /// The weights of each layer, for [`super::frozen::FrozenExtractor`].
-    pub(crate) fn layers(&self) -> Layers<'_> {
-        Layers {
-            conv: self.conv.iter().map(|c| (&c.w, &c.b)).collect(),
-            fc4: (&self.fc4.w, &self.fc4.b),
-            fc5: (&self.fc5.w, &self.fc5.b),
-            bn: (
-                &self.bn5.gamma,
-                &self.bn5.beta,
-                &self.bn5.running_mean,
-                &self.bn5.running_var,
-            ),
-            fc6: (&self.fc6.w, &self.fc6.b),
-            out: (&self.out.w, &self.out.b),
-        }
-    }
-
-    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let config = serde_json::to_value(self.config).expect("config serialises");
-        self.params.save(path, EXTRACTOR_KIND, config)
-    }
-
-    pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let file = WeightsFile::read(path, EXTRACTOR_KIND)?;
-        let config: ExtractorConfig = file.config()?;
-        let e = Self::new(config, 0)?;
-        e.params.load_from(&file)?;
-        Ok(e)
-    }
-}
 
 /// What E learns to predict.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -550,21 +397,6 @@ pub(crate) mod tests {
     };
 
     #[test]
-    fn shapes_and_save_load_round_trip() {
-        let e = Extractor::new(tiny(), 3).expect("new");
-        let v = VisualInput::new(&e.config, &frame(192, 128, 1.2), META).expect("input");
-        let (f, p) = e.features(&[&v, &v]).expect("features");
-        assert_eq!(f.len(), 12);
-        assert_eq!(p.len(), 8);
-        assert!((p[..4].iter().sum::<f32>() - 1.0).abs() < 1e-5);
-        let dir = tempfile::tempdir().expect("tmp");
-        let path = dir.path().join("e.safetensors");
-        e.save(&path).expect("save");
-        let back = Extractor::load(&path).expect("load");
-        assert_eq!(back.features(&[&v]).expect("f").0, f[..6].to_vec());
-    }
-
-    #[test]
     fn bad_inputs_are_named() {
         let c = tiny();
         let err = VisualInput::new(&c, &frame(640, 480, 1.0), META).unwrap_err();
@@ -582,39 +414,6 @@ pub(crate) mod tests {
         };
         let err = VisualInput::new(&c, &frame(192, 128, 1.0), bad).unwrap_err();
         assert!(err.to_string().contains("camera height"), "{err}");
-    }
-
-    #[test]
-    fn plane_features_join_the_metadata_and_a_mismatch_is_named() {
-        let with = ExtractorConfig {
-            plane_features: true,
-            ..tiny()
-        };
-        let e = Extractor::new(with, 3).expect("new");
-        let v = VisualInput::new(&with, &frame(192, 128, 1.2), META).expect("input");
-        assert_eq!(v.meta.len(), 3 + crate::measure::PLANE_FEATURES);
-        assert_eq!(v.meta[..3], META.to_array());
-        e.features(&[&v]).expect("features");
-        // An input made for the paper's E lacks the plane features.
-        let old = VisualInput::new(&tiny(), &frame(192, 128, 1.2), META).expect("input");
-        let err = e.features(&[&old]).unwrap_err();
-        assert!(err.to_string().contains("metadata values"), "{err}");
-    }
-
-    #[test]
-    fn corrupt_files_are_reported() {
-        let dir = tempfile::tempdir().expect("tmp");
-        let path = dir.path().join("e.safetensors");
-        Extractor::new(tiny(), 1)
-            .expect("new")
-            .save(&path)
-            .expect("save");
-        let bytes = std::fs::read(&path).expect("read");
-        std::fs::write(&path, &bytes[..bytes.len() / 2]).expect("write");
-        let err = Extractor::load(&path).unwrap_err().to_string();
-        assert!(err.contains("e.safetensors"), "{err}");
-        let err = Extractor::load(&dir.path().join("missing")).unwrap_err();
-        assert!(matches!(err, ModelError::Io { .. }));
     }
 
     #[test]

@@ -1,18 +1,19 @@
-//! The frozen extractor for inference: E's weights copied out of candle into plain
+//! The frozen extractor, E as it answers: its weights read from E's file into plain
 //! vectors, the convolutions as products on the matrix kernel of [`super::mlp`], the
 //! dense layers (one row each) as loops the compiler vectorises. A live capture is
-//! one frame, where candle's per-op allocations and copies cost more than the
-//! arithmetic (about 6.8 M multiply-adds); training runs [`super::cnn`].
-//! Same layers, same order of channels (dy, dx, c) and of flattening (h, w, c);
-//! `tests` compares it with candle's forward.
+//! one frame, where a tensor library's per-op allocations and copies cost more than
+//! the arithmetic (about 6.8 M multiply-adds). Training runs `train::cnn::FastE`;
+//! E on candle (`train::reference`) is the oracle the tests compare with: same
+//! layers, same order of channels (dy, dx, c) and of flattening (h, w, c).
 
-use candle_core::Var;
+use std::collections::HashMap;
+use std::path::Path;
 
 use gemm::Parallelism;
 
-use super::cnn::blocks;
-use super::extractor::{Extractor, VisualInput};
-use super::mlp::matmul;
+use super::extractor::{EXTRACTOR_KIND, ExtractorConfig, VisualInput};
+use super::mlp::{blocks, matmul};
+use super::weights::WeightsFile;
 use crate::error::ModelError;
 
 #[derive(Debug, Clone)]
@@ -25,14 +26,15 @@ struct Dense {
 }
 
 impl Dense {
-    fn from(w: &Var, b: &Var) -> Result<Self, ModelError> {
-        let (inputs, outputs) = w.as_tensor().dims2()?;
-        Ok(Self {
-            w: w.as_tensor().flatten_all()?.to_vec1()?,
-            b: b.as_tensor().to_vec1()?,
-            inputs,
-            outputs,
-        })
+    /// The layer `name` of a file's tensors (its shapes already checked).
+    fn take(t: &mut Tensors, name: &str) -> Self {
+        let (shape, w) = t.take(&format!("{name}.weight"));
+        Self {
+            w,
+            b: t.take(&format!("{name}.bias")).1,
+            inputs: shape[0],
+            outputs: shape[1],
+        }
     }
 
     /// y = x W + b for one row x.
@@ -56,9 +58,20 @@ fn relu(v: &mut [f32]) {
     }
 }
 
+/// E's tensors by name, as [`ExtractorConfig::tensors`] lists them.
+struct Tensors(HashMap<String, (Vec<usize>, Vec<f32>)>);
+
+impl Tensors {
+    fn take(&mut self, name: &str) -> (Vec<usize>, Vec<f32>) {
+        // The names come from the same config's list, so every one is there.
+        self.0.remove(name).expect("a tensor of the config's list")
+    }
+}
+
 /// E in evaluation mode, for one observation at a time.
 #[derive(Debug, Clone)]
 pub struct FrozenExtractor {
+    config: ExtractorConfig,
     height: usize,
     width: usize,
     planes: usize,
@@ -73,13 +86,44 @@ pub struct FrozenExtractor {
 }
 
 impl FrozenExtractor {
-    pub fn new(e: &Extractor) -> Result<Self, ModelError> {
-        let p = e.layers();
-        let (height, width) = e.config.input_size();
-        let gamma: Vec<f32> = p.bn.0.as_tensor().to_vec1()?;
-        let beta: Vec<f32> = p.bn.1.as_tensor().to_vec1()?;
-        let mean: Vec<f32> = p.bn.2.as_tensor().to_vec1()?;
-        let var: Vec<f32> = p.bn.3.as_tensor().to_vec1()?;
+    /// Reads E's file: its header's config, then every tensor that config lists,
+    /// each of its shape and finite (the auxiliary heads' too, though they are not
+    /// read here: a damaged file is refused whole).
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
+        let file = WeightsFile::read(path, EXTRACTOR_KIND)?;
+        let config: ExtractorConfig = file.config()?;
+        config.check()?;
+        Self::from_values(config, file.tensors(&config.tensors())?)
+    }
+
+    /// From the values of the tensors [`ExtractorConfig::tensors`] lists, in its order.
+    pub fn from_values(config: ExtractorConfig, values: Vec<Vec<f32>>) -> Result<Self, ModelError> {
+        config.check()?;
+        let shapes = config.tensors();
+        if values.len() != shapes.len()
+            || shapes
+                .iter()
+                .zip(&values)
+                .any(|((_, s), v)| s.iter().product::<usize>() != v.len())
+        {
+            return Err(ModelError::BadInput(format!(
+                "{} tensors for an extractor of {} ({config:?})",
+                values.len(),
+                shapes.len()
+            )));
+        }
+        let mut t = Tensors(
+            shapes
+                .into_iter()
+                .zip(values)
+                .map(|((name, shape), v)| (name, (shape, v)))
+                .collect(),
+        );
+        let (height, width) = config.input_size();
+        let gamma = t.take("bn5.weight").1;
+        let beta = t.take("bn5.bias").1;
+        let mean = t.take("bn5.running_mean").1;
+        let var = t.take("bn5.running_var").1;
         let bn_scale: Vec<f32> = gamma
             .iter()
             .zip(&var)
@@ -92,21 +136,26 @@ impl FrozenExtractor {
             .map(|((b, m), s)| b - m * s)
             .collect();
         Ok(Self {
+            config,
             height,
             width,
-            planes: e.config.planes(),
-            conv: p
-                .conv
+            planes: config.planes(),
+            conv: ["conv1", "conv2", "conv3"]
                 .iter()
-                .map(|(w, b)| Dense::from(w, b))
-                .collect::<Result<_, _>>()?,
-            fc4: Dense::from(p.fc4.0, p.fc4.1)?,
-            fc5: Dense::from(p.fc5.0, p.fc5.1)?,
+                .map(|n| Dense::take(&mut t, n))
+                .collect(),
+            fc4: Dense::take(&mut t, "fc4"),
+            fc5: Dense::take(&mut t, "fc5"),
             bn_scale,
             bn_shift,
-            fc6: Dense::from(p.fc6.0, p.fc6.1)?,
-            out: Dense::from(p.out.0, p.out.1)?,
+            fc6: Dense::take(&mut t, "fc6"),
+            out: Dense::take(&mut t, "out"),
         })
+    }
+
+    /// The config E was built with (its preprocessing, frame size and inputs).
+    pub fn config(&self) -> &ExtractorConfig {
+        &self.config
     }
 
     /// x_v and E's class probabilities of one observation.
@@ -201,12 +250,12 @@ impl FrozenExtractor {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "train"))]
 mod tests {
     use super::*;
     use crate::depth::Metres;
     use crate::geometry::Meta;
-    use crate::model::extractor::ExtractorConfig;
+    use crate::train::reference::extractor::Extractor;
 
     #[test]
     fn matches_candles_forward() {
@@ -223,9 +272,55 @@ mod tests {
         }
     }
 
+    /// The extractor the node loads from E's file is the one training hands over,
+    /// number for number; a damaged file is refused by name.
+    #[test]
+    fn the_loaded_extractor_is_the_trained_one() {
+        let config = ExtractorConfig {
+            space_head: true,
+            plane_features: true,
+            ..ExtractorConfig::with_height_plane()
+        };
+        let e = Extractor::new(config, 7).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("e.safetensors");
+        e.save(&path).unwrap();
+        let loaded = FrozenExtractor::load(&path).unwrap();
+        assert_eq!(loaded.config(), &config);
+        let frame = Metres {
+            width: 640,
+            height: 480,
+            data: (0..640 * 480)
+                .map(|i| 0.8 + (i % 13) as f32 * 0.05)
+                .collect(),
+        };
+        let meta = Meta {
+            camera_height_m: 1.1,
+            target_height_m: 0.7,
+            camera_angle_rad: -0.6,
+        };
+        let input = VisualInput::new(&config, &frame, meta).unwrap();
+        assert_eq!(
+            loaded.features(&input).unwrap(),
+            e.frozen().unwrap().features(&input).unwrap()
+        );
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 8]).unwrap();
+        let err = FrozenExtractor::load(&path).unwrap_err().to_string();
+        assert!(err.contains("e.safetensors"), "{err}");
+        let bad = ExtractorConfig {
+            dropout: 1.5,
+            ..config
+        };
+        let err = FrozenExtractor::from_values(bad, Vec::new())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("dropout 1.5"), "{err}");
+    }
+
     fn matches_for(config: ExtractorConfig) {
         let e = Extractor::new(config, 3).unwrap();
-        let f = FrozenExtractor::new(&e).unwrap();
+        let f = e.frozen().unwrap();
         let mut rng = crate::rng::Rng::new(11);
         for k in 0..3 {
             let data = (0..config.frame_width * config.frame_height)

@@ -1,17 +1,12 @@
-//! The generator G, the discriminator D with its two outputs (p(real) and the class),
-//! the DNN baseline, what they read (x_real's layout, the inputs) and the training
-//! hyper-parameters a model records; their training is in `crate::train::gan`.
+//! What the GAN's networks are: the discriminator D with its two outputs (p(real) and
+//! the class) and the DNN baseline, their shapes and tensors, what they read (x_real's
+//! layout, the inputs) and the training hyper-parameters a model records. D's forward
+//! is [`super::mlp::FastD`]; G, the training and the candle reference are in
+//! `crate::train`.
 
-use std::path::Path;
-
-use candle_core::{D, DType, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::layers::{BatchNorm1d, Linear, randn};
-use super::params::{ParamSet, WeightsFile};
-use crate::error::ModelError;
-use crate::rng::Rng;
-
+use super::weights::Shape;
 use crate::domain::class::CLASSES;
 
 /// Counts [true class][predicted class].
@@ -135,178 +130,37 @@ pub struct DiscriminatorConfig {
     pub method: Method,
 }
 
-/// D: ReLU trunk, a source head (absent for the baseline) and a class head. Real
-/// features are multiplied by `input_scale` (fitted on the training split so they
-/// lie in [-1, 1] like G's tanh output) before entering.
-#[derive(Debug, Clone)]
-pub struct Discriminator {
-    pub config: DiscriminatorConfig,
-    pub params: ParamSet,
-    trunk: Vec<Linear>,
-    source: Option<Linear>,
-    class: Linear,
-    input_scale: candle_core::Var,
+impl DiscriminatorConfig {
+    /// Whether a layer would be empty (no inputs, no trunk, or a zero width): a
+    /// file's header with such a config is refused before anything is built from it.
+    pub fn has_empty_layers(&self) -> bool {
+        self.input_dim == 0 || self.hidden.is_empty() || self.hidden.contains(&0)
+    }
+
+    /// Every tensor of D's file, name and shape, in the order D's parameters are
+    /// created: the trunk's layers, the source head (adversarial methods), the class
+    /// head, then the input scale. Weights are (in, out).
+    pub fn tensors(&self) -> Vec<Shape> {
+        let mut v = Vec::new();
+        let mut layer = |name: String, inputs: usize, outputs: usize| {
+            v.push((format!("{name}.weight"), vec![inputs, outputs]));
+            v.push((format!("{name}.bias"), vec![outputs]));
+        };
+        let mut width = self.input_dim;
+        for (i, &h) in self.hidden.iter().enumerate() {
+            layer(format!("trunk{i}"), width, h);
+            width = h;
+        }
+        if self.method.adversarial() {
+            layer("source".into(), width, 1);
+        }
+        layer("class".into(), width, CLASSES);
+        v.push(("input_scale".into(), vec![self.input_dim]));
+        v
+    }
 }
 
 pub const DISCRIMINATOR_KIND: &str = "mmcgan-discriminator";
-
-impl Discriminator {
-    pub fn new(config: DiscriminatorConfig, seed: u64) -> Result<Self, ModelError> {
-        let mut rng = Rng::for_stream(seed, &[0xD]);
-        let mut p = ParamSet::new();
-        let mut trunk = Vec::new();
-        let mut width = config.input_dim;
-        for (i, &h) in config.hidden.iter().enumerate() {
-            trunk.push(Linear::new(
-                &mut p,
-                &format!("trunk{i}"),
-                width,
-                h,
-                &mut rng,
-            )?);
-            width = h;
-        }
-        let source = if config.method.adversarial() {
-            Some(Linear::new(&mut p, "source", width, 1, &mut rng)?)
-        } else {
-            None
-        };
-        let class = Linear::new(&mut p, "class", width, CLASSES, &mut rng)?;
-        let input_scale = p.buffer("input_scale", &[config.input_dim], 1.0)?;
-        Ok(Self {
-            config,
-            params: p,
-            trunk,
-            source,
-            class,
-            input_scale,
-        })
-    }
-
-    /// Source logit (n, 1) where D has that head, and class logits (n, 4).
-    pub fn forward(&self, x: &Tensor) -> candle_core::Result<(Option<Tensor>, Tensor)> {
-        let mut h = x.clone();
-        for l in &self.trunk {
-            h = l.forward(&h)?.relu()?;
-        }
-        let s = match &self.source {
-            Some(l) => Some(l.forward(&h)?),
-            None => None,
-        };
-        Ok((s, self.class.forward(&h)?))
-    }
-
-    /// Real features, as they come from E and PV-DM, brought to D's scale.
-    pub fn scale(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        x.broadcast_mul(self.input_scale.as_tensor())
-    }
-
-    pub fn set_input_scale(&self, scale: &[f32]) -> Result<(), ModelError> {
-        self.input_scale
-            .set(&Tensor::new(scale, &Device::Cpu)?)
-            .map_err(ModelError::from)
-    }
-
-    /// Class probabilities of unscaled real features (n, input_dim).
-    pub fn probabilities(&self, x: &Tensor) -> Result<Vec<f32>, ModelError> {
-        let (_, logits) = self.forward(&self.scale(x)?)?;
-        Ok(candle_nn::ops::softmax(&logits, D::Minus1)?
-            .flatten_all()?
-            .to_vec1()?)
-    }
-
-    /// Class logits of unscaled real features (n, input_dim), one row per sample.
-    pub fn class_logits(&self, x: &Tensor) -> Result<Vec<[f32; CLASSES]>, ModelError> {
-        let (_, logits) = self.forward(&self.scale(x)?)?;
-        let flat: Vec<f32> = logits.flatten_all()?.to_vec1()?;
-        Ok(flat
-            .chunks_exact(CLASSES)
-            .map(|c| [c[0], c[1], c[2], c[3]])
-            .collect())
-    }
-
-    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let config = serde_json::to_value(&self.config).expect("config serialises");
-        self.params.save(path, DISCRIMINATOR_KIND, config)
-    }
-
-    pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let file = WeightsFile::read(path, DISCRIMINATOR_KIND)?;
-        let config: DiscriminatorConfig = file.config()?;
-        if config.input_dim == 0 || config.hidden.is_empty() || config.hidden.contains(&0) {
-            return Err(ModelError::BadModel {
-                path: path.to_path_buf(),
-                kind: DISCRIMINATOR_KIND,
-                message: format!("config has empty layers: {config:?}"),
-            });
-        }
-        let d = Self::new(config, 0)?;
-        d.params.load_from(&file)?;
-        Ok(d)
-    }
-}
-
-/// G: four hidden layers of 100 with BN and ReLU, tanh output.
-#[derive(Debug, Clone)]
-pub struct Generator {
-    pub z_dim: usize,
-    pub conditional: bool,
-    pub params: ParamSet,
-    hidden: Vec<(Linear, BatchNorm1d)>,
-    out: Linear,
-}
-
-impl Generator {
-    pub const HIDDEN: [usize; 4] = [100, 100, 100, 100];
-    pub const Z_DIM: usize = 100;
-
-    pub fn new(out_dim: usize, conditional: bool, seed: u64) -> Result<Self, ModelError> {
-        let mut rng = Rng::for_stream(seed, &[0x6]);
-        let mut p = ParamSet::new();
-        let mut width = Self::Z_DIM + if conditional { CLASSES } else { 0 };
-        let mut hidden = Vec::new();
-        for (i, &h) in Self::HIDDEN.iter().enumerate() {
-            let l = Linear::new(&mut p, &format!("g{i}"), width, h, &mut rng)?;
-            let bn = BatchNorm1d::new(&mut p, &format!("g{i}.bn"), h)?;
-            hidden.push((l, bn));
-            width = h;
-        }
-        let out = Linear::new(&mut p, "gout", width, out_dim, &mut rng)?;
-        Ok(Self {
-            z_dim: Self::Z_DIM,
-            conditional,
-            params: p,
-            hidden,
-            out,
-        })
-    }
-
-    /// x_fake for noise z ~ N(0, 1) and, for CGAN, one-hot classes.
-    pub fn sample(
-        &self,
-        n: usize,
-        classes: Option<&[u32]>,
-        rng: &mut Rng,
-    ) -> candle_core::Result<Tensor> {
-        let mut z = randn(rng, &[n, self.z_dim], 1.0, DType::F32, &Device::Cpu)?;
-        if self.conditional {
-            let mut onehot = vec![0.0f32; n * CLASSES];
-            for i in 0..n {
-                let c = classes.map_or_else(|| rng.below(CLASSES), |c| c[i] as usize);
-                onehot[i * CLASSES + c] = 1.0;
-            }
-            z = Tensor::cat(
-                &[z, Tensor::from_vec(onehot, (n, CLASSES), &Device::Cpu)?],
-                1,
-            )?;
-        }
-        let mut h = z;
-        for (l, bn) in &self.hidden {
-            h = bn.forward(&l.forward(&h)?, true)?.relu()?;
-        }
-        self.out.forward(&h)?.tanh()
-    }
-}
 
 /// Hyper-parameters of G and D training (tab:param).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

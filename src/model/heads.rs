@@ -13,7 +13,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::params::{ParamSet, WeightsFile};
+use super::weights::{self, WeightsFile};
 use crate::domain::facts::Target;
 use crate::domain::objects::CARRIED;
 use crate::error::ModelError;
@@ -279,26 +279,21 @@ impl LanguageHeads {
     }
 
     pub fn save(&self, path: &std::path::Path) -> Result<(), ModelError> {
-        let mut set = ParamSet::new();
-        let values: Vec<Vec<f32>> = self
+        let values = self
             .instruction
             .iter()
             .chain(&self.context)
             .flat_map(|h| [h.mean.clone(), h.scale.clone(), h.weights.clone()])
             .chain(std::iter::once(
                 self.object_sizes.iter().flatten().copied().collect(),
-            ))
+            ));
+        let tensors: Vec<_> = Self::shapes(self.config)
+            .into_iter()
+            .zip(values)
+            .map(|((name, shape), v)| (name, shape, v))
             .collect();
-        for ((name, shape), v) in Self::shapes(self.config).iter().zip(values) {
-            let var = set.buffer(name, shape, 0.0)?;
-            var.set(&candle_core::Tensor::from_vec(
-                v,
-                shape.as_slice(),
-                &candle_core::Device::Cpu,
-            )?)?;
-        }
         let config = serde_json::to_value(self.config).expect("config serialises");
-        set.save(path, HEADS_KIND, config)
+        weights::write(path, HEADS_KIND, config, &tensors)
     }
 
     pub fn load(path: &std::path::Path) -> Result<Self, ModelError> {
@@ -321,20 +316,7 @@ impl LanguageHeads {
                 CARRIED.len()
             )));
         }
-        let mut set = ParamSet::new();
-        let shapes = Self::shapes(config);
-        let vars: Vec<candle_core::Var> = shapes
-            .iter()
-            .map(|(name, shape)| set.buffer(name, shape, 0.0))
-            .collect::<Result<_, _>>()?;
-        set.load_from(&file)?;
-        let mut data = vars
-            .iter()
-            .map(|v| -> Result<Vec<f32>, ModelError> {
-                Ok(v.as_tensor().flatten_all()?.to_vec1()?)
-            })
-            .collect::<Result<Vec<_>, _>>()?
-            .into_iter();
+        let mut data = file.tensors(&Self::shapes(config))?.into_iter();
         let mut take = |targets: &[Target]| -> Vec<Head> {
             targets
                 .iter()
@@ -431,9 +413,7 @@ mod tests {
         let path = dir.path().join("h.safetensors");
         random_heads(16, 4).save(&path).expect("save");
         // Shrink a tensor by hand-writing a file whose config disagrees with it.
-        let mut set = ParamSet::new();
-        set.buffer("instruction.0.mean", &[3], 0.0).expect("b");
-        set.save(
+        weights::write(
             &path,
             HEADS_KIND,
             serde_json::to_value(HeadsConfig {
@@ -442,6 +422,7 @@ mod tests {
                 keep_vectors: true,
             })
             .expect("v"),
+            &[("instruction.0.mean".into(), vec![3], vec![0.0; 3])],
         )
         .expect("save");
         let err = LanguageHeads::load(&path).unwrap_err().to_string();

@@ -1,18 +1,22 @@
-//! D and G as plain buffers on a CPU matrix kernel, for training and for answers.
+//! D and G as plain buffers on a CPU matrix kernel: D's one forward, for training and
+//! for answers ([`FastD::load`] reads its file), and G's, for training.
 //!
 //! candle pays an allocation (and zeroing) for every op's output and gradient and
 //! reaches about half of PyTorch's rate on these products (../shared/FIELD-NOTES.md);
 //! D and G are chains of dense layers, so here they are written out: the products go
-//! straight to the `gemm` crate (the kernel candle itself calls) with transposes
-//! expressed as strides, every activation and gradient lives in a buffer kept across
-//! steps, and Adam updates in place. The networks keep their candle form
-//! ([`super::gan`]) for initialisation, files and the reference the tests compare
-//! against: [`FastD::from_candle`] copies weights out, [`FastD::write_to`] copies
-//! them back.
+//! straight to the `gemm` crate with transposes expressed as strides, every
+//! activation and gradient lives in a buffer kept across steps, and Adam updates in
+//! place. The networks keep a candle form (`train::reference`) for the seeded
+//! initialisation every trainer starts from, the reference training loop, and the
+//! oracle the tests compare against: `FastD::from_candle` copies its weights out,
+//! `FastD::write_to` copies them back.
+
+use std::path::Path;
 
 use gemm::{Parallelism, gemm};
 
-use super::gan::{Discriminator, Generator};
+use super::gan::{DISCRIMINATOR_KIND, DiscriminatorConfig};
+use super::weights::WeightsFile;
 use crate::domain::class::CLASSES;
 use crate::error::ModelError;
 use crate::rng::Rng;
@@ -197,16 +201,26 @@ pub struct Dense {
 }
 
 impl Dense {
-    pub(crate) fn from_tensors(
-        w: &candle_core::Tensor,
-        b: &candle_core::Tensor,
+    /// A layer of `inputs` x `outputs` weights (row-major, W[i * outputs + o]) and
+    /// `outputs` biases.
+    pub fn new(
+        inputs: usize,
+        outputs: usize,
+        w: Vec<f32>,
+        b: Vec<f32>,
     ) -> Result<Self, ModelError> {
-        let (inputs, outputs) = w.dims2()?;
+        if w.len() != inputs * outputs || b.len() != outputs {
+            return Err(ModelError::BadInput(format!(
+                "a {inputs} x {outputs} layer given {} weights and {} biases",
+                w.len(),
+                b.len()
+            )));
+        }
         Ok(Self {
             inputs,
             outputs,
-            w: Param::new(w.flatten_all()?.to_vec1()?),
-            b: Param::new(b.to_vec1()?),
+            w: Param::new(w),
+            b: Param::new(b),
         })
     }
 
@@ -278,6 +292,54 @@ impl Dense {
     }
 }
 
+/// Rows of the block matrix of a 2x2 stride-2 convolution over `x` (n, h, w, c),
+/// channels last: one row per output pixel (n, h / 2, w / 2), holding the block's four
+/// pixels in (dy, dx, c) order. An odd last row or column is left out, as the candle
+/// layer narrows it away.
+pub(crate) fn blocks(x: &[f32], shape: (usize, usize, usize, usize), rows: &mut Vec<f32>) {
+    // The first layer's pixels are 2 or 3 values: a copy of a length known at compile
+    // time is a few moves, where a call to memcpy per pixel pair was a tenth of a step.
+    match shape.3 {
+        2 => blocks_of::<4>(x, shape, rows),
+        3 => blocks_of::<6>(x, shape, rows),
+        _ => blocks_of::<0>(x, shape, rows),
+    }
+}
+
+/// [`blocks`] for pixel pairs of `PAIR` values (2c), or any length when `PAIR` is 0.
+fn blocks_of<const PAIR: usize>(
+    x: &[f32],
+    (n, h, w, c): (usize, usize, usize, usize),
+    rows: &mut Vec<f32>,
+) {
+    let (h2, w2) = (h / 2, w / 2);
+    let pair = 2 * c;
+    debug_assert!(PAIR == 0 || PAIR == pair);
+    rows.clear();
+    rows.resize(n * h2 * w2 * 2 * pair, 0.0);
+    let mut out = rows.chunks_exact_mut(pair);
+    for i in 0..n {
+        let image = &x[i * h * w * c..(i + 1) * h * w * c];
+        for y in 0..h2 {
+            let top = &image[2 * y * w * c..(2 * y + 1) * w * c];
+            let bottom = &image[(2 * y + 1) * w * c..(2 * y + 2) * w * c];
+            for xb in 0..w2 {
+                for line in [top, bottom] {
+                    let src = &line[xb * pair..(xb + 1) * pair];
+                    let dst = out.next().expect("rows");
+                    if PAIR > 0 {
+                        let src: &[f32; PAIR] = src.try_into().expect("pair");
+                        let dst: &mut [f32; PAIR] = dst.try_into().expect("pair");
+                        *dst = *src;
+                    } else {
+                        dst.copy_from_slice(src);
+                    }
+                }
+            }
+        }
+    }
+}
+
 pub(crate) fn relu_in_place(v: &mut [f32]) {
     for x in v {
         *x = x.max(0.0);
@@ -321,29 +383,14 @@ pub struct FastD {
 }
 
 impl FastD {
-    pub fn from_candle(d: &Discriminator) -> Result<Self, ModelError> {
-        let get = |name: &str| {
-            d.params
-                .get(name)
-                .ok_or_else(|| ModelError::BadInput(format!("D has no tensor {name}")))
-        };
-        let layer = |name: &str| -> Result<Dense, ModelError> {
-            Dense::from_tensors(
-                get(&format!("{name}.weight"))?.as_tensor(),
-                get(&format!("{name}.bias"))?.as_tensor(),
-            )
-        };
-        let trunk = (0..d.config.hidden.len())
-            .map(|i| layer(&format!("trunk{i}")))
-            .collect::<Result<Vec<_>, _>>()?;
-        let source = if d.config.method.adversarial() {
-            Some(layer("source")?)
-        } else {
-            None
-        };
-        let class = layer("class")?;
-        let input_scale = get("input_scale")?.as_tensor().to_vec1()?;
-        Ok(Self {
+    /// D from its layers, with empty buffers.
+    pub(crate) fn from_layers(
+        trunk: Vec<Dense>,
+        source: Option<Dense>,
+        class: Dense,
+        input_scale: Vec<f32>,
+    ) -> Self {
+        Self {
             acts: vec![Vec::new(); trunk.len() + 1],
             trunk,
             source,
@@ -354,30 +401,59 @@ impl FastD {
             grad_h: Vec::new(),
             grad_tmp: Vec::new(),
             par: parallelism(),
-        })
+        }
     }
 
-    /// Copies the weights into `d` (which has the same shapes).
-    pub fn write_to(&self, d: &Discriminator) -> Result<(), ModelError> {
-        let put = |name: &str, p: &Param| -> Result<(), ModelError> {
-            let v = d
-                .params
-                .get(name)
-                .ok_or_else(|| ModelError::BadInput(format!("D has no tensor {name}")))?;
-            let t = candle_core::Tensor::from_slice(&p.value, v.shape(), v.device())?;
-            v.set(&t)?;
-            Ok(())
+    /// Reads D's file: its header's config (checked), then every tensor that config
+    /// lists, each of its shape and finite.
+    pub fn load(path: &Path) -> Result<(DiscriminatorConfig, Self), ModelError> {
+        let file = WeightsFile::read(path, DISCRIMINATOR_KIND)?;
+        let config: DiscriminatorConfig = file.config()?;
+        if config.has_empty_layers() {
+            return Err(ModelError::BadModel {
+                path: path.to_path_buf(),
+                kind: DISCRIMINATOR_KIND,
+                message: format!("config has empty layers: {config:?}"),
+            });
+        }
+        let d = Self::from_values(&config, file.tensors(&config.tensors())?)?;
+        Ok((config, d))
+    }
+
+    /// From the values of the tensors [`DiscriminatorConfig::tensors`] lists, in its
+    /// order.
+    pub fn from_values(
+        config: &DiscriminatorConfig,
+        values: Vec<Vec<f32>>,
+    ) -> Result<Self, ModelError> {
+        let shapes = config.tensors();
+        if values.len() != shapes.len() {
+            return Err(ModelError::BadInput(format!(
+                "{} tensors for a D of {}",
+                values.len(),
+                shapes.len()
+            )));
+        }
+        let mut it = shapes.into_iter().zip(values);
+        let mut layer = || -> Result<Dense, ModelError> {
+            let ((_, shape), w) = it.next().expect("a weight per layer");
+            let (_, b) = it.next().expect("a bias per layer");
+            Dense::new(shape[0], shape[1], w, b)
         };
-        for (i, l) in self.trunk.iter().enumerate() {
-            put(&format!("trunk{i}.weight"), &l.w)?;
-            put(&format!("trunk{i}.bias"), &l.b)?;
+        let trunk = (0..config.hidden.len())
+            .map(|_| layer())
+            .collect::<Result<Vec<_>, _>>()?;
+        let source = config.method.adversarial().then(&mut layer).transpose()?;
+        let class = layer()?;
+        let (_, input_scale) = it.next().expect("the input scale");
+        if input_scale.len() != config.input_dim {
+            return Err(ModelError::BadInput(format!(
+                "an input scale of {} for {} inputs",
+                input_scale.len(),
+                config.input_dim
+            )));
         }
-        if let Some(l) = &self.source {
-            put("source.weight", &l.w)?;
-            put("source.bias", &l.b)?;
-        }
-        put("class.weight", &self.class.w)?;
-        put("class.bias", &self.class.b)
+        Ok(Self::from_layers(trunk, source, class, input_scale))
     }
 
     pub fn input_dim(&self) -> usize {
@@ -567,26 +643,19 @@ pub struct FastG {
 pub(crate) const BN_EPS: f32 = 1e-5;
 
 impl FastG {
-    pub fn from_candle(g: &Generator) -> Result<Self, ModelError> {
-        let get = |name: &str| {
-            g.params
-                .get(name)
-                .map(|v| v.as_tensor().clone())
-                .ok_or_else(|| ModelError::BadInput(format!("G has no tensor {name}")))
-        };
-        let mut hidden = Vec::new();
-        for i in 0..Generator::HIDDEN.len() {
-            let l =
-                Dense::from_tensors(&get(&format!("g{i}.weight"))?, &get(&format!("g{i}.bias"))?)?;
-            let gamma = Param::new(get(&format!("g{i}.bn.weight"))?.to_vec1()?);
-            let beta = Param::new(get(&format!("g{i}.bn.bias"))?.to_vec1()?);
-            hidden.push((l, gamma, beta));
-        }
-        let out = Dense::from_tensors(&get("gout.weight")?, &get("gout.bias")?)?;
+    /// G from its hidden layers (each with batch norm's scale and shift) and its
+    /// output layer, with empty buffers (for training: G is never saved).
+    #[cfg(feature = "train")]
+    pub(crate) fn from_layers(
+        z_dim: usize,
+        conditional: bool,
+        hidden: Vec<(Dense, Param, Param)>,
+        out: Dense,
+    ) -> Self {
         let k = hidden.len();
-        Ok(Self {
-            z_dim: g.z_dim,
-            conditional: g.conditional,
+        Self {
+            z_dim,
+            conditional,
             hidden,
             out,
             inputs: vec![Vec::new(); k + 1],
@@ -597,7 +666,7 @@ impl FastG {
             grad: Vec::new(),
             grad_tmp: Vec::new(),
             par: parallelism(),
-        })
+        }
     }
 
     pub fn params_mut(&mut self) -> impl Iterator<Item = &mut Param> {
@@ -861,11 +930,13 @@ pub fn mean_sigmoid(v: &[f32]) -> f32 {
     (v.iter().map(|&x| f64::from(sigmoid(x))).sum::<f64>() / v.len().max(1) as f64) as f32
 }
 
-#[cfg(test)]
+// The candle networks are the oracle, so these tests need the `train` feature.
+#[cfg(all(test, feature = "train"))]
 mod tests {
     use super::*;
-    use crate::model::gan::{DiscriminatorConfig, Inputs, Method, structure_hidden};
-    use crate::model::layers::{bce_with_logits, cross_entropy as candle_ce};
+    use crate::model::gan::{Inputs, Method, structure_hidden};
+    use crate::train::reference::gan::{Discriminator, Generator};
+    use crate::train::reference::layers::{bce_with_logits, cross_entropy as candle_ce};
     use candle_core::{Device, Tensor};
 
     fn naive(
@@ -1114,7 +1185,8 @@ mod tests {
         let d = candle_d(Method::Baseline, 1, 6);
         let mut fast = FastD::from_candle(&d).unwrap();
         let mut adam =
-            crate::model::layers::Adam::new(d.params.trainable(), 1e-3, 0.5, 0.9).unwrap();
+            crate::train::reference::layers::Adam::new(d.params.trainable(), 1e-3, 0.5, 0.9)
+                .unwrap();
         let mut fadam = AdamConfig::new(1e-3, 0.5, 0.9);
         let (n, dim) = (8, 6);
         for step in 0..5 {

@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::extractor::{Extractor, ExtractorConfig, ExtractorTraining, VisualInput};
+use super::extractor::{ExtractorConfig, ExtractorTraining, VisualInput};
 use super::frozen::FrozenExtractor;
-use super::gan::{Confusion, Discriminator, GanTraining, Inputs, Layout, Method};
+use super::gan::{Confusion, DiscriminatorConfig, GanTraining, Inputs, Layout, Method};
 use super::heads::LanguageHeads;
 use super::mlp::FastD;
 use super::rule_features::{RULE_FEATURES, rule_features_read};
@@ -76,7 +76,7 @@ pub struct ExtractorPart {
     pub test_acc: f64,
     pub seconds: f64,
     pub parameters: usize,
-    /// The training loop: "fast" (`model::cnn`) or "candle" (its autograd), which
+    /// The training loop: "fast" (`train::cnn`) or "candle" (its autograd), which
     /// take the same steps with other rounding. Files written before the field
     /// existed were trained on candle.
     #[serde(default = "candle_loop")]
@@ -433,13 +433,12 @@ pub struct Predictor {
     pub dir: PathBuf,
     pub manifest: ModelManifest,
     pub pvdm: Pvdm,
-    pub extractor: Extractor,
-    /// The same E without candle, for one observation at a time (captures).
-    pub frozen: FrozenExtractor,
-    pub discriminator: Discriminator,
-    /// The same D on [`super::mlp`], which answers (its buffers need a lock: `score`
-    /// takes `&self`, and one caller at a time holds it).
-    fast_d: std::sync::Mutex<FastD>,
+    /// E, one observation at a time (captures).
+    pub extractor: FrozenExtractor,
+    pub discriminator_config: DiscriminatorConfig,
+    /// D (its buffers need a lock: `score` takes `&self`, and one caller at a time
+    /// holds it).
+    discriminator: std::sync::Mutex<FastD>,
     pub heads: Option<LanguageHeads>,
     /// The widths of x_real's blocks D was trained on.
     pub layout: Layout,
@@ -455,17 +454,17 @@ impl Predictor {
         let manifest = ModelManifest::read(dir)?;
         manifest.verify_files(dir)?;
         let pvdm = Pvdm::load(&dir.join(PVDM_FILE))?;
-        let extractor = Extractor::load(&dir.join(EXTRACTOR_FILE))?;
-        let discriminator = Discriminator::load(&dir.join(DISCRIMINATOR_FILE))?;
+        let extractor = FrozenExtractor::load(&dir.join(EXTRACTOR_FILE))?;
+        let (discriminator_config, discriminator) = FastD::load(&dir.join(DISCRIMINATOR_FILE))?;
         let mismatch = |message: String| ModelError::Mismatch {
             dir: dir.to_path_buf(),
             message,
         };
         let block = pvdm.config.dim;
-        if extractor.config.feature_dim != block {
+        if extractor.config().feature_dim != block {
             return Err(mismatch(format!(
                 "x_v is {}-d, the sentence vectors {block}-d",
-                extractor.config.feature_dim
+                extractor.config().feature_dim
             )));
         }
         let heads = match &manifest.language_heads {
@@ -504,7 +503,7 @@ impl Predictor {
                     .into(),
             ));
         }
-        let measured = manifest.map_features || extractor.config.plane_features;
+        let measured = manifest.map_features || extractor.config().plane_features;
         if measured && let Err(other) = manifest.measurement_grid_matches() {
             // The same widths, other values: loading it would answer from misread inputs.
             return Err(mismatch(format!(
@@ -518,7 +517,7 @@ impl Predictor {
                  them with this build (models/README.md has the command)"
             )));
         }
-        let c = &discriminator.config;
+        let c = &discriminator_config;
         if c.input_dim != c.inputs.dim(layout) {
             // The map and rule blocks grew with the flat holes (12 -> 13, 28 -> 33): a D
             // of that width is from before them, and the fix is a retrain, not a file.
@@ -559,23 +558,20 @@ impl Predictor {
                 )));
             }
         }
-        let frozen = FrozenExtractor::new(&extractor)?;
-        let fast_d = std::sync::Mutex::new(FastD::from_candle(&discriminator)?);
         Ok(Self {
-            fast_d,
             dir: dir.to_path_buf(),
             manifest,
             pvdm,
             extractor,
-            frozen,
-            discriminator,
+            discriminator_config,
+            discriminator: std::sync::Mutex::new(discriminator),
             heads,
             layout,
         })
     }
 
     pub fn extractor_config(&self) -> &ExtractorConfig {
-        &self.extractor.config
+        self.extractor.config()
     }
 
     /// Whether observations need their area's map entry ([`Self::area_feature`]).
@@ -591,8 +587,8 @@ impl Predictor {
         meta: Meta,
         map: Option<&AreaMap>,
     ) -> Result<AreaFeature, ModelError> {
-        let input = VisualInput::new(&self.extractor.config, frame, meta)?;
-        let (mut x_v, extractor_probs) = self.frozen.features(&input)?;
+        let input = VisualInput::new(self.extractor.config(), frame, meta)?;
+        let (mut x_v, extractor_probs) = self.extractor.features(&input)?;
         let mut measured = None;
         if self.manifest.map_features {
             let map = map.ok_or_else(|| {
@@ -654,7 +650,7 @@ impl Predictor {
         };
         let (xc, rc) = self.sentence("context", context)?;
         let block = self.layout.visual;
-        let range = self.discriminator.config.inputs.range(self.layout);
+        let range = self.discriminator_config.inputs.range(self.layout);
         // The sentence blocks as D was trained on them: PV-DM's vector and/or what the
         // language heads read from it.
         let (x_inst, x_c, language, values) = match &self.heads {
@@ -707,7 +703,7 @@ impl Predictor {
             let calibration = self.manifest.calibration;
             // A poisoned lock only means another caller panicked mid-pass; the
             // buffers are rewritten by every pass, so they are still good.
-            let mut d = self.fast_d.lock().unwrap_or_else(|e| e.into_inner());
+            let mut d = self.discriminator.lock().unwrap_or_else(|e| e.into_inner());
             d.class_logits(&x, areas.len())
                 .iter()
                 .map(|l| {

@@ -8,11 +8,12 @@ use serde::{Deserialize, Serialize};
 use candle_core::{D, Device, Tensor};
 
 use crate::error::ModelError;
-use crate::model::cnn::FastE;
 use crate::model::extractor::*;
-use crate::model::layers::cross_entropy;
 use crate::model::mlp::AdamConfig;
 use crate::rng::Rng;
+use crate::train::cnn::FastE;
+use crate::train::reference::extractor::Extractor;
+use crate::train::reference::layers::cross_entropy;
 
 /// Accuracies and loss per epoch, and where the best validation accuracy was.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,7 +39,7 @@ pub struct AuxTargets {
 /// best accuracy on `valid` (the first such epoch). `progress` is called after each
 /// epoch with (epoch, train loss, valid accuracy). The heads beside the class head
 /// learn from `aux` (one entry per training input). The steps run on
-/// [`crate::model::cnn::FastE`]; [`train_extractor_candle`] is the same loop on candle's
+/// [`crate::train::cnn::FastE`]; [`train_extractor_candle`] is the same loop on candle's
 /// autograd (the same draws and steps, other rounding).
 pub fn train_extractor(
     config: ExtractorConfig,
@@ -76,7 +77,7 @@ pub fn train_extractor_candle(
     check_aux(&config, train.0.len(), aux)?;
     let start = std::time::Instant::now();
     let e = Extractor::new(config, training.seed)?;
-    let adam = crate::model::layers::Adam::new(
+    let adam = crate::train::reference::layers::Adam::new(
         e.params.trainable(),
         training.lr,
         training.beta1,
@@ -194,7 +195,7 @@ impl StepLoop for FastLoop<'_> {
 
 struct CandleLoop<'a> {
     e: &'a Extractor,
-    adam: crate::model::layers::Adam,
+    adam: crate::train::reference::layers::Adam,
     aux: &'a AuxTargets,
 }
 

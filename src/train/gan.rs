@@ -9,8 +9,9 @@ use crate::domain::class::CLASSES;
 use crate::error::ModelError;
 use crate::eval::protocol::{BinaryConfusion, binary_confusion_of_logits};
 use crate::model::gan::*;
-use crate::model::layers::{Adam, bce_with_logits, cross_entropy};
 use crate::rng::Rng;
+use crate::train::reference::gan::{Discriminator, Generator};
+use crate::train::reference::layers::{Adam, bce_with_logits, cross_entropy};
 
 /// x_real of every sample with labels and split membership.
 #[derive(Debug, Clone)]
@@ -1005,7 +1006,7 @@ mod tests {
             back.probabilities(&x).expect("p"),
             d.probabilities(&x).expect("p")
         );
-        let err = crate::model::extractor::Extractor::load(&path)
+        let err = crate::train::reference::extractor::Extractor::load(&path)
             .unwrap_err()
             .to_string();
         assert!(err.contains("mmcgan-discriminator"), "{err}");

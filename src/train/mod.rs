@@ -1,8 +1,12 @@
-//! Training: from a data set to x_real (the pipeline), E's training loop, and one trial
-//! of G and D for each method. The networks themselves are in [`crate::model`];
-//! training depends on them, never the reverse. Behind the `train` feature.
+//! Training: from a data set to x_real (the pipeline), E's training loop on its plain
+//! form (`cnn`), one trial of G and D for each method, the language heads' fitting,
+//! and the candle reference networks (`reference`) every trainer starts from. The
+//! networks that answer are in [`crate::model`]; training depends on them, never the
+//! reverse. Behind the `train` feature.
 
+pub mod cnn;
 pub mod extractor;
 pub mod gan;
 pub mod heads;
 pub mod pipeline;
+pub mod reference;

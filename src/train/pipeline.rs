@@ -9,12 +9,13 @@ use crate::dataset::language;
 use crate::error::ModelError;
 use crate::geometry::Meta;
 use crate::measure::{AreaMap, MAP_FEATURES, MeasuredArea, map_features_of, measure};
-use crate::model::extractor::{Extractor, ExtractorConfig, VisualInput};
+use crate::model::extractor::{ExtractorConfig, VisualInput};
 use crate::model::gan::Layout;
 use crate::model::heads::LanguageHeads;
 use crate::model::rule_features::{RULE_FEATURES, rule_features};
 use crate::text::pvdm::Pvdm;
 use crate::train::gan::FeatureSet;
+use crate::train::reference::extractor::Extractor;
 
 /// Which of the data set's two splittings to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

@@ -437,6 +437,12 @@ fn frozen_extractor_equals_candle_on_the_shipped_model() {
     use mmcgan::geometry::Meta;
     use mmcgan::model::extractor::VisualInput;
     let p = Predictor::load(&root().join("models")).unwrap();
+    let candle = mmcgan::train::reference::extractor::Extractor::load(
+        &root()
+            .join("models")
+            .join(mmcgan::model::predictor::EXTRACTOR_FILE),
+    )
+    .unwrap();
     let areas = mmcgan::config::load_areas(&root().join("config/areas.toml")).unwrap();
     for a in &areas.areas {
         let o = a.observation.as_ref().unwrap();
@@ -447,8 +453,8 @@ fn frozen_extractor_equals_candle_on_the_shipped_model() {
             camera_angle_rad: o.camera_angle,
         };
         let input = VisualInput::new(p.extractor_config(), &img.to_metres(), meta).unwrap();
-        let (xv, probs) = p.extractor.features(&[&input]).unwrap();
-        let (xv2, probs2) = p.frozen.features(&input).unwrap();
+        let (xv, probs) = candle.features(&[&input]).unwrap();
+        let (xv2, probs2) = p.extractor.features(&input).unwrap();
         let scale = xv.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
         assert!(
             xv.iter()

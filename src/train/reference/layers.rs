@@ -7,6 +7,7 @@ use candle_core::{D, DType, Device, Result, Tensor, Var};
 
 use super::params::ParamSet;
 use crate::error::ModelError;
+use crate::model::mlp::Dense;
 use crate::rng::Rng;
 
 /// 2x2 max pooling with stride 2; an odd last row or column is dropped, as a 2x2
@@ -69,6 +70,12 @@ pub fn max_pool2x2_nhwc(x: &Tensor) -> Result<Tensor> {
     let (h2, w2) = (h / 2, w / 2);
     let x = x.narrow(1, 0, 2 * h2)?.narrow(2, 0, 2 * w2)?;
     x.reshape((n, h2, 2, w2, 2, c))?.max(4)?.max(2)
+}
+
+/// A layer's weights (in, out) and biases as the plain layer the fast networks use.
+pub fn dense(w: &Tensor, b: &Tensor) -> std::result::Result<Dense, ModelError> {
+    let (inputs, outputs) = w.dims2()?;
+    Dense::new(inputs, outputs, w.flatten_all()?.to_vec1()?, b.to_vec1()?)
 }
 
 /// A fully connected layer y = x W + b, W stored (in, out).

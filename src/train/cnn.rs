@@ -1,4 +1,4 @@
-//! E as plain buffers on the matrix kernel of [`super::mlp`], for training.
+//! E as plain buffers on the matrix kernel of [`crate::model::mlp`], for training.
 //!
 //! A training step of E on candle cost more than PyTorch's (ratio 1.2-1.35, issue 14):
 //! its 2x2 stride-2 convolutions are products too (the blocks do not overlap, so a
@@ -7,72 +7,27 @@
 //! buffer, through a transposed copy. Here the rows are gathered straight from the
 //! channels-last planes into buffers kept across steps, the products go to `gemm`, and
 //! the gradients scatter back the same way. Same layers, same order of channels (dy,
-//! dx, c) and of flattening (h, w, c) as [`super::extractor::Extractor`], whose candle
-//! form stays for initialisation, files, inference and the reference the tests compare
-//! against: [`FastE::from_candle`] copies weights out, [`FastE::write_to`] back.
+//! dx, c) and of flattening (h, w, c) as [`super::reference::extractor::Extractor`],
+//! whose candle form stays for initialisation, files and the reference the tests
+//! compare against: [`FastE::from_candle`] copies weights out, [`FastE::write_to`]
+//! back.
 
 use gemm::Parallelism;
 
-use super::extractor::{Extractor, SPACE_HEAD_WEIGHT, VisualInput};
-use super::mlp::{
-    BN_EPS, Dense, Param, batch_norm_backward, batch_norm_relu, cross_entropy_k, matmul,
+use super::reference::extractor::Extractor;
+use super::reference::layers::dense;
+use crate::error::ModelError;
+use crate::model::extractor::{SPACE_HEAD_WEIGHT, VisualInput};
+use crate::model::mlp::{
+    BN_EPS, Dense, Param, batch_norm_backward, batch_norm_relu, blocks, cross_entropy_k, matmul,
     parallelism, relu_backward, relu_in_place,
 };
-use crate::error::ModelError;
 use crate::rng::{Chance, Rng};
 
 /// Batch norm's running statistics move this far towards each batch's (PyTorch's 0.1).
 const BN_MOMENTUM: f32 = 0.1;
 
-/// Rows of the block matrix of a 2x2 stride-2 convolution over `x` (n, h, w, c),
-/// channels last: one row per output pixel (n, h / 2, w / 2), holding the block's four
-/// pixels in (dy, dx, c) order. An odd last row or column is left out, as the candle
-/// layer narrows it away.
-pub(crate) fn blocks(x: &[f32], shape: (usize, usize, usize, usize), rows: &mut Vec<f32>) {
-    // The first layer's pixels are 2 or 3 values: a copy of a length known at compile
-    // time is a few moves, where a call to memcpy per pixel pair was a tenth of a step.
-    match shape.3 {
-        2 => blocks_of::<4>(x, shape, rows),
-        3 => blocks_of::<6>(x, shape, rows),
-        _ => blocks_of::<0>(x, shape, rows),
-    }
-}
-
-/// [`blocks`] for pixel pairs of `PAIR` values (2c), or any length when `PAIR` is 0.
-fn blocks_of<const PAIR: usize>(
-    x: &[f32],
-    (n, h, w, c): (usize, usize, usize, usize),
-    rows: &mut Vec<f32>,
-) {
-    let (h2, w2) = (h / 2, w / 2);
-    let pair = 2 * c;
-    debug_assert!(PAIR == 0 || PAIR == pair);
-    rows.clear();
-    rows.resize(n * h2 * w2 * 2 * pair, 0.0);
-    let mut out = rows.chunks_exact_mut(pair);
-    for i in 0..n {
-        let image = &x[i * h * w * c..(i + 1) * h * w * c];
-        for y in 0..h2 {
-            let top = &image[2 * y * w * c..(2 * y + 1) * w * c];
-            let bottom = &image[(2 * y + 1) * w * c..(2 * y + 2) * w * c];
-            for xb in 0..w2 {
-                for line in [top, bottom] {
-                    let src = &line[xb * pair..(xb + 1) * pair];
-                    let dst = out.next().expect("rows");
-                    if PAIR > 0 {
-                        let src: &[f32; PAIR] = src.try_into().expect("pair");
-                        let dst: &mut [f32; PAIR] = dst.try_into().expect("pair");
-                        *dst = *src;
-                    } else {
-                        dst.copy_from_slice(src);
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// The inverse of [`blocks`]: the gradient at the rows back to (n, h, w, c), zero at a
+/// The inverse of [`blocks`](crate::model::mlp::blocks): the gradient at the rows back to (n, h, w, c), zero at a
 /// left-out last row or column.
 fn unblocks(rows: &[f32], (n, h, w, c): (usize, usize, usize, usize), x: &mut Vec<f32>) {
     let (h2, w2) = (h / 2, w / 2);
@@ -247,7 +202,7 @@ impl FastE {
                 .ok_or_else(|| ModelError::BadInput(format!("E has no tensor {name}")))
         };
         let layer = |name: &str| -> Result<Dense, ModelError> {
-            Dense::from_tensors(
+            dense(
                 &get(&format!("{name}.weight"))?,
                 &get(&format!("{name}.bias"))?,
             )
@@ -670,7 +625,7 @@ mod tests {
     use super::*;
     use crate::model::extractor::ExtractorConfig;
     use crate::model::extractor::tests::{META, tiny};
-    use crate::model::layers::cross_entropy as candle_ce;
+    use crate::train::reference::layers::cross_entropy as candle_ce;
     use candle_core::{D, Device, Tensor};
 
     fn close(a: &[f32], b: &[f32], tol: f32, what: &str) {
