@@ -6,73 +6,21 @@ use std::fmt::Write as _;
 
 use anyhow::{Context, bail};
 
-use super::front::{Variant, bar, code_version, front, trial_seed};
+use super::front::{FrontRequest, Variant, bar, code_version, front, trial_seed};
 use crate::cli::EvalArgs;
 use crate::cli::TrainerArg;
 use mmcgan::dataset::format::Dataset;
-use mmcgan::eval::journal::{Journal, key};
+use mmcgan::eval::journal::Journal;
 use mmcgan::eval::plot;
 use mmcgan::eval::protocol::{self, cell};
 use mmcgan::eval::report::{
     best_by_valid, binarised_pair, comparisons, confusion_table, count_note, group, results_table,
     structures_table, summaries, summary,
 };
+use mmcgan::eval::schedule::{self, Part, Progress, Trainer, Trials, specs};
 use mmcgan::model::gan::{GanTraining, Inputs, Method};
-use mmcgan::train::gan::{TrialResult, TrialSpec, train_trial, train_trial_candle};
+use mmcgan::train::gan::{TrialResult, TrialSpec};
 use mmcgan::train::pipeline::Splitting;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Part {
-    Results,
-    Structures,
-    Unseen,
-}
-
-fn parts(s: &str) -> anyhow::Result<Vec<Part>> {
-    s.split(',')
-        .map(|p| match p.trim() {
-            "results" => Ok(Part::Results),
-            "structures" => Ok(Part::Structures),
-            "unseen" => Ok(Part::Unseen),
-            other => bail!("unknown part {other:?}: results, structures or unseen"),
-        })
-        .collect()
-}
-
-/// The trials to run, most important first, trial-major inside each tier (trial 0 of
-/// every configuration, then trial 1, ...), so an interrupted run leaves balanced
-/// partial results: I+C+V with D (4) for every method, then the other inputs, then
-/// the other D structures.
-fn specs(parts: &[Part], trials: usize, seed: u64) -> Vec<TrialSpec> {
-    let mut tiers: Vec<Vec<(Method, Inputs, usize)>> = vec![Vec::new(), Vec::new(), Vec::new()];
-    if parts.contains(&Part::Results) || parts.contains(&Part::Structures) {
-        tiers[0].extend(Method::ALL.iter().map(|&m| (m, Inputs::ICV, 4)));
-    }
-    if parts.contains(&Part::Results) {
-        for i in [Inputs::I, Inputs::IC, Inputs::V] {
-            tiers[1].extend(Method::ALL.iter().map(|&m| (m, i, 4)));
-        }
-    }
-    if parts.contains(&Part::Structures) {
-        for k in 1..=3 {
-            tiers[2].extend(Method::ALL.iter().map(|&m| (m, Inputs::ICV, k)));
-        }
-    }
-    let mut out = Vec::new();
-    for tier in tiers {
-        for t in 0..trials {
-            for &(method, inputs, structure) in &tier {
-                out.push(TrialSpec {
-                    method,
-                    inputs,
-                    structure,
-                    seed: trial_seed(seed, method, inputs, structure, t),
-                });
-            }
-        }
-    }
-    out
-}
 
 /// The cells of `--only` (METHOD:INPUTS:STRUCTURE each); empty: every cell.
 fn cells_only(only: &[String]) -> anyhow::Result<Vec<(Method, Inputs, usize)>> {
@@ -96,146 +44,39 @@ fn cells_only(only: &[String]) -> anyhow::Result<Vec<(Method, Inputs, usize)>> {
         .collect()
 }
 
-#[allow(clippy::too_many_arguments)]
+/// Runs `t` on `jobs` workers with a progress bar labelled `label` (its message
+/// carries the time left).
 fn run_trials(
-    specs: &[TrialSpec],
-    splitting: &str,
-    training: &GanTraining,
-    features: Option<&mmcgan::train::gan::FeatureSet>,
+    t: &Trials,
     journal: &Journal,
     jobs: usize,
     label: &'static str,
-    report_only: bool,
-    trainer: TrainerArg,
     quiet: bool,
 ) -> anyhow::Result<Vec<TrialResult>> {
-    let todo = if report_only {
-        0
-    } else {
-        journal.missing(splitting, training.epochs, specs)
-    };
+    let todo = t.todo(journal);
     let b = bar(todo as u64, label, quiet);
-    // The message carries the estimate of the time left; indicatif's own `{eta}`
-    // counts trials as equal.
+    // indicatif's own `{eta}` counts trials as equal.
     if let Ok(style) =
         indicatif::ProgressStyle::with_template("{msg} [{elapsed_precise}] {wide_bar} {pos}/{len}")
     {
         b.set_style(style);
     }
-    let started = std::time::Instant::now();
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    // The time left is estimated from each trial's arithmetic (`trial_cost`), not its
-    // count: the specs run heaviest first, so the mean pace of the first trials
-    // would overstate what is left several times over.
-    let cost = |spec: &TrialSpec| features.map_or(1.0, |f| trial_cost(spec, f.layout));
-    let todo_cost: f64 = specs
-        .iter()
-        .filter(|s| {
-            !journal
-                .done
-                .contains_key(&key(splitting, training.epochs, s))
-        })
-        .map(cost)
-        .sum();
-    let done_cost = std::sync::Mutex::new(0.0f64);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let slots: Vec<std::sync::Mutex<Option<TrialResult>>> =
-        specs.iter().map(|_| std::sync::Mutex::new(None)).collect();
-    let failed: std::sync::Mutex<Option<anyhow::Error>> = std::sync::Mutex::new(None);
-    // Workers take the specs in order, so the most important finish first.
-    std::thread::scope(|scope| {
-        for _ in 0..jobs.max(1) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    if i >= specs.len() || failed.lock().map(|f| f.is_some()).unwrap_or(true) {
-                        return;
-                    }
-                    let spec = &specs[i];
-                    let k = key(splitting, training.epochs, spec);
-                    let r = if let Some(t) = journal.done.get(&k) {
-                        Some(t.clone())
-                    } else if report_only {
-                        None
-                    } else {
-                        let run = || -> anyhow::Result<TrialResult> {
-                            let features =
-                                features.context("features are needed for unfinished trials")?;
-                            let (r, _) = match trainer {
-                                TrainerArg::Fast => train_trial(*spec, training, features)?,
-                                TrainerArg::Candle => {
-                                    train_trial_candle(*spec, training, features)?
-                                }
-                            };
-                            journal.append_trial(splitting, training.epochs, &r)?;
-                            Ok(r)
-                        };
-                        match run() {
-                            Ok(r) => {
-                                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                                let spent_cost = {
-                                    let mut c = done_cost
-                                        .lock()
-                                        .unwrap_or_else(std::sync::PoisonError::into_inner);
-                                    *c += cost(spec);
-                                    *c
-                                };
-                                let spent = started.elapsed().as_secs_f64();
-                                let left = spent / spent_cost.max(f64::MIN_POSITIVE)
-                                    * (todo_cost - spent_cost).max(0.0);
-                                b.set_message(format!("{label}, about {:.1} min left", left / 60.0));
-                                if b.is_hidden() && !quiet && (n.is_multiple_of(10) || n == todo) {
-                                    eprintln!(
-                                        "{label}: {n}/{todo} trials, {:.1} min so far, about {:.1} min left",
-                                        spent / 60.0,
-                                        left / 60.0
-                                    );
-                                }
-                                b.inc(1);
-                                Some(r)
-                            }
-                            Err(e) => {
-                                if let Ok(mut f) = failed.lock() {
-                                    f.get_or_insert(e);
-                                }
-                                return;
-                            }
-                        }
-                    };
-                    if let Ok(mut slot) = slots[i].lock() {
-                        *slot = r;
-                    }
-                }
-            });
+    let progress = |p: Progress| {
+        b.set_message(format!("{label}, about {:.1} min left", p.left_s / 60.0));
+        if b.is_hidden() && !quiet && (p.done.is_multiple_of(10) || p.done == p.todo) {
+            eprintln!(
+                "{label}: {}/{} trials, {:.1} min so far, about {:.1} min left",
+                p.done,
+                p.todo,
+                p.spent_s / 60.0,
+                p.left_s / 60.0
+            );
         }
-    });
-    if let Some(e) = failed.into_inner().ok().flatten() {
-        return Err(e);
-    }
-    let results = Ok(slots
-        .into_iter()
-        .filter_map(|m| m.into_inner().ok().flatten())
-        .collect());
+        b.inc(1);
+    };
+    let results = schedule::run_trials(t, journal, jobs, &progress)?;
     b.finish_and_clear();
-    results
-}
-
-/// A trial's multiply-adds per training sample and epoch, up to a constant: D's
-/// forward, its backward (weights and input; three passes in all) for the baseline;
-/// for the GAN methods D's step on [real; fake] (six passes over n rows) and G's step
-/// through D (two more), G itself being small.
-fn trial_cost(spec: &TrialSpec, layout: mmcgan::model::gan::Layout) -> f64 {
-    let hidden = mmcgan::model::gan::structure_hidden(spec.structure).unwrap_or(&[]);
-    let mut width = spec.inputs.dim(layout);
-    let mut madds = 0usize;
-    for &h in hidden {
-        madds += width * h;
-        width = h;
-    }
-    let adversarial = spec.method.adversarial();
-    madds += width * (mmcgan::domain::class::CLASSES + usize::from(adversarial));
-    let passes = if adversarial { 8.0 } else { 3.0 };
-    passes * madds as f64
+    Ok(results)
 }
 
 fn curves(dir: &std::path::Path, name: &str, t: &TrialResult) -> anyhow::Result<()> {
@@ -291,7 +132,11 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     if a.ema_epochs.is_some() && a.trainer == TrainerArg::Candle {
         anyhow::bail!("--ema-epochs needs the fast trainer (--trainer fast)");
     }
-    let parts = parts(&a.parts)?;
+    let parts = Part::parse_list(&a.parts)?;
+    let trainer = match a.trainer {
+        TrainerArg::Fast => Trainer::Fast,
+        TrainerArg::Candle => Trainer::Candle,
+    };
     if a.trials == 0 || a.epochs == 0 {
         bail!("--trials and --epochs must be at least 1");
     }
@@ -358,7 +203,11 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     });
     // Only when the models' heads stand in for refitted ones: a header without it
     // names heads fitted per splitting (every journal before 2026-12-24).
-    let models_heads = !a.refit_heads && super::front::models_heads_apply(&models, &ds);
+    let models_heads = !a.refit_heads
+        && mmcgan::train::front::models_heads_apply(
+            &models,
+            mmcgan::train::front::DataIdentity::of(&ds),
+        );
     if models_heads {
         let sha = models
             .files
@@ -428,18 +277,20 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     if !std_specs.is_empty() {
         let f = on_all_cores(jobs, || {
             front(
-                &ds,
-                Splitting::Standard,
-                a.seed,
-                0,
-                0,
-                Some(&a.models),
-                false,
-                Variant {
-                    candle_extractor: a.trainer == TrainerArg::Candle,
-                    models_heads: !a.refit_heads,
-                    ..Variant::paper()
+                FrontRequest {
+                    splitting: Splitting::Standard,
+                    seed: a.seed,
+                    corpus_sentences: 0,
+                    extractor_epochs: 0,
+                    reuse: Some(a.models.clone()),
+                    retrain_extractor: false,
+                    variant: Variant {
+                        candle_extractor: a.trainer == TrainerArg::Candle,
+                        models_heads: !a.refit_heads,
+                        ..Variant::paper()
+                    },
                 },
+                &ds,
                 a.quiet,
             )
         })??;
@@ -450,18 +301,15 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             100.0 * f.extractor_part.test_acc,
             f.extractor_part.best_epoch
         );
-        let results = run_trials(
-            &std_specs,
-            "standard",
-            &training,
-            Some(&f.features),
-            &journal,
-            jobs,
-            "standard split",
-            a.report_only,
-            a.trainer,
-            a.quiet,
-        )?;
+        let trials = Trials {
+            specs: &std_specs,
+            splitting: "standard",
+            training: &training,
+            features: Some(&f.features),
+            trainer,
+            report_only: a.report_only,
+        };
+        let results = run_trials(&trials, &journal, jobs, "standard split", a.quiet)?;
         let cells = group(results);
         let sums = summaries(&cells, "standard");
         json.insert("standard".into(), serde_json::to_value(&sums)?);
@@ -576,18 +424,20 @@ Not run yet.
             _ => {
                 let f = on_all_cores(jobs, || {
                     front(
-                        &ds,
-                        Splitting::UnseenAreas,
-                        a.seed,
-                        0,
-                        a.extractor_epochs,
-                        Some(&a.models),
-                        true,
-                        Variant {
-                            candle_extractor: a.trainer == TrainerArg::Candle,
-                            models_heads: !a.refit_heads,
-                            ..Variant::paper()
+                        FrontRequest {
+                            splitting: Splitting::UnseenAreas,
+                            seed: a.seed,
+                            corpus_sentences: 0,
+                            extractor_epochs: a.extractor_epochs,
+                            reuse: Some(a.models.clone()),
+                            retrain_extractor: true,
+                            variant: Variant {
+                                candle_extractor: a.trainer == TrainerArg::Candle,
+                                models_heads: !a.refit_heads,
+                                ..Variant::paper()
+                            },
                         },
+                        &ds,
                         a.quiet,
                     )
                 })??;
@@ -596,18 +446,15 @@ Not run yet.
                 (Some(f.features), part)
             }
         };
-        let results = run_trials(
-            &specs,
-            "unseen-areas",
-            &training,
-            features.as_ref(),
-            &journal,
-            jobs,
-            "unseen areas",
-            a.report_only,
-            a.trainer,
-            a.quiet,
-        )?;
+        let trials = Trials {
+            specs: &specs,
+            splitting: "unseen-areas",
+            training: &training,
+            features: features.as_ref(),
+            trainer,
+            report_only: a.report_only,
+        };
+        let results = run_trials(&trials, &journal, jobs, "unseen areas", a.quiet)?;
         let cells = group(results);
         let sums = summaries(&cells, "unseen-areas");
         json.insert("unseen-areas".into(), serde_json::to_value(&sums)?);
@@ -654,13 +501,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn parts_and_cells_are_parsed_or_refused_by_name() {
-        assert_eq!(
-            parts("results, unseen").unwrap(),
-            vec![Part::Results, Part::Unseen]
-        );
-        let e = parts("results,tables").unwrap_err().to_string();
-        assert!(e.contains("unknown part \"tables\""), "{e}");
+    fn cells_are_parsed_or_refused_by_name() {
         assert_eq!(
             cells_only(&["baseline:I+C+V:1".into(), "cgan:V:4".into()]).unwrap(),
             vec![
@@ -672,32 +513,5 @@ mod tests {
             let e = cells_only(&[bad.into()]).unwrap_err().to_string();
             assert!(e.contains(&format!("--only {bad:?}")), "{e}");
         }
-    }
-
-    #[test]
-    fn the_schedule_runs_the_paper_s_main_cell_first_trial_by_trial() {
-        let s = specs(&[Part::Results, Part::Structures], 2, 7);
-        // Tier 0: I+C+V at (4) for every method; 1: the other inputs; 2: (1)-(3).
-        assert_eq!(s.len(), 2 * (4 + 4 * 3 + 4 * 3));
-        let first: Vec<(Method, Inputs, usize)> = s[..8]
-            .iter()
-            .map(|t| (t.method, t.inputs, t.structure))
-            .collect();
-        let tier0: Vec<(Method, Inputs, usize)> =
-            Method::ALL.iter().map(|&m| (m, Inputs::ICV, 4)).collect();
-        // Trial 0 of every configuration of the tier, then trial 1.
-        assert_eq!(first[..4], tier0[..]);
-        assert_eq!(first[4..], tier0[..]);
-        assert_ne!(s[0].seed, s[4].seed);
-        assert!(
-            s[8..32]
-                .iter()
-                .all(|t| t.structure == 4 && t.inputs != Inputs::ICV)
-        );
-        assert!(s[32..].iter().all(|t| t.structure < 4));
-        // The unseen-areas part schedules its own trials elsewhere.
-        assert!(specs(&[Part::Unseen], 2, 7).is_empty());
-        // The same seed gives the same schedule.
-        assert_eq!(s, specs(&[Part::Results, Part::Structures], 2, 7));
     }
 }

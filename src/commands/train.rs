@@ -3,7 +3,7 @@
 
 use anyhow::{Context, bail};
 
-use super::front::{Variant, bar, calibrate_into, code_version, front, trial_seed};
+use super::front::{FrontRequest, Variant, bar, calibrate_into, code_version, front, trial_seed};
 use crate::cli::{TrainArgs, TrainerArg};
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::extractor::ExtractorTarget;
@@ -12,7 +12,6 @@ use mmcgan::model::predictor::{
     DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, HEADS_FILE, MANIFEST,
     MANIFEST_VERSION, ModelManifest, PVDM_FILE, sha256_file,
 };
-use mmcgan::text::pvdm::PvdmConfig;
 use mmcgan::train::gan::{TrainingRecord, TrialResult, TrialSpec, train_trial, train_trial_candle};
 use mmcgan::train::pipeline::Splitting;
 use mmcgan::train::reference::gan::Discriminator;
@@ -43,19 +42,6 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             a.out.display()
         );
     }
-    if a.reuse.is_some()
-        && (a.height_plane
-            || a.kind_head
-            || a.space_head
-            || a.plane_features
-            || a.real_corpus.is_some()
-            || a.extractor_target != "label"
-            || a.pvdm_infer_epochs != PvdmConfig::paper().infer_epochs)
-    {
-        bail!(
-            "--reuse keeps the PV-DM and E (with --retrain-extractor, E's configuration and target) of the models it names; --height-plane, --kind-head, --space-head, --plane-features, --extractor-target, --real-corpus and --pvdm-infer-epochs shape those and cannot be given with it"
-        );
-    }
     let ds = Dataset::open(&a.data)
         .with_context(|| format!("reading the data set {}", a.data.display()))?;
     ds.check_images()?;
@@ -65,15 +51,14 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             a.data.display()
         );
     }
-    let f = front(
-        &ds,
+    let request = FrontRequest {
         splitting,
-        a.seed,
-        a.corpus_sentences,
-        a.extractor_epochs,
-        a.reuse.as_deref(),
-        a.retrain_extractor,
-        Variant {
+        seed: a.seed,
+        corpus_sentences: a.corpus_sentences,
+        extractor_epochs: a.extractor_epochs,
+        reuse: a.reuse.clone(),
+        retrain_extractor: a.retrain_extractor,
+        variant: Variant {
             real_corpus: a.real_corpus.clone(),
             height_plane: a.height_plane,
             kind_head: a.kind_head,
@@ -94,8 +79,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             // The shipping command refits the heads on its own (larger) training split.
             models_heads: false,
         },
-        a.quiet,
-    )?;
+    };
+    let f = front(request, &ds, a.quiet)?;
     let training = GanTraining {
         epochs: a.epochs,
         ema_epochs: a.ema_epochs,

@@ -8,3 +8,4 @@ pub mod plot;
 pub mod probe;
 pub mod protocol;
 pub mod report;
+pub mod schedule;

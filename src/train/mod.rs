@@ -6,6 +6,7 @@
 
 pub mod cnn;
 pub mod extractor;
+pub mod front;
 pub mod gan;
 pub mod heads;
 pub mod pipeline;
