@@ -158,7 +158,14 @@ impl FrozenExtractor {
         &self.config
     }
 
-    /// x_v and E's class probabilities of one observation.
+    /// x_v and E's class probabilities of one observation: E's seven layers (the
+    /// paper's "Multimodal inputs", Sec. V-A) in evaluation mode, batch norm from its
+    /// running statistics.
+    ///
+    /// # Shapes
+    /// planes (h, w, planes) channels last, meta (meta_len) -> x_v (feature_dim),
+    /// p (4); each convolution halves h and w (odd last rows and columns dropped),
+    /// the pool halves them once more before fc4.
     pub fn features(&self, input: &VisualInput) -> Result<(Vec<f32>, [f32; 4]), ModelError> {
         let (mut h, mut w, mut c) = (self.height, self.width, self.planes);
         if input.planes.len() != h * w * c {

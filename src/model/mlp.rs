@@ -500,8 +500,12 @@ impl FastD {
         }
     }
 
-    /// Forward over `x` (n x input_dim, already at D's scale): the source logits (n,
-    /// empty without that head) and the class logits (n x 4), kept for `backward`.
+    /// Forward over `x` (already at D's scale): the source logits (empty without that
+    /// head) and the class logits, kept for `backward`.
+    ///
+    /// # Shapes
+    /// x (n, input_dim) -> source (n) or (0), class (n, 4); every trunk layer's
+    /// output (n, its width) is kept in `acts`.
     pub fn forward(&mut self, x: &[f32], n: usize) -> (&[f32], &[f32]) {
         let par = self.par;
         let dim = self.input_dim();
@@ -602,8 +606,11 @@ impl FastD {
         }
     }
 
-    /// Class logits of unscaled rows (m x input_dim), in batches, without keeping
-    /// anything for a backward pass.
+    /// Class logits of unscaled rows, scaled here and passed in batches of 256: what
+    /// answers an instruction.
+    ///
+    /// # Shapes
+    /// x (m, input_dim) -> m rows of 4 logits.
     pub fn class_logits(&mut self, x: &[f32], m: usize) -> Vec<[f32; CLASSES]> {
         let dim = self.input_dim();
         let mut out = Vec::with_capacity(m);

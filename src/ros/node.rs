@@ -373,7 +373,8 @@ pub fn check_args(ros_args: &[String]) -> anyhow::Result<String> {
 pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     let s = startup(ros_args)?;
     let (core, models_dir, areas_path) = load_core(&s.current)?;
-    let names = Names::of(&s.topics);
+    // The loop takes the start-up's parameters by value; the names go their own way.
+    let names = s.topics.clone();
     let inbox: Arc<NodeInbox> = Arc::new(Inbox::new(InboxLimits::default()));
     let sim_clock = Arc::new(AtomicU64::new(0f64.to_bits()));
     let node = make_node(&s, &inbox)?;
@@ -452,42 +453,6 @@ fn load_core(
     Ok((core, models_dir, areas_path))
 }
 
-/// The node's resolved topic and service names, as the loop and the log use them: a
-/// copy of [`Topics`]' by field, owned apart from the [`Startup`] whose parameters the
-/// loop takes by value.
-struct Names {
-    depth: String,
-    joints: String,
-    height: String,
-    instruction: String,
-    context: String,
-    capture: String,
-    answer: String,
-    diagnostics: String,
-    markers: String,
-    clock: String,
-    rank: String,
-}
-
-impl Names {
-    fn of(topics: &Topics) -> Self {
-        let name = |i: Input| topics.name(i).to_string();
-        Self {
-            depth: name(Input::Depth),
-            joints: name(Input::Joints),
-            height: name(Input::CameraHeight),
-            instruction: name(Input::Instruction),
-            context: name(Input::Context),
-            capture: name(Input::Capture),
-            answer: topics.answer.clone(),
-            diagnostics: topics.diagnostics.clone(),
-            markers: topics.markers.clone(),
-            clock: topics.clock.clone(),
-            rank: topics.rank_areas.clone(),
-        }
-    }
-}
-
 /// Where the loop sends the answer to a `rank_areas` request.
 type Replies = tokio::sync::mpsc::UnboundedSender<(RmwRequestId, RankAreasResponse)>;
 
@@ -539,14 +504,14 @@ fn make_node(s: &Startup, inbox: &Arc<NodeInbox>) -> anyhow::Result<Node> {
 /// (entered by the caller).
 fn wire(
     mut node: Node,
-    names: &Names,
+    names: &Topics,
     core: &Core,
     rt: &tokio::runtime::Runtime,
     inbox: &Arc<NodeInbox>,
     sim_clock: &Arc<AtomicU64>,
 ) -> anyhow::Result<Wired> {
     subscribe_inputs(&mut node, names, rt, inbox, sim_clock)?;
-    let (replies, rank_task) = serve_rank_areas(&mut node, &names.rank, rt, inbox)?;
+    let (replies, rank_task) = serve_rank_areas(&mut node, &names.rank_areas, rt, inbox)?;
     let (t_answer, t_diag, t_markers) = (&names.answer, &names.diagnostics, &names.markers);
     let answer_topic = topic(&mut node, t_answer, dds::answer_type(), &dds::COMMANDS)?;
     let answers: Publisher<TargetAreaLikelihoodArray> = node
@@ -602,14 +567,21 @@ fn topic(
 /// each on a task of `rt`.
 fn subscribe_inputs(
     node: &mut Node,
-    names: &Names,
+    names: &Topics,
     rt: &tokio::runtime::Runtime,
     inbox: &Arc<NodeInbox>,
     sim_clock: &Arc<AtomicU64>,
 ) -> anyhow::Result<()> {
-    let (t_depth, t_joints, t_height) = (&names.depth, &names.joints, &names.height);
-    let (t_instruction, t_context, t_capture) =
-        (&names.instruction, &names.context, &names.capture);
+    let (t_depth, t_joints, t_height) = (
+        names.name(Input::Depth),
+        names.name(Input::Joints),
+        names.name(Input::CameraHeight),
+    );
+    let (t_instruction, t_context, t_capture) = (
+        names.name(Input::Instruction),
+        names.name(Input::Context),
+        names.name(Input::Capture),
+    );
     let t_clock = &names.clock;
     // Each subscription feeds its lane of the inbox: `$push` is an async block over
     // the inbox `$q` and the decoded sample or error `$r`.
@@ -639,7 +611,7 @@ fn subscribe_inputs(
     let text =
         |r: Result<String, ros2_client::ReadError>| r.map_err(|e| DecodeError(format!("{e:?}")));
     {
-        let n = t_depth.clone();
+        let n = t_depth.to_string();
         subscribe!(
             Image,
             t_depth,
@@ -650,7 +622,7 @@ fn subscribe_inputs(
                 Err(e) => undecodable(&q, &n, &e),
             }
         );
-        let n = t_joints.clone();
+        let n = t_joints.to_string();
         subscribe!(
             JointState,
             t_joints,
@@ -662,7 +634,7 @@ fn subscribe_inputs(
                 r.map(|m| Event::joints(&m)).map_err(|e| format!("{e:?}"))
             )
         );
-        let n = t_height.clone();
+        let n = t_height.to_string();
         subscribe!(
             Float64,
             t_height,
@@ -822,26 +794,29 @@ fn model_line(core: &Core) -> String {
 fn announce(
     logger: &Logger,
     s: &Startup,
-    names: &Names,
+    names: &Topics,
     core: &Core,
     wired: &Wired,
     models_dir: &std::path::Path,
     areas_path: &std::path::Path,
     model_line: &str,
 ) -> anyhow::Result<()> {
-    let Names {
-        depth: t_depth,
-        joints: t_joints,
-        height: t_height,
-        instruction: t_instruction,
-        context: t_context,
-        capture: t_capture,
-        answer: t_answer,
-        diagnostics: t_diag,
-        markers: t_markers,
-        rank: t_rank,
-        ..
-    } = names;
+    let (t_depth, t_joints, t_height) = (
+        names.name(Input::Depth),
+        names.name(Input::Joints),
+        names.name(Input::CameraHeight),
+    );
+    let (t_instruction, t_context, t_capture) = (
+        names.name(Input::Instruction),
+        names.name(Input::Context),
+        names.name(Input::Capture),
+    );
+    let (t_answer, t_diag, t_markers, t_rank) = (
+        &names.answer,
+        &names.diagnostics,
+        &names.markers,
+        &names.rank_areas,
+    );
     let start = if s.use_sim_time { 0.0 } else { wall_now() };
     let live = core
         .areas
@@ -921,7 +896,7 @@ fn stop_on_signals(rt: &tokio::runtime::Runtime, inbox: &Arc<NodeInbox>) {
 fn serve(
     mut core: Core,
     s: Startup,
-    names: &Names,
+    names: &Topics,
     wired: &Wired,
     inbox: &NodeInbox,
     sim_clock: &AtomicU64,
