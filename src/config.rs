@@ -22,9 +22,9 @@ pub enum LoadError {
 /// Reads and checks the areas file at `path`, and that every observation it names is
 /// a file. Every error names the file and the key.
 pub fn load_areas(path: &Path) -> Result<AreasFile, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
+    let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
         path: path.to_path_buf(),
-        why: e.to_string(),
+        error,
     })?;
     AreasFile::parse(&text, path, Path::is_file)
 }

@@ -185,7 +185,10 @@ pub enum CaptureError {
     },
     #[error("target height estimate: {0}")]
     TargetHeight(PlaneError),
-    /// The extractor refused the frame or its metadata.
+    /// The extractor refused the frame or its metadata: the model's message (the
+    /// core's errors are plain values, `Clone` and `PartialEq`, which `ModelError`,
+    /// holding I/O errors, is not; what a capture meets is `BadInput`: a frame or
+    /// metadata E refused).
     #[error("{0}")]
     Extractor(String),
     #[error("capture message could not be decoded: {0}")]
@@ -226,7 +229,7 @@ pub enum InstructionError {
     #[error("{0}")]
     BadSentence(String),
     /// The networks failed on valid input (a defect, not the caller's); the models'
-    /// own message.
+    /// own message (text, as for [`CaptureError::Extractor`]: this is a plain value).
     #[error("{0}")]
     Model(String),
 }

@@ -7,16 +7,37 @@ use std::path::{Path, PathBuf};
 
 use thiserror::Error;
 
+/// What went wrong with a bag. Variants that wrap a library's error hold it and print
+/// it in their own message (not also as `source()`, as in `crate::error`); `why`
+/// fields describe what this code found wrong in a file that read.
 #[derive(Debug, Error)]
 pub enum BagError {
-    #[error("{path}: {why}")]
-    Io { path: PathBuf, why: String },
+    #[error("{path}: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
     #[error("{path}: metadata.yaml: {why}")]
     Metadata { path: PathBuf, why: String },
+    /// Damage or a limit met in an MCAP file that read.
     #[error("{path}: MCAP: {why}")]
     Mcap { path: PathBuf, why: String },
+    /// The MCAP writer failed.
+    #[error("{path}: MCAP: {error}")]
+    McapWrite {
+        path: PathBuf,
+        error: mcap::McapError,
+    },
+    /// The SQLite3 library failed on `at` (a table, a row).
+    #[error("{path}: SQLite3: {at}: {error}")]
+    Sqlite {
+        path: PathBuf,
+        at: String,
+        error: rusqlite::Error,
+    },
+    /// A SQLite3 file that read holds what metadata.yaml contradicts.
     #[error("{path}: SQLite3: {why}")]
-    Sqlite { path: PathBuf, why: String },
+    SqliteContent { path: PathBuf, why: String },
     #[error("{path}: {why}")]
     Mismatch { path: PathBuf, why: String },
     #[error("bag {path}: {why}")]
@@ -145,9 +166,9 @@ impl BagWriter {
                 why: "already exists".into(),
             });
         }
-        let io = |e: std::io::Error| BagError::Io {
+        let io = |error| BagError::Io {
             path: dir.to_path_buf(),
-            why: e.to_string(),
+            error,
         };
         std::fs::create_dir_all(dir).map_err(io)?;
         let stem = dir
@@ -161,9 +182,9 @@ impl BagWriter {
             .compression(compression)
             .chunk_size(Some(chunk_bytes.max(1024)))
             .create(BufWriter::new(f))
-            .map_err(|e| BagError::Mcap {
+            .map_err(|error| BagError::McapWrite {
                 path: dir.join(&file),
-                why: e.to_string(),
+                error,
             })?;
         Ok(Self {
             dir: dir.to_path_buf(),
@@ -181,11 +202,11 @@ impl BagWriter {
         self.custom_data.insert(key.into(), value.into());
     }
 
-    fn mcap_err(&self, e: impl std::fmt::Display) -> BagError {
-        BagError::Mcap {
-            path: self.dir.join(&self.file),
-            why: e.to_string(),
-        }
+    /// The writer's error, named by its file (a function of the paths alone, so it
+    /// can be built while the writer is borrowed).
+    fn mcap_err(dir: &Path, file: &Path) -> impl FnOnce(mcap::McapError) -> BagError {
+        let path = dir.join(file);
+        move |error| BagError::McapWrite { path, error }
     }
 
     /// Adds a topic of a type [`super::schemas::schema`] knows; returns its index.
@@ -224,10 +245,7 @@ impl BagWriter {
         let w = self.writer.as_mut().expect("open until finish");
         let schema = w
             .add_schema(type_name, "ros2msg", text.as_bytes())
-            .map_err(|e| BagError::Mcap {
-                path: self.dir.join(&self.file),
-                why: e.to_string(),
-            })?;
+            .map_err(Self::mcap_err(&self.dir, &self.file))?;
         // The channel's QoS must equal metadata.yaml's, or rosbags' reader yields no
         // messages (../shared/FIELD-NOTES.md).
         let meta = BTreeMap::from([(
@@ -236,7 +254,7 @@ impl BagWriter {
         )]);
         let channel = w
             .add_channel(schema, name, "cdr", &meta)
-            .map_err(|e| self.mcap_err(e))?;
+            .map_err(Self::mcap_err(&self.dir, &self.file))?;
         self.topics.push((
             TopicInfo {
                 name: name.into(),
@@ -268,16 +286,13 @@ impl BagWriter {
         self.end = self.end.max(log_time_ns);
         let w = self.writer.as_mut().expect("open until finish");
         w.write_to_known_channel(&header, cdr)
-            .map_err(|e| BagError::Mcap {
-                path: self.dir.join(&self.file),
-                why: e.to_string(),
-            })
+            .map_err(Self::mcap_err(&self.dir, &self.file))
     }
 
     /// Closes the MCAP file and writes `metadata.yaml`.
     pub fn finish(mut self) -> Result<BagInfo, BagError> {
         let mut w = self.writer.take().expect("open until finish");
-        w.finish().map_err(|e| self.mcap_err(e))?;
+        w.finish().map_err(Self::mcap_err(&self.dir, &self.file))?;
         drop(w);
         let start = self.start.unwrap_or(0);
         let info = BagInfo {
@@ -291,10 +306,10 @@ impl BagWriter {
             ros_distro: "jazzy".into(),
             custom_data: self.custom_data.clone(),
         };
-        std::fs::write(self.dir.join("metadata.yaml"), metadata_yaml(&info)).map_err(|e| {
+        std::fs::write(self.dir.join("metadata.yaml"), metadata_yaml(&info)).map_err(|error| {
             BagError::Io {
                 path: self.dir.join("metadata.yaml"),
-                why: e.to_string(),
+                error,
             }
         })?;
         Ok(info)

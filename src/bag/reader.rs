@@ -94,9 +94,9 @@ impl BagReader {
             path: dir.to_path_buf(),
             why,
         };
-        let io = |e: std::io::Error| BagError::Io {
+        let io = |error| BagError::Io {
             path: mpath.clone(),
-            why: e.to_string(),
+            error,
         };
         let size = std::fs::metadata(&mpath).map_err(io)?.len();
         if size > MAX_METADATA_BYTES {
@@ -622,9 +622,9 @@ fn read_mcap<E: From<BagError>>(
     damage: &mut Vec<String>,
     f: &mut impl FnMut(RawMessage) -> Result<(), E>,
 ) -> Result<(), E> {
-    let io = |e: std::io::Error| BagError::Io {
+    let io = |error| BagError::Io {
         path: path.to_path_buf(),
-        why: e.to_string(),
+        error,
     };
     let held = hold_mcap(path, limits).map_err(|e| match e {
         Held::Io(e) => io(e),
@@ -815,20 +815,27 @@ fn read_sqlite<E: From<BagError>>(
     topics: &[TopicInfo],
     f: &mut impl FnMut(RawMessage) -> Result<(), E>,
 ) -> Result<(), E> {
-    let err = |why: String| BagError::Sqlite {
+    let err = |why: String| BagError::SqliteContent {
         path: path.to_path_buf(),
         why,
+    };
+    let lib = |at: String| {
+        move |error| BagError::Sqlite {
+            path: path.to_path_buf(),
+            at,
+            error,
+        }
     };
     let db = rusqlite::Connection::open_with_flags(
         path,
         rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX,
     )
-    .map_err(|e| err(e.to_string()))?;
+    .map_err(lib("opening".into()))?;
     let mut ids: HashMap<i64, usize> = HashMap::new();
     {
         let mut q = db
             .prepare("SELECT id, name, type, serialization_format FROM topics")
-            .map_err(|e| err(format!("topics table: {e}")))?;
+            .map_err(lib("topics table".into()))?;
         let rows = q
             .query_map([], |r| {
                 Ok((
@@ -838,9 +845,9 @@ fn read_sqlite<E: From<BagError>>(
                     r.get::<_, String>(3)?,
                 ))
             })
-            .map_err(|e| err(format!("topics table: {e}")))?;
+            .map_err(lib("topics table".into()))?;
         for row in rows {
-            let (id, name, ty, format) = row.map_err(|e| err(format!("topics table: {e}")))?;
+            let (id, name, ty, format) = row.map_err(lib("topics table".into()))?;
             let t = topics
                 .iter()
                 .position(|t| t.name == name)
@@ -857,22 +864,20 @@ fn read_sqlite<E: From<BagError>>(
     }
     let mut q = db
         .prepare("SELECT id, topic_id, timestamp, data FROM messages ORDER BY timestamp, id")
-        .map_err(|e| err(format!("messages table: {e}")))?;
-    let mut rows = q
-        .query([])
-        .map_err(|e| err(format!("messages table: {e}")))?;
+        .map_err(lib("messages table".into()))?;
+    let mut rows = q.query([]).map_err(lib("messages table".into()))?;
     let mut read = 0u64;
     loop {
         let row = match rows.next() {
             Ok(Some(r)) => r,
             Ok(None) => break,
-            Err(e) => return Err(err(format!("messages table after {read} rows: {e}")).into()),
+            Err(e) => return Err(lib(format!("messages table after {read} rows"))(e).into()),
         };
         let get = || -> rusqlite::Result<(i64, i64, i64, Vec<u8>)> {
             Ok((row.get(0)?, row.get(1)?, row.get(2)?, row.get(3)?))
         };
         let (id, topic_id, stamp, data) =
-            get().map_err(|e| err(format!("messages row after {read} rows: {e}")))?;
+            get().map_err(lib(format!("messages row after {read} rows")))?;
         let topic = *ids.get(&topic_id).ok_or_else(|| {
             err(format!(
                 "message id {id} names topic id {topic_id}, which the topics table lacks"

@@ -346,7 +346,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                 best.best_epoch,
                 confusion_table(&pct),
                 binarised_pair(
-                    best.binary.as_ref().map(protocol::binary_accuracy),
+                    best.binary
+                        .as_ref()
+                        .map(mmcgan::domain::class::binary_accuracy),
                     protocol::binarised(&best.confusion)
                 )
             );

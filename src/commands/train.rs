@@ -173,7 +173,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             test_binarised_sum_acc: r
                 .binary
                 .as_ref()
-                .map(mmcgan::eval::protocol::binary_accuracy),
+                .map(mmcgan::domain::class::binary_accuracy),
             test_confusion: r.confusion,
             parameters: d.params.count(),
         },

@@ -480,9 +480,9 @@ pub fn synth(out: &Path, o: &SynthOptions) -> Result<SynthReport, BagError> {
             s.scene.robot.head_tilt
         );
     }
-    std::fs::write(out.join("areas.toml"), toml).map_err(|e| BagError::Io {
+    std::fs::write(out.join("areas.toml"), toml).map_err(|error| BagError::Io {
         path: out.join("areas.toml"),
-        why: e.to_string(),
+        error,
     })?;
     Ok(SynthReport {
         info,

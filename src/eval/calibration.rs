@@ -8,9 +8,9 @@ use std::path::Path;
 use image::{Rgb, RgbImage};
 use serde::Serialize;
 
+use crate::domain::class::{binary_accuracy, binary_confusion};
 use crate::draw::draw_text;
 use crate::error::ModelError;
-use crate::eval::protocol::{binary_accuracy, binary_confusion};
 use crate::model::calibration::{BIAS_MAX, Calibration, TEMPERATURE_RANGE, softmax_tb};
 
 /// Bins of the expected calibration error and the reliability diagram.

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::domain::class::{CLASSES, suitable_by_sum};
+use crate::domain::class::{CLASSES, binary_accuracy};
 use crate::model::gan::{Confusion, Inputs, Method};
 use crate::train::gan::TrialResult;
 
@@ -24,7 +24,8 @@ pub fn mean_sd(v: &[f64]) -> (f64, f64) {
 }
 
 /// A1+A2 against A3+A4 accuracy of a confusion matrix: the side of the most likely
-/// class. The paper decides the side by the sum instead ([`binary_confusion`]); this
+/// class. The paper decides the side by the sum instead
+/// ([`binary_confusion`](crate::domain::class::binary_confusion)); this
 /// figure is kept beside it for the records made before.
 pub fn binarised(conf: &Confusion) -> f64 {
     let (mut right, mut all) = (0, 0);
@@ -37,42 +38,6 @@ pub fn binarised(conf: &Confusion) -> f64 {
         }
     }
     right as f64 / all.max(1) as f64
-}
-
-/// Counts of [true side][decided side] of A1+A2 (0, suitable) against A3+A4 (1).
-pub type BinaryConfusion = [[usize; 2]; 2];
-
-/// [`BinaryConfusion`] of probabilities against their labels, decided by
-/// [`suitable_by_sum`].
-pub fn binary_confusion(probs: &[[f32; CLASSES]], y: &[u32]) -> BinaryConfusion {
-    count_sides(probs.iter().map(suitable_by_sum), y)
-}
-
-/// [`binary_confusion`] of D's logits (their softmax), without building the
-/// probabilities: the side whose exponentials sum higher, taken from the largest logit
-/// so that nothing overflows.
-pub fn binary_confusion_of_logits(logits: &[[f32; CLASSES]], y: &[u32]) -> BinaryConfusion {
-    let suitable = |l: &[f32; CLASSES]| {
-        let m = l.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v));
-        let e: [f64; CLASSES] = std::array::from_fn(|k| f64::from(l[k] - m).exp());
-        e[0] + e[1] >= e[2] + e[3]
-    };
-    count_sides(logits.iter().map(suitable), y)
-}
-
-/// Tallies the decided sides against the labels' sides.
-fn count_sides(suitable: impl Iterator<Item = bool>, y: &[u32]) -> BinaryConfusion {
-    let mut b = [[0; 2]; 2];
-    for (s, &t) in suitable.zip(y) {
-        b[usize::from(t >= 2)][usize::from(!s)] += 1;
-    }
-    b
-}
-
-/// The share of a [`BinaryConfusion`] on its diagonal.
-pub fn binary_accuracy(b: &BinaryConfusion) -> f64 {
-    let all: usize = b.iter().flatten().sum();
-    (b[0][0] + b[1][1]) as f64 / all.max(1) as f64
 }
 
 /// Percent per true class.
@@ -189,6 +154,7 @@ pub fn welch_t(a: &[f64], b: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::domain::class::{binary_confusion, binary_confusion_of_logits, suitable_by_sum};
 
     fn trial(valid: f64, test: f64, failed: bool) -> TrialResult {
         TrialResult {

@@ -10,10 +10,20 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use thiserror::Error;
 
+/// What is wrong with the areas file; every variant names it (and the key, where one
+/// is at fault).
 #[derive(Debug, Error)]
 pub enum ConfigError {
-    #[error("areas file {path}: {why}")]
-    Read { path: PathBuf, why: String },
+    #[error("areas file {path}: {error}")]
+    Read {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("areas file {path}: {error}")]
+    Toml {
+        path: PathBuf,
+        error: toml::de::Error,
+    },
     #[error("areas file {path}: {key}: {why}")]
     Key {
         path: PathBuf,
@@ -144,9 +154,9 @@ impl AreasFile {
         path: &Path,
         is_file: impl Fn(&Path) -> bool,
     ) -> Result<Self, ConfigError> {
-        let mut file: AreasFile = toml::from_str(text).map_err(|e| ConfigError::Read {
+        let mut file: AreasFile = toml::from_str(text).map_err(|error| ConfigError::Toml {
             path: path.to_path_buf(),
-            why: e.to_string(),
+            error,
         })?;
         let base = path.parent().unwrap_or(Path::new("."));
         let mut seen = std::collections::HashSet::new();

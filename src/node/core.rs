@@ -217,7 +217,9 @@ pub struct HeadJoints {
 
 /// A message the transport could not decode, in its decoder's words (CDR's in replay,
 /// the DDS reader's in the live node): the core counts it, logs it and, for an
-/// instruction, answers with it.
+/// instruction, answers with it. Text rather than the decoder's error: two
+/// transports' errors meet here, the answer echoes it clipped, and the core's events
+/// are plain values (`Clone`, `PartialEq`) that replay tests compare.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{0}")]
 pub struct DecodeError(pub String);

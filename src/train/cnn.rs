@@ -18,11 +18,11 @@ use super::reference::extractor::Extractor;
 use super::reference::layers::dense;
 use crate::error::ModelError;
 use crate::model::extractor::{SPACE_HEAD_WEIGHT, VisualInput};
-use crate::model::mlp::{
-    BN_EPS, Dense, Param, batch_norm_backward, batch_norm_relu, blocks, cross_entropy_k, matmul,
-    parallelism, relu_backward, relu_in_place,
-};
+use crate::model::mlp::{Dense, Param, blocks, matmul, parallelism, relu_in_place};
 use crate::rng::{Chance, Rng};
+use crate::train::plain::{
+    BN_EPS, batch_norm_backward, batch_norm_relu, cross_entropy_k, relu_backward,
+};
 
 /// Batch norm's running statistics move this far towards each batch's (PyTorch's 0.1).
 const BN_MOMENTUM: f32 = 0.1;

@@ -9,9 +9,9 @@ use candle_core::{D, Device, Tensor};
 
 use crate::error::ModelError;
 use crate::model::extractor::*;
-use crate::model::mlp::AdamConfig;
 use crate::rng::Rng;
 use crate::train::cnn::FastE;
+use crate::train::plain::AdamConfig;
 use crate::train::reference::extractor::Extractor;
 use crate::train::reference::layers::cross_entropy;
 

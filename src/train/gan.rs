@@ -6,8 +6,8 @@ use candle_core::{D, Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::domain::class::CLASSES;
+use crate::domain::class::{BinaryConfusion, binary_confusion_of_logits};
 use crate::error::ModelError;
-use crate::eval::protocol::{BinaryConfusion, binary_confusion_of_logits};
 use crate::model::gan::*;
 use crate::rng::Rng;
 use crate::train::reference::gan::{Discriminator, Generator};
@@ -175,9 +175,8 @@ pub fn train_trial(
     training: &GanTraining,
     data: &FeatureSet,
 ) -> Result<(TrialResult, Discriminator), ModelError> {
-    use crate::model::mlp::{
-        AdamConfig, FastD, FastG, bce, cross_entropy as ce, mean, mean_sigmoid,
-    };
+    use crate::model::mlp::FastD;
+    use crate::train::plain::{AdamConfig, FastG, bce, cross_entropy as ce, mean, mean_sigmoid};
     let start = std::time::Instant::now();
     let (d, g, scale) = networks(spec, data)?;
     let dim = scale.len();

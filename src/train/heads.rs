@@ -9,8 +9,8 @@ use crate::dataset::format::SampleRecord;
 use crate::domain::facts::Target;
 use crate::domain::objects::CARRIED;
 use crate::error::ModelError;
-use crate::eval::probe::LinearProbe;
 use crate::model::heads::{CONTEXT_TARGETS, Head, HeadsConfig, INSTRUCTION_TARGETS, LanguageHeads};
+use crate::train::linear::LinearProbe;
 
 impl Head {
     fn from_probe(p: &LinearProbe) -> Self {

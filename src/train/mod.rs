@@ -9,5 +9,7 @@ pub mod extractor;
 pub mod front;
 pub mod gan;
 pub mod heads;
+pub mod linear;
 pub mod pipeline;
+pub mod plain;
 pub mod reference;

@@ -12,9 +12,10 @@ use super::params::ParamSet;
 use crate::domain::class::CLASSES;
 use crate::error::ModelError;
 use crate::model::gan::{DISCRIMINATOR_KIND, DiscriminatorConfig};
-use crate::model::mlp::{FastD, FastG, Param};
+use crate::model::mlp::{FastD, Param};
 use crate::model::weights::WeightsFile;
 use crate::rng::Rng;
+use crate::train::plain::FastG;
 
 /// D: ReLU trunk, a source head (absent for the baseline) and a class head. Real
 /// features are multiplied by `input_scale` (fitted on the training split so they
