@@ -6,43 +6,22 @@ use std::fmt::Write as _;
 
 use anyhow::{Context, bail};
 
-use super::front::{FrontRequest, Variant, bar, code_version, front, trial_seed};
+use super::front::{FrontRequest, Variant, bar, code_version, front};
 use crate::cli::EvalArgs;
 use crate::cli::TrainerArg;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::eval::journal::Journal;
+use mmcgan::eval::plan::{EvalPlan, EvalRequest};
 use mmcgan::eval::plot;
-use mmcgan::eval::protocol::{self, cell};
+use mmcgan::eval::protocol;
 use mmcgan::eval::report::{
-    best_by_valid, binarised_pair, comparisons, confusion_table, count_note, group, results_table,
-    structures_table, summaries, summary,
+    best_by_valid, binarised_pair, comparisons, confusion_table, group, results_table,
+    structures_table, summaries, summary, unseen_table,
 };
-use mmcgan::eval::schedule::{self, Part, Progress, Trainer, Trials, specs};
-use mmcgan::model::gan::{GanTraining, Inputs, Method};
-use mmcgan::train::gan::{TrialResult, TrialSpec};
+use mmcgan::eval::schedule::{self, Part, Progress, Trainer, Trials};
+use mmcgan::model::gan::{Inputs, Method};
+use mmcgan::train::gan::TrialResult;
 use mmcgan::train::pipeline::Splitting;
-
-/// The cells of `--only` (METHOD:INPUTS:STRUCTURE each); empty: every cell.
-fn cells_only(only: &[String]) -> anyhow::Result<Vec<(Method, Inputs, usize)>> {
-    only.iter()
-        .map(|c| {
-            let parts: Vec<&str> = c.trim().split(':').collect();
-            let bad = || {
-                anyhow::anyhow!(
-                    "--only {c:?}: METHOD:INPUTS:STRUCTURE, e.g. baseline:I+C+V:1 (methods baseline, gan, cgan, wgan; inputs I, I+C, V, I+C+V; structures 1-4)"
-                )
-            };
-            match parts.as_slice() {
-                [m, i, k] => Ok((
-                    Method::parse(m).ok_or_else(bad)?,
-                    Inputs::parse(i).ok_or_else(bad)?,
-                    k.parse::<usize>().ok().filter(|k| (1..=4).contains(k)).ok_or_else(bad)?,
-                )),
-                _ => Err(bad()),
-            }
-        })
-        .collect()
-}
 
 /// Runs `t` on `jobs` workers with a progress bar labelled `label` (its message
 /// carries the time left).
@@ -129,34 +108,19 @@ fn on_all_cores<T: Send>(jobs: usize, f: impl FnOnce() -> T + Send) -> anyhow::R
 }
 
 pub fn run(a: EvalArgs) -> anyhow::Result<()> {
-    if a.ema_epochs.is_some() && a.trainer == TrainerArg::Candle {
-        anyhow::bail!("--ema-epochs needs the fast trainer (--trainer fast)");
-    }
-    let parts = Part::parse_list(&a.parts)?;
-    let trainer = match a.trainer {
-        TrainerArg::Fast => Trainer::Fast,
-        TrainerArg::Candle => Trainer::Candle,
-    };
-    if a.trials == 0 || a.epochs == 0 {
-        bail!("--trials and --epochs must be at least 1");
-    }
-    let only = cells_only(&a.only)?;
-    // A cell the chosen parts do not hold would run nothing, silently.
-    for &(m, i, k) in &only {
-        let in_standard = specs(&parts, 1, a.seed)
-            .iter()
-            .any(|s| (s.method, s.inputs, s.structure) == (m, i, k));
-        let in_unseen = parts.contains(&Part::Unseen) && i == Inputs::ICV && k == 4;
-        if !in_standard && !in_unseen {
-            bail!(
-                "--only {}:{}:{}: not a cell of --parts {} (tab:results has I, I+C, V and I+C+V at structure 4, tab:results2 I+C+V at 1-4, the unseen areas I+C+V at 4)",
-                m.name(),
-                i.name(),
-                k,
-                a.parts
-            );
-        }
-    }
+    let plan = EvalPlan::new(&EvalRequest {
+        parts: a.parts.clone(),
+        trials: a.trials,
+        epochs: a.epochs,
+        only: a.only.clone(),
+        ema_epochs: a.ema_epochs,
+        trainer: match a.trainer {
+            TrainerArg::Fast => Trainer::Fast,
+            TrainerArg::Candle => Trainer::Candle,
+        },
+        seed: a.seed,
+    })?;
+    let (parts, trainer, training) = (&plan.parts, plan.trainer, &plan.training);
     let jobs = a.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -166,11 +130,6 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         .with_context(|| format!("reading the data set {}", a.data.display()))?;
     ds.check_images()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let training = GanTraining {
-        epochs: a.epochs,
-        ema_epochs: a.ema_epochs,
-        ..GanTraining::paper()
-    };
     let start = std::time::Instant::now();
     let mut md = String::new();
     let mut json = serde_json::Map::new();
@@ -188,38 +147,17 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             a.models.display()
         );
     }
-    let mut header = serde_json::json!({
-        "pvdm": models.files.get(mmcgan::model::predictor::PVDM_FILE).map(|f| f.sha256.clone()),
-        "extractor": models.files.get(mmcgan::model::predictor::EXTRACTOR_FILE).map(|f| f.sha256.clone()),
-        "dataset": ds.manifest.samples_sha256,
-        "seed": a.seed,
-        "trainer": match a.trainer {
-            TrainerArg::Fast => "fast",
-            TrainerArg::Candle => "candle",
-        },
-        // E's digest does not cover where the plane features were measured.
-        "map_cell_m": mmcgan::measure::CELL_M,
-        "map_stride_px": mmcgan::measure::GRID_STRIDE_PX,
-    });
-    // Only when the models' heads stand in for refitted ones: a header without it
-    // names heads fitted per splitting (every journal before 2026-12-24).
+    // Only when the models' heads stand in for refitted ones (see the header).
     let models_heads = !a.refit_heads
         && mmcgan::train::front::models_heads_apply(
             &models,
             mmcgan::train::front::DataIdentity::of(&ds),
         );
-    if models_heads {
-        let sha = models
-            .files
-            .get(mmcgan::model::predictor::HEADS_FILE)
-            .map(|f| f.sha256.clone());
-        header["heads"] = serde_json::json!(sha);
-        json.insert("heads".into(), serde_json::json!(sha));
-    }
-    // Only when set: a header without it names the paper's procedure (no moving average).
-    if let Some(h) = a.ema_epochs {
-        header["ema_epochs"] = serde_json::json!(h);
-        json.insert("ema_epochs".into(), serde_json::json!(h));
+    let header = plan.journal_header(&models, &ds.manifest.samples_sha256, models_heads);
+    for key in ["heads", "ema_epochs"] {
+        if let Some(v) = header.get(key) {
+            json.insert(key.into(), v.clone());
+        }
     }
     let journal = Journal::open(&a.out, a.resume, &header)?;
     for line in &journal.skipped_lines {
@@ -268,13 +206,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         "Each trial reports the test accuracy at its epoch of best validation accuracy (among epochs tied at that accuracy, the one of lowest validation NLL). Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not: a non-finite loss, or a best validation accuracy no better than always answering the validation set's most frequent class.\n"
     );
 
-    let wanted =
-        |s: &TrialSpec| only.is_empty() || only.contains(&(s.method, s.inputs, s.structure));
-    let std_specs: Vec<TrialSpec> = specs(&parts, a.trials, a.seed)
-        .into_iter()
-        .filter(wanted)
-        .collect();
-    if !std_specs.is_empty() {
+    if !plan.standard.is_empty() {
         let f = on_all_cores(jobs, || {
             front(
                 FrontRequest {
@@ -302,9 +234,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             f.extractor_part.best_epoch
         );
         let trials = Trials {
-            specs: &std_specs,
+            specs: &plan.standard,
             splitting: "standard",
-            training: &training,
+            training,
             features: Some(&f.features),
             trainer,
             report_only: a.report_only,
@@ -383,33 +315,18 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     }
 
     let unseen_started = journal.extractors.contains_key("unseen-areas");
-    // With --only naming no unseen-areas cell there is nothing to retrain E for.
-    let unseen_wanted = Method::ALL
-        .iter()
-        .any(|&m| only.is_empty() || only.contains(&(m, Inputs::ICV, 4)));
-    let run_unseen = parts.contains(&Part::Unseen) && unseen_wanted;
+    let run_unseen = !plan.unseen.is_empty();
     if run_unseen && a.report_only && !unseen_started {
         let _ = writeln!(md, "## Unseen areas\n\nNot run yet.\n");
     } else if run_unseen {
         // E is trained again on the unseen-areas training split: the shipped E saw
         // every area in training, so its x_v would leak the held-out areas.
-        let specs: Vec<TrialSpec> = Method::ALL
-            .iter()
-            .flat_map(|&m| {
-                (0..a.trials).map(move |t| TrialSpec {
-                    method: m,
-                    inputs: Inputs::ICV,
-                    structure: 4,
-                    seed: trial_seed(a.seed, m, Inputs::ICV, 4, t),
-                })
-            })
-            .filter(wanted)
-            .collect();
+        let specs = &plan.unseen;
         let known = journal.extractors.get("unseen-areas").cloned();
         let (features, e_part) = match known {
             Some(part)
                 if a.report_only
-                    || journal.missing("unseen-areas", training.epochs, &specs) == 0 =>
+                    || journal.missing("unseen-areas", training.epochs, specs) == 0 =>
             {
                 (None, part)
             }
@@ -449,9 +366,9 @@ Not run yet.
             }
         };
         let trials = Trials {
-            specs: &specs,
+            specs,
             splitting: "unseen-areas",
-            training: &training,
+            training,
             features: features.as_ref(),
             trainer,
             report_only: a.report_only,
@@ -460,21 +377,7 @@ Not run yet.
         let cells = group(results);
         let sums = summaries(&cells, "unseen-areas");
         json.insert("unseen-areas".into(), serde_json::to_value(&sums)?);
-        let mut t = String::from(
-            "| Method | valid | test | test max | binarised test, by the sum (by the top class) |\n|---|---|---|---|---|\n",
-        );
-        for s in &sums {
-            let _ = writeln!(
-                t,
-                "| {} | {} | {}{} | {:.1} | {} |",
-                s.method.title(),
-                cell(s.valid_mean, s.valid_sd, s.not_converged),
-                cell(s.test_mean, s.test_sd, s.not_converged),
-                count_note(s, a.trials),
-                100.0 * s.test_max,
-                binarised_pair(s.test_binarised_sum_mean, s.test_binarised_mean)
-            );
-        }
+        let t = unseen_table(&sums, a.trials);
         let _ = writeln!(
             md,
             "## Unseen areas: I+C+V, D structure (4)\n\nValidation and test areas never occur in training; E retrained on this split's training set (valid {:.1} %, test {:.1} %).\n\n{t}\n{}",
@@ -496,24 +399,4 @@ Not run yet.
     println!("{md}");
     eprintln!("wrote {}", a.out.join("report.md").display());
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn cells_are_parsed_or_refused_by_name() {
-        assert_eq!(
-            cells_only(&["baseline:I+C+V:1".into(), "cgan:V:4".into()]).unwrap(),
-            vec![
-                (Method::Baseline, Inputs::ICV, 1),
-                (Method::Cgan, Inputs::V, 4)
-            ]
-        );
-        for bad in ["baseline:I+C+V:5", "dnn:I:1", "baseline:I", "cgan:X:2"] {
-            let e = cells_only(&[bad.into()]).unwrap_err().to_string();
-            assert!(e.contains(&format!("--only {bad:?}")), "{e}");
-        }
-    }
 }

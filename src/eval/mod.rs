@@ -4,6 +4,7 @@
 
 pub mod calibration;
 pub mod journal;
+pub mod plan;
 pub mod plot;
 pub mod probe;
 pub mod protocol;

@@ -123,6 +123,27 @@ pub fn structures_table(cells: &Cells, splitting: &str, expected: usize) -> Stri
     s
 }
 
+/// The unseen-areas table: one row per method (I+C+V, D (4)), valid and test means
+/// with their not-converged notes, the test maximum and the binarised test figures.
+pub fn unseen_table(sums: &[CellSummary], expected: usize) -> String {
+    let mut t = String::from(
+        "| Method | valid | test | test max | binarised test, by the sum (by the top class) |\n|---|---|---|---|---|\n",
+    );
+    for s in sums {
+        let _ = writeln!(
+            t,
+            "| {} | {} | {}{} | {:.1} | {} |",
+            s.method.title(),
+            cell(s.valid_mean, s.valid_sd, s.not_converged),
+            cell(s.test_mean, s.test_sd, s.not_converged),
+            count_note(s, expected),
+            100.0 * s.test_max,
+            binarised_pair(s.test_binarised_sum_mean, s.test_binarised_mean)
+        );
+    }
+    t
+}
+
 /// A row-normalised confusion matrix (percent) as Markdown.
 pub fn confusion_table(pct: &[[f64; 4]; 4]) -> String {
     let mut s = String::from("| true \\ predicted | A1 | A2 | A3 | A4 |\n|---|---|---|---|---|\n");
