@@ -2,7 +2,7 @@
 //! x_v once per area: the frozen E the node runs, and candle's, `_candle`), a training
 //! step of E (batch 64; on `train::cnn` as training runs it, and in candle, `_candle`),
 //! D(4) on 37 cached areas (one instruction's scoring) and one CGAN epoch (D and G,
-//! batch 50), D and G both on `model::mlp` (what training and the node run) and in
+//! batch 50), D and G both on `model::discriminator` (what training and the node run) and in
 //! candle (`_candle`). Compare with benches/reference/networks_torch.py, the same
 //! shapes in PyTorch. `measure_area` is what a capture computes besides E: the free
 //! squares, flat holes included, of the default table area's shipped observation.
@@ -12,9 +12,11 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use mmcgan::depth::DepthImage;
 use mmcgan::geometry::Meta;
 use mmcgan::measure::{AreaMap, measure};
+use mmcgan::model::discriminator::FastD;
+use mmcgan::model::discriminator::{
+    DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden,
+};
 use mmcgan::model::extractor::{ExtractorConfig, VisualInput};
-use mmcgan::model::gan::{DiscriminatorConfig, GanTraining, Inputs, Method, structure_hidden};
-use mmcgan::model::mlp::FastD;
 use mmcgan::rng::Rng;
 use mmcgan::train::cnn::FastE;
 use mmcgan::train::gan::{FeatureSet, TrialSpec, train_trial, train_trial_candle};
@@ -114,7 +116,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("discriminator4_37_areas_candle", |b| {
         b.iter(|| d.probabilities(&areas).expect("p"))
     });
-    // The same D on model::mlp, as training and the node run it.
+    // The same D on model::discriminator, as training and the node run it.
     let mut fast = FastD::from_candle(&d).expect("fast D");
     let rows: Vec<f32> = areas.flatten_all().expect("x").to_vec1().expect("x");
     g.bench_function("discriminator4_37_areas", |b| {
@@ -123,7 +125,7 @@ fn bench(c: &mut Criterion) {
     // One epoch of CGAN training on 1070 random samples = 22 GAN steps of batch 50.
     let n = 1070;
     let data = FeatureSet {
-        layout: mmcgan::model::gan::Layout::equal(200),
+        layout: mmcgan::model::discriminator::Layout::equal(200),
         x: (0..n * 600).map(|_| rng.normal() as f32).collect(),
         y: (0..n).map(|i| (i % 4) as u32).collect(),
         train: (0..n).collect(),

@@ -229,7 +229,7 @@ pub struct InstructArgs {
 #[cfg(feature = "train")]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum TrainerArg {
-    /// `train::cnn` and `model::mlp`: plain buffers on the gemm kernel (E, D and G
+    /// `train::cnn` and `train::plain`: plain buffers on the gemm kernel (E, D and G
     /// 2.3-2.9x faster).
     Fast,
     /// candle's autograd, as the shipped models were trained: the same steps and

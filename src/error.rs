@@ -58,7 +58,8 @@ pub enum DepthError {
     NoValidPixels { width: u32, height: u32 },
 }
 
-/// Errors of the data set generator and of reading a data set back.
+/// Errors of the data set generator and of reading a data set back (`train` only).
+#[cfg(feature = "train")]
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
     #[error("unknown preset '{0}' (expected 'paper' or 'large')")]
@@ -90,6 +91,7 @@ pub enum DatasetError {
     Depth(#[from] DepthError),
 }
 
+#[cfg(feature = "train")]
 impl DatasetError {
     pub fn io(path: impl Into<PathBuf>, error: std::io::Error) -> Self {
         Self::Io {
@@ -146,6 +148,7 @@ pub enum ModelError {
     Depth(#[from] DepthError),
     #[error(transparent)]
     Text(#[from] TextError),
+    #[cfg(feature = "train")]
     #[error(transparent)]
     Dataset(#[from] DatasetError),
 }

@@ -15,6 +15,7 @@ pub mod dataset;
 pub mod depth;
 pub mod digest;
 pub mod domain;
+#[cfg(feature = "train")]
 pub mod draw;
 pub mod error;
 #[cfg(feature = "train")]

@@ -4,7 +4,7 @@ accuracy over the converged trials, with Welch's t statistic of the test means.
 
     python3 benches/reference/compare_journals.py A/trials.jsonl B/trials.jsonl
 
-Used to check that D and G on model::mlp give the candle loop's results in
+Used to check that D and G on the plain kernel (model::kernel, train::plain) give the candle loop's results in
 distribution (the same seeds give nearby, not identical, floats).
 """
 

@@ -3,7 +3,7 @@
     pip install torch && python3 benches/reference/networks_torch.py
 
 Same layers as src/model/extractor.rs (three 2x2 stride-2 convolutions on 2x120x160,
-a 2x2 pool, FC 256, metadata joined into FC 256 + BN, FC 200, FC 4) and src/model/gan.rs
+a 2x2 pool, FC 256, metadata joined into FC 256 + BN, FC 200, FC 4) and src/train/reference/gan.rs
 (D structure (4) with two heads, G 4x100 BN + tanh), channels-last where ours is.
 Times are medians over repeats, 2 threads.
 """

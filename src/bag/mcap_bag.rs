@@ -1,48 +1,12 @@
-//! Writing and reading rosbag2 directories with MCAP storage.
+//! Writing rosbag2 directories with MCAP storage, and what a bag is made of (its
+//! topics, messages and metadata), which the reader shares.
 
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use thiserror::Error;
-
-/// What went wrong with a bag. Variants that wrap a library's error hold it and print
-/// it in their own message (not also as `source()`, as in `crate::error`); `why`
-/// fields describe what this code found wrong in a file that read.
-#[derive(Debug, Error)]
-pub enum BagError {
-    #[error("{path}: {error}")]
-    Io {
-        path: PathBuf,
-        error: std::io::Error,
-    },
-    #[error("{path}: metadata.yaml: {why}")]
-    Metadata { path: PathBuf, why: String },
-    /// Damage or a limit met in an MCAP file that read.
-    #[error("{path}: MCAP: {why}")]
-    Mcap { path: PathBuf, why: String },
-    /// The MCAP writer failed.
-    #[error("{path}: MCAP: {error}")]
-    McapWrite {
-        path: PathBuf,
-        error: mcap::McapError,
-    },
-    /// The SQLite3 library failed on `at` (a table, a row).
-    #[error("{path}: SQLite3: {at}: {error}")]
-    Sqlite {
-        path: PathBuf,
-        at: String,
-        error: rusqlite::Error,
-    },
-    /// A SQLite3 file that read holds what metadata.yaml contradicts.
-    #[error("{path}: SQLite3: {why}")]
-    SqliteContent { path: PathBuf, why: String },
-    #[error("{path}: {why}")]
-    Mismatch { path: PathBuf, why: String },
-    #[error("bag {path}: {why}")]
-    Usage { path: PathBuf, why: String },
-}
+use super::BagError;
 
 /// A topic of a bag, as `metadata.yaml` lists it.
 #[derive(Debug, Clone, PartialEq)]
@@ -242,6 +206,7 @@ impl BagWriter {
         offered_qos_profiles: &str,
         text: &str,
     ) -> Result<usize, BagError> {
+        // Only `finish`, which takes `self`, takes the writer out.
         let w = self.writer.as_mut().expect("open until finish");
         let schema = w
             .add_schema(type_name, "ros2msg", text.as_bytes())
@@ -284,6 +249,7 @@ impl BagWriter {
         info.message_count += 1;
         self.start = Some(self.start.map_or(log_time_ns, |s| s.min(log_time_ns)));
         self.end = self.end.max(log_time_ns);
+        // Only `finish`, which takes `self`, takes the writer out.
         let w = self.writer.as_mut().expect("open until finish");
         w.write_to_known_channel(&header, cdr)
             .map_err(Self::mcap_err(&self.dir, &self.file))
@@ -291,6 +257,7 @@ impl BagWriter {
 
     /// Closes the MCAP file and writes `metadata.yaml`.
     pub fn finish(mut self) -> Result<BagInfo, BagError> {
+        // Set in `create`, taken only here.
         let mut w = self.writer.take().expect("open until finish");
         w.finish().map_err(Self::mcap_err(&self.dir, &self.file))?;
         drop(w);

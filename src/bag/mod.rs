@@ -7,8 +7,47 @@ pub mod qos;
 pub mod reader;
 pub mod schemas;
 
-pub use mcap_bag::{BagError, BagInfo, BagWriter, RawMessage, TopicInfo};
+use std::path::PathBuf;
+
+pub use mcap_bag::{BagInfo, BagWriter, RawMessage, TopicInfo};
 pub use reader::{BagReader, OnDamage, ReadSummary};
+
+/// What went wrong with a bag. Variants that wrap a library's error hold it and print
+/// it in their own message (not also as `source()`, as in `crate::error`); `why`
+/// fields describe what this code found wrong in a file that read.
+#[derive(Debug, thiserror::Error)]
+pub enum BagError {
+    #[error("{path}: {error}")]
+    Io {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{path}: metadata.yaml: {why}")]
+    Metadata { path: PathBuf, why: String },
+    /// Damage or a limit met in an MCAP file that read.
+    #[error("{path}: MCAP: {why}")]
+    Mcap { path: PathBuf, why: String },
+    /// The MCAP writer failed.
+    #[error("{path}: MCAP: {error}")]
+    McapWrite {
+        path: PathBuf,
+        error: mcap::McapError,
+    },
+    /// The SQLite3 library failed on `at` (a table, a row).
+    #[error("{path}: SQLite3: {at}: {error}")]
+    Sqlite {
+        path: PathBuf,
+        at: String,
+        error: rusqlite::Error,
+    },
+    /// A SQLite3 file that read holds what metadata.yaml contradicts.
+    #[error("{path}: SQLite3: {why}")]
+    SqliteContent { path: PathBuf, why: String },
+    #[error("{path}: {why}")]
+    Mismatch { path: PathBuf, why: String },
+    #[error("bag {path}: {why}")]
+    Usage { path: PathBuf, why: String },
+}
 
 /// A `--remap` of the bag tools that cannot be used.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

@@ -2,11 +2,44 @@
 //! (names, not numbers), on one line in YAML flow style so that the same text can
 //! stand in `metadata.yaml` and in the MCAP channel (they must agree, see
 //! ../shared/FIELD-NOTES.md); read in both the version 9 form and the numeric form of
-//! Humble's bags.
+//! Humble's bags. Also the QoS profiles of the node's topics, which node, bag tools
+//! and generated bags share.
 
 use ros2_client::QosProfile;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use yaml_rust2::{Yaml, YamlLoader};
+
+// The QoS profiles of the node's topics: what its subscriptions ask and its
+// publishers offer (`ros::dds` uses them), and what a bag of its topics records as
+// offered.
+
+/// Sensor data (rclcpp's `SensorDataQoS`): best effort, volatile, keep last 5. A best
+/// effort reader also matches reliable writers.
+pub const SENSOR: QosProfile = QosProfile {
+    history: History::KeepLast { depth: 5 },
+    ..QosProfile::subscription_default()
+};
+
+/// Commands and answers: reliable, volatile, keep last 100, so a burst of
+/// instructions is not dropped. Reliable needs a rule for a full send window
+/// (../shared/FIELD-NOTES.md).
+pub const COMMANDS: QosProfile = QosProfile {
+    reliability: Reliability::Reliable {
+        when_full: WhenFull::Wait(std::time::Duration::from_millis(100)),
+    },
+    durability: Durability::Volatile,
+    history: History::KeepLast { depth: 100 },
+    ..QosProfile::subscription_default()
+};
+
+/// `/diagnostics` (as diagnostic_updater publishes): reliable, keep last 10.
+pub const DIAGNOSTICS: QosProfile = QosProfile {
+    history: History::KeepLast { depth: 10 },
+    ..COMMANDS
+};
+
+/// `/clock` as `ros2 bag play --clock` publishes it: best effort, keep last 1.
+pub const CLOCK: QosProfile = QosProfile::subscription_default();
 
 /// rmw's "infinite" duration as rosbag2 writes it.
 const INFINITE: &str = "{sec: 9223372036, nsec: 854775807}";
@@ -89,7 +122,6 @@ pub fn parse_offered(text: &str) -> Result<Option<QosProfile>, QosError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ros::dds::{COMMANDS, SENSOR};
 
     #[test]
     fn round_trip_and_humble_numbers() {

@@ -19,7 +19,8 @@ use std::path::{Path, PathBuf};
 
 use yaml_rust2::{Yaml, YamlLoader};
 
-use super::mcap_bag::{BagError, BagInfo, RawMessage, TopicInfo};
+use super::BagError;
+use super::mcap_bag::{BagInfo, RawMessage, TopicInfo};
 
 /// What to do when part of a bag cannot be read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

@@ -2,8 +2,9 @@
 
 use anyhow::Context as _;
 
-use crate::cli::{BagCommand, DamageArg};
 use mmcgan::bag::{BagError, BagReader};
+
+use crate::cli::{BagCommand, DamageArg};
 #[cfg(feature = "train")]
 use mmcgan::dataset::scenario::{SynthOptions, synth};
 use mmcgan::ros::bag_dds;

@@ -2,8 +2,6 @@
 
 use anyhow::{Context, bail};
 
-use super::front::{RELIABILITY_PNG, calibrate_into, calibration_summary};
-use crate::cli::ModelCalibrateArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::predictor::{
     DISCRIMINATOR_FILE, EXTRACTOR_FILE, MANIFEST, MANIFEST_VERSION, Predictor,
@@ -12,6 +10,9 @@ use mmcgan::train::gan::FeatureSet;
 use mmcgan::train::pipeline::{self, Splitting};
 use mmcgan::train::reference::extractor::Extractor;
 use mmcgan::train::reference::gan::Discriminator;
+
+use super::front::{RELIABILITY_PNG, calibrate_into, calibration_summary};
+use crate::cli::ModelCalibrateArgs;
 
 /// A loaded model directory's E and D on candle: the training path, on which `mmcgan
 /// train` made D's features and fitted the shipped calibration (the plain forwards

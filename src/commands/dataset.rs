@@ -5,15 +5,16 @@ use std::io::{BufWriter, Write};
 use anyhow::{Context, bail};
 use rayon::prelude::*;
 
-use crate::cli::{
-    CalibrateArgs, CorpusArgs, DatasetCommand, LanguageStatsArgs, SensorStatsArgs, StatsArgs,
-    SynthArgs,
-};
 use mmcgan::dataset::calibration::{self, FrameStats};
 use mmcgan::dataset::format::Dataset;
 use mmcgan::dataset::generate::{self, GenOptions, Pairing, Preset};
 use mmcgan::dataset::sensor::XtionModel;
 use mmcgan::dataset::{language, stats};
+
+use crate::cli::{
+    CalibrateArgs, CorpusArgs, DatasetCommand, LanguageStatsArgs, SensorStatsArgs, StatsArgs,
+    SynthArgs,
+};
 
 pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
     match cmd {

@@ -6,9 +6,6 @@ use std::fmt::Write as _;
 
 use anyhow::{Context, bail};
 
-use super::front::{FrontRequest, Variant, bar, code_version, front};
-use crate::cli::EvalArgs;
-use crate::cli::TrainerArg;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::eval::journal::Journal;
 use mmcgan::eval::plan::{EvalPlan, EvalRequest};
@@ -19,9 +16,13 @@ use mmcgan::eval::report::{
     structures_table, summaries, summary, unseen_table,
 };
 use mmcgan::eval::schedule::{self, Part, Progress, Trainer, Trials};
-use mmcgan::model::gan::{Inputs, Method};
+use mmcgan::model::discriminator::{Inputs, Method};
 use mmcgan::train::gan::TrialResult;
 use mmcgan::train::pipeline::Splitting;
+
+use super::front::{FrontRequest, Variant, bar, code_version, front};
+use crate::cli::EvalArgs;
+use crate::cli::TrainerArg;
 
 /// Runs `t` on `jobs` workers with a progress bar labelled `label` (its message
 /// carries the time left).

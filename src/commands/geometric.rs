@@ -4,13 +4,14 @@ use anyhow::Context;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::cli::GeometricArgs;
 use mmcgan::baseline::classify;
 use mmcgan::dataset::format::{Dataset, SampleRecord, Split};
 use mmcgan::depth::Metres;
 use mmcgan::domain::furniture::FurnitureKind;
 use mmcgan::measure::{map_features, measure, plane_features};
 use mmcgan::train::pipeline::{self, Splitting, meta_of};
+
+use crate::cli::GeometricArgs;
 
 /// Accuracy of the baseline on one split.
 #[derive(Debug, Clone, Serialize)]

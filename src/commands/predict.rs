@@ -2,12 +2,13 @@
 
 use anyhow::{Context, bail};
 
-use crate::cli::PredictArgs;
 use mmcgan::depth::DepthImage;
 use mmcgan::domain::furniture::FurnitureKind;
 use mmcgan::geometry::Meta;
 use mmcgan::measure::AreaMap;
 use mmcgan::model::predictor::{Predictor, check_map};
+
+use crate::cli::PredictArgs;
 
 pub fn run(a: PredictArgs) -> anyhow::Result<()> {
     let p = Predictor::load(&a.models)

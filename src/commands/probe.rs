@@ -2,13 +2,14 @@
 
 use anyhow::Context;
 
-use crate::cli::ProbeArgs;
 use mmcgan::dataset::format::{Dataset, Split};
 use mmcgan::eval::probe::{self, Block};
 use mmcgan::model::predictor::{EXTRACTOR_FILE, PVDM_FILE};
 use mmcgan::text::pvdm::Pvdm;
 use mmcgan::train::pipeline::{self, Splitting};
 use mmcgan::train::reference::extractor::Extractor;
+
+use crate::cli::ProbeArgs;
 
 pub fn run(a: ProbeArgs) -> anyhow::Result<()> {
     let splitting = Splitting::parse(&a.splitting).with_context(|| {
@@ -152,7 +153,7 @@ pub fn real_probe(pvdm: &Pvdm, real: &mmcgan::text::real::RealSentences) -> Real
 pub fn probe_features(
     ds: &Dataset,
     x: &[f32],
-    layout: mmcgan::model::gan::Layout,
+    layout: mmcgan::model::discriminator::Layout,
     block: usize,
     splitting: Splitting,
 ) -> Vec<probe::ProbeResult> {

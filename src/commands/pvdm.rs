@@ -4,8 +4,9 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 
-use crate::cli::{PvdmCommand, PvdmInferArgs, PvdmTrainArgs};
 use mmcgan::text::pvdm::{Pvdm, PvdmConfig, cosine};
+
+use crate::cli::{PvdmCommand, PvdmInferArgs, PvdmTrainArgs};
 
 pub fn run(cmd: PvdmCommand) -> anyhow::Result<()> {
     match cmd {

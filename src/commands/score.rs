@@ -3,8 +3,6 @@
 
 use anyhow::Context;
 
-use super::calibrate::{Reference, predictor_features};
-use crate::cli::ScoreArgs;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::domain::class::CLASSES;
 use mmcgan::domain::class::{binary_accuracy, binary_confusion};
@@ -13,6 +11,9 @@ use mmcgan::eval::protocol::binarised;
 use mmcgan::model::calibration::softmax_t;
 use mmcgan::model::predictor::Predictor;
 use mmcgan::train::pipeline::Splitting;
+
+use super::calibrate::{Reference, predictor_features};
+use crate::cli::ScoreArgs;
 
 /// Accuracy, binarised accuracy, ECE and confusion of one split's probabilities.
 fn split_scores(probs: &[[f32; CLASSES]], labels: &[u32]) -> serde_json::Value {

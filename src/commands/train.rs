@@ -3,11 +3,9 @@
 
 use anyhow::{Context, bail};
 
-use super::front::{FrontRequest, Variant, bar, calibrate_into, code_version, front, trial_seed};
-use crate::cli::{TrainArgs, TrainerArg};
 use mmcgan::dataset::format::Dataset;
+use mmcgan::model::discriminator::{self, GanTraining, Inputs, Method};
 use mmcgan::model::extractor::ExtractorTarget;
-use mmcgan::model::gan::{self, GanTraining, Inputs, Method};
 use mmcgan::model::predictor::{
     DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, HEADS_FILE, MANIFEST,
     MANIFEST_VERSION, ModelManifest, PVDM_FILE, sha256_file,
@@ -15,6 +13,9 @@ use mmcgan::model::predictor::{
 use mmcgan::train::gan::{TrainingRecord, TrialResult, TrialSpec, train_trial, train_trial_candle};
 use mmcgan::train::pipeline::Splitting;
 use mmcgan::train::reference::gan::Discriminator;
+
+use super::front::{FrontRequest, Variant, bar, calibrate_into, code_version, front, trial_seed};
+use crate::cli::{TrainArgs, TrainerArg};
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     if a.ema_epochs.is_some() && a.trainer == TrainerArg::Candle {
@@ -30,7 +31,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             a.splitting
         )
     })?;
-    if gan::structure_hidden(a.structure).is_none() {
+    if discriminator::structure_hidden(a.structure).is_none() {
         bail!("no D structure ({}): 1 to 5 exist", a.structure);
     }
     if a.trials == 0 || a.epochs == 0 || a.extractor_epochs == 0 {

@@ -25,9 +25,10 @@
 use std::io::Write;
 use std::path::Path;
 
-use crate::digest::sha256_hex;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
+
+use crate::digest::sha256_hex;
 
 use super::catalog::{Body, Catalog, OBSTACLES};
 use super::format::{

@@ -26,6 +26,7 @@ use super::language;
 use super::scene::Scene;
 use super::sensor::capture;
 use crate::bag::expected::{EXPECTED_KEY, Expected};
+use crate::bag::qos::{COMMANDS, SENSOR};
 use crate::bag::{BagError, BagInfo, BagWriter, qos};
 use crate::domain::furniture::FurnitureKind;
 use crate::domain::rule::rule;
@@ -36,12 +37,11 @@ use crate::interfaces::msgs::{
 };
 use crate::measure::AreaMap;
 use crate::rng::{Rng, derive_seed};
-use crate::ros::dds::{COMMANDS, SENSOR};
 
 /// metadata.yaml `custom_data` key of the scenario's description (JSON [`SynthOptions`]).
 pub const SCENARIO_KEY: &str = "mmcgan.scenario";
 
-pub use crate::ros::dds::DEPTH_TOPIC;
+pub use crate::interfaces::DEPTH_TOPIC;
 pub const JOINTS_TOPIC: &str = "/joint_states";
 pub const CAMERA_HEIGHT_TOPIC: &str = "/camera_height";
 pub const INSTRUCTION_TOPIC: &str = "/instruction";

@@ -198,7 +198,7 @@ impl Journal {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::gan::{Inputs, Method};
+    use crate::model::discriminator::{Inputs, Method};
 
     fn trial(seed: u64) -> TrialResult {
         TrialResult {

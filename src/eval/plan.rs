@@ -5,7 +5,7 @@
 //! header, which names what a resumed run must match, is written from the plan.
 
 use super::schedule::{Part, ScheduleError, Trainer, specs};
-use crate::model::gan::{GanTraining, Inputs, Method};
+use crate::model::discriminator::{GanTraining, Inputs, Method};
 use crate::model::predictor::{EXTRACTOR_FILE, HEADS_FILE, ModelManifest, PVDM_FILE};
 use crate::train::front::trial_seed;
 use crate::train::gan::TrialSpec;

@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::domain::class::{CLASSES, binary_accuracy};
-use crate::model::gan::{Confusion, Inputs, Method};
+use crate::model::discriminator::{Confusion, Inputs, Method};
 use crate::train::gan::TrialResult;
 
 /// Mean and sample standard deviation (n - 1); sd is 0 for one value.
@@ -101,6 +101,7 @@ pub fn summarise(splitting: &str, trials: &[&TrialResult]) -> Option<CellSummary
     let pick = |f: &dyn Fn(&TrialResult) -> f64| used.iter().map(|t| f(t)).collect::<Vec<f64>>();
     let (valid_mean, valid_sd) = mean_sd(&pick(&|t| t.valid_acc));
     let (test_mean, test_sd) = mean_sd(&pick(&|t| t.test_acc));
+    // `trials` has a first element (above).
     let best = best_by_valid(trials).expect("non-empty");
     Some(CellSummary {
         method: first.method,

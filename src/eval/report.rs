@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use crate::eval::protocol::{self, CellSummary, cell, summarise, welch_t};
-use crate::model::gan::{Inputs, Method};
+use crate::model::discriminator::{Inputs, Method};
 use crate::train::gan::TrialResult;
 
 /// The trials of each configuration (method, inputs, structure).

@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::journal::{Journal, JournalError, key};
 use crate::error::ModelError;
-use crate::model::gan::{GanTraining, Inputs, Layout, Method, structure_hidden};
+use crate::model::discriminator::{GanTraining, Inputs, Layout, Method, structure_hidden};
 use crate::train::front::trial_seed;
 use crate::train::gan::{FeatureSet, TrialResult, TrialSpec, train_trial, train_trial_candle};
 
@@ -39,7 +39,7 @@ impl Part {
 /// Which loop trains a trial's D (and G).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Trainer {
-    /// `model::mlp`'s plain networks.
+    /// The plain networks (`model::kernel`, `train::plain`).
     Fast,
     /// candle's autograd (`train_trial_candle`).
     Candle,

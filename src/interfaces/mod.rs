@@ -4,3 +4,7 @@
 
 pub mod cdr;
 pub mod msgs;
+
+/// The HSR's Xtion depth topic: the node's default depth input, and the topic replayed
+/// and generated bags carry the depth frames on.
+pub const DEPTH_TOPIC: &str = "/head_rgbd_sensor/depth_registered/image_rect_raw";

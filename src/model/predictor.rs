@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::discriminator::FastD;
+use super::discriminator::{Confusion, DiscriminatorConfig, GanTraining, Inputs, Layout, Method};
+use super::extractor::FrozenExtractor;
 use super::extractor::{ExtractorConfig, ExtractorTraining, VisualInput};
-use super::frozen::FrozenExtractor;
-use super::gan::{Confusion, DiscriminatorConfig, GanTraining, Inputs, Layout, Method};
 use super::heads::LanguageHeads;
-use super::mlp::FastD;
 use super::rule_features::{RULE_FEATURES, rule_features_read};
 use crate::depth::Metres;
 use crate::digest::sha256_hex;
@@ -680,6 +680,7 @@ impl Predictor {
                             .into(),
                     ));
                 };
+                // Read above whenever the layout has rule features, as here.
                 let text = text
                     .as_ref()
                     .expect("read when the layout has rule features");

@@ -1,6 +1,6 @@
 //! Our safetensors weights files, read and written without a tensor library: a
 //! header entry naming the network's kind and config, then F32 tensors by name. The
-//! networks that answer ([`super::frozen::FrozenExtractor`], [`super::mlp::FastD`],
+//! networks that answer ([`super::extractor::FrozenExtractor`], [`super::discriminator::FastD`],
 //! [`super::heads::LanguageHeads`]) load from here; the trainers' candle networks
 //! write and read through the same two functions, so the format is written once.
 

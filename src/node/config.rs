@@ -2,13 +2,14 @@
 //! among, and for each a pre-collected observation, a head pose for live capture, or
 //! both.
 
-use crate::domain::furniture::FurnitureKind;
-use crate::measure::AreaMap;
-use crate::model::predictor::MAP_MAX_M;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 use thiserror::Error;
+
+use crate::domain::furniture::FurnitureKind;
+use crate::measure::AreaMap;
+use crate::model::predictor::MAP_MAX_M;
 
 /// What is wrong with the areas file; every variant names it (and the key, where one
 /// is at fault).

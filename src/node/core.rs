@@ -1045,6 +1045,7 @@ impl Core {
         }
         for (&i, p) in scored.iter().zip(&s.probs) {
             let a = &self.areas[i];
+            // `scored` holds only areas with an observation.
             let o = a.observation.as_ref().expect("filtered above");
             let class = class::most_likely(p);
             ans.areas.push(Tal {

@@ -2,12 +2,12 @@
 //! green for likely (p(A1)+p(A2) near 1) through red, grey when not scored, and a
 //! label with the rank and score.
 
-use crate::interfaces::msgs::{
-    ColorRGBA, Header, Marker, MarkerArray, TargetAreaLikelihoodArray as Answer,
-};
 use ros2_interfaces_jazzy::geometry_msgs::msg::{Point, Pose, Quaternion, Vector3};
 
 use super::core::Area;
+use crate::interfaces::msgs::{
+    ColorRGBA, Header, Marker, MarkerArray, TargetAreaLikelihoodArray as Answer,
+};
 
 pub const NAMESPACE: &str = "target_areas";
 

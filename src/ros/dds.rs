@@ -1,11 +1,10 @@
 //! DDS helpers shared by `mmcgan node` and `mmcgan instruct`: the context on the
-//! ROS_DOMAIN_ID, the QoS profiles of the node's topics, and the standard type names.
+//! ROS_DOMAIN_ID, the QoS profiles of the node's topics (defined with the bag tools,
+//! which record them), and the standard type names.
 
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::{Context, ContextOptions, MessageTypeName, QosProfile};
+use ros2_client::{Context, ContextOptions, MessageTypeName};
 
-/// The HSR's Xtion depth topic, the node's default depth input.
-pub const DEPTH_TOPIC: &str = "/head_rgbd_sensor/depth_registered/image_rect_raw";
+pub use crate::interfaces::DEPTH_TOPIC;
 
 /// Why the DDS participant could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -46,33 +45,9 @@ pub fn context() -> Result<Context, DdsError> {
         .map_err(|error| DdsError::Participant { domain: d, error })
 }
 
-/// Sensor data (rclcpp's `SensorDataQoS`): best effort, volatile, keep last 5. A best
-/// effort reader also matches reliable writers.
-pub const SENSOR: QosProfile = QosProfile {
-    history: History::KeepLast { depth: 5 },
-    ..QosProfile::subscription_default()
-};
-
-/// Commands and answers: reliable, volatile, keep last 100, so a burst of
-/// instructions is not dropped. Reliable needs a rule for a full send window
-/// (../shared/FIELD-NOTES.md).
-pub const COMMANDS: QosProfile = QosProfile {
-    reliability: Reliability::Reliable {
-        when_full: WhenFull::Wait(std::time::Duration::from_millis(100)),
-    },
-    durability: Durability::Volatile,
-    history: History::KeepLast { depth: 100 },
-    ..QosProfile::subscription_default()
-};
-
-/// `/diagnostics` (as diagnostic_updater publishes): reliable, keep last 10.
-pub const DIAGNOSTICS: QosProfile = QosProfile {
-    history: History::KeepLast { depth: 10 },
-    ..COMMANDS
-};
-
-/// `/clock` as `ros2 bag play --clock` publishes it: best effort, keep last 1.
-pub const CLOCK: QosProfile = QosProfile::subscription_default();
+// The node's QoS profiles are the bag tools' too (what a bag of its topics records as
+// offered), so they live with them; the adapter uses them from here as before.
+pub use crate::bag::qos::{CLOCK, COMMANDS, DIAGNOSTICS, SENSOR};
 
 pub fn image_type() -> MessageTypeName {
     MessageTypeName::new("sensor_msgs", "Image")

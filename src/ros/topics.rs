@@ -137,6 +137,7 @@ impl Topics {
             .iter()
             .find(|(i, _)| *i == input)
             .map(|(_, n)| n.as_str())
+            // `resolve` names every one of `Input::ALL`.
             .expect("every input has a name")
     }
 

@@ -2,5 +2,6 @@
 //! the paper's x_inst and x_c (its subsection on multimodal inputs), and its vocabulary.
 
 pub mod pvdm;
+#[cfg(feature = "train")]
 pub mod real;
 pub mod vocab;

@@ -1,4 +1,4 @@
-//! E as plain buffers on the matrix kernel of [`crate::model::mlp`], for training.
+//! E as plain buffers on the matrix kernel of [`crate::model::kernel`], for training.
 //!
 //! A training step of E on candle cost more than PyTorch's (ratio 1.2-1.35, issue 14):
 //! its 2x2 stride-2 convolutions are products too (the blocks do not overlap, so a
@@ -18,7 +18,7 @@ use super::reference::extractor::Extractor;
 use super::reference::layers::dense;
 use crate::error::ModelError;
 use crate::model::extractor::{SPACE_HEAD_WEIGHT, VisualInput};
-use crate::model::mlp::{Dense, Param, blocks, matmul, parallelism, relu_in_place};
+use crate::model::kernel::{Dense, Param, blocks, matmul, parallelism, relu_in_place};
 use crate::rng::{Chance, Rng};
 use crate::train::plain::{
     BN_EPS, batch_norm_backward, batch_norm_relu, cross_entropy_k, relu_backward,
@@ -27,7 +27,7 @@ use crate::train::plain::{
 /// Batch norm's running statistics move this far towards each batch's (PyTorch's 0.1).
 const BN_MOMENTUM: f32 = 0.1;
 
-/// The inverse of [`blocks`](crate::model::mlp::blocks): the gradient at the rows back to (n, h, w, c), zero at a
+/// The inverse of [`blocks`](crate::model::kernel::blocks): the gradient at the rows back to (n, h, w, c), zero at a
 /// left-out last row or column.
 fn unblocks(rows: &[f32], (n, h, w, c): (usize, usize, usize, usize), x: &mut Vec<f32>) {
     let (h2, w2) = (h / 2, w / 2);

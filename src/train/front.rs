@@ -10,8 +10,8 @@ use std::path::{Path, PathBuf};
 use crate::dataset::format::{Dataset, Split};
 use crate::domain::furniture::FurnitureKind;
 use crate::error::{ModelError, TextError};
+use crate::model::discriminator::{Inputs, Method};
 use crate::model::extractor::{ExtractorConfig, ExtractorTarget, ExtractorTraining, VisualInput};
-use crate::model::gan::{Inputs, Method};
 use crate::model::heads::{HeadsConfig, LanguageHeads};
 use crate::model::predictor::{
     DatasetRef, EXTRACTOR_FILE, ExtractorPart, HEADS_FILE, HeadsPart, MeasuredOtherwise,

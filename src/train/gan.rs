@@ -1,6 +1,6 @@
 //! Training of G and D on x_real (the paper's equations 3, 4, 5 and, for WGAN, 9): the
 //! feature set, one trial of a method, its record and the evaluation; the networks
-//! themselves are in [`crate::model::gan`].
+//! themselves are in [`crate::model::discriminator`] and [`crate::train::reference`].
 
 use candle_core::{D, Device, Tensor};
 use serde::{Deserialize, Serialize};
@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::domain::class::CLASSES;
 use crate::domain::class::{BinaryConfusion, binary_confusion_of_logits};
 use crate::error::ModelError;
-use crate::model::gan::*;
+use crate::model::discriminator::*;
 use crate::rng::Rng;
 use crate::train::reference::gan::{Discriminator, Generator};
 use crate::train::reference::layers::{Adam, bce_with_logits, cross_entropy};
@@ -166,7 +166,7 @@ fn networks(
 
 /// Trains D (and G) for one trial; returns the record and D at its best epoch.
 ///
-/// The networks run on [`crate::model::mlp`] (plain buffers on the `gemm` kernel); the
+/// The networks run on [`crate::model::kernel`] (plain buffers on the `gemm` kernel); the
 /// trial is the same as [`train_trial_candle`]'s, step for step and draw for draw
 /// (a test compares their first epochs), but floats round differently, so the same
 /// seed gives nearby rather than identical records.
@@ -175,7 +175,7 @@ pub fn train_trial(
     training: &GanTraining,
     data: &FeatureSet,
 ) -> Result<(TrialResult, Discriminator), ModelError> {
-    use crate::model::mlp::FastD;
+    use crate::model::discriminator::FastD;
     use crate::train::plain::{AdamConfig, FastG, bce, cross_entropy as ce, mean, mean_sigmoid};
     let start = std::time::Instant::now();
     let (d, g, scale) = networks(spec, data)?;
@@ -287,7 +287,7 @@ pub fn train_trial(
                 adam_d.step(fd.params_mut());
                 if wgan {
                     let c = training.wgan_clip as f32;
-                    let clip = |l: &mut crate::model::mlp::Dense| {
+                    let clip = |l: &mut crate::model::kernel::Dense| {
                         for v in l.w.value.iter_mut().chain(l.b.value.iter_mut()) {
                             *v = v.clamp(-c, c);
                         }
@@ -461,7 +461,7 @@ fn argmax(row: &[f32; CLASSES]) -> usize {
     best
 }
 
-/// [`train_trial`] written in candle tensor ops, as it was before [`crate::model::mlp`]: the
+/// [`train_trial`] written in candle tensor ops, as it was before [`crate::model::kernel`]: the
 /// reference the fast trial is compared against in the tests.
 pub fn train_trial_candle(
     spec: TrialSpec,

@@ -1,4 +1,4 @@
-//! The training half of the plain networks of [`crate::model::mlp`]: Adam, the
+//! The training half of the plain networks of [`crate::model::kernel`] and [`crate::model::discriminator`]: Adam, the
 //! backward passes of a dense layer, of ReLU and of D, G (which only training runs),
 //! batch norm as G and E train it, and the losses. Same arithmetic as candle's
 //! autograd on the reference networks (`super::reference`), which the tests compare
@@ -7,7 +7,8 @@
 use gemm::Parallelism;
 
 use crate::domain::class::CLASSES;
-use crate::model::mlp::{Dense, FastD, Param, matmul, parallelism};
+use crate::model::discriminator::FastD;
+use crate::model::kernel::{Dense, Param, matmul, parallelism};
 use crate::rng::Rng;
 
 /// Adam's per-step scalars; the same arithmetic as `layers::Adam` (its fused pass),
@@ -604,7 +605,7 @@ pub fn mean_sigmoid(v: &[f32]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::gan::{DiscriminatorConfig, Inputs, Method, structure_hidden};
+    use crate::model::discriminator::{DiscriminatorConfig, Inputs, Method, structure_hidden};
     use crate::train::reference::gan::{Discriminator, Generator};
     use crate::train::reference::layers::{bce_with_logits, cross_entropy as candle_ce};
     use candle_core::{Device, Tensor};

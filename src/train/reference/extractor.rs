@@ -1,6 +1,6 @@
 //! E on candle: its seeded initialisation, its forward and backward through candle's
 //! autograd (the reference loop the shipped E was trained with), batched features
-//! of a data set, and the oracle [`crate::model::frozen::FrozenExtractor`] and
+//! of a data set, and the oracle [`crate::model::extractor::FrozenExtractor`] and
 //! [`crate::train::cnn::FastE`] are tested against. What answers on the robot is
 //! the frozen extractor, which reads the same file without candle.
 
@@ -11,8 +11,8 @@ use candle_core::{D, Device, Tensor};
 use super::layers::{BatchNorm1d, Conv2x2, Linear, dropout, max_pool2x2_nhwc};
 use super::params::ParamSet;
 use crate::error::ModelError;
+use crate::model::extractor::FrozenExtractor;
 use crate::model::extractor::{EXTRACTOR_KIND, ExtractorConfig, KINDS, VisualInput};
-use crate::model::frozen::FrozenExtractor;
 use crate::model::weights::WeightsFile;
 use crate::rng::Rng;
 

@@ -1,6 +1,6 @@
 //! D and G on candle: their seeded initialisation (every trainer starts from it), the
 //! forward the reference training loop differentiates, and the oracle the plain
-//! networks of [`crate::model::mlp`] are tested against. What answers on the robot is
+//! networks of [`crate::model::kernel`] are tested against. What answers on the robot is
 //! [`FastD`], which reads the same file without candle.
 
 use std::path::Path;
@@ -11,8 +11,9 @@ use super::layers::{BatchNorm1d, Linear, dense, randn};
 use super::params::ParamSet;
 use crate::domain::class::CLASSES;
 use crate::error::ModelError;
-use crate::model::gan::{DISCRIMINATOR_KIND, DiscriminatorConfig};
-use crate::model::mlp::{FastD, Param};
+use crate::model::discriminator::FastD;
+use crate::model::discriminator::{DISCRIMINATOR_KIND, DiscriminatorConfig};
+use crate::model::kernel::Param;
 use crate::model::weights::WeightsFile;
 use crate::rng::Rng;
 use crate::train::plain::FastG;
@@ -242,7 +243,7 @@ impl FastG {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::gan::{Inputs, Method, structure_hidden};
+    use crate::model::discriminator::{Inputs, Method, structure_hidden};
 
     fn config(method: Method, structure: usize) -> DiscriminatorConfig {
         DiscriminatorConfig {

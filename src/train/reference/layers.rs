@@ -7,7 +7,7 @@ use candle_core::{D, DType, Device, Result, Tensor, Var};
 
 use super::params::ParamSet;
 use crate::error::ModelError;
-use crate::model::mlp::Dense;
+use crate::model::kernel::Dense;
 use crate::rng::Rng;
 
 /// 2x2 max pooling with stride 2; an odd last row or column is dropped, as a 2x2

@@ -1,13 +1,18 @@
-//! What the GAN's networks are: the discriminator D with its two outputs (p(real) and
-//! the class) and the DNN baseline, their shapes and tensors, what they read (x_real's
-//! layout, the inputs) and the training hyper-parameters a model records. D's forward
-//! is [`super::mlp::FastD`]; G, the training and the candle reference are in
-//! `crate::train`.
+//! The discriminator D (the paper's Sec. V-B): its two outputs (p(real) and the
+//! class) and the DNN baseline, its config and tensors, what it reads (x_real's layout,
+//! the inputs), the training hyper-parameters a model records, and its one forward on
+//! the plain kernel ([`FastD`]: training's and the node's). G, the training and the
+//! candle reference are in `crate::train`.
 
+use std::path::Path;
+
+use gemm::Parallelism;
 use serde::{Deserialize, Serialize};
 
-use super::weights::Shape;
+use super::kernel::{Dense, parallelism, relu_in_place};
+use super::weights::{Shape, WeightsFile};
 use crate::domain::class::CLASSES;
+use crate::error::ModelError;
 
 /// Counts [true class][predicted class].
 pub type Confusion = [[usize; CLASSES]; CLASSES];
@@ -236,5 +241,156 @@ impl Layout {
     /// Columns of a whole row.
     pub fn width(self) -> usize {
         self.instruction + self.context + self.visual + self.rule
+    }
+}
+
+/// D: the ReLU trunk, the source head (absent for the baseline) and the class head,
+/// with the buffers of one forward and backward.
+#[derive(Debug, Clone)]
+pub struct FastD {
+    pub trunk: Vec<Dense>,
+    pub source: Option<Dense>,
+    pub class: Dense,
+    pub input_scale: Vec<f32>,
+    /// acts[0] is the input, acts[i + 1] the output of trunk layer i after ReLU
+    /// (what training's backward pass reads).
+    pub(crate) acts: Vec<Vec<f32>>,
+    s: Vec<f32>,
+    c: Vec<f32>,
+    /// The backward pass's buffers (`train::plain`).
+    #[cfg(feature = "train")]
+    pub(crate) grad_h: Vec<f32>,
+    #[cfg(feature = "train")]
+    pub(crate) grad_tmp: Vec<f32>,
+    pub par: Parallelism,
+}
+
+impl FastD {
+    /// D from its layers, with empty buffers.
+    pub(crate) fn from_layers(
+        trunk: Vec<Dense>,
+        source: Option<Dense>,
+        class: Dense,
+        input_scale: Vec<f32>,
+    ) -> Self {
+        Self {
+            acts: vec![Vec::new(); trunk.len() + 1],
+            trunk,
+            source,
+            class,
+            input_scale,
+            s: Vec::new(),
+            c: Vec::new(),
+            #[cfg(feature = "train")]
+            grad_h: Vec::new(),
+            #[cfg(feature = "train")]
+            grad_tmp: Vec::new(),
+            par: parallelism(),
+        }
+    }
+
+    /// Reads D's file: its header's config (checked), then every tensor that config
+    /// lists, each of its shape and finite.
+    pub fn load(path: &Path) -> Result<(DiscriminatorConfig, Self), ModelError> {
+        let file = WeightsFile::read(path, DISCRIMINATOR_KIND)?;
+        let config: DiscriminatorConfig = file.config()?;
+        if config.has_empty_layers() {
+            return Err(ModelError::BadModel {
+                path: path.to_path_buf(),
+                kind: DISCRIMINATOR_KIND,
+                message: format!("config has empty layers: {config:?}"),
+            });
+        }
+        let d = Self::from_values(&config, file.tensors(&config.tensors())?)?;
+        Ok((config, d))
+    }
+
+    /// From the values of the tensors [`DiscriminatorConfig::tensors`] lists, in its
+    /// order.
+    pub fn from_values(
+        config: &DiscriminatorConfig,
+        values: Vec<Vec<f32>>,
+    ) -> Result<Self, ModelError> {
+        let shapes = config.tensors();
+        if values.len() != shapes.len() {
+            return Err(ModelError::BadInput(format!(
+                "{} tensors for a D of {}",
+                values.len(),
+                shapes.len()
+            )));
+        }
+        // `values` has one entry per tensor of `shapes` (checked above), which lists a
+        // weight and a bias per layer, then the input scale: every `next` below has one.
+        let mut it = shapes.into_iter().zip(values);
+        let mut layer = || -> Result<Dense, ModelError> {
+            let ((_, shape), w) = it.next().expect("a weight per layer");
+            let (_, b) = it.next().expect("a bias per layer");
+            Dense::new(shape[0], shape[1], w, b)
+        };
+        let trunk = (0..config.hidden.len())
+            .map(|_| layer())
+            .collect::<Result<Vec<_>, _>>()?;
+        let source = config.method.adversarial().then(&mut layer).transpose()?;
+        let class = layer()?;
+        let (_, input_scale) = it.next().expect("the input scale");
+        if input_scale.len() != config.input_dim {
+            return Err(ModelError::BadInput(format!(
+                "an input scale of {} for {} inputs",
+                input_scale.len(),
+                config.input_dim
+            )));
+        }
+        Ok(Self::from_layers(trunk, source, class, input_scale))
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.trunk[0].inputs
+    }
+
+    /// Forward over `x` (already at D's scale): the source logits (empty without that
+    /// head) and the class logits, kept for `backward`.
+    ///
+    /// # Shapes
+    /// x (n, input_dim) -> source (n) or (0), class (n, 4); every trunk layer's
+    /// output (n, its width) is kept in `acts`.
+    pub fn forward(&mut self, x: &[f32], n: usize) -> (&[f32], &[f32]) {
+        let par = self.par;
+        let dim = self.input_dim();
+        self.acts[0].clear();
+        self.acts[0].extend_from_slice(&x[..n * dim]);
+        for i in 0..self.trunk.len() {
+            let (head, tail) = self.acts.split_at_mut(i + 1);
+            self.trunk[i].forward(&head[i], n, &mut tail[0], par);
+            relu_in_place(&mut tail[0]);
+        }
+        // `acts` holds the input and one buffer per trunk layer.
+        let h = self.acts.last().expect("a trunk");
+        match &self.source {
+            Some(l) => l.forward(h, n, &mut self.s, par),
+            None => self.s.clear(),
+        }
+        self.class.forward(h, n, &mut self.c, par);
+        (&self.s, &self.c)
+    }
+
+    /// Class logits of unscaled rows, scaled here and passed in batches of 256: what
+    /// answers an instruction.
+    ///
+    /// # Shapes
+    /// x (m, input_dim) -> m rows of 4 logits.
+    pub fn class_logits(&mut self, x: &[f32], m: usize) -> Vec<[f32; CLASSES]> {
+        let dim = self.input_dim();
+        let mut out = Vec::with_capacity(m);
+        let mut scaled = Vec::new();
+        for start in (0..m).step_by(256) {
+            let n = (m - start).min(256);
+            scaled.clear();
+            for row in x[start * dim..(start + n) * dim].chunks_exact(dim) {
+                scaled.extend(row.iter().zip(&self.input_scale).map(|(a, s)| a * s));
+            }
+            let (_, c) = self.forward(&scaled, n);
+            out.extend(c.chunks_exact(CLASSES).map(|r| [r[0], r[1], r[2], r[3]]));
+        }
+        out
     }
 }
