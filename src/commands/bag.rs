@@ -3,11 +3,11 @@
 use anyhow::Context as _;
 
 use mmcgan::bag::{BagError, BagReader};
-
-use crate::cli::{BagCommand, DamageArg};
 #[cfg(feature = "train")]
 use mmcgan::dataset::scenario::{SynthOptions, synth};
 use mmcgan::ros::bag_dds;
+
+use crate::cli::{BagCommand, DamageArg};
 
 pub fn run(c: BagCommand) -> anyhow::Result<()> {
     match c {
@@ -37,7 +37,7 @@ pub fn run(c: BagCommand) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        BagCommand::Play(a) => bag_dds::play(bag_dds::PlayArgs {
+        BagCommand::Play(a) => Ok(bag_dds::play(bag_dds::PlayArgs {
             bag: a.bag,
             rate: a.rate,
             clock: a.clock,
@@ -47,13 +47,13 @@ pub fn run(c: BagCommand) -> anyhow::Result<()> {
             on_damage: a.on_damage.into(),
             timing: a.timing,
             remap: a.remap,
-        }),
-        BagCommand::Record(a) => bag_dds::record(bag_dds::RecordArgs {
+        })?),
+        BagCommand::Record(a) => Ok(bag_dds::record(bag_dds::RecordArgs {
             out: a.out,
             topics: a.topics,
             duration: a.duration,
             max_messages: a.max_messages,
-        }),
+        })?),
     }
 }
 

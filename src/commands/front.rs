@@ -1,7 +1,8 @@
 //! What the training verbs share around the library's pipeline
 //! ([`mmcgan::train::front`]): the front planned and run with its progress printed,
 //! calibration into a model directory, and progress and version helpers. `train`,
-//! `eval` and `calibrate` each use it; no verb imports another.
+//! `eval` and `calibrate` each use it; besides it, only `score` uses another verb's
+//! code (`calibrate`'s features of a model directory).
 
 use std::path::Path;
 

@@ -63,7 +63,7 @@ pub fn run(cli: Cli, ros_args: &[String]) -> anyhow::Result<()> {
         Command::Score(a) => score::run(a),
         // The node's ROS adapter is in the library (src/ros/node.rs): NodeArgs has no
         // options of its own, everything comes after --ros-args.
-        Command::Node(_) => mmcgan::ros::node::run(ros_args),
+        Command::Node(_) => Ok(mmcgan::ros::node::run(ros_args)?),
         Command::Instruct(a) => instruct::run(a, ros_args),
         Command::Bag(c) => bag::run(c),
         Command::Replay(a) => replay::run(a, ros_args),
@@ -80,7 +80,7 @@ pub fn check(cli: &Cli, ros_args: &[String]) -> anyhow::Result<String> {
     let verb = verb.split(['(', ' ', '{']).next().unwrap_or("").to_string();
     use mmcgan::ros::topics::{DEFAULT_NODE_NAME, Topics};
     match &cli.command {
-        Command::Node(_) => mmcgan::ros::node::check_args(ros_args),
+        Command::Node(_) => Ok(mmcgan::ros::node::check_args(ros_args)?),
         Command::Instruct(a) => {
             let p = mmcgan::ros::client::plan(ros_args, Some(&a.node), instruct::timeout(a)?)?;
             Ok(format!("{verb}: calls {} as {}", p.service, p.caller))

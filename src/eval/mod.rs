@@ -1,6 +1,8 @@
-//! Evaluation: the paper's protocol over trials, its journal and its tables, fitting the
-//! calibration and measuring it (ECE, reliability), linear probes of the feature
-//! blocks, and the report's plots. Behind the `train` feature: the node never links it.
+//! Evaluation: the paper's protocol over trials (a run checked into a `plan`, its
+//! trials `schedule`d on a pool of workers against the `journal`, its `report`
+//! tables), fitting the calibration and measuring it (ECE, reliability), linear
+//! probes of the feature blocks, and the report's plots. Behind the `train` feature:
+//! the node never links it.
 
 pub mod calibration;
 pub mod journal;

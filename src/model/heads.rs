@@ -292,6 +292,7 @@ impl LanguageHeads {
             .zip(values)
             .map(|((name, shape), v)| (name, shape, v))
             .collect();
+        // A struct of integers and a bool always serialises.
         let config = serde_json::to_value(self.config).expect("config serialises");
         weights::write(path, HEADS_KIND, config, &tensors)
     }

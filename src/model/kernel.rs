@@ -183,6 +183,8 @@ fn blocks_of<const PAIR: usize>(
             for xb in 0..w2 {
                 for line in [top, bottom] {
                     let src = &line[xb * pair..(xb + 1) * pair];
+                    // `rows` was sized to one pair per (image, row, block, line) above,
+                    // and a pair is `PAIR` values whenever `PAIR` is not 0.
                     let dst = out.next().expect("rows");
                     if PAIR > 0 {
                         let src: &[f32; PAIR] = src.try_into().expect("pair");

@@ -5,19 +5,19 @@
 
 use std::convert::Infallible;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime};
 
-use anyhow::{Context as _, bail};
 use futures::StreamExt;
 use ros2_client::{MessageTypeName, QosProfile};
 use rustdds::{QosPolicies, RepresentationIdentifier, TopicKind};
 
-use crate::bag::{BagError, BagReader, BagWriter, OnDamage, qos};
+use crate::bag::qos::QosError;
+use crate::bag::{BagError, BagReader, BagWriter, OnDamage, RemapError, qos};
 use crate::interfaces::msgs::{Clock, time_from_secs};
-use crate::ros::dds::{self, CLOCK, COMMANDS, DIAGNOSTICS, SENSOR};
+use crate::ros::dds::{self, CLOCK, COMMANDS, DIAGNOSTICS, DdsError, SENSOR};
 
 /// What `play` does (the flags of `mmcgan bag play`).
 #[derive(Debug, Clone)]
@@ -110,21 +110,80 @@ impl rustdds::no_key::DefaultDecoder<RawCdr> for RawAdapter {
     const DECODER: RawDecoder = RawDecoder;
 }
 
+/// Why `bag play` or `bag record` stopped before its end.
+#[derive(Debug, thiserror::Error)]
+pub enum BagDdsError {
+    /// A flag outside its range, with the range.
+    #[error("{flag} {value}: {range}")]
+    Flag {
+        flag: &'static str,
+        value: String,
+        range: &'static str,
+    },
+    #[error(transparent)]
+    Remap(#[from] RemapError),
+    #[error("--remap: {topic} is not a topic of {}", bag.display())]
+    RemapNotInBag { topic: String, bag: PathBuf },
+    #[error("--topics: {topic} is not in {}", bag.display())]
+    TopicNotInBag { topic: String, bag: PathBuf },
+    #[error("--out {} already exists", .0.display())]
+    OutExists(PathBuf),
+    #[error("type {0:?} is not of the form pkg/msg/Type")]
+    TypeName(String),
+    #[error("topic {0:?}: give the absolute name, e.g. /instruction")]
+    TopicName(String),
+    #[error(
+        "topic {0}: no publisher seen in 10 s and its type is unknown; give it as {0}:=pkg/msg/Type"
+    )]
+    UnknownType(String),
+    #[error("{}: topic {topic}: {error}", bag.display())]
+    Qos {
+        bag: PathBuf,
+        topic: String,
+        error: QosError,
+    },
+    #[error(transparent)]
+    Bag(#[from] BagError),
+    #[error(transparent)]
+    Context(#[from] DdsError),
+    /// RustDDS refused `what`; its errors print as Debug (not all implement Display).
+    #[error("{what}: {detail}")]
+    Dds { what: String, detail: String },
+    #[error("the bag reader thread failed")]
+    ReaderThread,
+    #[error("writing {}: {error}", path.display())]
+    Write {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("the recorder's runtime: {0}")]
+    Runtime(std::io::Error),
+}
+
+impl BagDdsError {
+    fn dds(what: impl Into<String>, detail: impl std::fmt::Debug) -> Self {
+        Self::Dds {
+            what: what.into(),
+            detail: format!("{detail:?}"),
+        }
+    }
+}
+
 /// `pkg/msg/Type` as the DDS type name `pkg::msg::dds_::Type_`.
-fn dds_type(ros: &str) -> anyhow::Result<String> {
+fn dds_type(ros: &str) -> Result<String, BagDdsError> {
     let parts: Vec<&str> = ros.split('/').collect();
     match parts.as_slice() {
         [pkg, "msg", ty] if !pkg.is_empty() && !ty.is_empty() => {
             Ok(MessageTypeName::new(pkg, ty).dds_msg_type())
         }
-        _ => bail!("type {ros:?} is not of the form pkg/msg/Type"),
+        _ => Err(BagDdsError::TypeName(ros.to_string())),
     }
 }
 
 /// The DDS topic name of an absolute ROS topic name.
-fn dds_topic(ros: &str) -> anyhow::Result<String> {
+fn dds_topic(ros: &str) -> Result<String, BagDdsError> {
     if !ros.starts_with('/') || ros.len() < 2 {
-        bail!("topic {ros:?}: give the absolute name, e.g. /instruction");
+        return Err(BagDdsError::TopicName(ros.to_string()));
     }
     Ok(format!("rt{ros}"))
 }
@@ -178,36 +237,47 @@ struct Sent {
     write_s: f64,
 }
 
-pub fn play(a: PlayArgs) -> anyhow::Result<()> {
+pub fn play(a: PlayArgs) -> Result<(), BagDdsError> {
+    let flag = |flag, value: f64, range| BagDdsError::Flag {
+        flag,
+        value: value.to_string(),
+        range,
+    };
     if !(a.rate.is_finite() && a.rate > 0.0 && a.rate <= 1000.0) {
-        bail!("--rate {}: a positive factor up to 1000", a.rate);
+        return Err(flag("--rate", a.rate, "a positive factor up to 1000"));
     }
     if let Some(hz) = a.clock
         && !(hz.is_finite() && hz > 0.0 && hz <= 1000.0)
     {
-        bail!("--clock {hz}: a rate in Hz, up to 1000");
+        return Err(flag("--clock", hz, "a rate in Hz, up to 1000"));
     }
     if !(a.delay.is_finite() && (0.0..=3600.0).contains(&a.delay)) {
-        bail!("--delay {}: 0 to 3600 s", a.delay);
+        return Err(flag("--delay", a.delay, "0 to 3600 s"));
     }
-    let remaps = crate::bag::parse_remaps(&a.remap).map_err(anyhow::Error::msg)?;
+    let remaps = crate::bag::parse_remaps(&a.remap)?;
     let reader = BagReader::open(&a.bag)?;
     let info = reader.info.clone();
     for from in remaps.keys() {
         if !info.topics.iter().any(|t| &t.name == from) {
-            bail!("--remap: {from} is not a topic of {}", a.bag.display());
+            return Err(BagDdsError::RemapNotInBag {
+                topic: from.clone(),
+                bag: a.bag.clone(),
+            });
         }
     }
     for t in &a.topics {
         if !info.topics.iter().any(|x| &x.name == t) {
-            bail!("--topics: {t} is not in {}", a.bag.display());
+            return Err(BagDdsError::TopicNotInBag {
+                topic: t.clone(),
+                bag: a.bag.clone(),
+            });
         }
     }
-    let ctx = dds::context().map_err(anyhow::Error::msg)?;
+    let ctx = dds::context()?;
     let dp = ctx.domain_participant();
     let publisher = dp
         .create_publisher(&QosPolicies::qos_none())
-        .map_err(|e| anyhow::anyhow!("DDS publisher: {e:?}"))?;
+        .map_err(|e| BagDdsError::dds("DDS publisher", e))?;
     let mut writers = Vec::new();
     for t in &info.topics {
         if !a.topics.is_empty() && !a.topics.contains(&t.name) {
@@ -215,7 +285,11 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
             continue;
         }
         let profile = qos::parse_offered(&t.offered_qos_profiles)
-            .map_err(|e| anyhow::anyhow!("{}: topic {}: {e}", a.bag.display(), t.name))?
+            .map_err(|error| BagDdsError::Qos {
+                bag: a.bag.clone(),
+                topic: t.name.clone(),
+                error,
+            })?
             .unwrap_or(QosProfile {
                 history: ros2_client::qos::History::KeepLast { depth: 10 },
                 ..COMMANDS
@@ -228,10 +302,10 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
                 &q,
                 TopicKind::NoKey,
             )
-            .map_err(|e| anyhow::anyhow!("DDS topic {}: {e:?}", t.name))?;
+            .map_err(|e| BagDdsError::dds(format!("DDS topic {}", t.name), e))?;
         let w = publisher
             .create_datawriter_no_key::<RawCdr, RawAdapter>(&topic, Some(q))
-            .map_err(|e| anyhow::anyhow!("DDS writer for {}: {e:?}", t.name))?;
+            .map_err(|e| BagDdsError::dds(format!("DDS writer for {}", t.name), e))?;
         writers.push(Some(w));
     }
     let stop = stop_flag();
@@ -246,11 +320,11 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
                     &q,
                     TopicKind::NoKey,
                 )
-                .map_err(|e| anyhow::anyhow!("DDS topic /clock: {e:?}"))?;
+                .map_err(|e| BagDdsError::dds("DDS topic /clock", e))?;
             Some(
                 publisher
                     .create_datawriter_no_key_cdr::<Clock>(&topic, Some(q))
-                    .map_err(|e| anyhow::anyhow!("DDS writer for /clock: {e:?}"))?,
+                    .map_err(|e| BagDdsError::dds("DDS writer for /clock", e))?,
             )
         }
     };
@@ -353,7 +427,7 @@ pub fn play(a: PlayArgs) -> anyhow::Result<()> {
             Ok(Ok(s)) => s,
             Ok(Err(_)) if stop.load(Ordering::Relaxed) => break,
             Ok(Err(e)) => return Err(e.into()),
-            Err(_) => bail!("the bag reader thread failed"),
+            Err(_) => return Err(BagDdsError::ReaderThread),
         };
         for d in &summary.damage {
             println!("damage: {d}");
@@ -430,7 +504,7 @@ fn write_timing(
     path: &Path,
     topics: &[crate::bag::TopicInfo],
     sent: &[Sent],
-) -> anyhow::Result<()> {
+) -> Result<(), BagDdsError> {
     let rows: Vec<serde_json::Value> = sent
         .iter()
         .map(|s| {
@@ -442,8 +516,12 @@ fn write_timing(
             })
         })
         .collect();
-    std::fs::write(path, serde_json::to_string(&rows)? + "\n")
-        .with_context(|| format!("writing {}", path.display()))
+    // A JSON array of plain numbers and names always serialises.
+    let text = serde_json::Value::Array(rows).to_string() + "\n";
+    std::fs::write(path, text).map_err(|error| BagDdsError::Write {
+        path: path.to_path_buf(),
+        error,
+    })
 }
 
 /// Types and QoS of the topics this project knows, so recording them needs no
@@ -494,16 +572,20 @@ fn ros_type(dds: &str) -> Option<String> {
     }
 }
 
-pub fn record(a: RecordArgs) -> anyhow::Result<()> {
+pub fn record(a: RecordArgs) -> Result<(), BagDdsError> {
     if let Some(d) = a.duration
         && !(d.is_finite() && d > 0.0)
     {
-        bail!("--duration {d}: a positive number of seconds");
+        return Err(BagDdsError::Flag {
+            flag: "--duration",
+            value: d.to_string(),
+            range: "a positive number of seconds",
+        });
     }
     if a.out.exists() {
-        bail!("--out {} already exists", a.out.display());
+        return Err(BagDdsError::OutExists(a.out.clone()));
     }
-    let ctx = dds::context().map_err(anyhow::Error::msg)?;
+    let ctx = dds::context()?;
     let dp = ctx.domain_participant();
     let stop = stop_flag();
     // Topics: the given type, a known one, or the one discovery reports (waiting for
@@ -530,11 +612,7 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
                     }
                     std::thread::sleep(Duration::from_millis(50));
                 };
-                let ty = found.with_context(|| {
-                    format!(
-                        "topic {name}: no publisher seen in 10 s and its type is unknown; give it as {name}:=pkg/msg/Type"
-                    )
-                })?;
+                let ty = found.ok_or_else(|| BagDdsError::UnknownType(name.clone()))?;
                 // A best-effort reader matches reliable and best-effort writers.
                 (ty, SENSOR)
             }
@@ -544,7 +622,7 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
     }
     let subscriber = dp
         .create_subscriber(&QosPolicies::qos_none())
-        .map_err(|e| anyhow::anyhow!("DDS subscriber: {e:?}"))?;
+        .map_err(|e| BagDdsError::dds("DDS subscriber", e))?;
     let mut readers = Vec::new();
     let mut bag = BagWriter::create(&a.out)?;
     let mut ids = Vec::new();
@@ -552,10 +630,10 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
         let q: QosPolicies = profile.into();
         let topic = dp
             .create_topic(dds_topic(name)?, dds_type(ty)?, &q, TopicKind::NoKey)
-            .map_err(|e| anyhow::anyhow!("DDS topic {name}: {e:?}"))?;
+            .map_err(|e| BagDdsError::dds(format!("DDS topic {name}"), e))?;
         let r = subscriber
             .create_simple_datareader_no_key::<RawCdr, RawAdapter>(&topic, Some(q))
-            .map_err(|e| anyhow::anyhow!("DDS reader for {name}: {e:?}"))?;
+            .map_err(|e| BagDdsError::dds(format!("DDS reader for {name}"), e))?;
         readers.push(r);
         if crate::bag::schemas::schema(ty).is_none() {
             let _ = writeln!(
@@ -581,10 +659,11 @@ pub fn record(a: RecordArgs) -> anyhow::Result<()> {
     );
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
-        .build()?;
+        .build()
+        .map_err(BagDdsError::Runtime)?;
     let started = Instant::now();
     let mut count = 0u64;
-    let result: anyhow::Result<()> = rt.block_on(async {
+    let result: Result<(), BagDdsError> = rt.block_on(async {
         let streams = readers
             .iter()
             .enumerate()

@@ -13,7 +13,6 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context as _, anyhow, bail};
 use futures::StreamExt;
 use ros2_client::ros2::LogLevel;
 use ros2_client::service::RmwRequestId;
@@ -23,20 +22,62 @@ use ros2_client::{
 };
 
 use crate::config::LoadError;
+use crate::error::ModelError;
 use crate::interfaces::msgs::{
     Clock, DiagnosticArray, Float64, Image, JointState, MarkerArray, RankAreasRequest,
     RankAreasResponse, TargetAreaLikelihoodArray, secs_of, time_from_secs,
 };
 use crate::model::predictor::{MAX_SENTENCE_BYTES, Predictor};
-use crate::node::core::{Core, DecodeError, ECHO_BYTES, Level, Settings, clip};
+use crate::node::config::ConfigError;
+use crate::node::core::{Core, DecodeError, ECHO_BYTES, Level, Settings, StartError, clip};
 use crate::node::event::{self, Event};
-use crate::ros::args::{ParamValue, RosArgs};
-use crate::ros::dds;
+use crate::ros::args::{ParamValue, RosArgs, RosArgsError};
+use crate::ros::dds::{self, DdsError};
 use crate::ros::inbox::{Inbox, InboxLimits};
 use crate::ros::topics::{DEFAULT_NODE_NAME, Input, Topics};
 
 /// On Ctrl-C the queued inputs are handled for at most this long.
 const SHUTDOWN_DRAIN: Duration = Duration::from_secs(3);
+
+/// Why the node did not start, or stopped without being asked to. Input never stops
+/// it (every message gets a status or an answer); these are its set-up's failures.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error(transparent)]
+    Args(#[from] RosArgsError),
+    #[error("--log-level {0:?}: use debug, info, warn, error or fatal")]
+    LogLevel(String),
+    #[error("parameter {name}: {why}")]
+    Parameter { name: String, why: String },
+    #[error("remapping {0} names none of the node's topics or services")]
+    UnmatchedRemaps(String),
+    #[error("parameter models_dir: loading the models in {}: {error}", dir.display())]
+    Models {
+        dir: PathBuf,
+        error: Box<ModelError>,
+    },
+    #[error("parameter areas_file: {0}")]
+    Areas(ConfigError),
+    #[error(transparent)]
+    Start(#[from] StartError),
+    /// ros2-client or RustDDS refused `what`; their errors print as Debug (not all of
+    /// them implement Display), so the text is theirs as they give it.
+    #[error("{what}: {detail}")]
+    Dds { what: String, detail: String },
+    #[error(transparent)]
+    Context(#[from] DdsError),
+    #[error("the node's runtime: {0}")]
+    Runtime(std::io::Error),
+}
+
+impl NodeError {
+    fn dds(what: impl Into<String>, detail: impl std::fmt::Debug) -> Self {
+        Self::Dds {
+            what: what.into(),
+            detail: format!("{detail:?}"),
+        }
+    }
+}
 
 /// The node's parameters: name, default, and what it is for (the README's table).
 pub fn declared() -> Vec<(&'static str, ParamValue, &'static str)> {
@@ -275,13 +316,13 @@ fn wall_now() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-fn parse_level(s: &str) -> anyhow::Result<Level> {
+fn parse_level(s: &str) -> Result<Level, NodeError> {
     Ok(match s {
         "debug" => Level::Debug,
         "info" => Level::Info,
         "warn" | "warning" => Level::Warn,
         "error" | "fatal" => Level::Error,
-        other => bail!("--log-level {other:?}: use debug, info, warn, error or fatal"),
+        other => return Err(NodeError::LogLevel(other.to_string())),
     })
 }
 
@@ -300,13 +341,16 @@ struct Startup {
     given: usize,
 }
 
-fn startup(ros_args: &[String]) -> anyhow::Result<Startup> {
+fn startup(ros_args: &[String]) -> Result<Startup, NodeError> {
     let ros = RosArgs::parse(ros_args)?;
     let (node_name, namespace) = ros.node_identity(DEFAULT_NODE_NAME, "/")?;
     // Parameters: declared defaults, then files and -p in order; each checked.
     let mut values: Vec<(String, ParameterValue)> = Vec::new();
     for (name, v) in ros.parameters(&node_name, &namespace)? {
-        let v = check_param(&name, &to_ros(&v)).map_err(|e| anyhow!("parameter {name}: {e}"))?;
+        let v = check_param(&name, &to_ros(&v)).map_err(|why| NodeError::Parameter {
+            name: name.clone(),
+            why,
+        })?;
         values.push((name, v));
     }
     // Every declared parameter's value now: its default, overridden in order.
@@ -343,14 +387,11 @@ fn startup(ros_args: &[String]) -> anyhow::Result<Startup> {
 /// Checks the node's ROS arguments as start-up would (names, remaps, parameter files
 /// and values) without loading models or opening DDS; returns the resolved names.
 /// The documentation check runs every `mmcgan node` command line through this.
-pub fn check_args(ros_args: &[String]) -> anyhow::Result<String> {
+pub fn check_args(ros_args: &[String]) -> Result<String, NodeError> {
     let s = startup(ros_args)?;
     let unmatched = Topics::unmatched_remaps(&s.ros, &s.node_name, &s.namespace)?;
     if !unmatched.is_empty() {
-        bail!(
-            "remapping {} names none of the node's topics or services",
-            unmatched.join(", ")
-        );
+        return Err(NodeError::UnmatchedRemaps(unmatched.join(", ")));
     }
     let text = |name: &str| match s.current.get(name) {
         Some(ParameterValue::String(v)) => v.clone(),
@@ -370,7 +411,7 @@ pub fn check_args(ros_args: &[String]) -> anyhow::Result<String> {
 
 /// Runs the node with the ROS arguments that followed `--ros-args`, until Ctrl-C or
 /// SIGTERM.
-pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
+pub fn run(ros_args: &[String]) -> Result<(), NodeError> {
     let s = startup(ros_args)?;
     let (core, models_dir, areas_path) = load_core(&s.current)?;
     // The loop takes the start-up's parameters by value; the names go their own way.
@@ -381,7 +422,8 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
-        .build()?;
+        .build()
+        .map_err(NodeError::Runtime)?;
     let _guard = rt.enter();
     let wired = wire(node, &names, &core, &rt, &inbox, &sim_clock)?;
     let logger = Logger {
@@ -428,18 +470,16 @@ pub fn run(ros_args: &[String]) -> anyhow::Result<()> {
 /// The models and the core on the areas file, as the parameters name them.
 fn load_core(
     current: &std::collections::HashMap<String, ParameterValue>,
-) -> anyhow::Result<(Core, PathBuf, PathBuf)> {
+) -> Result<(Core, PathBuf, PathBuf), NodeError> {
     let text = |name: &str| match current.get(name) {
         Some(ParameterValue::String(s)) => s.clone(),
         _ => unreachable!("{name} is a declared string"),
     };
     let models_dir = PathBuf::from(text("models_dir"));
     let areas_path = PathBuf::from(text("areas_file"));
-    let predictor = Predictor::load(&models_dir).with_context(|| {
-        format!(
-            "parameter models_dir: loading the models in {}",
-            models_dir.display()
-        )
+    let predictor = Predictor::load(&models_dir).map_err(|error| NodeError::Models {
+        dir: models_dir.clone(),
+        error: Box::new(error),
     })?;
     let mut settings = Settings::default();
     for (n, v) in current {
@@ -447,7 +487,7 @@ fn load_core(
     }
     let core =
         crate::config::core_from_files(predictor, &areas_path, settings).map_err(|e| match e {
-            LoadError::Areas(e) => anyhow::Error::new(e).context("parameter areas_file"),
+            LoadError::Areas(e) => NodeError::Areas(e),
             LoadError::Start(e) => e.into(),
         })?;
     Ok((core, models_dir, areas_path))
@@ -470,7 +510,7 @@ struct Wired {
 
 /// The DDS participant and the node with its declared parameters, their checks and
 /// their set action (into `inbox`'s command lane).
-fn make_node(s: &Startup, inbox: &Arc<NodeInbox>) -> anyhow::Result<Node> {
+fn make_node(s: &Startup, inbox: &Arc<NodeInbox>) -> Result<Node, NodeError> {
     let ctx = dds::context()?;
     let mut options = NodeOptions::new()
         .enable_rosout(!s.ros.disable_rosout)
@@ -488,13 +528,17 @@ fn make_node(s: &Startup, inbox: &Arc<NodeInbox>) -> anyhow::Result<Node> {
     }));
     let node = ctx
         .new_node(
-            NodeName::new(&s.namespace, &s.node_name).map_err(|e| anyhow!("node name: {e:?}"))?,
+            NodeName::new(&s.namespace, &s.node_name)
+                .map_err(|e| NodeError::dds("node name", e))?,
             options,
         )
-        .map_err(|e| anyhow!("cannot create the node: {e:?}"))?;
+        .map_err(|e| NodeError::dds("cannot create the node", e))?;
     if s.use_sim_time {
         node.set_parameter("use_sim_time", ParameterValue::Boolean(true))
-            .map_err(|e| anyhow!("use_sim_time: {e}"))?;
+            .map_err(|why| NodeError::Parameter {
+                name: "use_sim_time".into(),
+                why: why.to_string(),
+            })?;
     }
     Ok(node)
 }
@@ -509,20 +553,20 @@ fn wire(
     rt: &tokio::runtime::Runtime,
     inbox: &Arc<NodeInbox>,
     sim_clock: &Arc<AtomicU64>,
-) -> anyhow::Result<Wired> {
+) -> Result<Wired, NodeError> {
     subscribe_inputs(&mut node, names, rt, inbox, sim_clock)?;
     let (replies, rank_task) = serve_rank_areas(&mut node, &names.rank_areas, rt, inbox)?;
     let (t_answer, t_diag, t_markers) = (&names.answer, &names.diagnostics, &names.markers);
     let answer_topic = topic(&mut node, t_answer, dds::answer_type(), &dds::COMMANDS)?;
     let answers: Publisher<TargetAreaLikelihoodArray> = node
         .create_publisher(&answer_topic, None)
-        .map_err(|e| anyhow!("publishing {t_answer}: {e:?}"))?;
+        .map_err(|e| NodeError::dds(format!("publishing {t_answer}"), e))?;
     let markers: Option<Publisher<MarkerArray>> =
         if core.areas.iter().any(|a| a.spec.pose.is_some()) {
             let t = topic(&mut node, t_markers, dds::markers_type(), &dds::DIAGNOSTICS)?;
             Some(
                 node.create_publisher(&t, None)
-                    .map_err(|e| anyhow!("publishing {t_markers}: {e:?}"))?,
+                    .map_err(|e| NodeError::dds(format!("publishing {t_markers}"), e))?,
             )
         } else {
             None
@@ -535,10 +579,10 @@ fn wire(
     )?;
     let diagnostics: Publisher<DiagnosticArray> = node
         .create_publisher(&diag_topic, None)
-        .map_err(|e| anyhow!("publishing {t_diag}: {e:?}"))?;
+        .map_err(|e| NodeError::dds(format!("publishing {t_diag}"), e))?;
     rt.spawn(
         node.spinner()
-            .map_err(|e| anyhow!("spinner: {e:?}"))?
+            .map_err(|e| NodeError::dds("spinner", e))?
             .spin(),
     );
     Ok(Wired {
@@ -557,10 +601,10 @@ fn topic(
     name: &str,
     ty: ros2_client::MessageTypeName,
     qos: &ros2_client::QosProfile,
-) -> anyhow::Result<rustdds::Topic> {
-    let n = Name::parse(name).map_err(|e| anyhow!("topic {name}: {e:?}"))?;
+) -> Result<rustdds::Topic, NodeError> {
+    let n = Name::parse(name).map_err(|e| NodeError::dds(format!("topic {name}"), e))?;
     node.create_topic(&n, ty, qos)
-        .map_err(|e| anyhow!("topic {name}: {e:?}"))
+        .map_err(|e| NodeError::dds(format!("topic {name}"), e))
 }
 
 /// Subscribes every input topic to its lane of `inbox` (the clock to `sim_clock`),
@@ -571,7 +615,7 @@ fn subscribe_inputs(
     rt: &tokio::runtime::Runtime,
     inbox: &Arc<NodeInbox>,
     sim_clock: &Arc<AtomicU64>,
-) -> anyhow::Result<()> {
+) -> Result<(), NodeError> {
     let (t_depth, t_joints, t_height) = (
         names.name(Input::Depth),
         names.name(Input::Joints),
@@ -590,7 +634,7 @@ fn subscribe_inputs(
             let t = topic(node, $name, $mt, &$qos)?;
             let sub = node
                 .create_subscription::<$ty>(&t, Some($qos))
-                .map_err(|e| anyhow!("subscribing to {}: {e:?}", $name))?;
+                .map_err(|e| NodeError::dds(format!("subscribing to {}", $name), e))?;
             let $q = inbox.clone();
             rt.spawn(async move {
                 let mut s = std::pin::pin!(sub.async_stream());
@@ -703,7 +747,7 @@ fn serve_rank_areas(
     t_rank: &str,
     rt: &tokio::runtime::Runtime,
     inbox: &Arc<NodeInbox>,
-) -> anyhow::Result<(Replies, tokio::task::JoinHandle<()>)> {
+) -> Result<(Replies, tokio::task::JoinHandle<()>), NodeError> {
     // The planner's service: requests go through the command lane like instructions
     // (in order, never dropped); the loop hands each answer back through `replies`
     // to this task, which owns the server.
@@ -711,7 +755,8 @@ fn serve_rank_areas(
         tokio::sync::mpsc::unbounded_channel::<(RmwRequestId, RankAreasResponse)>();
     let t_rank = t_rank.to_string();
     let rank_task = {
-        let name = Name::parse(&t_rank).map_err(|e| anyhow!("service {t_rank}: {e:?}"))?;
+        let name =
+            Name::parse(&t_rank).map_err(|e| NodeError::dds(format!("service {t_rank}"), e))?;
         let server = node
             .create_server::<RankAreasRequest, RankAreasResponse>(
                 ServiceMapping::Enhanced,
@@ -720,7 +765,7 @@ fn serve_rank_areas(
                 dds::COMMANDS,
                 dds::COMMANDS,
             )
-            .map_err(|e| anyhow!("serving {t_rank}: {e:?}"))?;
+            .map_err(|e| NodeError::dds(format!("serving {t_rank}"), e))?;
         let q = inbox.clone();
         let n = t_rank.clone();
         // One task owns the server. A request that finds the command lane full is
@@ -800,7 +845,7 @@ fn announce(
     models_dir: &std::path::Path,
     areas_path: &std::path::Path,
     model_line: &str,
-) -> anyhow::Result<()> {
+) -> Result<(), NodeError> {
     let (t_depth, t_joints, t_height) = (
         names.name(Input::Depth),
         names.name(Input::Joints),

@@ -218,14 +218,14 @@ pub struct FrontPlan {
     pub front_dataset: Option<DatasetRef>,
 }
 
-/// Why a front cannot be planned or run.
+/// Why a front cannot be planned or run. Variants that wrap an error print it in
+/// their own message, as `crate::error`'s do.
 #[derive(Debug, thiserror::Error)]
 pub enum FrontError {
-    #[error("reading the models to reuse in {}", dir.display())]
+    #[error("reading the models to reuse in {}: {error}", dir.display())]
     ReadReused {
         dir: PathBuf,
-        #[source]
-        source: Box<ModelError>,
+        error: Box<ModelError>,
     },
     #[error(
         "--reuse keeps the PV-DM and E (with --retrain-extractor, E's configuration and target) of the models it names; --height-plane, --kind-head, --space-head, --plane-features, --extractor-target, --real-corpus and --pvdm-infer-epochs shape those and cannot be given with it"
@@ -250,23 +250,18 @@ pub enum FrontError {
         "--rule-features reads the language heads and the map features: add --heads-only (or --language-heads) and --map-features"
     )]
     RuleWithoutItsInputs,
-    #[error("reading the real corpus {}", path.display())]
-    RealCorpus {
-        path: PathBuf,
-        #[source]
-        source: TextError,
-    },
-    #[error("training PV-DM")]
-    TrainPvdm(#[source] TextError),
-    #[error("preprocessing the depth images")]
-    Preprocess(#[source] ModelError),
-    #[error("training the extractor")]
-    TrainExtractor(#[source] ModelError),
-    #[error("reading the language heads {}", path.display())]
+    #[error("reading the real corpus {}: {error}", path.display())]
+    RealCorpus { path: PathBuf, error: TextError },
+    #[error("training PV-DM: {0}")]
+    TrainPvdm(TextError),
+    #[error("preprocessing the depth images: {0}")]
+    Preprocess(ModelError),
+    #[error("training the extractor: {0}")]
+    TrainExtractor(ModelError),
+    #[error("reading the language heads {}: {error}", path.display())]
     ReadHeads {
         path: PathBuf,
-        #[source]
-        source: Box<ModelError>,
+        error: Box<ModelError>,
     },
     #[error(
         "{} has config {config:?}, but the sentence vectors are {dim}-d and heads-only is {heads_only}",
@@ -278,10 +273,10 @@ pub enum FrontError {
         dim: usize,
         heads_only: bool,
     },
-    #[error("fitting the language heads")]
-    FitHeads(#[source] ModelError),
-    #[error("measuring the areas' map features")]
-    MapFeatures(#[source] ModelError),
+    #[error("fitting the language heads: {0}")]
+    FitHeads(ModelError),
+    #[error("measuring the areas' map features: {0}")]
+    MapFeatures(ModelError),
     #[error(transparent)]
     Text(#[from] TextError),
     #[error(transparent)]
@@ -298,9 +293,9 @@ impl FrontPlan {
                 if v.shapes_the_front() {
                     return Err(FrontError::ReuseShaped);
                 }
-                let m = ModelManifest::read(dir).map_err(|source| FrontError::ReadReused {
+                let m = ModelManifest::read(dir).map_err(|error| FrontError::ReadReused {
                     dir: dir.clone(),
-                    source: Box::new(source),
+                    error: Box::new(error),
                 })?;
                 Some((dir.as_path(), m))
             }
@@ -492,10 +487,10 @@ fn pvdm_of(
             let mut lines = pipeline::corpus(*corpus_sentences, *corpus_seed);
             let mut real = None;
             if let Some(path) = real_corpus {
-                let r = crate::text::real::read_alfred(path).map_err(|source| {
+                let r = crate::text::real::read_alfred(path).map_err(|error| {
                     FrontError::RealCorpus {
                         path: path.clone(),
-                        source,
+                        error,
                     }
                 })?;
                 let held_out = r.held_out_goals.len() + r.held_out_steps.len();
@@ -577,9 +572,9 @@ pub fn run(
             false,
         )),
         HeadsPlan::Models { path, keep_vectors } => {
-            let h = LanguageHeads::load(path).map_err(|source| FrontError::ReadHeads {
+            let h = LanguageHeads::load(path).map_err(|error| FrontError::ReadHeads {
                 path: path.clone(),
-                source: Box::new(source),
+                error: Box::new(error),
             })?;
             if h.config.dim != sv.dim || h.config.keep_vectors != *keep_vectors {
                 return Err(FrontError::HeadsMismatch {
