@@ -282,7 +282,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                     best.binary
                         .as_ref()
                         .map(mmcgan::domain::class::binary_accuracy),
-                    protocol::binarised(&best.confusion)
+                    mmcgan::domain::class::binarised(&best.confusion)
                 )
             );
             for structure in 1..=5 {

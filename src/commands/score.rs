@@ -5,9 +5,8 @@ use anyhow::Context;
 
 use mmcgan::dataset::format::Dataset;
 use mmcgan::domain::class::CLASSES;
-use mmcgan::domain::class::{binary_accuracy, binary_confusion};
+use mmcgan::domain::class::{binarised, binary_accuracy, binary_confusion};
 use mmcgan::eval::calibration;
-use mmcgan::eval::protocol::binarised;
 use mmcgan::model::calibration::softmax_t;
 use mmcgan::model::predictor::Predictor;
 use mmcgan::train::pipeline::Splitting;

@@ -6,13 +6,10 @@ use anyhow::{Context, bail};
 use mmcgan::dataset::format::Dataset;
 use mmcgan::model::discriminator::{self, GanTraining, Inputs, Method};
 use mmcgan::model::extractor::ExtractorTarget;
-use mmcgan::model::predictor::{
-    DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, HEADS_FILE, MANIFEST,
-    MANIFEST_VERSION, ModelManifest, PVDM_FILE, sha256_file,
-};
-use mmcgan::train::gan::{TrainingRecord, TrialResult, TrialSpec, train_trial, train_trial_candle};
+use mmcgan::model::predictor::{DatasetRef, MANIFEST};
+use mmcgan::train::gan::{Trainer, TrainingRecord, TrialSpec};
+use mmcgan::train::models;
 use mmcgan::train::pipeline::Splitting;
-use mmcgan::train::reference::gan::Discriminator;
 
 use super::front::{FrontRequest, Variant, bar, calibrate_into, code_version, front, trial_seed};
 use crate::cli::{TrainArgs, TrainerArg};
@@ -88,57 +85,31 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         ..GanTraining::paper()
     };
     let b = bar(a.trials as u64, "D trials", a.quiet);
-    let mut best: Option<(TrialResult, Discriminator)> = None;
-    let mut results = Vec::new();
-    for t in 0..a.trials {
-        let spec = TrialSpec {
+    let specs: Vec<TrialSpec> = (0..a.trials)
+        .map(|t| TrialSpec {
             method,
             inputs,
             structure: a.structure,
             seed: trial_seed(a.seed, method, inputs, a.structure, t),
-        };
-        let (r, d) = match a.trainer {
-            TrainerArg::Fast => train_trial(spec, &training, &f.features)?,
-            TrainerArg::Candle => train_trial_candle(spec, &training, &f.features)?,
-        };
+        })
+        .collect();
+    let trainer = match a.trainer {
+        TrainerArg::Fast => Trainer::Fast,
+        TrainerArg::Candle => Trainer::Candle,
+    };
+    let trials = models::best_of(&specs, &training, &f.features, trainer, &mut |r| {
         b.set_message(format!(
             "D trials: last valid {:.1} % test {:.1} %",
             100.0 * r.valid_acc,
             100.0 * r.test_acc
         ));
         b.inc(1);
-        if best
-            .as_ref()
-            .is_none_or(|(br, _)| r.valid_acc > br.valid_acc)
-        {
-            best = Some((r.clone(), d));
-        }
-        results.push(r);
-    }
+    })?;
     b.finish_and_clear();
-    let (r, d) = best.expect("at least one trial");
 
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let calibration = calibrate_into(&a.out, &d, &f.features)?;
-    f.pvdm.save(&a.out.join(PVDM_FILE))?;
-    f.extractor.save(&a.out.join(EXTRACTOR_FILE))?;
-    d.save(&a.out.join(DISCRIMINATOR_FILE))?;
-    let stale = a.out.join(HEADS_FILE);
-    if let Some((h, _)) = &f.heads {
-        h.save(&stale)?;
-    } else if stale.exists() {
-        // A --force over a model that had heads must not leave them beside one that
-        // has none.
-        std::fs::remove_file(&stale).with_context(|| format!("removing {}", stale.display()))?;
-    }
-    let mut files = std::collections::BTreeMap::new();
-    let heads_file = f.heads.as_ref().map(|_| HEADS_FILE);
-    for name in [PVDM_FILE, EXTRACTOR_FILE, DISCRIMINATOR_FILE]
-        .into_iter()
-        .chain(heads_file)
-    {
-        files.insert(name.to_string(), sha256_file(&a.out.join(name))?);
-    }
+    let calibration = calibrate_into(&a.out, &trials.d, &f.features)?;
+    let files = models::write_weights(&a.out, &f, &trials.d)?;
     let m = &ds.manifest;
     let dataset = DatasetRef {
         seed: m.seed,
@@ -147,52 +118,30 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         samples_sha256: m.samples_sha256.clone(),
         splitting: splitting.name().to_string(),
     };
-    // An E taken from another directory keeps the record of where it learnt.
-    let front_dataset = f.front_dataset.clone().filter(|d| *d != dataset);
-    let manifest = ModelManifest {
-        format_version: MANIFEST_VERSION,
-        command: std::env::args().collect::<Vec<_>>().join(" "),
-        code_version: code_version(),
+    let manifest = models::manifest(
+        &f,
         dataset,
-        front_dataset,
-        pvdm: f.pvdm_part,
-        extractor: f.extractor_part,
-        discriminator: DiscriminatorPart {
+        models::DiscriminatorSpec {
             method,
             inputs,
             structure: a.structure,
             training,
-            trials: results
-                .iter()
-                .map(|t| (t.seed, t.valid_acc, t.test_acc, t.converged()))
-                .collect(),
-            chosen_seed: r.seed,
-            best_epoch: r.best_epoch,
-            valid_acc: r.valid_acc,
-            test_acc: r.test_acc,
-            test_binarised_acc: mmcgan::eval::protocol::binarised(&r.confusion),
-            test_binarised_sum_acc: r
-                .binary
-                .as_ref()
-                .map(mmcgan::domain::class::binary_accuracy),
-            test_confusion: r.confusion,
-            parameters: d.params.count(),
         },
-        calibration: Some(calibration),
-        language_heads: f.heads.as_ref().map(|h| h.1.clone()),
-        map_features: f.map_features,
-        rule_features: f.rule_features,
-        map_cell_m: Some(mmcgan::measure::CELL_M),
-        map_stride_px: Some(mmcgan::measure::GRID_STRIDE_PX),
-        input_constants: Some(mmcgan::model::predictor::input_constants()),
+        &trials,
+        calibration,
         files,
-    };
+        models::Provenance {
+            command: std::env::args().collect::<Vec<_>>().join(" "),
+            code_version: code_version(),
+        },
+    );
+    let r = &trials.chosen;
     let path = a.out.join(MANIFEST);
     std::fs::write(&path, serde_json::to_string_pretty(&manifest)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     let record = TrainingRecord {
         extractor: f.extractor_history,
-        trials: results,
+        trials: trials.results,
     };
     let path = a.out.join("training.json");
     std::fs::write(&path, serde_json::to_string(&record)? + "\n")

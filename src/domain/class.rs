@@ -68,6 +68,25 @@ pub fn best_first(a: &[f32; CLASSES], b: &[f32; CLASSES]) -> Ordering {
         .then(b[0].total_cmp(&a[0]))
 }
 
+/// Counts [true class][predicted class].
+pub type Confusion = [[usize; CLASSES]; CLASSES];
+
+/// A1+A2 against A3+A4 accuracy of a confusion matrix: the side of the most likely
+/// class. The paper decides the side by the sum instead ([`binary_confusion`]); this
+/// figure is kept beside it for the records made before.
+pub fn binarised(conf: &Confusion) -> f64 {
+    let (mut right, mut all) = (0, 0);
+    for (t, row) in conf.iter().enumerate() {
+        for (p, &n) in row.iter().enumerate() {
+            all += n;
+            if (t < 2) == (p < 2) {
+                right += n;
+            }
+        }
+    }
+    right as f64 / all.max(1) as f64
+}
+
 /// Counts of [true side][decided side] of A1+A2 (0, suitable) against A3+A4 (1).
 pub type BinaryConfusion = [[usize; 2]; 2];
 

@@ -323,8 +323,8 @@ pub fn calibrate(valid: (&[[f32; 4]], &[u32]), test: (&[[f32; 4]], &[u32])) -> C
         valid_cv_nll_se: cv.map(|c| c.1),
         test_accuracy: Some([accuracy(&cb), accuracy(&ca)]),
         test_binarised_accuracy: Some([
-            crate::eval::protocol::binarised(&cb),
-            crate::eval::protocol::binarised(&ca),
+            crate::domain::class::binarised(&cb),
+            crate::domain::class::binarised(&ca),
         ]),
         test_binarised_sum_accuracy: Some([
             binary_accuracy(&binary_confusion(&before, test.1)),

@@ -8,11 +8,13 @@
 
 use serde::Serialize;
 
-use crate::dataset::format::SampleRecord;
+use crate::dataset::format::{Dataset, SampleRecord, Split};
 use crate::domain::facts::Target;
 use crate::domain::furniture::FurnitureKind;
 use crate::domain::language::{ContextType, InstructionType};
+use crate::text::pvdm::Pvdm;
 use crate::train::linear::LinearProbe;
+use crate::train::pipeline::{self, Splitting};
 
 /// Which block of x_real a probe reads.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -195,6 +197,87 @@ pub fn table(results: &[ProbeResult]) -> String {
         ));
     }
     s
+}
+
+/// What the sentence model does with real held-out instructions.
+pub struct RealProbe {
+    /// (known, all) tokens of the held-out goals and steps.
+    pub goal_coverage: (usize, usize),
+    pub step_coverage: (usize, usize),
+    /// x_inst -> the furniture kind the goal names (or none, by its words), fitted
+    /// on the training split's goals and scored on the held-out goals.
+    pub furniture: ProbeResult,
+}
+
+pub fn real_probe(pvdm: &Pvdm, real: &crate::text::real::RealSentences) -> RealProbe {
+    use crate::domain::furniture::FurnitureKind;
+    use crate::domain::furniture::find_furniture;
+    use rayon::prelude::*;
+    let known = |t: &str| pvdm.vocab.get(t).is_some();
+    let goal_coverage = crate::text::real::token_coverage(&real.held_out_goals, known);
+    let step_coverage = crate::text::real::token_coverage(&real.held_out_steps, known);
+    let encode = |v: &[String]| -> (Vec<f32>, Vec<u32>) {
+        let rows: Vec<(Vec<f32>, u32)> = v
+            .par_iter()
+            .map(|s| {
+                let y = match find_furniture(s) {
+                    None => 0,
+                    Some(k) => {
+                        1 + FurnitureKind::ALL.iter().position(|x| *x == k).unwrap_or(0) as u32
+                    }
+                };
+                (pvdm.infer(s).vector, y)
+            })
+            .collect();
+        (
+            rows.iter().flat_map(|r| r.0.iter().copied()).collect(),
+            rows.iter().map(|r| r.1).collect(),
+        )
+    };
+    let (xtr, ytr) = encode(&real.train_goals);
+    let (xte, yte) = encode(&real.held_out_goals);
+    RealProbe {
+        goal_coverage,
+        step_coverage,
+        furniture: fit_and_score(
+            Block::Instruction,
+            "named furniture (or none), real held-out goals",
+            5,
+            true,
+            (&xtr, &ytr),
+            (&xte, &yte),
+            pvdm.config.dim,
+        ),
+    }
+}
+
+/// Every probe of [`PROBES`] over x_real rows `[x_inst, x_c, x_v]` laid out as
+/// `layout`, each probe on the first `block` values of its block (the raw PV-DM or E
+/// vector, not what the language heads add).
+pub fn probe_features(
+    ds: &Dataset,
+    x: &[f32],
+    layout: crate::model::discriminator::Layout,
+    block: usize,
+    splitting: Splitting,
+) -> Vec<ProbeResult> {
+    let train = pipeline::indices(ds, splitting, Split::Train);
+    let test = pipeline::indices(ds, splitting, Split::Test);
+    PROBES
+        .iter()
+        .map(|&(b, t)| {
+            let offset = match b {
+                Block::Instruction => 0,
+                Block::Context => layout.instruction,
+                Block::Visual => layout.instruction + layout.context,
+            };
+            let part: Vec<f32> = x
+                .chunks_exact(layout.width())
+                .flat_map(|row| row[offset..offset + block].iter().copied())
+                .collect();
+            run_probe(b, t, &ds.samples, &part, block, &train, &test)
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -5,8 +5,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::domain::class::{CLASSES, binary_accuracy};
-use crate::model::discriminator::{Confusion, Inputs, Method};
+use crate::domain::class::Confusion;
+use crate::domain::class::{CLASSES, binarised, binary_accuracy};
+use crate::model::discriminator::{Inputs, Method};
 use crate::train::gan::TrialResult;
 
 /// Mean and sample standard deviation (n - 1); sd is 0 for one value.
@@ -21,23 +22,6 @@ pub fn mean_sd(v: &[f64]) -> (f64, f64) {
     }
     let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
     (m, var.sqrt())
-}
-
-/// A1+A2 against A3+A4 accuracy of a confusion matrix: the side of the most likely
-/// class. The paper decides the side by the sum instead
-/// ([`binary_confusion`](crate::domain::class::binary_confusion)); this
-/// figure is kept beside it for the records made before.
-pub fn binarised(conf: &Confusion) -> f64 {
-    let (mut right, mut all) = (0, 0);
-    for (t, row) in conf.iter().enumerate() {
-        for (p, &n) in row.iter().enumerate() {
-            all += n;
-            if (t < 2) == (p < 2) {
-                right += n;
-            }
-        }
-    }
-    right as f64 / all.max(1) as f64
 }
 
 /// Percent per true class.

@@ -9,7 +9,8 @@ use super::journal::{Journal, JournalError, key};
 use crate::error::ModelError;
 use crate::model::discriminator::{GanTraining, Inputs, Layout, Method, structure_hidden};
 use crate::train::front::trial_seed;
-use crate::train::gan::{FeatureSet, TrialResult, TrialSpec, train_trial, train_trial_candle};
+pub use crate::train::gan::Trainer;
+use crate::train::gan::{FeatureSet, TrialResult, TrialSpec};
 
 /// A part of the protocol's report.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -34,15 +35,6 @@ impl Part {
             })
             .collect()
     }
-}
-
-/// Which loop trains a trial's D (and G).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Trainer {
-    /// The plain networks (`model::kernel`, `train::plain`).
-    Fast,
-    /// candle's autograd (`train_trial_candle`).
-    Candle,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -177,10 +169,7 @@ pub fn run_trials(
     let failed: Mutex<Option<ScheduleError>> = Mutex::new(None);
     let train = |spec: &TrialSpec| -> Result<TrialResult, ScheduleError> {
         let features = t.features.ok_or(ScheduleError::NoFeatures)?;
-        let (r, _) = match t.trainer {
-            Trainer::Fast => train_trial(*spec, t.training, features)?,
-            Trainer::Candle => train_trial_candle(*spec, t.training, features)?,
-        };
+        let (r, _) = t.trainer.train(*spec, t.training, features)?;
         journal.append_trial(t.splitting, epochs, &r)?;
         Ok(r)
     };

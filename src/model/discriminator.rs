@@ -14,8 +14,7 @@ use super::weights::{Shape, WeightsFile};
 use crate::domain::class::CLASSES;
 use crate::error::ModelError;
 
-/// Counts [true class][predicted class].
-pub type Confusion = [[usize; CLASSES]; CLASSES];
+pub use crate::domain::class::Confusion;
 
 /// How D is trained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]

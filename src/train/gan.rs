@@ -164,6 +164,30 @@ fn networks(
     Ok((d, g, scale))
 }
 
+/// Which loop trains a trial's D (and G).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Trainer {
+    /// The plain networks (`model::kernel`, `train::plain`).
+    Fast,
+    /// candle's autograd (`train_trial_candle`).
+    Candle,
+}
+
+impl Trainer {
+    /// One trial on this loop: its record and D at its best epoch.
+    pub fn train(
+        self,
+        spec: TrialSpec,
+        training: &GanTraining,
+        data: &FeatureSet,
+    ) -> Result<(TrialResult, Discriminator), ModelError> {
+        match self {
+            Trainer::Fast => train_trial(spec, training, data),
+            Trainer::Candle => train_trial_candle(spec, training, data),
+        }
+    }
+}
+
 /// Trains D (and G) for one trial; returns the record and D at its best epoch.
 ///
 /// The networks run on [`crate::model::kernel`] (plain buffers on the `gemm` kernel); the
