@@ -12,15 +12,13 @@ use mmcgan::eval::plan::{EvalPlan, EvalRequest};
 use mmcgan::eval::plot;
 use mmcgan::eval::protocol;
 use mmcgan::eval::report::{
-    best_by_valid, binarised_pair, comparisons, confusion_table, group, results_table,
-    structures_table, summaries, summary, unseen_table,
+    HeadsNote, Intro, group, intro_md, shown_trials, standard_md, summaries, unseen_md,
 };
 use mmcgan::eval::schedule::{self, Part, Progress, Trainer, Trials};
-use mmcgan::model::discriminator::{Inputs, Method};
 use mmcgan::train::gan::TrialResult;
 use mmcgan::train::pipeline::Splitting;
 
-use super::front::{FrontRequest, Variant, bar, code_version, front};
+use super::front::{FrontRequest, bar, code_version, front};
 use crate::cli::EvalArgs;
 use crate::cli::TrainerArg;
 
@@ -174,55 +172,33 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
             journal.path().display()
         );
     }
-    let _ = writeln!(
-        md,
-        "# MMC-GAN evaluation report\n\nCommand: `{}`\n\nCode: {}. Data set: preset {}, seed {}, {} samples. Models (PV-DM, E{}): {}. {} trials per configuration, {} epochs of G and D, Adam lr {} (beta {} / {}), lambda {}, batch {}{}.\n",
-        std::env::args().collect::<Vec<_>>().join(" "),
-        code_version(),
-        ds.manifest.preset,
-        ds.manifest.seed,
-        ds.manifest.samples,
-        match (models_heads, models.language_heads.is_some()) {
-            (true, _) => ", language heads",
-            (false, true) => "; language heads fitted on each splitting's training split",
-            (false, false) => "",
+    md.push_str(&intro_md(&Intro {
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        code_version: code_version(),
+        preset: ds.manifest.preset.clone(),
+        seed: ds.manifest.seed,
+        samples: ds.manifest.samples,
+        heads: match (models_heads, models.language_heads.is_some()) {
+            (true, _) => HeadsNote::Models,
+            (false, true) => HeadsNote::Refitted,
+            (false, false) => HeadsNote::None,
         },
-        a.models.display(),
-        a.trials,
-        a.epochs,
-        training.lr,
-        training.beta1,
-        training.beta2,
-        training.lambda,
-        training.batch,
-        match training.ema_epochs {
-            Some(h) => format!(
-                "; D judged and kept as the moving average of its weights over about {h} epochs"
-            ),
-            None => String::new(),
-        }
-    );
-    let _ = writeln!(
-        md,
-        "Each trial reports the test accuracy at its epoch of best validation accuracy (among epochs tied at that accuracy, the one of lowest validation NLL). Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not: a non-finite loss, or a best validation accuracy no better than always answering the validation set's most frequent class.\n"
-    );
+        models: a.models.display().to_string(),
+        trials: a.trials,
+        training: *training,
+    }));
 
     if !plan.standard.is_empty() {
         let f = on_all_cores(jobs, || {
             front(
-                FrontRequest {
-                    splitting: Splitting::Standard,
-                    seed: a.seed,
-                    corpus_sentences: 0,
-                    extractor_epochs: 0,
-                    reuse: Some(a.models.clone()),
-                    retrain_extractor: false,
-                    variant: Variant {
-                        candle_extractor: a.trainer == TrainerArg::Candle,
-                        models_heads: !a.refit_heads,
-                        ..Variant::paper()
-                    },
-                },
+                FrontRequest::reusing(
+                    a.models.clone(),
+                    Splitting::Standard,
+                    a.seed,
+                    None,
+                    a.trainer == TrainerArg::Candle,
+                    !a.refit_heads,
+                ),
                 &ds,
                 a.quiet,
             )
@@ -246,73 +222,25 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         let cells = group(results);
         let sums = summaries(&cells, "standard");
         json.insert("standard".into(), serde_json::to_value(&sums)?);
-        if parts.contains(&Part::Results) {
-            let _ = writeln!(
-                md,
-                "## tab:results: mean valid / test accuracy [%], D structure (4)\n\n{}",
-                results_table(&cells, "standard", a.trials)
-            );
-        }
-        if parts.contains(&Part::Structures) {
-            let _ = writeln!(
-                md,
-                "## tab:results2: test accuracy [%] per D structure, I+C+V\n\nMaximum over the trials (the paper's statistic; an optimistic one, since it picks by test), then the protocol's mean.\n\n{}",
-                structures_table(&cells, "standard", a.trials)
-            );
-        }
-        if let Some(best) = cells
-            .get(&(Method::Cgan, Inputs::ICV, 4))
-            .and_then(|v| best_by_valid(v))
-        {
-            let pct = protocol::row_normalised(&best.confusion);
+        // The figures of the trials the report shows in full, then the report.
+        let (cgan, baseline) = shown_trials(&cells);
+        if let Some(best) = cgan {
             plot::confusion(
                 &a.out.join("confusion.png"),
                 &format!("CGAN I+C+V (4), test, seed {}", best.seed),
-                &pct,
+                &protocol::row_normalised(&best.confusion),
             )?;
             curves(&a.out, "cgan", best)?;
-            let _ = writeln!(
-                md,
-                "## tab:conf: confusion matrix of the test set [%], CGAN I+C+V (4)\n\nThe trial with the best validation accuracy (selected on validation, not test): valid {:.1} %, test {:.1} %, at epoch {}.\n\n{}\n![confusion](confusion.png)\n\n## Binarised accuracy (A1+A2 against A3+A4), test\n\nDecided as the paper ranks areas, by p(A1)+p(A2) against p(A3)+p(A4); in brackets, by the side of the most likely class alone.\n\n- that model: {} %",
-                100.0 * best.valid_acc,
-                100.0 * best.test_acc,
-                best.best_epoch,
-                confusion_table(&pct),
-                binarised_pair(
-                    best.binary
-                        .as_ref()
-                        .map(mmcgan::domain::class::binary_accuracy),
-                    mmcgan::domain::class::binarised(&best.confusion)
-                )
-            );
-            for structure in 1..=5 {
-                for m in Method::ALL {
-                    if let Some(c) = summary(&cells, (m, Inputs::ICV, structure), "standard") {
-                        let _ = writeln!(
-                            md,
-                            "- {} I+C+V ({structure}), mean over trials: {} %",
-                            m.title(),
-                            binarised_pair(c.test_binarised_sum_mean, c.test_binarised_mean)
-                        );
-                    }
-                }
-            }
-            let _ = writeln!(
-                md,
-                "\n## Learning curves\n\n![cgan losses](cgan-losses.png)\n![cgan accuracy](cgan-accuracy.png)\n"
-            );
-            if let Some(base) = cells
-                .get(&(Method::Baseline, Inputs::ICV, 4))
-                .and_then(|v| best_by_valid(v))
-            {
+            if let Some(base) = baseline {
                 curves(&a.out, "baseline", base)?;
-                let _ = writeln!(
-                    md,
-                    "![baseline losses](baseline-losses.png)\n![baseline accuracy](baseline-accuracy.png)\n"
-                );
             }
         }
-        let _ = writeln!(md, "## Comparisons\n\n{}", comparisons(&cells, "standard"));
+        md.push_str(&standard_md(
+            &cells,
+            parts.contains(&Part::Results),
+            parts.contains(&Part::Structures),
+            a.trials,
+        ));
     }
 
     let unseen_started = journal.extractors.contains_key("unseen-areas");
@@ -344,19 +272,14 @@ Not run yet.
             _ => {
                 let f = on_all_cores(jobs, || {
                     front(
-                        FrontRequest {
-                            splitting: Splitting::UnseenAreas,
-                            seed: a.seed,
-                            corpus_sentences: 0,
-                            extractor_epochs: a.extractor_epochs,
-                            reuse: Some(a.models.clone()),
-                            retrain_extractor: true,
-                            variant: Variant {
-                                candle_extractor: a.trainer == TrainerArg::Candle,
-                                models_heads: !a.refit_heads,
-                                ..Variant::paper()
-                            },
-                        },
+                        FrontRequest::reusing(
+                            a.models.clone(),
+                            Splitting::UnseenAreas,
+                            a.seed,
+                            Some(a.extractor_epochs),
+                            a.trainer == TrainerArg::Candle,
+                            !a.refit_heads,
+                        ),
                         &ds,
                         a.quiet,
                     )
@@ -378,18 +301,15 @@ Not run yet.
         let cells = group(results);
         let sums = summaries(&cells, "unseen-areas");
         json.insert("unseen-areas".into(), serde_json::to_value(&sums)?);
-        let t = unseen_table(&sums, a.trials);
-        let _ = writeln!(
-            md,
-            "## Unseen areas: I+C+V, D structure (4)\n\nValidation and test areas never occur in training; E retrained on this split's training set (valid {:.1} %, test {:.1} %).\n\n{t}\n{}",
-            100.0 * e_part["valid_acc"].as_f64().unwrap_or(f64::NAN),
-            100.0 * e_part["test_acc"].as_f64().unwrap_or(f64::NAN),
-            comparisons(&cells, "unseen-areas")
-                .lines()
-                .filter(|l| l.contains("against Baseline"))
-                .collect::<Vec<_>>()
-                .join("\n")
-        );
+        md.push_str(&unseen_md(
+            &cells,
+            &sums,
+            a.trials,
+            (
+                e_part["valid_acc"].as_f64().unwrap_or(f64::NAN),
+                e_part["test_acc"].as_f64().unwrap_or(f64::NAN),
+            ),
+        ));
     }
     let _ = writeln!(md, "\nWall time: {:.0} s.", start.elapsed().as_secs_f64());
     std::fs::write(a.out.join("report.md"), &md)?;

@@ -13,7 +13,7 @@ use mmcgan::dataset::format::Dataset;
 use mmcgan::eval::calibration;
 use mmcgan::model::calibration::{Calibration, softmax_t};
 use mmcgan::train::front::{DataIdentity, FrontEvent, FrontPlan};
-pub use mmcgan::train::front::{Front, FrontRequest, Variant, trial_seed};
+pub use mmcgan::train::front::{Front, FrontRequest, Variant};
 use mmcgan::train::gan::FeatureSet;
 use mmcgan::train::reference::gan::Discriminator;
 

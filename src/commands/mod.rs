@@ -86,7 +86,7 @@ pub fn check(cli: &Cli, ros_args: &[String]) -> anyhow::Result<String> {
             Ok(format!("{verb}: calls {} as {}", p.service, p.caller))
         }
         Command::Replay(a) => {
-            mmcgan::bag::parse_remaps(&a.remap).map_err(anyhow::Error::msg)?;
+            mmcgan::bag::parse_remaps(&a.remap)?;
             let ros = RosArgs::parse(ros_args)?;
             let (node, ns) = ros.node_identity(DEFAULT_NODE_NAME, "/")?;
             Topics::resolve(&ros, &node, &ns)?;

@@ -30,7 +30,7 @@ pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
     if out.exists() {
         bail!("--out {} already exists", out.display());
     }
-    let remaps = mmcgan::bag::parse_remaps(&a.remap).map_err(anyhow::Error::msg)?;
+    let remaps = mmcgan::bag::parse_remaps(&a.remap)?;
     let reader = BagReader::open(&a.bag)?;
     for from in remaps.keys() {
         if !reader.info.topics.iter().any(|t| &t.name == from) {
@@ -104,11 +104,7 @@ pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
                 let e = decode(input, topics.name(input), &m.data, Instant::now());
                 if let Some(ans) = event::apply(&mut core, e, now, false) {
                     counts[usize::from(ans.status.min(2))] += 1;
-                    bag.write(
-                        topic,
-                        m.log_time_ns,
-                        &cdr::encode(&ans).map_err(anyhow::Error::msg)?,
-                    )?;
+                    bag.write(topic, m.log_time_ns, &cdr::encode(&ans)?)?;
                     json += &serde_json::to_string(&ans)?;
                     json.push('\n');
                     if expected.is_some() {

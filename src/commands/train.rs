@@ -4,35 +4,38 @@
 use anyhow::{Context, bail};
 
 use mmcgan::dataset::format::Dataset;
-use mmcgan::model::discriminator::{self, GanTraining, Inputs, Method};
 use mmcgan::model::extractor::ExtractorTarget;
 use mmcgan::model::predictor::{DatasetRef, MANIFEST};
-use mmcgan::train::gan::{Trainer, TrainingRecord, TrialSpec};
-use mmcgan::train::models;
+use mmcgan::train::gan::{Trainer, TrainingRecord};
+use mmcgan::train::models::{self, DPlan, DRequest};
 use mmcgan::train::pipeline::Splitting;
 
-use super::front::{FrontRequest, Variant, bar, calibrate_into, code_version, front, trial_seed};
+use super::front::{FrontRequest, Variant, bar, calibrate_into, code_version, front};
 use crate::cli::{TrainArgs, TrainerArg};
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
-    if a.ema_epochs.is_some() && a.trainer == TrainerArg::Candle {
-        anyhow::bail!("--ema-epochs needs the fast trainer (--trainer fast)");
-    }
-    let method = Method::parse(&a.method)
-        .with_context(|| format!("unknown method {:?}: baseline, gan, cgan or wgan", a.method))?;
-    let inputs = Inputs::parse(&a.inputs)
-        .with_context(|| format!("unknown inputs {:?}: I, I+C, V or I+C+V", a.inputs))?;
+    let d = DPlan::new(&DRequest {
+        method: a.method.clone(),
+        inputs: a.inputs.clone(),
+        structure: a.structure,
+        trials: a.trials,
+        epochs: a.epochs,
+        ema_epochs: a.ema_epochs,
+        trainer: match a.trainer {
+            TrainerArg::Fast => Trainer::Fast,
+            TrainerArg::Candle => Trainer::Candle,
+        },
+        seed: a.seed,
+    })?;
+    let (method, inputs) = (d.spec.method, d.spec.inputs);
     let splitting = Splitting::parse(&a.splitting).with_context(|| {
         format!(
             "unknown splitting {:?}: standard or unseen-areas",
             a.splitting
         )
     })?;
-    if discriminator::structure_hidden(a.structure).is_none() {
-        bail!("no D structure ({}): 1 to 5 exist", a.structure);
-    }
-    if a.trials == 0 || a.epochs == 0 || a.extractor_epochs == 0 {
-        bail!("--trials, --epochs and --extractor-epochs must be at least 1");
+    if a.extractor_epochs == 0 {
+        bail!("--extractor-epochs must be at least 1");
     }
     if a.out.join(MANIFEST).exists() && !a.force {
         bail!(
@@ -79,25 +82,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         },
     };
     let f = front(request, &ds, a.quiet)?;
-    let training = GanTraining {
-        epochs: a.epochs,
-        ema_epochs: a.ema_epochs,
-        ..GanTraining::paper()
-    };
     let b = bar(a.trials as u64, "D trials", a.quiet);
-    let specs: Vec<TrialSpec> = (0..a.trials)
-        .map(|t| TrialSpec {
-            method,
-            inputs,
-            structure: a.structure,
-            seed: trial_seed(a.seed, method, inputs, a.structure, t),
-        })
-        .collect();
-    let trainer = match a.trainer {
-        TrainerArg::Fast => Trainer::Fast,
-        TrainerArg::Candle => Trainer::Candle,
-    };
-    let trials = models::best_of(&specs, &training, &f.features, trainer, &mut |r| {
+    let training = d.spec.training;
+    let trials = models::best_of(&d.specs, &training, &f.features, d.trainer, &mut |r| {
         b.set_message(format!(
             "D trials: last valid {:.1} % test {:.1} %",
             100.0 * r.valid_acc,
@@ -121,12 +108,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     let manifest = models::manifest(
         &f,
         dataset,
-        models::DiscriminatorSpec {
-            method,
-            inputs,
-            structure: a.structure,
-            training,
-        },
+        d.spec,
         &trials,
         calibration,
         files,

@@ -5,8 +5,9 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
+use crate::domain::class::{binarised, binary_accuracy};
 use crate::eval::protocol::{self, CellSummary, cell, summarise, welch_t};
-use crate::model::discriminator::{Inputs, Method};
+use crate::model::discriminator::{GanTraining, Inputs, Method};
 use crate::train::gan::TrialResult;
 
 /// The trials of each configuration (method, inputs, structure).
@@ -239,6 +240,172 @@ pub fn binarised_pair(sum: Option<f64>, top: f64) -> String {
     }
 }
 
+/// How the report's models read the sentences.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HeadsNote {
+    /// The models' own language heads stand in for refitted ones.
+    Models,
+    /// Language heads fitted on each splitting's training split.
+    Refitted,
+    /// No language heads.
+    None,
+}
+
+/// What the report's opening says about the run.
+#[derive(Debug, Clone)]
+pub struct Intro {
+    pub command: String,
+    pub code_version: String,
+    pub preset: String,
+    pub seed: u64,
+    pub samples: usize,
+    pub heads: HeadsNote,
+    /// The model directory, as given.
+    pub models: String,
+    pub trials: usize,
+    pub training: GanTraining,
+}
+
+/// The report's title and its two opening paragraphs: the run, and how a trial is
+/// counted.
+pub fn intro_md(i: &Intro) -> String {
+    let mut md = String::new();
+    let t = &i.training;
+    let _ = writeln!(
+        md,
+        "# MMC-GAN evaluation report\n\nCommand: `{}`\n\nCode: {}. Data set: preset {}, seed {}, {} samples. Models (PV-DM, E{}): {}. {} trials per configuration, {} epochs of G and D, Adam lr {} (beta {} / {}), lambda {}, batch {}{}.\n",
+        i.command,
+        i.code_version,
+        i.preset,
+        i.seed,
+        i.samples,
+        match i.heads {
+            HeadsNote::Models => ", language heads",
+            HeadsNote::Refitted => "; language heads fitted on each splitting's training split",
+            HeadsNote::None => "",
+        },
+        i.models,
+        i.trials,
+        t.epochs,
+        t.lr,
+        t.beta1,
+        t.beta2,
+        t.lambda,
+        t.batch,
+        match t.ema_epochs {
+            Some(h) => format!(
+                "; D judged and kept as the moving average of its weights over about {h} epochs"
+            ),
+            None => String::new(),
+        }
+    );
+    let _ = writeln!(
+        md,
+        "Each trial reports the test accuracy at its epoch of best validation accuracy (among epochs tied at that accuracy, the one of lowest validation NLL). Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not: a non-finite loss, or a best validation accuracy no better than always answering the validation set's most frequent class.\n"
+    );
+    md
+}
+
+/// The trials the standard split's report shows in full (confusion matrix, learning
+/// curves): the CGAN I+C+V (4) trial of best validation accuracy and, beside it, the
+/// baseline's; none without the CGAN cell.
+pub fn shown_trials(cells: &Cells) -> (Option<&TrialResult>, Option<&TrialResult>) {
+    let best = |m| {
+        cells
+            .get(&(m, Inputs::ICV, 4))
+            .and_then(|v| best_by_valid(v))
+    };
+    match best(Method::Cgan) {
+        Some(c) => (Some(c), best(Method::Baseline)),
+        None => (None, None),
+    }
+}
+
+/// The standard split's sections: `tab:results` and `tab:results2` where asked for,
+/// the confusion matrix, the binarised accuracies and the learning curves of
+/// [`shown_trials`] (whose figures the caller draws as `confusion.png`,
+/// `cgan-*.png` and `baseline-*.png`), and the comparisons.
+pub fn standard_md(cells: &Cells, results: bool, structures: bool, expected: usize) -> String {
+    let mut md = String::new();
+    if results {
+        let _ = writeln!(
+            md,
+            "## tab:results: mean valid / test accuracy [%], D structure (4)\n\n{}",
+            results_table(cells, "standard", expected)
+        );
+    }
+    if structures {
+        let _ = writeln!(
+            md,
+            "## tab:results2: test accuracy [%] per D structure, I+C+V\n\nMaximum over the trials (the paper's statistic; an optimistic one, since it picks by test), then the protocol's mean.\n\n{}",
+            structures_table(cells, "standard", expected)
+        );
+    }
+    if let (Some(best), baseline) = shown_trials(cells) {
+        let pct = protocol::row_normalised(&best.confusion);
+        let _ = writeln!(
+            md,
+            "## tab:conf: confusion matrix of the test set [%], CGAN I+C+V (4)\n\nThe trial with the best validation accuracy (selected on validation, not test): valid {:.1} %, test {:.1} %, at epoch {}.\n\n{}\n![confusion](confusion.png)\n\n## Binarised accuracy (A1+A2 against A3+A4), test\n\nDecided as the paper ranks areas, by p(A1)+p(A2) against p(A3)+p(A4); in brackets, by the side of the most likely class alone.\n\n- that model: {} %",
+            100.0 * best.valid_acc,
+            100.0 * best.test_acc,
+            best.best_epoch,
+            confusion_table(&pct),
+            binarised_pair(
+                best.binary.as_ref().map(binary_accuracy),
+                binarised(&best.confusion)
+            )
+        );
+        for structure in 1..=5 {
+            for m in Method::ALL {
+                if let Some(c) = summary(cells, (m, Inputs::ICV, structure), "standard") {
+                    let _ = writeln!(
+                        md,
+                        "- {} I+C+V ({structure}), mean over trials: {} %",
+                        m.title(),
+                        binarised_pair(c.test_binarised_sum_mean, c.test_binarised_mean)
+                    );
+                }
+            }
+        }
+        let _ = writeln!(
+            md,
+            "\n## Learning curves\n\n![cgan losses](cgan-losses.png)\n![cgan accuracy](cgan-accuracy.png)\n"
+        );
+        if baseline.is_some() {
+            let _ = writeln!(
+                md,
+                "![baseline losses](baseline-losses.png)\n![baseline accuracy](baseline-accuracy.png)\n"
+            );
+        }
+    }
+    let _ = writeln!(md, "## Comparisons\n\n{}", comparisons(cells, "standard"));
+    md
+}
+
+/// The unseen-areas section: its table, E's own accuracies on that split (valid,
+/// test) and the comparisons against the baseline.
+pub fn unseen_md(
+    cells: &Cells,
+    sums: &[CellSummary],
+    expected: usize,
+    (e_valid, e_test): (f64, f64),
+) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "## Unseen areas: I+C+V, D structure (4)\n\nValidation and test areas never occur in training; E retrained on this split's training set (valid {:.1} %, test {:.1} %).\n\n{}\n{}",
+        100.0 * e_valid,
+        100.0 * e_test,
+        unseen_table(sums, expected),
+        comparisons(cells, "unseen-areas")
+            .lines()
+            .filter(|l| l.contains("against Baseline"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    md
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -321,5 +488,48 @@ mod tests {
         assert!(cgan.contains("| - | - | - | 74.0 |"), "{cgan}");
         assert!(cgan.ends_with("72.0 ± 2.0 |"), "{cgan}");
         assert_eq!(binarised_pair(Some(0.91), 0.902), "91.0 (90.2)");
+    }
+
+    #[test]
+    fn the_report_sections_show_the_chosen_trials_and_the_asked_tables() {
+        let c = cells();
+        let (cgan, base) = shown_trials(&c);
+        // The CGAN and baseline trials of best validation accuracy (seeds 2 and 1).
+        assert_eq!((cgan.unwrap().seed, base.unwrap().seed), (2, 1));
+        let md = standard_md(&c, true, false, 3);
+        assert!(md.contains("## tab:results:"), "{md}");
+        assert!(!md.contains("## tab:results2"), "{md}");
+        assert!(md.contains("![confusion](confusion.png)"), "{md}");
+        assert!(
+            md.contains("![baseline losses](baseline-losses.png)"),
+            "{md}"
+        );
+        assert!(md.contains("## Comparisons"), "{md}");
+        // Without the CGAN cell there is no confusion matrix nor figures to show.
+        let mut no_cgan = c.clone();
+        no_cgan.remove(&(Method::Cgan, Inputs::ICV, 4));
+        assert_eq!(shown_trials(&no_cgan), (None, None));
+        assert!(!standard_md(&no_cgan, true, true, 3).contains("confusion.png"));
+        let sums = summaries(&c, "standard");
+        let u = unseen_md(&c, &sums, 3, (0.5, 0.25));
+        assert!(u.contains("(valid 50.0 %, test 25.0 %)"), "{u}");
+        assert!(u.contains("| CGAN |"), "{u}");
+        let i = intro_md(&Intro {
+            command: "mmcgan eval".into(),
+            code_version: "0.1.0".into(),
+            preset: "paper".into(),
+            seed: 3,
+            samples: 100,
+            heads: HeadsNote::Models,
+            models: "models".into(),
+            trials: 10,
+            training: GanTraining::paper(),
+        });
+        assert!(i.starts_with("# MMC-GAN evaluation report"), "{i}");
+        assert!(
+            i.contains("Models (PV-DM, E, language heads): models. 10 trials"),
+            "{i}"
+        );
+        assert!(!i.contains("moving average"), "{i}");
     }
 }

@@ -158,6 +158,35 @@ pub struct FrontRequest {
     pub variant: Variant,
 }
 
+impl FrontRequest {
+    /// The front of a protocol run on the models in `models`: their PV-DM and E, E
+    /// trained again on `splitting`'s training split for `retrain_epochs` when given
+    /// (as the reused one learnt); E's loop on candle with `candle_extractor`; the
+    /// models' own language heads where they apply and `models_heads` asks for them.
+    pub fn reusing(
+        models: PathBuf,
+        splitting: Splitting,
+        seed: u64,
+        retrain_epochs: Option<usize>,
+        candle_extractor: bool,
+        models_heads: bool,
+    ) -> Self {
+        Self {
+            splitting,
+            seed,
+            corpus_sentences: 0,
+            extractor_epochs: retrain_epochs.unwrap_or(0),
+            reuse: Some(models),
+            retrain_extractor: retrain_epochs.is_some(),
+            variant: Variant {
+                candle_extractor,
+                models_heads,
+                ..Variant::paper()
+            },
+        }
+    }
+}
+
 /// How PV-DM comes to be.
 #[derive(Debug, Clone)]
 pub enum PvdmPlan {

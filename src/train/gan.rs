@@ -738,7 +738,7 @@ pub struct TrainingRecord {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     #[test]
@@ -775,7 +775,7 @@ mod tests {
     }
 
     /// Four Gaussian clusters in a 3 x 8 feature space, the class in every block.
-    fn toy(n: usize, seed: u64) -> FeatureSet {
+    pub(crate) fn toy(n: usize, seed: u64) -> FeatureSet {
         let mut rng = Rng::new(seed);
         let block = 8;
         let mut x = Vec::new();
@@ -799,7 +799,7 @@ mod tests {
         }
     }
 
-    fn quick() -> GanTraining {
+    pub(crate) fn quick() -> GanTraining {
         GanTraining {
             epochs: 25,
             lr: 1e-3,

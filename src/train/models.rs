@@ -5,17 +5,93 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::front::Front;
+use super::front::{Front, trial_seed};
 use super::gan::{FeatureSet, Trainer, TrialResult, TrialSpec};
 use super::reference::gan::Discriminator;
 use crate::domain::class::{binarised, binary_accuracy};
 use crate::error::ModelError;
 use crate::model::calibration::Calibration;
-use crate::model::discriminator::{GanTraining, Inputs, Method};
+use crate::model::discriminator::{GanTraining, Inputs, Method, structure_hidden};
 use crate::model::predictor::{
     DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, FileEntry, HEADS_FILE,
     MANIFEST_VERSION, ModelManifest, PVDM_FILE, input_constants, sha256_file,
 };
+
+/// D's part of a `train` run, as given.
+#[derive(Debug, Clone)]
+pub struct DRequest {
+    pub method: String,
+    pub inputs: String,
+    pub structure: usize,
+    pub trials: usize,
+    pub epochs: usize,
+    pub ema_epochs: Option<f64>,
+    pub trainer: Trainer,
+    pub seed: u64,
+}
+
+/// D's part of a `train` run that holds together: what D is, how it trains, and its
+/// trials' seeds.
+#[derive(Debug, Clone)]
+pub struct DPlan {
+    pub spec: DiscriminatorSpec,
+    pub trainer: Trainer,
+    pub specs: Vec<TrialSpec>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DPlanError {
+    #[error("--ema-epochs needs the fast trainer (--trainer fast)")]
+    EmaNeedsFast,
+    #[error("unknown method {0:?}: baseline, gan, cgan or wgan")]
+    Method(String),
+    #[error("unknown inputs {0:?}: I, I+C, V or I+C+V")]
+    Inputs(String),
+    #[error("no D structure ({0}): 1 to 5 exist")]
+    Structure(usize),
+    #[error("--trials and --epochs must be at least 1")]
+    NoTrials,
+}
+
+impl DPlan {
+    pub fn new(req: &DRequest) -> Result<Self, DPlanError> {
+        if req.ema_epochs.is_some() && req.trainer == Trainer::Candle {
+            return Err(DPlanError::EmaNeedsFast);
+        }
+        let method =
+            Method::parse(&req.method).ok_or_else(|| DPlanError::Method(req.method.clone()))?;
+        let inputs =
+            Inputs::parse(&req.inputs).ok_or_else(|| DPlanError::Inputs(req.inputs.clone()))?;
+        if structure_hidden(req.structure).is_none() {
+            return Err(DPlanError::Structure(req.structure));
+        }
+        if req.trials == 0 || req.epochs == 0 {
+            return Err(DPlanError::NoTrials);
+        }
+        let specs = (0..req.trials)
+            .map(|t| TrialSpec {
+                method,
+                inputs,
+                structure: req.structure,
+                seed: trial_seed(req.seed, method, inputs, req.structure, t),
+            })
+            .collect();
+        Ok(Self {
+            spec: DiscriminatorSpec {
+                method,
+                inputs,
+                structure: req.structure,
+                training: GanTraining {
+                    epochs: req.epochs,
+                    ema_epochs: req.ema_epochs,
+                    ..GanTraining::paper()
+                },
+            },
+            trainer: req.trainer,
+            specs,
+        })
+    }
+}
 
 /// D's trials of one configuration, and the one of best validation accuracy (the
 /// first of equals).
@@ -145,5 +221,106 @@ pub fn manifest(
         map_stride_px: Some(crate::measure::GRID_STRIDE_PX),
         input_constants: Some(input_constants()),
         files,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::gan::tests::{quick, toy};
+
+    #[test]
+    fn the_trial_of_best_validation_accuracy_is_kept_and_every_record_heard() {
+        let data = toy(200, 1);
+        let training = GanTraining {
+            epochs: 5,
+            ..quick()
+        };
+        let specs: Vec<TrialSpec> = (0..3)
+            .map(|t| TrialSpec {
+                method: Method::Baseline,
+                inputs: Inputs::ICV,
+                structure: 1,
+                seed: 10 + t,
+            })
+            .collect();
+        let mut heard = Vec::new();
+        let t = best_of(&specs, &training, &data, Trainer::Fast, &mut |r| {
+            heard.push(r.seed)
+        })
+        .unwrap();
+        assert_eq!(heard, vec![10, 11, 12]);
+        assert_eq!(t.results.len(), 3);
+        let best = t
+            .results
+            .iter()
+            .map(|r| r.valid_acc)
+            .fold(f64::MIN, f64::max);
+        // The first of equals.
+        let first = t.results.iter().find(|r| r.valid_acc == best).unwrap();
+        assert_eq!(t.chosen.seed, first.seed);
+        assert_eq!(t.d.config.input_dim, data.layout.width());
+        let none = best_of(&[], &training, &data, Trainer::Fast, &mut |_| {});
+        assert!(none.is_err());
+    }
+
+    #[test]
+    fn d_requests_are_checked_and_the_trials_seeded() {
+        let req = DRequest {
+            method: "cgan".into(),
+            inputs: "I+C+V".into(),
+            structure: 1,
+            trials: 3,
+            epochs: 7,
+            ema_epochs: None,
+            trainer: Trainer::Fast,
+            seed: 4,
+        };
+        let p = DPlan::new(&req).unwrap();
+        assert_eq!(
+            (p.spec.method, p.spec.inputs, p.spec.structure),
+            (Method::Cgan, Inputs::ICV, 1)
+        );
+        assert_eq!(p.spec.training.epochs, 7);
+        assert_eq!(p.specs.len(), 3);
+        assert_eq!(
+            p.specs[2].seed,
+            trial_seed(4, Method::Cgan, Inputs::ICV, 1, 2)
+        );
+        let bad = |r: DRequest| DPlan::new(&r).unwrap_err().to_string();
+        assert!(
+            bad(DRequest {
+                method: "dnn".into(),
+                ..req.clone()
+            })
+            .contains("unknown method \"dnn\"")
+        );
+        assert!(
+            bad(DRequest {
+                inputs: "X".into(),
+                ..req.clone()
+            })
+            .contains("unknown inputs")
+        );
+        assert!(
+            bad(DRequest {
+                structure: 6,
+                ..req.clone()
+            })
+            .contains("no D structure (6)")
+        );
+        assert!(
+            bad(DRequest {
+                trials: 0,
+                ..req.clone()
+            })
+            .contains("at least 1")
+        );
+        let ema = DRequest {
+            ema_epochs: Some(3.0),
+            trainer: Trainer::Candle,
+            ..req
+        };
+        assert!(bad(ema).contains("--ema-epochs needs the fast trainer"));
     }
 }
