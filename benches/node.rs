@@ -10,7 +10,6 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use futures::StreamExt;
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::{Publisher, QosProfile};
 
 #[path = "../tests/common/peer.rs"]
@@ -184,14 +183,8 @@ fn in_process() {
     );
 }
 
-const COMMANDS: QosProfile = QosProfile {
-    reliability: Reliability::Reliable {
-        when_full: WhenFull::Wait(Duration::from_millis(100)),
-    },
-    durability: Durability::Volatile,
-    history: History::KeepLast { depth: 100 },
-    ..QosProfile::subscription_default()
-};
+// The node's own commands profile: a peer that asks what the node offers.
+use mmcgan::ros::dds::COMMANDS;
 
 fn rss_kb(pid: u32, key: &str) -> u64 {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();

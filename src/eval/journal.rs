@@ -196,11 +196,11 @@ impl Journal {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::model::discriminator::{Inputs, Method};
 
-    fn trial(seed: u64) -> TrialResult {
+    pub(crate) fn trial(seed: u64) -> TrialResult {
         TrialResult {
             method: Method::Cgan,
             inputs: Inputs::ICV,

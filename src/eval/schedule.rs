@@ -301,15 +301,7 @@ mod tests {
             method: s[1].method,
             inputs: s[1].inputs,
             structure: s[1].structure,
-            seed: s[1].seed,
-            epochs: Vec::new(),
-            best_epoch: 3,
-            valid_acc: 0.75,
-            test_acc: 0.7,
-            confusion: [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
-            binary: None,
-            failure: None,
-            seconds: 1.5,
+            ..crate::eval::journal::tests::trial(s[1].seed)
         };
         journal
             .append_trial("standard", training.epochs, &held)

@@ -135,10 +135,18 @@ pub struct DiscriminatorConfig {
 }
 
 impl DiscriminatorConfig {
-    /// Whether a layer would be empty (no inputs, no trunk, or a zero width): a
-    /// file's header with such a config is refused before anything is built from it.
-    pub fn has_empty_layers(&self) -> bool {
-        self.input_dim == 0 || self.hidden.is_empty() || self.hidden.contains(&0)
+    /// The config in D's file's header, refused where a layer would be empty (no
+    /// inputs, no trunk, or a zero width) before anything is built from it.
+    pub fn of_file(file: &WeightsFile) -> Result<Self, ModelError> {
+        let config: Self = file.config()?;
+        if config.input_dim == 0 || config.hidden.is_empty() || config.hidden.contains(&0) {
+            return Err(ModelError::BadModel {
+                path: file.path.clone(),
+                kind: DISCRIMINATOR_KIND,
+                message: format!("config has empty layers: {config:?}"),
+            });
+        }
+        Ok(config)
     }
 
     /// Every tensor of D's file, name and shape, in the order D's parameters are
@@ -292,14 +300,7 @@ impl FastD {
     /// lists, each of its shape and finite.
     pub fn load(path: &Path) -> Result<(DiscriminatorConfig, Self), ModelError> {
         let file = WeightsFile::read(path, DISCRIMINATOR_KIND)?;
-        let config: DiscriminatorConfig = file.config()?;
-        if config.has_empty_layers() {
-            return Err(ModelError::BadModel {
-                path: path.to_path_buf(),
-                kind: DISCRIMINATOR_KIND,
-                message: format!("config has empty layers: {config:?}"),
-            });
-        }
+        let config = DiscriminatorConfig::of_file(&file)?;
         let d = Self::from_values(&config, file.tensors(&config.tensors())?)?;
         Ok((config, d))
     }

@@ -438,6 +438,7 @@ impl FrozenExtractor {
     pub fn load(path: &Path) -> Result<Self, ModelError> {
         let file = WeightsFile::read(path, EXTRACTOR_KIND)?;
         let config: ExtractorConfig = file.config()?;
+        // Checked before the tensors are read: a config of no sense lists no shapes.
         config.check()?;
         Self::from_values(config, file.tensors(&config.tensors())?)
     }

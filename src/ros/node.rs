@@ -616,16 +616,14 @@ fn subscribe_inputs(
     inbox: &Arc<NodeInbox>,
     sim_clock: &Arc<AtomicU64>,
 ) -> Result<(), NodeError> {
-    let (t_depth, t_joints, t_height) = (
-        names.name(Input::Depth),
-        names.name(Input::Joints),
-        names.name(Input::CameraHeight),
-    );
-    let (t_instruction, t_context, t_capture) = (
-        names.name(Input::Instruction),
-        names.name(Input::Context),
-        names.name(Input::Capture),
-    );
+    let [
+        t_depth,
+        t_joints,
+        t_height,
+        t_instruction,
+        t_context,
+        t_capture,
+    ] = names.input_names();
     let t_clock = &names.clock;
     // Each subscription feeds its lane of the inbox: `$push` is an async block over
     // the inbox `$q` and the decoded sample or error `$r`.
@@ -846,16 +844,14 @@ fn announce(
     areas_path: &std::path::Path,
     model_line: &str,
 ) -> Result<(), NodeError> {
-    let (t_depth, t_joints, t_height) = (
-        names.name(Input::Depth),
-        names.name(Input::Joints),
-        names.name(Input::CameraHeight),
-    );
-    let (t_instruction, t_context, t_capture) = (
-        names.name(Input::Instruction),
-        names.name(Input::Context),
-        names.name(Input::Capture),
-    );
+    let [
+        t_depth,
+        t_joints,
+        t_height,
+        t_instruction,
+        t_context,
+        t_capture,
+    ] = names.input_names();
     let (t_answer, t_diag, t_markers, t_rank) = (
         &names.answer,
         &names.diagnostics,

@@ -132,6 +132,12 @@ impl Topics {
         Ok(out)
     }
 
+    /// The inputs' names in the order of [`Input::ALL`] (depth, joints, camera
+    /// height, instruction, context, capture).
+    pub fn input_names(&self) -> [&str; 6] {
+        Input::ALL.map(|i| self.name(i))
+    }
+
     pub fn name(&self, input: Input) -> &str {
         self.inputs
             .iter()

@@ -12,7 +12,6 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use futures::StreamExt;
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::{Publisher, QosProfile};
 
 // Its includer has the peer at its root (`benches/soak.rs` by path, the `dds` tests
@@ -22,14 +21,8 @@ use crate::peer::Peer;
 use mmcgan::depth::DepthImage;
 use mmcgan::interfaces::msgs::{Image, JointState, TargetAreaLikelihoodArray as Answer};
 
-const COMMANDS: QosProfile = QosProfile {
-    reliability: Reliability::Reliable {
-        when_full: WhenFull::Wait(Duration::from_millis(100)),
-    },
-    durability: Durability::Volatile,
-    history: History::KeepLast { depth: 100 },
-    ..QosProfile::subscription_default()
-};
+// The node's own commands profile: a peer that asks what the node offers.
+use mmcgan::ros::dds::COMMANDS;
 
 /// What a soak measured.
 #[derive(Debug, Clone, Default)]

@@ -10,7 +10,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use futures::StreamExt;
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::qos::History;
 use ros2_client::{Name, Node, Publisher, QosProfile};
 
 use mmcgan::interfaces::msgs::{
@@ -22,14 +22,8 @@ fn in_netns(test: &str) {
     crate::common::in_netns(test, "17", &[]);
 }
 
-const COMMANDS: QosProfile = QosProfile {
-    reliability: Reliability::Reliable {
-        when_full: WhenFull::Wait(Duration::from_millis(100)),
-    },
-    durability: Durability::Volatile,
-    history: History::KeepLast { depth: 100 },
-    ..QosProfile::subscription_default()
-};
+// The node's own commands profile: a peer that asks what the node offers.
+use mmcgan::ros::dds::COMMANDS;
 
 fn live_config(dir: &Path) -> PathBuf {
     areas::write(dir, &[areas::fixed_table(true), areas::live_desk("0.74")])

@@ -113,14 +113,7 @@ impl Discriminator {
 
     pub fn load(path: &Path) -> Result<Self, ModelError> {
         let file = WeightsFile::read(path, DISCRIMINATOR_KIND)?;
-        let config: DiscriminatorConfig = file.config()?;
-        if config.has_empty_layers() {
-            return Err(ModelError::BadModel {
-                path: path.to_path_buf(),
-                kind: DISCRIMINATOR_KIND,
-                message: format!("config has empty layers: {config:?}"),
-            });
-        }
+        let config = DiscriminatorConfig::of_file(&file)?;
         let d = Self::new(config, 0)?;
         d.params.load_from(&file)?;
         Ok(d)

@@ -101,22 +101,19 @@ impl ParamSet {
         kind: &'static str,
         config: serde_json::Value,
     ) -> Result<(), ModelError> {
-        let mut tensors = Vec::new();
-        for (name, v) in self.all() {
-            let data: Vec<f32> = v.as_tensor().flatten_all()?.to_vec1()?;
-            tensors.push((name.clone(), v.dims().to_vec(), data));
-        }
+        let tensors: Vec<_> = self
+            .shapes()
+            .into_iter()
+            .zip(self.values()?)
+            .map(|((name, shape), v)| (name, shape, v))
+            .collect();
         weights::write(path, kind, config, &tensors)
     }
 
     /// Fills every tensor of this set (built from the file's config) from `file`,
     /// which must hold exactly these names and shapes (see [`WeightsFile::tensors`]).
     pub fn load_from(&self, file: &WeightsFile) -> Result<(), ModelError> {
-        let shapes: Vec<Shape> = self
-            .all()
-            .map(|(n, v)| (n.clone(), v.dims().to_vec()))
-            .collect();
-        for ((_, v), data) in self.all().zip(file.tensors(&shapes)?) {
+        for ((_, v), data) in self.all().zip(file.tensors(&self.shapes())?) {
             v.set(&Tensor::from_vec(data, v.dims(), &Device::Cpu)?)?;
         }
         Ok(())
