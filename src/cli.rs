@@ -265,7 +265,8 @@ pub struct TrainArgs {
     /// procedure, D's weights at the end of each epoch). The fast trainer only.
     #[arg(long, value_parser = positive_epochs)]
     pub ema_epochs: Option<f64>,
-    /// baseline, gan, cgan or wgan.
+    /// baseline, gan, cgan, wgan (Arjovsky et al.: 5 critic steps per G step,
+    /// RMSProp, clipping) or wgan-gp (Gulrajani et al.: a gradient penalty).
     #[arg(long, default_value = "cgan")]
     pub method: String,
     /// D structure, 1 to 5 (tab:config).

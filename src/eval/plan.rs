@@ -23,7 +23,7 @@ pub enum PlanError {
     #[error("--trials and --epochs must be at least 1")]
     NoTrials,
     #[error(
-        "--only {0:?}: METHOD:INPUTS:STRUCTURE, e.g. baseline:I+C+V:1 (methods baseline, gan, cgan, wgan; inputs I, I+C, V, I+C+V; structures 1-4)"
+        "--only {0:?}: METHOD:INPUTS:STRUCTURE, e.g. baseline:I+C+V:1 (methods baseline, gan, cgan, wgan, wgan-gp; inputs I, I+C, V, I+C+V; structures 1-4)"
     )]
     BadCell(String),
     #[error(
@@ -142,7 +142,7 @@ impl EvalPlan {
 
     /// The journal's header: what a resumed run must match (the models' PV-DM and E,
     /// the data set, the seed, the loop, the measurement grid E's digest does not
-    /// cover), and, only where they apply, the models' heads standing in for refitted
+    /// cover, the critics' settings and the convergence criterion), and, only where they apply, the models' heads standing in for refitted
     /// ones and the moving average (a header without them names heads fitted per
     /// splitting and the paper's procedure, as every journal before them did).
     pub fn journal_header(
@@ -170,6 +170,14 @@ impl EvalPlan {
         if let Some(h) = self.training.ema_epochs {
             header["ema_epochs"] = serde_json::json!(h);
         }
+        // Journals before these were written trained WGAN on one critic step and
+        // Adam and judged convergence by the majority class alone: they do not resume.
+        header["critic"] = serde_json::json!({
+            "wgan": self.training.wgan,
+            "wgan_gp": self.training.wgan_gp,
+            "clip": self.training.wgan_clip,
+        });
+        header["convergence"] = serde_json::json!("0029");
         header
     }
 }

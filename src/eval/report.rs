@@ -209,7 +209,7 @@ pub fn comparisons(cells: &Cells, splitting: &str) -> String {
             b.len()
         );
     };
-    for m in [Method::Gan, Method::Cgan, Method::Wgan] {
+    for m in [Method::Gan, Method::Cgan, Method::Wgan, Method::WganGp] {
         line(
             format!("{} against Baseline, I+C+V test ({splitting})", m.title()),
             tests(m, Inputs::ICV),

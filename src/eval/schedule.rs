@@ -89,7 +89,9 @@ pub fn specs(parts: &[Part], trials: usize, seed: u64) -> Vec<TrialSpec> {
 /// A trial's multiply-adds per training sample and epoch, up to a constant: D's
 /// forward, its backward (weights and input; three passes in all) for the baseline;
 /// for the GAN methods D's step on [real; fake] (six passes over n rows) and G's step
-/// through D (two more), G itself being small.
+/// through D (two more, once per the paper settings' critic steps), WGAN-GP's
+/// penalty four more (forward, the input gradient, the masked forward of its
+/// gradient, the weights' gradients), G itself being small.
 pub fn trial_cost(spec: &TrialSpec, layout: Layout) -> f64 {
     let hidden = structure_hidden(spec.structure).unwrap_or(&[]);
     let mut width = spec.inputs.dim(layout);
@@ -100,7 +102,15 @@ pub fn trial_cost(spec: &TrialSpec, layout: Layout) -> f64 {
     }
     let adversarial = spec.method.adversarial();
     madds += width * (crate::domain::class::CLASSES + usize::from(adversarial));
-    let passes = if adversarial { 8.0 } else { 3.0 };
+    let training = crate::model::discriminator::GanTraining::paper();
+    let passes = match training.critic(spec.method) {
+        _ if !adversarial => 3.0,
+        None => 8.0,
+        Some(c) => {
+            let penalty = if c.gp_weight > 0.0 { 4.0 } else { 0.0 };
+            6.0 + penalty + 2.0 / c.critic_steps.max(1) as f64
+        }
+    };
     passes * madds as f64
 }
 
@@ -249,24 +259,25 @@ mod tests {
     #[test]
     fn the_schedule_runs_the_paper_s_main_cell_first_trial_by_trial() {
         let s = specs(&[Part::Results, Part::Structures], 2, 7);
+        let m = Method::ALL.len();
         // Tier 0: I+C+V at (4) for every method; 1: the other inputs; 2: (1)-(3).
-        assert_eq!(s.len(), 2 * (4 + 4 * 3 + 4 * 3));
-        let first: Vec<(Method, Inputs, usize)> = s[..8]
+        assert_eq!(s.len(), 2 * (m + m * 3 + m * 3));
+        let first: Vec<(Method, Inputs, usize)> = s[..2 * m]
             .iter()
             .map(|t| (t.method, t.inputs, t.structure))
             .collect();
         let tier0: Vec<(Method, Inputs, usize)> =
             Method::ALL.iter().map(|&m| (m, Inputs::ICV, 4)).collect();
         // Trial 0 of every configuration of the tier, then trial 1.
-        assert_eq!(first[..4], tier0[..]);
-        assert_eq!(first[4..], tier0[..]);
-        assert_ne!(s[0].seed, s[4].seed);
+        assert_eq!(first[..m], tier0[..]);
+        assert_eq!(first[m..], tier0[..]);
+        assert_ne!(s[0].seed, s[m].seed);
         assert!(
-            s[8..32]
+            s[2 * m..8 * m]
                 .iter()
                 .all(|t| t.structure == 4 && t.inputs != Inputs::ICV)
         );
-        assert!(s[32..].iter().all(|t| t.structure < 4));
+        assert!(s[8 * m..].iter().all(|t| t.structure < 4));
         // The unseen-areas part schedules its own trials elsewhere.
         assert!(specs(&[Part::Unseen], 2, 7).is_empty());
         // The same seed gives the same schedule.
@@ -283,7 +294,12 @@ mod tests {
             seed: 1,
         };
         let base = trial_cost(&spec(Method::Baseline, Inputs::ICV), layout);
-        assert!(trial_cost(&spec(Method::Cgan, Inputs::ICV), layout) > 2.0 * base);
+        let cgan = trial_cost(&spec(Method::Cgan, Inputs::ICV), layout);
+        assert!(cgan > 2.0 * base);
+        // WGAN's G steps a fifth as often; WGAN-GP's penalty costs four passes more.
+        let wgan = trial_cost(&spec(Method::Wgan, Inputs::ICV), layout);
+        let gp = trial_cost(&spec(Method::WganGp, Inputs::ICV), layout);
+        assert!(base < wgan && wgan < cgan && cgan < gp, "{base} {wgan} {cgan} {gp}");
         assert!(trial_cost(&spec(Method::Baseline, Inputs::I), layout) < base);
     }
 

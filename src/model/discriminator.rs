@@ -25,11 +25,23 @@ pub enum Method {
     Gan,
     /// Only G is conditioned, on the classes of the real batch it is paired with.
     Cgan,
+    /// Wasserstein GAN as Arjovsky et al. (2017) train it: a critic clipped to a box,
+    /// several critic steps per G step, RMSProp ([`GanTraining::wgan`]).
     Wgan,
+    /// WGAN with a gradient penalty in place of the clipping (Gulrajani et al. 2017,
+    /// [`GanTraining::wgan_gp`]).
+    #[serde(rename = "wgan-gp")]
+    WganGp,
 }
 
 impl Method {
-    pub const ALL: [Method; 4] = [Method::Baseline, Method::Gan, Method::Cgan, Method::Wgan];
+    pub const ALL: [Method; 5] = [
+        Method::Baseline,
+        Method::Gan,
+        Method::Cgan,
+        Method::Wgan,
+        Method::WganGp,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -37,6 +49,7 @@ impl Method {
             Method::Gan => "gan",
             Method::Cgan => "cgan",
             Method::Wgan => "wgan",
+            Method::WganGp => "wgan-gp",
         }
     }
 
@@ -46,6 +59,7 @@ impl Method {
             Method::Gan => "GAN",
             Method::Cgan => "CGAN",
             Method::Wgan => "WGAN",
+            Method::WganGp => "WGAN-GP",
         }
     }
 
@@ -57,6 +71,12 @@ impl Method {
 
     pub fn adversarial(self) -> bool {
         self != Method::Baseline
+    }
+
+    /// Whether D's source head is a Wasserstein critic (equation 9) rather than a
+    /// real/fake classifier (equation 3).
+    pub fn wasserstein(self) -> bool {
+        matches!(self, Method::Wgan | Method::WganGp)
     }
 }
 
@@ -174,20 +194,121 @@ impl DiscriminatorConfig {
 
 pub const DISCRIMINATOR_KIND: &str = "mmcgan-discriminator";
 
+/// An optimiser and its settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Optimizer {
+    Adam {
+        lr: f64,
+        beta1: f64,
+        beta2: f64,
+    },
+    /// RMSProp as PyTorch's `RMSprop` (no momentum, not centred): v = alpha v + (1 -
+    /// alpha) g^2, w -= lr g / (sqrt(v) + 1e-8).
+    RmsProp {
+        lr: f64,
+        alpha: f64,
+    },
+}
+
+impl Optimizer {
+    pub fn lr(self) -> f64 {
+        match self {
+            Optimizer::Adam { lr, .. } | Optimizer::RmsProp { lr, .. } => lr,
+        }
+    }
+
+    fn valid(self) -> bool {
+        match self {
+            Optimizer::Adam { lr, beta1, beta2 } => {
+                lr > 0.0
+                    && lr.is_finite()
+                    && (0.0..1.0).contains(&beta1)
+                    && (0.0..1.0).contains(&beta2)
+            }
+            Optimizer::RmsProp { lr, alpha } => {
+                lr > 0.0 && lr.is_finite() && (0.0..1.0).contains(&alpha)
+            }
+        }
+    }
+}
+
+/// How a Wasserstein method trains its critic (D) and G.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CriticTraining {
+    /// D (critic) steps per G step, each on its own real batch.
+    pub critic_steps: usize,
+    /// D's and G's optimiser (each its own state).
+    pub optimizer: Optimizer,
+    /// Weight of the gradient penalty, E[(|grad_x f(x_hat)| - 1)^2] on points between
+    /// real and fake rows (WGAN-GP); 0 for none.
+    pub gp_weight: f64,
+}
+
+impl CriticTraining {
+    /// Arjovsky et al.'s Algorithm 1: 5 critic steps per G step, RMSProp 5e-5 (their
+    /// code's PyTorch default decay 0.99), the clipping of [`GanTraining::wgan_clip`].
+    pub fn arjovsky() -> Self {
+        Self {
+            critic_steps: 5,
+            optimizer: Optimizer::RmsProp {
+                lr: 5e-5,
+                alpha: 0.99,
+            },
+            gp_weight: 0.0,
+        }
+    }
+
+    /// Gulrajani et al.'s Algorithm 1: 5 critic steps, Adam 1e-4 with beta (0, 0.9),
+    /// penalty weight 10, no clipping.
+    pub fn gulrajani() -> Self {
+        Self {
+            critic_steps: 5,
+            optimizer: Optimizer::Adam {
+                lr: 1e-4,
+                beta1: 0.0,
+                beta2: 0.9,
+            },
+            gp_weight: 10.0,
+        }
+    }
+
+    /// What WGAN trials did before these settings existed (records without them):
+    /// one critic step per G step on the paper's Adam.
+    pub fn one_step_adam() -> Self {
+        Self {
+            critic_steps: 1,
+            optimizer: Optimizer::Adam {
+                lr: 5e-5,
+                beta1: 0.5,
+                beta2: 0.9,
+            },
+            gp_weight: 0.0,
+        }
+    }
+}
+
 /// Hyper-parameters of G and D training (tab:param).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GanTraining {
     pub epochs: usize,
     pub batch: usize,
+    /// Adam's, for the baseline, GAN and CGAN (D and G).
     pub lr: f64,
     pub beta1: f64,
     pub beta2: f64,
     /// Weight of J_C in J_D.
     pub lambda: f64,
     /// WGAN: weights of D's trunk and critic head are clipped to +-clip after each
-    /// step (Arjovsky et al.; a gradient penalty needs second derivatives candle does
-    /// not have).
+    /// critic step (Arjovsky et al.). The class head is not part of the critic.
     pub wgan_clip: f64,
+    /// WGAN's critic steps and optimiser; records made before it existed trained one
+    /// critic step per G step on Adam.
+    #[serde(default = "CriticTraining::one_step_adam")]
+    pub wgan: CriticTraining,
+    /// WGAN-GP's.
+    #[serde(default = "CriticTraining::gulrajani")]
+    pub wgan_gp: CriticTraining,
     /// D judged and kept, at the end of each epoch, as the exponential moving
     /// average of its weights (an exponential form of Polyak averaging; Yazici et al.
     /// 2019 find averaging G's weights steadies GAN training) rather than as its
@@ -207,7 +328,7 @@ impl GanTraining {
     /// showed the baseline's training accuracy at 100 % by epoch 10 and its validation
     /// accuracy flat from epoch 30, CGAN's training accuracy at 100 % by epoch 50 and
     /// its validation accuracy flat (within +-3 points) from epoch 60: 100 epochs
-    /// cover both with room.
+    /// cover both with room. The paper gives no WGAN settings: its reference's.
     pub fn paper() -> Self {
         Self {
             epochs: 100,
@@ -217,8 +338,66 @@ impl GanTraining {
             beta2: 0.9,
             lambda: 0.2,
             wgan_clip: 0.01,
+            wgan: CriticTraining::arjovsky(),
+            wgan_gp: CriticTraining::gulrajani(),
             ema_epochs: None,
         }
+    }
+
+    /// The critic's settings of a Wasserstein method (none for the others).
+    pub fn critic(&self, method: Method) -> Option<CriticTraining> {
+        match method {
+            Method::Wgan => Some(self.wgan),
+            Method::WganGp => Some(self.wgan_gp),
+            _ => None,
+        }
+    }
+
+    /// D's and G's optimiser for `method`.
+    pub fn optimizer(&self, method: Method) -> Optimizer {
+        match self.critic(method) {
+            Some(c) => c.optimizer,
+            None => Optimizer::Adam {
+                lr: self.lr,
+                beta1: self.beta1,
+                beta2: self.beta2,
+            },
+        }
+    }
+
+    /// Refuses settings no trial can run: no epochs or batch, a bad rate, no critic
+    /// step, a negative or non-finite penalty or clip.
+    pub fn check(&self) -> Result<(), String> {
+        if self.epochs == 0 || self.batch < 2 {
+            return Err(format!(
+                "{} epochs of batch {}: at least one epoch of batches of 2",
+                self.epochs, self.batch
+            ));
+        }
+        for m in Method::ALL {
+            if !self.optimizer(m).valid() {
+                return Err(format!(
+                    "{}'s optimiser {:?} is not usable",
+                    m.name(),
+                    self.optimizer(m)
+                ));
+            }
+        }
+        for (name, c) in [("WGAN", self.wgan), ("WGAN-GP", self.wgan_gp)] {
+            if c.critic_steps == 0 || !(c.gp_weight >= 0.0 && c.gp_weight.is_finite()) {
+                return Err(format!(
+                    "{name}: {} critic steps, penalty weight {}: at least one step and a finite weight >= 0",
+                    c.critic_steps, c.gp_weight
+                ));
+            }
+        }
+        if !(self.wgan_clip > 0.0 && self.wgan_clip.is_finite()) {
+            return Err(format!(
+                "WGAN's clip must be a positive number, not {}",
+                self.wgan_clip
+            ));
+        }
+        Ok(())
     }
 }
 

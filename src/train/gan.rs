@@ -92,11 +92,27 @@ pub struct EpochRecord {
     pub j_s: f64,
     pub j_c: f64,
     pub j_g: f64,
-    /// Mean p(real | x_fake) (GAN, CGAN) or critic value of fakes (WGAN).
+    /// Mean p(real | x_fake) (GAN, CGAN) or critic value of fakes (WGAN, WGAN-GP),
+    /// over the epoch's G steps.
     pub d_fake: f64,
     pub train_acc: f64,
     pub valid_acc: f64,
     pub test_acc: f64,
+    /// WGAN-GP's penalty term (weighted), mean over the critic steps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub j_gp: Option<f64>,
+    /// Share of D's real and fake rows its source head tells apart (real and fake
+    /// alike weighted), over the epoch's D steps: p(real) above one half for GAN and
+    /// CGAN, a critic value on the right side of the midpoint of the two batches'
+    /// means for the Wasserstein methods. None for the baseline and for records made
+    /// before it was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_acc: Option<f64>,
+    /// G's output spread over the real rows' (each the mean over columns of the
+    /// batch's standard deviation, at D's scale), over the epoch's D steps: near 0 is
+    /// a collapsed G.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fake_spread: Option<f64>,
 }
 
 /// What one trial of one configuration gave.
@@ -200,14 +216,20 @@ pub fn train_trial(
     data: &FeatureSet,
 ) -> Result<(TrialResult, Discriminator), ModelError> {
     use crate::model::discriminator::FastD;
-    use crate::train::plain::{AdamConfig, FastG, bce, cross_entropy as ce, mean, mean_sigmoid};
+    use crate::train::plain::{FastG, Opt, bce, cross_entropy as ce, mean, mean_sigmoid};
     let start = std::time::Instant::now();
     let (d, g, scale) = networks(spec, data)?;
     let dim = scale.len();
     let mut fd = FastD::from_candle(&d)?;
     let mut fg = FastG::from_candle(&g)?;
-    let mut adam_d = AdamConfig::new(training.lr, training.beta1, training.beta2);
-    let mut adam_g = AdamConfig::new(training.lr, training.beta1, training.beta2);
+    training
+        .check()
+        .map_err(|e| ModelError::BadInput(format!("D's training: {e}")))?;
+    let mut opt_d = Opt::new(training.optimizer(spec.method));
+    let mut opt_g = Opt::new(training.optimizer(spec.method));
+    let critic = training.critic(spec.method);
+    let critic_steps = critic.map_or(1, |c| c.critic_steps);
+    let gp_weight = critic.map_or(0.0, |c| c.gp_weight);
     let mut rng = Rng::for_stream(spec.seed, &[0x7]);
 
     let mut train_x = data.rows_vec(&data.train, spec.inputs);
@@ -228,7 +250,8 @@ pub fn train_trial(
         Scores::of(&fd.class_logits(x, y.len()), y)
     };
 
-    let wgan = spec.method == Method::Wgan;
+    let wasserstein = spec.method.wasserstein();
+    let mut d_steps = 0usize;
     let mut order: Vec<usize> = (0..train_y.len()).collect();
     let mut epochs = Vec::new();
     type Best = (usize, f64, f64, Confusion, BinaryConfusion);
@@ -261,7 +284,7 @@ pub fn train_trial(
     let mut ema_steps = 0u64;
     // Buffers of one step, kept across steps.
     let (mut xb, mut gs, mut gc, mut dfake) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut labels, mut pred) = (Vec::new(), Vec::new());
+    let (mut labels, mut pred, mut interp) = (Vec::new(), Vec::new(), Vec::new());
     'epochs: for epoch in 0..training.epochs {
         rng.shuffle(&mut order);
         let mut tally = Tally::default();
@@ -278,13 +301,14 @@ pub fn train_trial(
                 xb.extend_from_slice(&train_x[i * dim..(i + 1) * dim]);
                 labels.push(train_y[i]);
             }
-            let (j_s_v, j_c_v, j_g_v, d_fake_v);
             if spec.method.adversarial() {
                 let cond = (spec.method == Method::Cgan).then_some(labels.as_slice());
                 // D's step on [real; fake] as one batch of 2n (D has no batch norm,
                 // so this is the sum of the two passes).
                 xb.extend_from_slice(fg.sample(n, cond, &mut rng));
+                let spread = fake_spread(&xb, n, dim);
                 let (s, c) = fd.forward(&xb, 2 * n);
+                let source = source_accuracy(s, n, wasserstein);
                 gc.clear();
                 gc.resize(2 * n * CLASSES, 0.0);
                 gs.clear();
@@ -296,7 +320,7 @@ pub fn train_trial(
                     &mut gc,
                     &mut pred,
                 );
-                let j_s = if wgan {
+                let j_s = if wasserstein {
                     // Equation (9).
                     let v = 0.5 * (mean(&s[n..]) - mean(&s[..n]));
                     gs[..n].fill(-0.5 / n as f32);
@@ -308,8 +332,25 @@ pub fn train_trial(
                     0.5 * (bce(&s[..n], 1.0, 0.5, a) + bce(&s[n..], 0.0, 0.5, b))
                 };
                 fd.backward(2 * n, Some(&gs), Some(&gc), true, None);
-                adam_d.step(fd.params_mut());
-                if wgan {
+                let j_gp = if gp_weight > 0.0 {
+                    // Points on the lines between real and fake rows, one uniform
+                    // draw per pair (Gulrajani et al.); the penalty's gradient joins
+                    // the step's.
+                    interp.clear();
+                    for i in 0..n {
+                        let e = rng.uniform() as f32;
+                        let (r, f) = (
+                            &xb[i * dim..(i + 1) * dim],
+                            &xb[(n + i) * dim..(n + i + 1) * dim],
+                        );
+                        interp.extend(r.iter().zip(f).map(|(r, f)| e * r + (1.0 - e) * f));
+                    }
+                    fd.gradient_penalty(&interp, n, gp_weight as f32)
+                } else {
+                    0.0
+                };
+                opt_d.step(fd.params_mut());
+                if spec.method == Method::Wgan {
                     let c = training.wgan_clip as f32;
                     let clip = |l: &mut crate::model::kernel::Dense| {
                         for v in l.w.value.iter_mut().chain(l.b.value.iter_mut()) {
@@ -319,35 +360,53 @@ pub fn train_trial(
                     fd.trunk.iter_mut().for_each(clip);
                     fd.source.iter_mut().for_each(clip);
                 }
-                // G's step: J_G = -J_S, whose G-dependent part is the fake term.
-                let fake = fg.sample(n, cond, &mut rng);
-                let (s_fake, _) = fd.forward(fake, n);
-                gs.clear();
-                gs.resize(n, 0.0);
-                let (j_g, d_fake) = if wgan {
-                    gs.fill(-0.5 / n as f32);
-                    (-0.5 * mean(s_fake), mean(s_fake))
-                } else {
-                    let d_fake = mean_sigmoid(s_fake);
-                    (-0.5 * bce(s_fake, 0.0, -0.5, &mut gs), d_fake)
-                };
-                fd.backward(n, Some(&gs), None, false, Some(&mut dfake));
-                fg.backward(n, &dfake);
-                adam_g.step(fg.params_mut());
-                (j_s_v, j_c_v, j_g_v, d_fake_v) = (
-                    f64::from(j_s),
-                    f64::from(j_c),
-                    f64::from(j_g),
-                    f64::from(d_fake),
+                d_steps += 1;
+                let finite = tally.add_d(
+                    spec.method,
+                    training.lambda,
+                    [f64::from(j_s), f64::from(j_c), f64::from(j_gp)],
+                    Some((source, spread)),
                 );
+                // G's step after every `critic_steps` D steps: J_G = -J_S, whose
+                // G-dependent part is the fake term.
+                let finite = finite
+                    && (!d_steps.is_multiple_of(critic_steps) || {
+                        let fake = fg.sample(n, cond, &mut rng);
+                        let (s_fake, _) = fd.forward(fake, n);
+                        gs.clear();
+                        gs.resize(n, 0.0);
+                        let (j_g, d_fake) = if wasserstein {
+                            gs.fill(-0.5 / n as f32);
+                            (-0.5 * mean(s_fake), mean(s_fake))
+                        } else {
+                            let d_fake = mean_sigmoid(s_fake);
+                            (-0.5 * bce(s_fake, 0.0, -0.5, &mut gs), d_fake)
+                        };
+                        fd.backward(n, Some(&gs), None, false, Some(&mut dfake));
+                        fg.backward(n, &dfake);
+                        opt_g.step(fg.params_mut());
+                        tally.add_g(f64::from(j_g), f64::from(d_fake))
+                    });
+                if !finite {
+                    failure = Some(format!("non-finite loss at epoch {epoch}"));
+                    break 'epochs;
+                }
             } else {
                 let (_, c) = fd.forward(&xb, n);
                 gc.clear();
                 gc.resize(n * CLASSES, 0.0);
                 let j_c = ce(c, &labels, 1.0, &mut gc, &mut pred);
                 fd.backward(n, None, Some(&gc), true, None);
-                adam_d.step(fd.params_mut());
-                (j_s_v, j_c_v, j_g_v, d_fake_v) = (0.0, f64::from(j_c), 0.0, 0.0);
+                opt_d.step(fd.params_mut());
+                if !tally.add_d(
+                    spec.method,
+                    training.lambda,
+                    [0.0, f64::from(j_c), 0.0],
+                    None,
+                ) {
+                    failure = Some(format!("non-finite loss at epoch {epoch}"));
+                    break 'epochs;
+                }
             }
             if let Some(decay) = ema_decay {
                 let t = ema_steps as f64;
@@ -361,14 +420,6 @@ pub fn train_trial(
             }
             correct += pred.iter().zip(&labels).filter(|(a, b)| a == b).count();
             seen += n;
-            if !tally.add(
-                spec.method,
-                training.lambda,
-                [j_s_v, j_c_v, j_g_v, d_fake_v],
-            ) {
-                failure = Some(format!("non-finite loss at epoch {epoch}"));
-                break 'epochs;
-            }
         }
         // With the average, the epoch is judged (and kept) by the averaged weights;
         // training goes on from the raw ones.
@@ -379,7 +430,12 @@ pub fn train_trial(
         let valid = evaluate(&mut fd, &valid_x, &valid_y);
         let test = evaluate(&mut fd, &test_x, &test_y);
         let (valid_acc, valid_nll, test_acc) = (valid.accuracy, valid.nll, test.accuracy);
-        epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
+        epochs.push(tally.record(
+            spec.method,
+            correct as f64 / seen.max(1) as f64,
+            valid_acc,
+            test_acc,
+        ));
         if improves(valid_acc, valid_nll, best_valid) {
             best_valid = Some((valid_acc, valid_nll));
             best = Some((epoch, valid_acc, test_acc, test.confusion, test.binary));
@@ -403,43 +459,108 @@ pub fn train_trial(
 /// One epoch's step losses, summed for their means.
 #[derive(Debug, Default)]
 struct Tally {
-    /// J_D, J_S, J_C, J_G, D(x_fake).
-    sums: [f64; 5],
-    steps: usize,
+    /// Over D's steps: J_D, J_S, J_C, the penalty, the source accuracy, G's spread.
+    d: [f64; 6],
+    d_steps: usize,
+    /// D steps that measured the source accuracy and G's spread.
+    d_measured: usize,
+    /// Over G's steps: J_G, D(x_fake).
+    g: [f64; 2],
+    g_steps: usize,
 }
 
 impl Tally {
-    /// Adds a step's [J_S, J_C, J_G, D(x_fake)] (J_D follows from them); false, adding
-    /// nothing, when one is not finite.
-    fn add(&mut self, method: Method, lambda: f64, [j_s, j_c, j_g, d_fake]: [f64; 4]) -> bool {
-        if ![j_s, j_c, j_g, d_fake].iter().all(|v| v.is_finite()) {
+    /// Adds a D step's [J_S, J_C, penalty] and, where measured, (source accuracy, G's
+    /// spread) (J_D follows from them); false, adding nothing, when one is not
+    /// finite.
+    fn add_d(
+        &mut self,
+        method: Method,
+        lambda: f64,
+        [j_s, j_c, gp]: [f64; 3],
+        measured: Option<(f64, f64)>,
+    ) -> bool {
+        let (acc, spread) = measured.unwrap_or((0.0, 0.0));
+        if ![j_s, j_c, gp, acc, spread].iter().all(|v| v.is_finite()) {
             return false;
         }
         let j_d = if method.adversarial() {
-            j_s + lambda * j_c
+            j_s + lambda * j_c + gp
         } else {
             j_c
         };
-        for (s, v) in self.sums.iter_mut().zip([j_d, j_s, j_c, j_g, d_fake]) {
+        for (s, v) in self.d.iter_mut().zip([j_d, j_s, j_c, gp, acc, spread]) {
             *s += v;
         }
-        self.steps += 1;
+        self.d_steps += 1;
+        self.d_measured += usize::from(measured.is_some());
         true
     }
 
-    fn record(&self, train_acc: f64, valid_acc: f64, test_acc: f64) -> EpochRecord {
-        let k = self.steps.max(1) as f64;
+    /// Adds a G step's J_G and D(x_fake); false, adding nothing, when one is not
+    /// finite.
+    fn add_g(&mut self, j_g: f64, d_fake: f64) -> bool {
+        if !(j_g.is_finite() && d_fake.is_finite()) {
+            return false;
+        }
+        self.g[0] += j_g;
+        self.g[1] += d_fake;
+        self.g_steps += 1;
+        true
+    }
+
+    fn record(&self, method: Method, train_acc: f64, valid_acc: f64, test_acc: f64) -> EpochRecord {
+        let k = self.d_steps.max(1) as f64;
+        let kg = self.g_steps.max(1) as f64;
+        let km = self.d_measured as f64;
+        let measured = |v: f64| (self.d_measured > 0).then_some(v / km);
         EpochRecord {
-            j_d: self.sums[0] / k,
-            j_s: self.sums[1] / k,
-            j_c: self.sums[2] / k,
-            j_g: self.sums[3] / k,
-            d_fake: self.sums[4] / k,
+            j_d: self.d[0] / k,
+            j_s: self.d[1] / k,
+            j_c: self.d[2] / k,
+            j_g: self.g[0] / kg,
+            d_fake: self.g[1] / kg,
             train_acc,
             valid_acc,
             test_acc,
+            j_gp: (method == Method::WganGp).then_some(self.d[3] / k),
+            source_acc: measured(self.d[4]),
+            fake_spread: measured(self.d[5]),
         }
     }
+}
+
+/// Share of a [real; fake] batch of 2n source logits that D tells apart (see
+/// [`EpochRecord::source_acc`]).
+fn source_accuracy(s: &[f32], n: usize, wasserstein: bool) -> f64 {
+    let (real, fake) = s[..2 * n].split_at(n);
+    let t = if wasserstein {
+        0.5 * (real.iter().sum::<f32>() + fake.iter().sum::<f32>()) / n as f32
+    } else {
+        0.0
+    };
+    let right = real.iter().filter(|&&v| v > t).count() + fake.iter().filter(|&&v| v < t).count();
+    right as f64 / (2 * n) as f64
+}
+
+/// G's spread over the real rows' in a [real; fake] batch of 2n rows of `dim` (see
+/// [`EpochRecord::fake_spread`]); 1 where the real rows do not vary.
+fn fake_spread(x: &[f32], n: usize, dim: usize) -> f64 {
+    let spread = |rows: &[f32]| -> f64 {
+        let mut total = 0.0;
+        for j in 0..dim {
+            let col = rows.chunks_exact(dim).map(|r| f64::from(r[j]));
+            let (s, s2) = col.fold((0.0, 0.0), |(a, b), v| (a + v, b + v * v));
+            let m = s / n as f64;
+            total += (s2 / n as f64 - m * m).max(0.0).sqrt();
+        }
+        total / dim.max(1) as f64
+    };
+    let real = spread(&x[..n * dim]);
+    if real <= 1e-12 {
+        return 1.0;
+    }
+    spread(&x[n * dim..2 * n * dim]) / real
 }
 
 /// A trial's record from its epochs and its best one (epoch, validation and test
@@ -458,6 +579,14 @@ fn record(
     valid_y: &[u32],
     start: std::time::Instant,
 ) -> TrialResult {
+    let failure = failure.or_else(|| {
+        judge(
+            spec.method,
+            valid_acc,
+            majority_share(valid_y),
+            epochs.get(best_epoch),
+        )
+    });
     TrialResult {
         method: spec.method,
         inputs: spec.inputs,
@@ -469,7 +598,7 @@ fn record(
         test_acc,
         confusion,
         binary: Some(binary),
-        failure: failure.or_else(|| judge(valid_acc, majority_share(valid_y))),
+        failure,
         seconds: start.elapsed().as_secs_f64(),
     }
 }
@@ -497,20 +626,28 @@ pub fn train_trial_candle(
             "the weight average (--ema-epochs) is only in the fast trainer (--trainer fast)".into(),
         ));
     }
+    // The reference loop is the paper's procedure: one D step per G step on Adam.
+    // WGAN-GP's penalty needs the input gradient's own gradient, which candle's
+    // autograd does not give.
+    let critic = training.critic(spec.method);
+    let (Optimizer::Adam { lr, beta1, beta2 }, false) = (
+        training.optimizer(spec.method),
+        spec.method == Method::WganGp
+            || critic.is_some_and(|c| c.critic_steps != 1 || c.gp_weight > 0.0),
+    ) else {
+        return Err(ModelError::BadInput(format!(
+            "{} with critic steps, RMSProp or a gradient penalty is only in the fast trainer \
+             (--trainer fast); the candle loop trains one critic step per G step on Adam",
+            spec.method.title()
+        )));
+    };
+    training
+        .check()
+        .map_err(|e| ModelError::BadInput(format!("D's training: {e}")))?;
     let start = std::time::Instant::now();
     let (d, g, _) = networks(spec, data)?;
-    let mut adam_d = Adam::new(
-        d.params.trainable(),
-        training.lr,
-        training.beta1,
-        training.beta2,
-    )?;
-    let mut adam_g = Adam::new(
-        g.params.trainable(),
-        training.lr,
-        training.beta1,
-        training.beta2,
-    )?;
+    let mut adam_d = Adam::new(d.params.trainable(), lr, beta1, beta2)?;
+    let mut adam_g = Adam::new(g.params.trainable(), lr, beta1, beta2)?;
     let mut rng = Rng::for_stream(spec.seed, &[0x7]);
 
     let train_x = d.scale(&data.rows(&data.train, spec.inputs)?)?;
@@ -559,7 +696,7 @@ pub fn train_trial_candle(
                 let fake = g.sample(n, cond, &mut rng)?.detach();
                 let (s_fake, _) = d.forward(&fake)?;
                 let s_fake = s_fake.expect("adversarial D has a source head");
-                let j_s = if spec.method == Method::Wgan {
+                let j_s = if spec.method.wasserstein() {
                     // Equation (9).
                     ((s_fake.mean_all()? - s_real.mean_all()?)? * 0.5)?
                 } else {
@@ -585,7 +722,7 @@ pub fn train_trial_candle(
                 let fake = g.sample(n, cond, &mut rng)?;
                 let (s_fake, _) = d.forward(&fake)?;
                 let s_fake = s_fake.expect("adversarial D has a source head");
-                let j_g = if spec.method == Method::Wgan {
+                let j_g = if spec.method.wasserstein() {
                     (s_fake.mean_all()? * -0.5)?
                 } else {
                     (bce_with_logits(&s_fake, &s_fake.zeros_like()?)? * -0.5)?
@@ -593,7 +730,7 @@ pub fn train_trial_candle(
                 adam_g.backward_step(&j_g)?;
                 j_s_v = f64::from(j_s.to_scalar::<f32>()?);
                 j_g_v = f64::from(j_g.to_scalar::<f32>()?);
-                d_fake_v = if spec.method == Method::Wgan {
+                d_fake_v = if spec.method.wasserstein() {
                     f64::from(s_fake.mean_all()?.to_scalar::<f32>()?)
                 } else {
                     f64::from(
@@ -609,11 +746,9 @@ pub fn train_trial_candle(
                 d_fake_v = 0.0;
             }
             let j_c_v = f64::from(j_c.to_scalar::<f32>()?);
-            if !tally.add(
-                spec.method,
-                training.lambda,
-                [j_s_v, j_c_v, j_g_v, d_fake_v],
-            ) {
+            let finite = tally.add_d(spec.method, training.lambda, [j_s_v, j_c_v, 0.0], None)
+                && (!spec.method.adversarial() || tally.add_g(j_g_v, d_fake_v));
+            if !finite {
                 failure = Some(format!("non-finite loss at epoch {epoch}"));
                 break 'epochs;
             }
@@ -621,7 +756,12 @@ pub fn train_trial_candle(
         let valid = scores(&d, &valid_x, &valid_y)?;
         let test = scores(&d, &test_x, &test_y)?;
         let (valid_acc, valid_nll, test_acc) = (valid.accuracy, valid.nll, test.accuracy);
-        epochs.push(tally.record(correct as f64 / seen.max(1) as f64, valid_acc, test_acc));
+        epochs.push(tally.record(
+            spec.method,
+            correct as f64 / seen.max(1) as f64,
+            valid_acc,
+            test_acc,
+        ));
         if improves(valid_acc, valid_nll, best_valid) {
             best_valid = Some((valid_acc, valid_nll));
             let b = (epoch, valid_acc, test_acc, test.confusion, test.binary);
@@ -639,17 +779,62 @@ pub fn train_trial_candle(
     Ok((record(spec, epochs, best, failure, &valid_y, start), d))
 }
 
-/// Non-convergence, beyond a non-finite loss: the best validation accuracy is no
-/// better than always answering the validation set's most frequent class, i.e. D
-/// never learned to tell the classes apart.
-pub fn judge(best_valid_acc: f64, majority_share: f64) -> Option<String> {
-    (best_valid_acc <= majority_share + 1e-9).then(|| {
-        format!(
-            "best validation accuracy {:.1} % is no better than the majority class ({:.1} %)",
+/// How far above the validation set's majority class a converged trial's best
+/// validation accuracy must be (docs/decisions/0029).
+pub const CONVERGED_MARGIN: f64 = 0.10;
+/// The least G's output spread over the real rows' at the kept epoch: below it G has
+/// collapsed onto a few points.
+pub const MIN_FAKE_SPREAD: f64 = 0.10;
+/// GAN and CGAN: the most of D's real and fake rows its source head may tell apart
+/// at the kept epoch. Above it D rejects nearly every fake, and G's term, whose
+/// gradient is p(real | x_fake) times D's (equation 3's), has gone quiet: the trial
+/// is the DNN under another name. A Wasserstein critic's gradient does not vanish
+/// when it separates (WGAN-GP holds it near 1), so the bound is not theirs. No lower
+/// bound: a D at chance is the game's equilibrium, and a dead trunk shows in the
+/// validation accuracy.
+pub const MAX_SOURCE_ACC: f64 = 0.99;
+
+/// Non-convergence, beyond a non-finite loss, judged alike for every method
+/// (docs/decisions/0029): the best validation accuracy is less than
+/// [`CONVERGED_MARGIN`] above always answering the validation set's most frequent
+/// class; and, for the adversarial methods, at the kept epoch G has collapsed (its
+/// spread under [`MIN_FAKE_SPREAD`] of the real rows') or, for GAN and CGAN, D's
+/// real/fake accuracy is above [`MAX_SOURCE_ACC`]. Records without the last two measured (the candle
+/// loop's) are judged on the first alone.
+pub fn judge(
+    method: Method,
+    best_valid_acc: f64,
+    majority_share: f64,
+    kept: Option<&EpochRecord>,
+) -> Option<String> {
+    if best_valid_acc < majority_share + CONVERGED_MARGIN - 1e-9 {
+        return Some(format!(
+            "best validation accuracy {:.1} % is less than {:.0} points above the majority class ({:.1} %)",
             100.0 * best_valid_acc,
+            100.0 * CONVERGED_MARGIN,
             100.0 * majority_share
-        )
-    })
+        ));
+    }
+    let kept = kept?;
+    if let Some(spread) = kept.fake_spread
+        && spread < MIN_FAKE_SPREAD
+    {
+        return Some(format!(
+            "G collapsed: its output spread is {:.3} of the real rows' at the kept epoch (under {MIN_FAKE_SPREAD})",
+            spread
+        ));
+    }
+    if let Some(acc) = kept.source_acc
+        && !method.wasserstein()
+        && (acc.is_nan() || acc > MAX_SOURCE_ACC)
+    {
+        return Some(format!(
+            "D tells {:.1} % of real and fake rows apart at the kept epoch (over {:.0} %): G's term is quiet",
+            100.0 * acc,
+            100.0 * MAX_SOURCE_ACC
+        ));
+    }
+    None
 }
 
 pub fn majority_share(labels: &[u32]) -> f64 {
@@ -799,10 +984,27 @@ pub(crate) mod tests {
         }
     }
 
+    /// Fast settings for the toy: the paper's rate is for a thousand samples and a
+    /// hundred epochs.
     pub(crate) fn quick() -> GanTraining {
         GanTraining {
             epochs: 25,
             lr: 1e-3,
+            wgan: CriticTraining {
+                optimizer: Optimizer::RmsProp {
+                    lr: 1e-3,
+                    alpha: 0.99,
+                },
+                ..CriticTraining::arjovsky()
+            },
+            wgan_gp: CriticTraining {
+                optimizer: Optimizer::Adam {
+                    lr: 1e-3,
+                    beta1: 0.0,
+                    beta2: 0.9,
+                },
+                ..CriticTraining::gulrajani()
+            },
             ..GanTraining::paper()
         }
     }
@@ -813,9 +1015,19 @@ pub(crate) mod tests {
         // rounding; later epochs drift apart as rounding compounds, so only the
         // outcome is compared there.
         let data = toy(240, 2);
+        // The candle loop is the paper's procedure: WGAN on one critic step and Adam.
         let training = GanTraining {
             epochs: 12,
             lr: 1e-3,
+            wgan: CriticTraining {
+                critic_steps: 1,
+                optimizer: Optimizer::Adam {
+                    lr: 1e-3,
+                    beta1: 0.5,
+                    beta2: 0.9,
+                },
+                gp_weight: 0.0,
+            },
             ..GanTraining::paper()
         };
         for method in Method::ALL {
@@ -825,6 +1037,11 @@ pub(crate) mod tests {
                 structure: 2,
                 seed: 7,
             };
+            if method == Method::WganGp {
+                let err = train_trial_candle(spec, &training, &data).unwrap_err();
+                assert!(err.to_string().contains("fast trainer"), "{err}");
+                continue;
+            }
             let (fast, _) = train_trial(spec, &training, &data).expect("fast");
             let (slow, _) = train_trial_candle(spec, &training, &data).expect("candle");
             let (a, b) = (&fast.epochs[0], &slow.epochs[0]);
@@ -880,13 +1097,118 @@ pub(crate) mod tests {
             assert_eq!(acc, r.test_acc, "D is restored to its best epoch");
             assert_eq!(conf.iter().flatten().sum::<usize>(), data.test.len());
             if method.adversarial() {
-                assert!(
-                    r.epochs
-                        .iter()
-                        .all(|e| e.j_s > 0.0 || method == Method::Wgan)
-                );
+                assert!(r.epochs.iter().all(|e| e.j_s > 0.0 || method.wasserstein()));
+                let e = &r.epochs[r.best_epoch];
+                assert!(e.source_acc.is_some() && e.fake_spread.is_some(), "{e:?}");
+            } else {
+                assert!(r.epochs.iter().all(|e| e.source_acc.is_none()));
+            }
+            assert_eq!(
+                r.epochs.iter().all(|e| e.j_gp.is_some_and(|p| p >= 0.0)),
+                method == Method::WganGp,
+                "{method:?}: only WGAN-GP has a penalty"
+            );
+            if method == Method::Wgan {
+                // The critic (trunk and source head) stays in the box; the class
+                // head is not part of it.
+                let fd = crate::model::discriminator::FastD::from_candle(&d).expect("plain D");
+                let c = quick().wgan_clip as f32;
+                let inside = |l: &crate::model::kernel::Dense| {
+                    l.w.value.iter().chain(&l.b.value).all(|v| v.abs() <= c)
+                };
+                assert!(fd.trunk.iter().all(inside) && fd.source.iter().all(inside));
+                assert!(!inside(&fd.class), "the class head was clipped too");
             }
         }
+    }
+
+    #[test]
+    fn wgan_takes_critic_steps_per_g_step() {
+        // The same trial with one critic step and with five: G trains at other times,
+        // so the records differ; the candle loop refuses five.
+        let data = toy(240, 4);
+        let spec = TrialSpec {
+            method: Method::Wgan,
+            inputs: Inputs::ICV,
+            structure: 1,
+            seed: 5,
+        };
+        let five = GanTraining {
+            epochs: 2,
+            ..quick()
+        };
+        let one = GanTraining {
+            wgan: CriticTraining {
+                critic_steps: 1,
+                ..five.wgan
+            },
+            ..five
+        };
+        let (a, _) = train_trial(spec, &five, &data).expect("five");
+        let (b, _) = train_trial(spec, &one, &data).expect("one");
+        assert_ne!(a.epochs[0].j_g, b.epochs[0].j_g);
+        let err = train_trial_candle(spec, &five, &data).unwrap_err();
+        assert!(err.to_string().contains("fast trainer"), "{err}");
+        let bad = GanTraining {
+            wgan: CriticTraining {
+                critic_steps: 0,
+                ..five.wgan
+            },
+            ..five
+        };
+        assert!(matches!(
+            train_trial(spec, &bad, &data),
+            Err(ModelError::BadInput(_))
+        ));
+    }
+
+    #[test]
+    fn convergence_needs_a_margin_a_spread_and_a_live_critic() {
+        let epoch = |acc: Option<f64>, spread: Option<f64>| EpochRecord {
+            j_d: 0.0,
+            j_s: 0.0,
+            j_c: 0.0,
+            j_g: 0.0,
+            d_fake: 0.0,
+            train_acc: 0.0,
+            valid_acc: 0.0,
+            test_acc: 0.0,
+            j_gp: None,
+            source_acc: acc,
+            fake_spread: spread,
+        };
+        let ok = epoch(Some(0.8), Some(0.7));
+        assert_eq!(judge(Method::Gan, 0.50, 0.40, Some(&ok)), None);
+        assert!(judge(Method::Gan, 0.49, 0.40, Some(&ok)).is_some_and(|f| f.contains("majority")));
+        assert!(
+            judge(Method::Gan, 0.50, 0.40, None).is_none(),
+            "the margin alone where nothing else was measured"
+        );
+        let collapsed = epoch(Some(0.8), Some(0.05));
+        assert!(
+            judge(Method::Gan, 0.9, 0.4, Some(&collapsed)).is_some_and(|f| f.contains("collapsed"))
+        );
+        for acc in [0.995, 1.0, f64::NAN] {
+            let e = epoch(Some(acc), Some(0.7));
+            assert!(
+                judge(Method::Gan, 0.9, 0.4, Some(&e)).is_some_and(|f| f.contains("apart")),
+                "{acc}"
+            );
+        }
+        assert_eq!(
+            judge(Method::Gan, 0.9, 0.4, Some(&epoch(Some(0.45), Some(0.7)))),
+            None,
+            "a D at chance"
+        );
+        assert_eq!(
+            judge(Method::Gan, 0.9, 0.4, Some(&epoch(None, None))),
+            None,
+            "the baseline's epochs"
+        );
+        // A critic that separates still teaches G; a collapsed G fails every method.
+        let apart = epoch(Some(1.0), Some(0.7));
+        assert_eq!(judge(Method::WganGp, 0.9, 0.4, Some(&apart)), None);
+        assert!(judge(Method::Wgan, 0.9, 0.4, Some(&collapsed)).is_some());
     }
 
     #[test]

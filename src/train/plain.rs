@@ -72,6 +72,58 @@ impl AdamConfig {
     }
 }
 
+/// RMSProp as PyTorch's `RMSprop` without momentum (Arjovsky et al.'s WGAN): the
+/// squared gradients' moving average in `Param::v`.
+#[derive(Debug, Clone)]
+pub struct RmsPropConfig {
+    pub lr: f64,
+    pub alpha: f64,
+    pub eps: f64,
+}
+
+impl RmsPropConfig {
+    pub fn step<'a>(&mut self, params: impl Iterator<Item = &'a mut Param>) {
+        let (a, oa) = (self.alpha as f32, (1.0 - self.alpha) as f32);
+        let (lr, eps) = (self.lr as f32, self.eps as f32);
+        for p in params {
+            let n = p.value.len();
+            let (w, g, v) = (&mut p.value[..n], &p.grad[..n], &mut p.v[..n]);
+            for i in 0..n {
+                v[i] = v[i] * a + (g[i] * g[i]) * oa;
+                w[i] -= lr * g[i] / (v[i].sqrt() + eps);
+            }
+        }
+    }
+}
+
+/// One network's optimiser with its step count.
+#[derive(Debug, Clone)]
+pub enum Opt {
+    Adam(AdamConfig),
+    RmsProp(RmsPropConfig),
+}
+
+impl Opt {
+    pub fn new(o: crate::model::discriminator::Optimizer) -> Self {
+        use crate::model::discriminator::Optimizer;
+        match o {
+            Optimizer::Adam { lr, beta1, beta2 } => Opt::Adam(AdamConfig::new(lr, beta1, beta2)),
+            Optimizer::RmsProp { lr, alpha } => Opt::RmsProp(RmsPropConfig {
+                lr,
+                alpha,
+                eps: 1e-8,
+            }),
+        }
+    }
+
+    pub fn step<'a>(&mut self, params: impl Iterator<Item = &'a mut Param>) {
+        match self {
+            Opt::Adam(a) => a.step(params),
+            Opt::RmsProp(r) => r.step(params),
+        }
+    }
+}
+
 /// The f32 scalars of one Adam step.
 #[derive(Debug, Clone, Copy)]
 struct AdamScalars {
@@ -289,6 +341,125 @@ impl FastD {
                 std::mem::swap(&mut self.grad_h, &mut self.grad_tmp);
             }
         }
+    }
+}
+
+impl FastD {
+    /// WGAN-GP's penalty over the rows `x` (n of them, at D's scale): `weight` times
+    /// the mean over rows of (|grad_x s(x)| - 1)^2, s the critic's output. Its
+    /// gradient is *added* to the trunk's and the source head's `grad` (after the
+    /// step's own [`FastD::backward`]); it returns the penalty. Overwrites the
+    /// forward's buffers. Without a source head, 0 and nothing added.
+    ///
+    /// Why no second-order autograd is needed: with ReLU's masks fixed (they are
+    /// constant almost everywhere) s is linear in x on a row's neighbourhood, so
+    /// grad_x s = W_1^T M_1 ... W_L^T M_L w_s, the backward pass of a unit output
+    /// (the masked deltas d_l). With u = d penalty / d grad_x s held fixed, the
+    /// penalty's gradient in the weights is that of u . grad_x s, which is the output
+    /// of the same network without biases, with those masks, at input u: its
+    /// gradient at layer l is z_{l-1}^T d_l (z the masked forward of u) and at the
+    /// source head the sum of z_L. Biases get none.
+    pub fn gradient_penalty(&mut self, x: &[f32], n: usize, weight: f32) -> f32 {
+        if self.source.is_none() || n == 0 {
+            return 0.0;
+        }
+        let par = self.par;
+        self.forward(x, n);
+        let last = self.trunk.len();
+        let width = self.trunk[last - 1].outputs;
+        let ws = match &self.source {
+            Some(l) => l.w.value.clone(),
+            None => return 0.0,
+        };
+        // deltas[l]: n x (trunk l's outputs), the masked gradient of s there.
+        let mut deltas: Vec<Vec<f32>> = vec![Vec::new(); last];
+        let mut top = vec![0.0f32; n * width];
+        for row in top.chunks_exact_mut(width) {
+            row.copy_from_slice(&ws[..width]);
+        }
+        relu_backward(&mut top, &self.acts[last]);
+        deltas[last - 1] = top;
+        for l in (1..last).rev() {
+            let layer = &self.trunk[l];
+            let mut d = vec![0.0f32; n * layer.inputs];
+            matmul(
+                &mut d,
+                &deltas[l],
+                &layer.w.value,
+                (n, layer.outputs, layer.inputs),
+                false,
+                true,
+                false,
+                par,
+            );
+            relu_backward(&mut d, &self.acts[l]);
+            deltas[l - 1] = d;
+        }
+        let first = &self.trunk[0];
+        let dim = first.inputs;
+        let mut z = vec![0.0f32; n * dim];
+        matmul(
+            &mut z,
+            &deltas[0],
+            &first.w.value,
+            (n, first.outputs, dim),
+            false,
+            true,
+            false,
+            par,
+        );
+        // z <- u, row by row: d/dg of weight / n (|g| - 1)^2.
+        let mut penalty = 0.0f64;
+        for row in z.chunks_exact_mut(dim) {
+            let norm = row
+                .iter()
+                .map(|v| f64::from(*v).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            penalty += (norm - 1.0).powi(2);
+            let k = if norm > 1e-12 {
+                (2.0 * f64::from(weight) * (norm - 1.0) / (n as f64 * norm)) as f32
+            } else {
+                0.0
+            };
+            row.iter_mut().for_each(|v| *v *= k);
+        }
+        let mut next = Vec::new();
+        for (l, delta) in deltas.iter().enumerate() {
+            let layer = &mut self.trunk[l];
+            matmul(
+                &mut layer.w.grad,
+                &z,
+                delta,
+                (layer.inputs, n, layer.outputs),
+                true,
+                false,
+                true,
+                par,
+            );
+            next.clear();
+            next.resize(n * layer.outputs, 0.0);
+            matmul(
+                &mut next,
+                &z,
+                &layer.w.value,
+                (n, layer.inputs, layer.outputs),
+                false,
+                false,
+                false,
+                par,
+            );
+            relu_backward(&mut next, &self.acts[l + 1]);
+            std::mem::swap(&mut z, &mut next);
+        }
+        if let Some(l) = self.source.as_mut() {
+            for row in z.chunks_exact(width) {
+                for (g, v) in l.w.grad.iter_mut().zip(row) {
+                    *g += v;
+                }
+            }
+        }
+        (f64::from(weight) * penalty / n as f64) as f32
     }
 }
 
@@ -651,6 +822,87 @@ mod tests {
             .unwrap()
             .to_vec1()
             .unwrap()
+    }
+
+    #[test]
+    fn the_gradient_penalty_follows_finite_differences() {
+        // The penalty's weight gradients against central differences of the penalty
+        // itself, for the trunk's first and last layers, the source head and a bias
+        // (which must get none). A coordinate whose step flips a ReLU somewhere
+        // jumps, so two of the twenty may miss.
+        let (dim, n, weight) = (6, 3, 10.0f32);
+        let d = candle_d(Method::WganGp, 1, dim);
+        let mut fd = FastD::from_candle(&d).unwrap();
+        // Larger weights than the initialisation's, so that |grad| - 1 is not tiny.
+        for v in fd.params_mut().flat_map(|p| p.value.iter_mut()) {
+            *v *= 3.0;
+        }
+        let x = random(n * dim, 3);
+        for p in fd.params_mut() {
+            p.grad.fill(0.0);
+        }
+        let p0 = fd.gradient_penalty(&x, n, weight);
+        assert!(p0 > 0.0);
+        let grads: Vec<Vec<f32>> = fd.params().map(|p| p.grad.clone()).collect();
+        // (parameter index in params() order, element)
+        let last_w = 2 * (fd.trunk.len() - 1);
+        let source_w = 2 * fd.trunk.len();
+        let mut picks = Vec::new();
+        let mut r = Rng::new(9);
+        for &k in &[0usize, last_w, source_w] {
+            let len = grads[k].len();
+            for _ in 0..6 {
+                picks.push((k, r.below(len)));
+            }
+        }
+        picks.push((1, 0));
+        picks.push((source_w + 1, 0));
+        let h = 2e-3f32;
+        let mut missed = Vec::new();
+        for &(k, i) in &picks {
+            let at = |delta: f32, fd: &mut FastD| {
+                let p = fd.params_mut().nth(k).unwrap();
+                p.value[i] += delta;
+            };
+            at(h, &mut fd);
+            let up = fd.gradient_penalty(&x, n, weight);
+            at(-2.0 * h, &mut fd);
+            let down = fd.gradient_penalty(&x, n, weight);
+            at(h, &mut fd);
+            let numeric = (up - down) / (2.0 * h);
+            let analytic = grads[k][i];
+            if (numeric - analytic).abs() > 2e-2 * (numeric.abs() + analytic.abs()) + 2e-2 {
+                missed.push((k, i, analytic, numeric));
+            }
+        }
+        assert!(missed.len() <= 2, "{missed:?}");
+        assert!(
+            grads[1].iter().all(|&g| g == 0.0),
+            "a bias got a penalty gradient"
+        );
+        let moved = grads[0].iter().filter(|g| g.abs() > 1e-6).count();
+        assert!(
+            moved > grads[0].len() / 4,
+            "the first layer's gradient is mostly 0"
+        );
+    }
+
+    #[test]
+    fn rmsprop_follows_its_formula() {
+        let mut p = Param::new(vec![1.0, -2.0]);
+        p.grad = vec![0.5, -1.0];
+        let mut o = RmsPropConfig {
+            lr: 0.1,
+            alpha: 0.9,
+            eps: 1e-8,
+        };
+        o.step(std::iter::once(&mut p));
+        // v = 0.1 g^2, so the step is lr g / (sqrt(0.1) |g|) = lr / sqrt(0.1).
+        let s = 0.1 / 0.1f32.sqrt();
+        assert!((p.value[0] - (1.0 - s)).abs() < 1e-5 && (p.value[1] - (-2.0 + s)).abs() < 1e-5);
+        o.step(std::iter::once(&mut p));
+        let v = 0.9 * 0.1 * 0.25 + 0.1 * 0.25;
+        assert!((p.value[0] - (1.0 - s - 0.1 * 0.5 / (v as f32).sqrt())).abs() < 1e-5);
     }
 
     #[test]
