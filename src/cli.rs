@@ -265,6 +265,8 @@ pub struct TrainArgs {
     /// procedure, D's weights at the end of each epoch). The fast trainer only.
     #[arg(long, value_parser = positive_epochs)]
     pub ema_epochs: Option<f64>,
+    #[command(flatten)]
+    pub gan: GanArgs,
     /// baseline, gan, cgan, wgan (Arjovsky et al.: 5 critic steps per G step,
     /// RMSProp, clipping) or wgan-gp (Gulrajani et al.: a gradient penalty).
     #[arg(long, default_value = "cgan")]
@@ -320,6 +322,10 @@ pub struct TrainArgs {
     /// configuration.
     #[arg(long)]
     pub map_features: bool,
+    /// x_real is the paper's [x_inst, x_c, x_v]: with --reuse, its models' PV-DM and
+    /// E alone, none of their language heads, map features or rule factors.
+    #[arg(long)]
+    pub paper_inputs: bool,
     /// After x_v: the labelling rule's factors evaluated on the measured area and the
     /// language heads' readings (free space against the expected object, head room,
     /// reach, a named furniture of another kind, the object's source) and the
@@ -464,6 +470,8 @@ pub struct EvalArgs {
     /// `train --ema-epochs`; off: the paper's procedure).
     #[arg(long, value_parser = positive_epochs)]
     pub ema_epochs: Option<f64>,
+    #[command(flatten)]
+    pub gan: GanArgs,
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Comma-separated parts: results (tab:results), structures (tab:results2), unseen.
@@ -489,6 +497,10 @@ pub struct EvalArgs {
     /// and E, on a data set of another seed than the one they were fitted on).
     #[arg(long)]
     pub refit_heads: bool,
+    /// x_real is the paper's [x_inst, x_c, x_v]: the models' PV-DM vectors and E's
+    /// features alone, none of their language heads, map features or rule factors.
+    #[arg(long)]
+    pub paper_inputs: bool,
     /// Epochs of the extractor retrained for the unseen-areas part.
     #[arg(long, default_value_t = 100)]
     pub extractor_epochs: usize,
@@ -713,6 +725,41 @@ pub struct CorpusArgs {
 /// A finite, positive number of epochs (`--ema-epochs`), refused before anything is
 /// trained rather than by the first trial.
 #[cfg(feature = "train")]
+/// GAN and CGAN's semi-supervised techniques and WGAN's clip (off and 0.01: the
+/// paper's procedure and Arjovsky et al.'s).
+#[derive(Debug, Clone, Args)]
+pub struct GanArgs {
+    /// GAN, CGAN: fake is a fifth class of logit 0, so D's real/fake logit is the
+    /// log-sum-exp of its class logits (Salimans et al. 2016, section 5).
+    #[arg(long)]
+    pub k_plus_one: bool,
+    /// GAN, CGAN: G matches the mean of D's last trunk layer on real rows (Salimans
+    /// et al., section 3.1) instead of minimising -J_S.
+    #[arg(long)]
+    pub feature_matching: bool,
+    /// GAN, CGAN: the real rows' target in equation 3; under 1 is one-sided label
+    /// smoothing (Salimans et al., section 3.4, use 0.9).
+    #[arg(long, default_value_t = 1.0)]
+    pub real_label: f64,
+    /// WGAN: the box the critic's weights are clipped to after each step.
+    #[arg(long, default_value_t = 0.01)]
+    pub wgan_clip: f64,
+    /// WGAN: each layer's box is --wgan-clip / sqrt(its inputs) (use about 1.4),
+    /// which keeps the scale of a critic without batch norm.
+    #[arg(long)]
+    pub wgan_clip_fan_in: bool,
+}
+
+impl GanArgs {
+    pub fn improved(&self) -> mmcgan::model::discriminator::Improved {
+        mmcgan::model::discriminator::Improved {
+            k_plus_one: self.k_plus_one,
+            feature_matching: self.feature_matching,
+            real_label: self.real_label,
+        }
+    }
+}
+
 fn positive_epochs(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(h) if h.is_finite() && h > 0.0 => Ok(h),

@@ -113,6 +113,9 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         epochs: a.epochs,
         only: a.only.clone(),
         ema_epochs: a.ema_epochs,
+        improved: a.gan.improved(),
+        wgan_clip: a.gan.wgan_clip,
+        wgan_clip_fan_in: a.gan.wgan_clip_fan_in,
         trainer: match a.trainer {
             TrainerArg::Fast => Trainer::Fast,
             TrainerArg::Candle => Trainer::Candle,
@@ -148,12 +151,16 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
     }
     // Only when the models' heads stand in for refitted ones (see the header).
     let models_heads = !a.refit_heads
+        && !a.paper_inputs
         && mmcgan::train::front::models_heads_apply(
             &models,
             mmcgan::train::front::DataIdentity::of(&ds),
         );
-    let header = plan.journal_header(&models, &ds.manifest.samples_sha256, models_heads);
-    for key in ["heads", "ema_epochs"] {
+    let mut header = plan.journal_header(&models, &ds.manifest.samples_sha256, models_heads);
+    if a.paper_inputs {
+        header["paper_inputs"] = serde_json::json!(true);
+    }
+    for key in ["heads", "ema_epochs", "paper_inputs"] {
         if let Some(v) = header.get(key) {
             json.insert(key.into(), v.clone());
         }
@@ -179,6 +186,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         seed: ds.manifest.seed,
         samples: ds.manifest.samples,
         heads: match (models_heads, models.language_heads.is_some()) {
+            _ if a.paper_inputs => HeadsNote::PaperInputs,
             (true, _) => HeadsNote::Models,
             (false, true) => HeadsNote::Refitted,
             (false, false) => HeadsNote::None,
@@ -198,6 +206,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
                     None,
                     a.trainer == TrainerArg::Candle,
                     !a.refit_heads,
+                    a.paper_inputs,
                 ),
                 &ds,
                 a.quiet,
@@ -279,6 +288,7 @@ Not run yet.
                             Some(a.extractor_epochs),
                             a.trainer == TrainerArg::Candle,
                             !a.refit_heads,
+                            a.paper_inputs,
                         ),
                         &ds,
                         a.quiet,

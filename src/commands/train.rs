@@ -21,6 +21,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         trials: a.trials,
         epochs: a.epochs,
         ema_epochs: a.ema_epochs,
+        improved: a.gan.improved(),
+        wgan_clip: a.gan.wgan_clip,
+        wgan_clip_fan_in: a.gan.wgan_clip_fan_in,
         trainer: match a.trainer {
             TrainerArg::Fast => Trainer::Fast,
             TrainerArg::Candle => Trainer::Candle,
@@ -79,6 +82,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             candle_extractor: a.trainer == TrainerArg::Candle,
             // The shipping command refits the heads on its own (larger) training split.
             models_heads: false,
+            paper_inputs: a.paper_inputs,
         },
     };
     let f = front(request, &ds, a.quiet)?;

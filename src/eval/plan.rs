@@ -5,7 +5,7 @@
 //! header, which names what a resumed run must match, is written from the plan.
 
 use super::schedule::{Part, ScheduleError, Trainer, specs};
-use crate::model::discriminator::{GanTraining, Inputs, Method};
+use crate::model::discriminator::{GanTraining, Improved, Inputs, Method};
 use crate::model::predictor::{EXTRACTOR_FILE, HEADS_FILE, ModelManifest, PVDM_FILE};
 use crate::train::front::trial_seed;
 use crate::train::gan::TrialSpec;
@@ -30,6 +30,8 @@ pub enum PlanError {
         "--only {cell}: not a cell of --parts {parts} (tab:results has I, I+C, V and I+C+V at structure 4, tab:results2 I+C+V at 1-4, the unseen areas I+C+V at 4)"
     )]
     NotACell { cell: String, parts: String },
+    #[error("D's training: {0}")]
+    Training(String),
     #[error(transparent)]
     Schedule(#[from] ScheduleError),
 }
@@ -60,6 +62,10 @@ pub struct EvalRequest {
     /// Only these cells (METHOD:INPUTS:STRUCTURE); empty: every cell of the parts.
     pub only: Vec<String>,
     pub ema_epochs: Option<f64>,
+    /// GAN's and CGAN's semi-supervised techniques; WGAN's clip.
+    pub improved: Improved,
+    pub wgan_clip: f64,
+    pub wgan_clip_fan_in: bool,
     pub trainer: Trainer,
     pub seed: u64,
 }
@@ -125,14 +131,19 @@ impl EvalPlan {
         } else {
             Vec::new()
         };
+        let training = GanTraining {
+            epochs: req.epochs,
+            ema_epochs: req.ema_epochs,
+            improved: req.improved,
+            wgan_clip: req.wgan_clip,
+            wgan_clip_fan_in: req.wgan_clip_fan_in,
+            ..GanTraining::paper()
+        };
+        training.check().map_err(PlanError::Training)?;
         Ok(Self {
             parts,
             trainer: req.trainer,
-            training: GanTraining {
-                epochs: req.epochs,
-                ema_epochs: req.ema_epochs,
-                ..GanTraining::paper()
-            },
+            training,
             trials: req.trials,
             seed: req.seed,
             standard,
@@ -176,8 +187,12 @@ impl EvalPlan {
             "wgan": self.training.wgan,
             "wgan_gp": self.training.wgan_gp,
             "clip": self.training.wgan_clip,
+            "clip_fan_in": self.training.wgan_clip_fan_in,
         });
         header["convergence"] = serde_json::json!("0029");
+        if !self.training.improved.is_paper() {
+            header["improved"] = serde_json::json!(self.training.improved);
+        }
         header
     }
 }
@@ -208,6 +223,9 @@ mod tests {
             epochs: 3,
             only: only.iter().map(|s| s.to_string()).collect(),
             ema_epochs: None,
+            improved: Improved::PAPER,
+            wgan_clip: 0.01,
+            wgan_clip_fan_in: false,
             trainer: Trainer::Fast,
             seed: 7,
         }

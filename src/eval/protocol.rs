@@ -136,10 +136,71 @@ pub fn welch_t(a: &[f64], b: &[f64]) -> f64 {
     if se > 1e-9 { (ma - mb) / se } else { f64::NAN }
 }
 
+/// Student's t quantile at 0.975 for `df` degrees of freedom (the half-width of a
+/// two-sided 95 % interval in standard errors), by the Cornish-Fisher expansion to
+/// the fourth order in 1 / df: within 4e-3 of the exact value at 3 degrees of
+/// freedom and 3e-4 from 5 on (a unit test holds it to tabled values).
+pub fn t975(df: f64) -> f64 {
+    let z: f64 = 1.959_963_984_540_054;
+    let v = df.max(1.0);
+    let (z3, z5, z7, z9) = (z.powi(3), z.powi(5), z.powi(7), z.powi(9));
+    z + (z3 + z) / (4.0 * v)
+        + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * v * v)
+        + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * v.powi(3))
+        + (79.0 * z9 + 776.0 * z7 + 1482.0 * z5 - 1920.0 * z3 - 945.0 * z) / (92160.0 * v.powi(4))
+}
+
+/// Welch's 95 % interval of mean(a) - mean(b): (difference, low, high), with the
+/// Welch-Satterthwaite degrees of freedom; None under two values a side or without
+/// spread.
+pub fn welch_interval(a: &[f64], b: &[f64]) -> Option<(f64, f64, f64)> {
+    if a.len() < 2 || b.len() < 2 {
+        return None;
+    }
+    let (ma, sa) = mean_sd(a);
+    let (mb, sb) = mean_sd(b);
+    let (va, vb) = (sa * sa / a.len() as f64, sb * sb / b.len() as f64);
+    let se = (va + vb).sqrt();
+    if se <= 1e-9 {
+        return None;
+    }
+    let df = (va + vb).powi(2) / (va * va / (a.len() - 1) as f64 + vb * vb / (b.len() - 1) as f64);
+    let h = t975(df) * se;
+    let d = ma - mb;
+    Some((d, d - h, d + h))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::domain::class::{binary_confusion, binary_confusion_of_logits, suitable_by_sum};
+
+    #[test]
+    fn the_t_quantile_and_welch_s_interval() {
+        // Tabled 0.975 quantiles.
+        for (df, want, tol) in [
+            (3.0, 3.182446, 4e-3),
+            (5.0, 2.570582, 3e-4),
+            (9.0, 2.262157, 1e-4),
+            (18.0, 2.100922, 1e-4),
+            (1e6, 1.959964, 1e-5),
+        ] {
+            assert!((t975(df) - want).abs() < tol, "{df}: {}", t975(df));
+        }
+        // Equal variances and sizes: df = 2 (n - 1), half-width t * sqrt(2 s^2 / n).
+        let a = [0.80, 0.82, 0.84, 0.86];
+        let b = [0.78, 0.80, 0.82, 0.84];
+        let (d, lo, hi) = welch_interval(&a, &b).unwrap();
+        let s = mean_sd(&a).1;
+        let h = t975(6.0) * (2.0 * s * s / 4.0).sqrt();
+        assert!(
+            (d - 0.02).abs() < 1e-12
+                && (lo - (0.02 - h)).abs() < 1e-12
+                && (hi - (0.02 + h)).abs() < 1e-12
+        );
+        assert!(welch_interval(&a[..1], &b).is_none());
+        assert!(welch_interval(&[0.5, 0.5], &[0.5, 0.5]).is_none());
+    }
 
     fn trial(valid: f64, test: f64, failed: bool) -> TrialResult {
         TrialResult {

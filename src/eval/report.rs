@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 
 use crate::domain::class::{binarised, binary_accuracy};
 use crate::eval::protocol::{self, CellSummary, cell, summarise, welch_t};
-use crate::model::discriminator::{GanTraining, Inputs, Method};
+use crate::model::discriminator::{GanTraining, Inputs, Method, Optimizer};
 use crate::train::gan::TrialResult;
 
 /// The trials of each configuration (method, inputs, structure).
@@ -196,10 +196,13 @@ pub fn comparisons(cells: &Cells, splitting: &str) -> String {
         let (ma, _) = protocol::mean_sd(&a);
         let (mb, _) = protocol::mean_sd(&b);
         let t = welch_t(&a, &b);
-        let t = if t.is_finite() {
-            format!("Welch t = {t:.2}")
-        } else {
-            "no spread for a t".to_string()
+        let t = match (t.is_finite(), protocol::welch_interval(&a, &b)) {
+            (true, Some((_, lo, hi))) => format!(
+                "95 % interval {:+.1} to {:+.1}, Welch t = {t:.2}",
+                100.0 * lo,
+                100.0 * hi
+            ),
+            _ => "no spread for a t".to_string(),
         };
         let _ = writeln!(
             s,
@@ -249,6 +252,8 @@ pub enum HeadsNote {
     Refitted,
     /// No language heads.
     None,
+    /// The paper's x_real (`--paper-inputs`): the models' PV-DM and E alone.
+    PaperInputs,
 }
 
 /// What the report's opening says about the run.
@@ -283,6 +288,9 @@ pub fn intro_md(i: &Intro) -> String {
             HeadsNote::Models => ", language heads",
             HeadsNote::Refitted => "; language heads fitted on each splitting's training split",
             HeadsNote::None => "",
+            HeadsNote::PaperInputs => {
+                "; the paper's x_real: PV-DM's vectors and E's features, no language heads, map features or rule factors"
+            }
         },
         i.models,
         i.trials,
@@ -299,11 +307,52 @@ pub fn intro_md(i: &Intro) -> String {
             None => String::new(),
         }
     );
+    let _ = writeln!(md, "{}\n", critics_md(t));
     let _ = writeln!(
         md,
-        "Each trial reports the test accuracy at its epoch of best validation accuracy (among epochs tied at that accuracy, the one of lowest validation NLL). Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not: a non-finite loss, or a best validation accuracy no better than always answering the validation set's most frequent class.\n"
+        "Each trial reports the test accuracy at its epoch of best validation accuracy (among epochs tied at that accuracy, the one of lowest validation NLL). Means and sample standard deviations are over the trials that converged; `*(k)` marks a configuration where k trials did not (docs/decisions/0029): a non-finite loss; a best validation accuracy less than {:.0} points above always answering the validation set's most frequent class; for the adversarial methods, G's output spread at the kept epoch under {} of the real rows'; for GAN and CGAN, D telling more than {:.0} % of real and fake rows apart at the kept epoch.\n",
+        100.0 * crate::train::gan::CONVERGED_MARGIN,
+        crate::train::gan::MIN_FAKE_SPREAD,
+        100.0 * crate::train::gan::MAX_SOURCE_ACC,
     );
     md
+}
+
+/// How the Wasserstein methods and the semi-supervised options trained, in a
+/// sentence.
+fn critics_md(t: &GanTraining) -> String {
+    let opt = |o: Optimizer| match o {
+        Optimizer::Adam { lr, beta1, beta2 } => format!("Adam lr {lr} (beta {beta1} / {beta2})"),
+        Optimizer::RmsProp { lr, alpha } => format!("RMSProp lr {lr} (decay {alpha})"),
+    };
+    let clip = if t.wgan_clip_fan_in {
+        format!("{} / sqrt(fan-in)", t.wgan_clip)
+    } else {
+        format!("{}", t.wgan_clip)
+    };
+    let mut s = format!(
+        "WGAN: {} critic steps per G step, {}, the critic clipped to +-{clip}. WGAN-GP: {} critic steps, {}, penalty weight {}.",
+        t.wgan.critic_steps,
+        opt(t.wgan.optimizer),
+        t.wgan_gp.critic_steps,
+        opt(t.wgan_gp.optimizer),
+        t.wgan_gp.gp_weight
+    );
+    let i = t.improved;
+    if !i.is_paper() {
+        let mut on = Vec::new();
+        if i.k_plus_one {
+            on.push("fake as a fifth class".to_string());
+        }
+        if i.feature_matching {
+            on.push("feature matching for G".to_string());
+        }
+        if i.real_label != 1.0 {
+            on.push(format!("real rows' target {}", i.real_label));
+        }
+        s.push_str(&format!(" GAN and CGAN: {}.", on.join(", ")));
+    }
+    s
 }
 
 /// The trials the standard split's report shows in full (confusion matrix, learning

@@ -299,7 +299,10 @@ mod tests {
         // WGAN's G steps a fifth as often; WGAN-GP's penalty costs four passes more.
         let wgan = trial_cost(&spec(Method::Wgan, Inputs::ICV), layout);
         let gp = trial_cost(&spec(Method::WganGp, Inputs::ICV), layout);
-        assert!(base < wgan && wgan < cgan && cgan < gp, "{base} {wgan} {cgan} {gp}");
+        assert!(
+            base < wgan && wgan < cgan && cgan < gp,
+            "{base} {wgan} {cgan} {gp}"
+        );
         assert!(trial_cost(&spec(Method::Baseline, Inputs::I), layout) < base);
     }
 

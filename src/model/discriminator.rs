@@ -288,6 +288,41 @@ impl CriticTraining {
     }
 }
 
+/// The semi-supervised GAN techniques of Salimans et al. (2016), for GAN and CGAN
+/// (equation 3's loss); all off in the paper's procedure.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Improved {
+    /// D's real/fake logit is the log-sum-exp of its class logits, fake being a
+    /// fifth class of logit 0, so p(real | x) = Z / (Z + 1) with Z = sum exp(l_k)
+    /// (their section 5): the GAN's game is played by the classifier itself. The
+    /// source head is then not used.
+    pub k_plus_one: bool,
+    /// G minimises the squared distance between the means of D's last trunk layer
+    /// on the real and on its own rows (their section 3.1) instead of -J_S.
+    pub feature_matching: bool,
+    /// Target of the real rows in equation 3: below 1 is one-sided label smoothing
+    /// (their section 3.4).
+    pub real_label: f64,
+}
+
+impl Improved {
+    pub const PAPER: Improved = Improved {
+        k_plus_one: false,
+        feature_matching: false,
+        real_label: 1.0,
+    };
+
+    pub fn is_paper(&self) -> bool {
+        *self == Self::PAPER
+    }
+}
+
+impl Default for Improved {
+    fn default() -> Self {
+        Self::PAPER
+    }
+}
+
 /// Hyper-parameters of G and D training (tab:param).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GanTraining {
@@ -302,6 +337,16 @@ pub struct GanTraining {
     /// WGAN: weights of D's trunk and critic head are clipped to +-clip after each
     /// critic step (Arjovsky et al.). The class head is not part of the critic.
     pub wgan_clip: f64,
+    /// WGAN: each layer's box is `wgan_clip / sqrt(its inputs)` rather than
+    /// `wgan_clip`. Why: the critic of Arjovsky et al. has batch norm, which undoes
+    /// what the box does to each layer's scale; D has none, and a box of 0.01 shrinks
+    /// every layer's output several times over (at D (4) the class head, which shares
+    /// the trunk, reads features 10^4-10^5 times smaller than at the start). A box
+    /// proportional to 1 / sqrt(fan-in) keeps the scale (about sqrt(2) keeps ReLU's
+    /// gain at 1, as He's initialisation does). Off in their procedure; absent from
+    /// files when off.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub wgan_clip_fan_in: bool,
     /// WGAN's critic steps and optimiser; records made before it existed trained one
     /// critic step per G step on Adam.
     #[serde(default = "CriticTraining::one_step_adam")]
@@ -309,6 +354,9 @@ pub struct GanTraining {
     /// WGAN-GP's.
     #[serde(default = "CriticTraining::gulrajani")]
     pub wgan_gp: CriticTraining,
+    /// GAN's and CGAN's semi-supervised techniques; absent from files when off.
+    #[serde(default, skip_serializing_if = "Improved::is_paper")]
+    pub improved: Improved,
     /// D judged and kept, at the end of each epoch, as the exponential moving
     /// average of its weights (an exponential form of Polyak averaging; Yazici et al.
     /// 2019 find averaging G's weights steadies GAN training) rather than as its
@@ -338,8 +386,10 @@ impl GanTraining {
             beta2: 0.9,
             lambda: 0.2,
             wgan_clip: 0.01,
+            wgan_clip_fan_in: false,
             wgan: CriticTraining::arjovsky(),
             wgan_gp: CriticTraining::gulrajani(),
+            improved: Improved::PAPER,
             ema_epochs: None,
         }
     }
@@ -390,6 +440,12 @@ impl GanTraining {
                     c.critic_steps, c.gp_weight
                 ));
             }
+        }
+        let r = self.improved.real_label;
+        if !(r > 0.5 && r <= 1.0) {
+            return Err(format!(
+                "the real rows' target must be in (0.5, 1], not {r}"
+            ));
         }
         if !(self.wgan_clip > 0.0 && self.wgan_clip.is_finite()) {
             return Err(format!(

@@ -78,6 +78,9 @@ pub struct Variant {
     /// Use the reused models' language heads instead of fitting them here, when they
     /// were fitted on another data set ([`models_heads_apply`]).
     pub models_heads: bool,
+    /// x_real is the paper's [x_inst, x_c, x_v]: PV-DM's vectors and E's features
+    /// alone, without the reused models' heads, map features or rule factors.
+    pub paper_inputs: bool,
 }
 
 impl Variant {
@@ -96,6 +99,7 @@ impl Variant {
             rule_features: false,
             candle_extractor: false,
             models_heads: false,
+            paper_inputs: false,
         }
     }
 
@@ -163,6 +167,7 @@ impl FrontRequest {
     /// trained again on `splitting`'s training split for `retrain_epochs` when given
     /// (as the reused one learnt); E's loop on candle with `candle_extractor`; the
     /// models' own language heads where they apply and `models_heads` asks for them.
+    /// With `paper_inputs`, x_real is the paper's (their PV-DM and E alone).
     pub fn reusing(
         models: PathBuf,
         splitting: Splitting,
@@ -170,6 +175,7 @@ impl FrontRequest {
         retrain_epochs: Option<usize>,
         candle_extractor: bool,
         models_heads: bool,
+        paper_inputs: bool,
     ) -> Self {
         Self {
             splitting,
@@ -181,6 +187,7 @@ impl FrontRequest {
             variant: Variant {
                 candle_extractor,
                 models_heads,
+                paper_inputs,
                 ..Variant::paper()
             },
         }
@@ -279,6 +286,10 @@ pub enum FrontError {
         "--rule-features reads the language heads and the map features: add --heads-only (or --language-heads) and --map-features"
     )]
     RuleWithoutItsInputs,
+    #[error(
+        "--paper-inputs is x_real without the language heads, map features or rule factors: leave out --language-heads, --heads-only, --map-features and --rule-features"
+    )]
+    PaperInputsWithMore,
     #[error("reading the real corpus {}: {error}", path.display())]
     RealCorpus { path: PathBuf, error: TextError },
     #[error("training PV-DM: {0}")]
@@ -405,7 +416,13 @@ impl FrontPlan {
         // Fitted on the splitting's own training split even when reusing a model that
         // has them (the unseen-areas split must not read sentences of its test areas),
         // unless the caller asks for the reused ones and they never read this data set.
-        let reused_heads = reused.as_ref().and_then(|(_, m)| m.language_heads.as_ref());
+        if v.paper_inputs && (v.language_heads || v.heads_only || v.map_features || v.rule_features)
+        {
+            return Err(FrontError::PaperInputsWithMore);
+        }
+        // The paper's inputs keep nothing of the reused models but PV-DM and E.
+        let reused_blocks = reused.as_ref().filter(|_| !v.paper_inputs);
+        let reused_heads = reused_blocks.and_then(|(_, m)| m.language_heads.as_ref());
         let heads_only = v.heads_only || reused_heads.is_some_and(|h| !h.config.keep_vectors);
         let heads = if v.language_heads || heads_only || reused_heads.is_some() {
             match &reused {
@@ -422,9 +439,8 @@ impl FrontPlan {
         } else {
             HeadsPlan::None
         };
-        let map_features = v.map_features || reused.as_ref().is_some_and(|(_, m)| m.map_features);
-        let rule_features =
-            v.rule_features || reused.as_ref().is_some_and(|(_, m)| m.rule_features);
+        let map_features = v.map_features || reused_blocks.is_some_and(|(_, m)| m.map_features);
+        let rule_features = v.rule_features || reused_blocks.is_some_and(|(_, m)| m.rule_features);
         if rule_features && (heads == HeadsPlan::None || !map_features) {
             return Err(FrontError::RuleWithoutItsInputs);
         }

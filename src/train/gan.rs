@@ -216,7 +216,10 @@ pub fn train_trial(
     data: &FeatureSet,
 ) -> Result<(TrialResult, Discriminator), ModelError> {
     use crate::model::discriminator::FastD;
-    use crate::train::plain::{FastG, Opt, bce, cross_entropy as ce, mean, mean_sigmoid};
+    use crate::train::plain::{
+        FastG, Opt, add_log_sum_exp_grad, bce, column_means, cross_entropy as ce, log_sum_exp_rows,
+        mean, mean_sigmoid,
+    };
     let start = std::time::Instant::now();
     let (d, g, scale) = networks(spec, data)?;
     let dim = scale.len();
@@ -285,6 +288,15 @@ pub fn train_trial(
     // Buffers of one step, kept across steps.
     let (mut xb, mut gs, mut gc, mut dfake) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut labels, mut pred, mut interp) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut sb, mut cb, mut gfeat) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut mean_real, mut mean_fake) = (Vec::new(), Vec::new());
+    let width = fd.trunk.last().map_or(0, |l| l.outputs);
+    // The semi-supervised techniques are equation 3's; the critics keep theirs.
+    let improved = if wasserstein {
+        Improved::PAPER
+    } else {
+        training.improved
+    };
     'epochs: for epoch in 0..training.epochs {
         rng.shuffle(&mut order);
         let mut tally = Tally::default();
@@ -308,6 +320,17 @@ pub fn train_trial(
                 xb.extend_from_slice(fg.sample(n, cond, &mut rng));
                 let spread = fake_spread(&xb, n, dim);
                 let (s, c) = fd.forward(&xb, 2 * n);
+                // With K+1 classes the real/fake logit is the class logits'
+                // log-sum-exp (the source head unused).
+                cb.clear();
+                cb.extend_from_slice(c);
+                if improved.k_plus_one {
+                    log_sum_exp_rows(c, &mut sb);
+                } else {
+                    sb.clear();
+                    sb.extend_from_slice(s);
+                }
+                let (s, c) = (sb.as_slice(), cb.as_slice());
                 let source = source_accuracy(s, n, wasserstein);
                 gc.clear();
                 gc.resize(2 * n * CLASSES, 0.0);
@@ -327,11 +350,17 @@ pub fn train_trial(
                     gs[n..].fill(0.5 / n as f32);
                     v
                 } else {
-                    // Equation (3).
+                    // Equation (3), the real rows' target smoothed where asked.
                     let (a, b) = gs.split_at_mut(n);
-                    0.5 * (bce(&s[..n], 1.0, 0.5, a) + bce(&s[n..], 0.0, 0.5, b))
+                    let real = improved.real_label as f32;
+                    0.5 * (bce(&s[..n], real, 0.5, a) + bce(&s[n..], 0.0, 0.5, b))
                 };
-                fd.backward(2 * n, Some(&gs), Some(&gc), true, None);
+                if improved.k_plus_one {
+                    add_log_sum_exp_grad(c, &gs, &mut gc);
+                    fd.backward(2 * n, None, Some(&gc), true, None);
+                } else {
+                    fd.backward(2 * n, Some(&gs), Some(&gc), true, None);
+                }
                 let j_gp = if gp_weight > 0.0 {
                     // Points on the lines between real and fake rows, one uniform
                     // draw per pair (Gulrajani et al.); the penalty's gradient joins
@@ -351,8 +380,12 @@ pub fn train_trial(
                 };
                 opt_d.step(fd.params_mut());
                 if spec.method == Method::Wgan {
-                    let c = training.wgan_clip as f32;
                     let clip = |l: &mut crate::model::kernel::Dense| {
+                        let c = if training.wgan_clip_fan_in {
+                            training.wgan_clip / (l.inputs as f64).sqrt()
+                        } else {
+                            training.wgan_clip
+                        } as f32;
                         for v in l.w.value.iter_mut().chain(l.b.value.iter_mut()) {
                             *v = v.clamp(-c, c);
                         }
@@ -368,21 +401,60 @@ pub fn train_trial(
                     Some((source, spread)),
                 );
                 // G's step after every `critic_steps` D steps: J_G = -J_S, whose
-                // G-dependent part is the fake term.
+                // G-dependent part is the fake term, or feature matching.
                 let finite = finite
                     && (!d_steps.is_multiple_of(critic_steps) || {
+                        if improved.feature_matching {
+                            // The real rows' mean features, as D sees them now.
+                            fd.forward(&xb[..n * dim], n);
+                            column_means(fd.features(), width, &mut mean_real);
+                        }
                         let fake = fg.sample(n, cond, &mut rng);
-                        let (s_fake, _) = fd.forward(fake, n);
+                        let (s_fake, c_fake) = fd.forward(fake, n);
+                        if improved.k_plus_one {
+                            cb.clear();
+                            cb.extend_from_slice(c_fake);
+                            log_sum_exp_rows(c_fake, &mut sb);
+                        } else {
+                            sb.clear();
+                            sb.extend_from_slice(s_fake);
+                        }
+                        let s_fake = sb.as_slice();
                         gs.clear();
                         gs.resize(n, 0.0);
                         let (j_g, d_fake) = if wasserstein {
                             gs.fill(-0.5 / n as f32);
-                            (-0.5 * mean(s_fake), mean(s_fake))
+                            let (j_g, d_fake) = (-0.5 * mean(s_fake), mean(s_fake));
+                            fd.backward(n, Some(&gs), None, false, Some(&mut dfake));
+                            (j_g, d_fake)
+                        } else if improved.feature_matching {
+                            column_means(fd.features(), width, &mut mean_fake);
+                            let mut j_g = 0.0f32;
+                            gfeat.clear();
+                            for (f, r) in mean_fake.iter_mut().zip(&mean_real) {
+                                let diff = *f - r;
+                                j_g += diff * diff;
+                                *f = 2.0 * diff / n as f32;
+                            }
+                            for _ in 0..n {
+                                gfeat.extend_from_slice(&mean_fake);
+                            }
+                            let d_fake = mean_sigmoid(s_fake);
+                            fd.backward_from_features(n, &gfeat, &mut dfake);
+                            (j_g, d_fake)
                         } else {
                             let d_fake = mean_sigmoid(s_fake);
-                            (-0.5 * bce(s_fake, 0.0, -0.5, &mut gs), d_fake)
+                            let j_g = -0.5 * bce(s_fake, 0.0, -0.5, &mut gs);
+                            if improved.k_plus_one {
+                                gc.clear();
+                                gc.resize(n * CLASSES, 0.0);
+                                add_log_sum_exp_grad(&cb, &gs, &mut gc);
+                                fd.backward(n, None, Some(&gc), false, Some(&mut dfake));
+                            } else {
+                                fd.backward(n, Some(&gs), None, false, Some(&mut dfake));
+                            }
+                            (j_g, d_fake)
                         };
-                        fd.backward(n, Some(&gs), None, false, Some(&mut dfake));
                         fg.backward(n, &dfake);
                         opt_g.step(fg.params_mut());
                         tally.add_g(f64::from(j_g), f64::from(d_fake))
@@ -626,10 +698,21 @@ pub fn train_trial_candle(
             "the weight average (--ema-epochs) is only in the fast trainer (--trainer fast)".into(),
         ));
     }
+    if !training.improved.is_paper() && spec.method.adversarial() && !spec.method.wasserstein() {
+        return Err(ModelError::BadInput(
+            "the semi-supervised techniques (K+1 classes, feature matching, label smoothing) are only in the fast trainer (--trainer fast)".into(),
+        ));
+    }
     // The reference loop is the paper's procedure: one D step per G step on Adam.
     // WGAN-GP's penalty needs the input gradient's own gradient, which candle's
     // autograd does not give.
     let critic = training.critic(spec.method);
+    if spec.method == Method::Wgan && training.wgan_clip_fan_in {
+        return Err(ModelError::BadInput(
+            "the clip per fan-in (--wgan-clip-fan-in) is only in the fast trainer (--trainer fast)"
+                .into(),
+        ));
+    }
     let (Optimizer::Adam { lr, beta1, beta2 }, false) = (
         training.optimizer(spec.method),
         spec.method == Method::WganGp
@@ -1120,6 +1203,79 @@ pub(crate) mod tests {
                 assert!(!inside(&fd.class), "the class head was clipped too");
             }
         }
+    }
+
+    #[test]
+    fn the_semi_supervised_variants_learn_and_change_the_game() {
+        let data = toy(400, 1);
+        let spec = TrialSpec {
+            method: Method::Cgan,
+            inputs: Inputs::ICV,
+            structure: 1,
+            seed: 3,
+        };
+        let (paper, _) = train_trial(spec, &quick(), &data).expect("paper");
+        for improved in [
+            Improved {
+                k_plus_one: true,
+                ..Improved::PAPER
+            },
+            Improved {
+                feature_matching: true,
+                ..Improved::PAPER
+            },
+            Improved {
+                real_label: 0.9,
+                ..Improved::PAPER
+            },
+            Improved {
+                k_plus_one: true,
+                feature_matching: true,
+                real_label: 0.9,
+            },
+        ] {
+            let t = GanTraining {
+                improved,
+                ..quick()
+            };
+            let (r, _) = train_trial(spec, &t, &data).expect("train");
+            assert!(r.test_acc > 0.9, "{improved:?}: test {}", r.test_acc);
+            assert_ne!(
+                r.epochs[0].j_s, paper.epochs[0].j_s,
+                "{improved:?} changed nothing"
+            );
+            assert!(
+                r.epochs
+                    .iter()
+                    .all(|e| e.j_g.is_finite() && e.source_acc.is_some())
+            );
+            if improved.feature_matching {
+                // G's loss is a squared distance.
+                assert!(r.epochs.iter().all(|e| e.j_g >= 0.0), "{improved:?}");
+            }
+            let err = train_trial_candle(spec, &t, &data).unwrap_err();
+            assert!(err.to_string().contains("fast trainer"), "{err}");
+            // The baseline has no game: its trial ignores them.
+            let base = TrialSpec {
+                method: Method::Baseline,
+                ..spec
+            };
+            assert_eq!(
+                train_trial(base, &t, &data).expect("b").0.epochs,
+                train_trial(base, &quick(), &data).expect("b").0.epochs
+            );
+        }
+        let bad = GanTraining {
+            improved: Improved {
+                real_label: 0.3,
+                ..Improved::PAPER
+            },
+            ..quick()
+        };
+        assert!(matches!(
+            train_trial(spec, &bad, &data),
+            Err(ModelError::BadInput(_))
+        ));
     }
 
     #[test]

@@ -11,7 +11,7 @@ use super::reference::gan::Discriminator;
 use crate::domain::class::{binarised, binary_accuracy};
 use crate::error::ModelError;
 use crate::model::calibration::Calibration;
-use crate::model::discriminator::{GanTraining, Inputs, Method, structure_hidden};
+use crate::model::discriminator::{GanTraining, Improved, Inputs, Method, structure_hidden};
 use crate::model::predictor::{
     DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, FileEntry, HEADS_FILE,
     MANIFEST_VERSION, ModelManifest, PVDM_FILE, input_constants, sha256_file,
@@ -26,6 +26,10 @@ pub struct DRequest {
     pub trials: usize,
     pub epochs: usize,
     pub ema_epochs: Option<f64>,
+    /// GAN's and CGAN's semi-supervised techniques; WGAN's clip.
+    pub improved: Improved,
+    pub wgan_clip: f64,
+    pub wgan_clip_fan_in: bool,
     pub trainer: Trainer,
     pub seed: u64,
 }
@@ -43,7 +47,7 @@ pub struct DPlan {
 pub enum DPlanError {
     #[error("--ema-epochs needs the fast trainer (--trainer fast)")]
     EmaNeedsFast,
-    #[error("unknown method {0:?}: baseline, gan, cgan or wgan")]
+    #[error("unknown method {0:?}: baseline, gan, cgan, wgan or wgan-gp")]
     Method(String),
     #[error("unknown inputs {0:?}: I, I+C, V or I+C+V")]
     Inputs(String),
@@ -51,6 +55,8 @@ pub enum DPlanError {
     Structure(usize),
     #[error("--trials and --epochs must be at least 1")]
     NoTrials,
+    #[error("D's training: {0}")]
+    Training(String),
 }
 
 impl DPlan {
@@ -76,16 +82,21 @@ impl DPlan {
                 seed: trial_seed(req.seed, method, inputs, req.structure, t),
             })
             .collect();
+        let training = GanTraining {
+            epochs: req.epochs,
+            ema_epochs: req.ema_epochs,
+            improved: req.improved,
+            wgan_clip: req.wgan_clip,
+            wgan_clip_fan_in: req.wgan_clip_fan_in,
+            ..GanTraining::paper()
+        };
+        training.check().map_err(DPlanError::Training)?;
         Ok(Self {
             spec: DiscriminatorSpec {
                 method,
                 inputs,
                 structure: req.structure,
-                training: GanTraining {
-                    epochs: req.epochs,
-                    ema_epochs: req.ema_epochs,
-                    ..GanTraining::paper()
-                },
+                training,
             },
             trainer: req.trainer,
             specs,
@@ -273,6 +284,9 @@ mod tests {
             trials: 3,
             epochs: 7,
             ema_epochs: None,
+            improved: Improved::PAPER,
+            wgan_clip: 0.01,
+            wgan_clip_fan_in: false,
             trainer: Trainer::Fast,
             seed: 4,
         };

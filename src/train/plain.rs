@@ -319,6 +319,14 @@ impl FastD {
             }
             None => {}
         }
+        self.trunk_backward(n, params, dx);
+    }
+
+    /// Back through the trunk from the gradient at its last layer's output (after
+    /// ReLU), in `grad_h`: the trunk's gradients (with `params`) and the input's.
+    fn trunk_backward(&mut self, n: usize, params: bool, dx: Option<&mut Vec<f32>>) {
+        let par = self.par;
+        let last = self.trunk.len();
         let mut dx = dx;
         for i in (0..last).rev() {
             relu_backward(&mut self.grad_h, &self.acts[i + 1]);
@@ -341,6 +349,20 @@ impl FastD {
                 std::mem::swap(&mut self.grad_h, &mut self.grad_tmp);
             }
         }
+    }
+
+    /// The last trunk layer's output of the last forward (n x its width): the
+    /// features G matches under feature matching.
+    pub fn features(&self) -> &[f32] {
+        self.acts.last().map_or(&[], |a| a.as_slice())
+    }
+
+    /// The input's gradient from a gradient at [`FastD::features`] (n rows), into
+    /// `dx`; no parameter gradient is touched.
+    pub fn backward_from_features(&mut self, n: usize, grad: &[f32], dx: &mut Vec<f32>) {
+        self.grad_h.clear();
+        self.grad_h.extend_from_slice(grad);
+        self.trunk_backward(n, false, Some(dx));
     }
 }
 
@@ -748,20 +770,63 @@ pub fn cross_entropy_k(
     (loss / n as f64) as f32
 }
 
-/// BCE with logits against a constant target, mean over `s`; its gradient (scaled by
-/// `weight`) into `grad`.
+/// BCE with logits against a constant target (0, 1 or a smoothed label between),
+/// mean over `s`; its gradient (scaled by `weight`) into `grad`.
 pub fn bce(s: &[f32], target: f32, weight: f32, grad: &mut [f32]) -> f32 {
     let n = s.len() as f32;
     let mut loss = 0.0f64;
     for (g, &x) in grad.iter_mut().zip(s) {
-        loss += f64::from(if target > 0.5 {
+        loss += f64::from(if target == 1.0 {
             softplus(-x)
-        } else {
+        } else if target == 0.0 {
             softplus(x)
+        } else {
+            target * softplus(-x) + (1.0 - target) * softplus(x)
         });
         *g = weight * (sigmoid(x) - target) / n;
     }
     (loss / f64::from(n)) as f32
+}
+
+/// Per row of 4 class logits, log(sum exp): D's real/fake logit when fake is a fifth
+/// class of logit 0 (p(real) = Z / (Z + 1) = sigmoid(log Z)).
+pub fn log_sum_exp_rows(c: &[f32], out: &mut Vec<f32>) {
+    out.clear();
+    for row in c.chunks_exact(CLASSES) {
+        let m = row.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v));
+        let z: f32 = row.iter().map(|&v| (v - m).exp()).sum();
+        out.push(m + z.ln());
+    }
+}
+
+/// Adds to `gc` (rows of 4) the class logits' share of a gradient `gs` at their
+/// log-sum-exp: d log Z / d l_k = softmax(l)_k.
+pub fn add_log_sum_exp_grad(c: &[f32], gs: &[f32], gc: &mut [f32]) {
+    for ((row, g), out) in c
+        .chunks_exact(CLASSES)
+        .zip(gs)
+        .zip(gc.chunks_exact_mut(CLASSES))
+    {
+        let m = row.iter().fold(f32::NEG_INFINITY, |a, &v| a.max(v));
+        let e: [f32; CLASSES] = std::array::from_fn(|k| (row[k] - m).exp());
+        let z: f32 = e.iter().sum();
+        for k in 0..CLASSES {
+            out[k] += g * e[k] / z;
+        }
+    }
+}
+
+/// Column means of `rows` (n rows of `width`).
+pub fn column_means(rows: &[f32], width: usize, out: &mut Vec<f32>) {
+    out.clear();
+    out.resize(width, 0.0);
+    let n = rows.len() / width.max(1);
+    for row in rows.chunks_exact(width) {
+        for (o, v) in out.iter_mut().zip(row) {
+            *o += v;
+        }
+    }
+    out.iter_mut().for_each(|o| *o /= n.max(1) as f32);
 }
 
 pub fn mean(v: &[f32]) -> f32 {
@@ -885,6 +950,24 @@ mod tests {
             moved > grads[0].len() / 4,
             "the first layer's gradient is mostly 0"
         );
+    }
+
+    #[test]
+    fn the_log_sum_exp_logit_and_its_gradient() {
+        let c = [0.0f32, 0.0, 0.0, 0.0, 1000.0, 0.0, -5.0, 2.0];
+        let mut s = Vec::new();
+        log_sum_exp_rows(&c, &mut s);
+        assert!((s[0] - 4f32.ln()).abs() < 1e-6, "{s:?}");
+        assert!((s[1] - 1000.0).abs() < 1e-3, "no overflow: {s:?}");
+        let mut gc = vec![1.0f32; 8];
+        add_log_sum_exp_grad(&c, &[2.0, 1.0], &mut gc);
+        // softmax shares of the gradient, added to what was there.
+        assert!(gc[..4].iter().all(|g| (g - 1.5).abs() < 1e-6), "{gc:?}");
+        assert!((gc[4] - 2.0).abs() < 1e-6 && gc[5..].iter().all(|g| (g - 1.0).abs() < 1e-6));
+        // A soft target's loss is the cross-entropy against it.
+        let mut g = [0.0f32];
+        let l = bce(&[0.0], 0.9, 1.0, &mut g);
+        assert!((l - 2f32.ln()).abs() < 1e-6 && (g[0] - (0.5 - 0.9)).abs() < 1e-6);
     }
 
     #[test]
