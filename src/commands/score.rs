@@ -6,7 +6,7 @@ use anyhow::Context;
 use mmcgan::dataset::format::Dataset;
 use mmcgan::domain::class::CLASSES;
 use mmcgan::domain::class::{binarised, binary_accuracy, binary_confusion};
-use mmcgan::eval::calibration;
+use mmcgan::eval::{breakdown, calibration};
 use mmcgan::model::calibration::softmax_t;
 use mmcgan::model::predictor::Predictor;
 use mmcgan::train::pipeline::Splitting;
@@ -85,11 +85,20 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
                 q[3]
             ));
         }
+        // The node's answers (calibrated), broken down by what set the label and by
+        // whether the sentences occur verbatim in the training split.
+        let right: Vec<bool> = calibrated
+            .iter()
+            .zip(&labels)
+            .map(|(q, &l)| calibration::argmax(q) == l as usize)
+            .collect();
         out.insert(
             name.into(),
             serde_json::json!({
                 "d": split_scores(&own, &labels),
                 "calibrated": split_scores(&calibrated, &labels),
+                "by_reason": breakdown::by_reason(&ds.samples, idx, &right),
+                "verbatim": breakdown::verbatim(&ds.samples, &f.train, idx, &right),
             }),
         );
     }

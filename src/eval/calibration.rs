@@ -262,11 +262,15 @@ pub fn reliability(probs: &[[f32; 4]], labels: &[u32]) -> Vec<Bin> {
 /// Expected calibration error: the count-weighted mean |accuracy - confidence|.
 /// Counts [true][top class] of probabilities against labels; ties take the first
 /// maximum, as the node ranks.
+/// The first class of the highest probability (the top class the confusion counts).
+pub fn argmax(p: &[f32; 4]) -> usize {
+    (0..4).fold(0, |b, k| if p[k] > p[b] { k } else { b })
+}
+
 pub fn confusion(probs: &[[f32; 4]], labels: &[u32]) -> [[usize; 4]; 4] {
     let mut c = [[0usize; 4]; 4];
     for (p, &y) in probs.iter().zip(labels) {
-        let top = (0..4).fold(0, |b, k| if p[k] > p[b] { k } else { b });
-        c[y as usize][top] += 1;
+        c[y as usize][argmax(p)] += 1;
     }
     c
 }

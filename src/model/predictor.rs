@@ -108,6 +108,27 @@ pub struct DiscriminatorPart {
     pub test_binarised_sum_acc: Option<f64>,
     pub test_confusion: Confusion,
     pub parameters: usize,
+    /// The adversarial term of the kept trial, for the methods that have one (none
+    /// for the baseline and in manifests written before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adversarial: Option<AdversarialPart>,
+}
+
+/// How much the game took part in the kept D: a CGAN whose adversarial term is
+/// silent is the DNN under another name.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AdversarialPart {
+    /// J_D = `source_weight` J_S + `lambda` J_C.
+    pub source_weight: f64,
+    pub lambda: f64,
+    /// Share of fake rows in each of D's steps.
+    pub fake_share: f64,
+    /// At the kept epoch: the share of real and fake rows D's source head told apart,
+    /// G's output spread over the real rows', and the mean p(real) (or critic value)
+    /// of the fakes in G's steps.
+    pub source_acc: Option<f64>,
+    pub fake_spread: Option<f64>,
+    pub d_fake: f64,
 }
 
 /// The language heads of a model: fitted on the training split, with their test

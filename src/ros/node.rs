@@ -817,8 +817,21 @@ fn serve_rank_areas(
 /// What the models are, in one line (the start-up log and the diagnostics).
 fn model_line(core: &Core) -> String {
     let m = &core.predictor.manifest;
+    let game = match m.discriminator.adversarial {
+        Some(a) => match a.source_acc {
+            Some(acc) => format!(
+                " (trained against G: J_S weight {}, lambda {}, {:.0} % fake rows, {:.1} % of real and fake told apart)",
+                a.source_weight,
+                a.lambda,
+                100.0 * a.fake_share,
+                100.0 * acc
+            ),
+            None => format!(" (trained against G: lambda {})", a.lambda),
+        },
+        None => String::new(),
+    };
     format!(
-        "PV-DM {} words, extractor, discriminator {} {} structure ({}); data set seed {}; calibration {}",
+        "PV-DM {} words, extractor, discriminator {}{game} {} structure ({}); data set seed {}; calibration {}",
         core.predictor.pvdm.vocab.len(),
         m.discriminator.method.title(),
         m.discriminator.inputs.name(),

@@ -13,8 +13,8 @@ use crate::error::ModelError;
 use crate::model::calibration::Calibration;
 use crate::model::discriminator::{GanTraining, Improved, Inputs, Method, structure_hidden};
 use crate::model::predictor::{
-    DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, FileEntry, HEADS_FILE,
-    MANIFEST_VERSION, ModelManifest, PVDM_FILE, input_constants, sha256_file,
+    AdversarialPart, DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, FileEntry,
+    HEADS_FILE, MANIFEST_VERSION, ModelManifest, PVDM_FILE, input_constants, sha256_file,
 };
 
 /// D's part of a `train` run, as given.
@@ -223,6 +223,19 @@ pub fn manifest(
             test_binarised_sum_acc: r.binary.as_ref().map(binary_accuracy),
             test_confusion: r.confusion,
             parameters: trials.d.params.count(),
+            adversarial: r
+                .epochs
+                .get(r.best_epoch)
+                .filter(|_| spec.method.adversarial())
+                .map(|e| AdversarialPart {
+                    source_weight: 1.0,
+                    lambda: spec.training.lambda,
+                    // D steps on [real; fake], n rows each.
+                    fake_share: 0.5,
+                    source_acc: e.source_acc,
+                    fake_spread: e.fake_spread,
+                    d_fake: e.d_fake,
+                }),
         },
         calibration: Some(calibration),
         language_heads: front.heads.as_ref().map(|h| h.1.clone()),

@@ -73,6 +73,20 @@ fn training_is_reproducible_and_recorded() {
     let d = &a["discriminator"];
     assert_eq!(d["method"], "cgan");
     assert_eq!(d["structure"], 4);
+    // A CGAN's manifest says how much the game took part in the D it keeps.
+    let g = &d["adversarial"];
+    assert_eq!(
+        (g["fake_share"].as_f64(), g["lambda"].as_f64()),
+        (Some(0.5), Some(0.2)),
+        "{g}"
+    );
+    assert!(
+        g["source_acc"]
+            .as_f64()
+            .is_some_and(|v| (0.0..=1.0).contains(&v)),
+        "{g}"
+    );
+    assert!(g["fake_spread"].as_f64().is_some_and(|v| v > 0.0), "{g}");
     assert_eq!(d["trials"].as_array().expect("trials").len(), 2);
     assert!(a["command"].as_str().expect("command").contains("train"));
     assert!(a["dataset"]["samples_sha256"].is_string());
@@ -114,6 +128,12 @@ fn training_is_reproducible_and_recorded() {
     let o = reuse(&same, "standard");
     assert!(o.status.success(), "{}", text(&o));
     assert!(manifest(&same).get("front_dataset").is_none());
+    assert!(
+        manifest(&same)["discriminator"]
+            .get("adversarial")
+            .is_none(),
+        "the baseline has no game"
+    );
 
     // --retrain-extractor keeps PV-DM and E's configuration but trains E here: a new
     // E, and the manifest says it learnt on this data set and splitting (not where the
@@ -800,6 +820,20 @@ fn probes_calibration_and_the_geometric_baseline_on_a_small_set() {
     );
     let own = m["calibration"]["test_accuracy"][0].as_f64().expect("own");
     assert!((js["test"]["d"]["accuracy"].as_f64().expect("d") - own).abs() < 1e-9);
+    // The breakdowns count every test sample: once per new-or-seen instruction, and
+    // at least once among the factors (a sample may record several).
+    let n = js["test"]["calibrated"]["samples"].as_u64().expect("n");
+    let v = &js["test"]["verbatim"];
+    let count = |k: &str| v[k]["samples"].as_u64().expect("count");
+    assert_eq!(
+        count("instruction_seen") + count("instruction_new"),
+        n,
+        "{v}"
+    );
+    assert_eq!(count("pair_seen") + count("pair_new"), n, "{v}");
+    let by = js["test"]["by_reason"].as_object().expect("by reason");
+    let counted: u64 = by.values().map(|t| t["samples"].as_u64().expect("n")).sum();
+    assert!(counted >= n && !by.is_empty(), "{by:?}");
     // Binarised as the paper does (by the sum) and by the top class's side: the two
     // figures calibration recorded, and D's record keeps the first too.
     for (key, recorded) in [
@@ -1138,6 +1172,43 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
     assert!(o.status.success(), "{}", text(&o));
     let m = manifest(&out);
     assert_eq!(m["rule_features"], true, "{m}");
+    // --paper-inputs keeps the reused PV-DM and E alone: none of the blocks after
+    // them, and it cannot be asked for with one.
+    let paper = tmp.path().join("paper");
+    let reuse_paper = |extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--data",
+            data.to_str().expect("utf-8"),
+            "--out",
+            paper.to_str().expect("utf-8"),
+            "--reuse",
+            out.to_str().expect("utf-8"),
+            "--paper-inputs",
+            "--method",
+            "baseline",
+            "--epochs",
+            "2",
+            "--trials",
+            "1",
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        run(&args)
+    };
+    let o = reuse_paper(&[]);
+    assert!(o.status.success(), "{}", text(&o));
+    let pm = manifest(&paper);
+    assert_eq!(pm["map_features"], false, "{pm}");
+    assert_eq!(pm["rule_features"], false, "{pm}");
+    assert!(pm["language_heads"].is_null(), "{pm}");
+    assert_eq!(
+        pm["files"]["extractor.safetensors"],
+        m["files"]["extractor.safetensors"]
+    );
+    let o = reuse_paper(&["--map-features", "--force"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("--paper-inputs"), "{}", text(&o));
     // The calibrated top class: D's own where calibration is temperature alone.
     let want: Vec<Vec<u64>> = m["calibration"]["test_confusion_after"]
         .as_array()
