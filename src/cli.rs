@@ -741,6 +741,9 @@ pub struct GanArgs {
     /// smoothing (Salimans et al., section 3.4, use 0.9).
     #[arg(long, default_value_t = 1.0)]
     pub real_label: f64,
+    /// Weight of J_C in J_D = J_S + lambda J_C (tab:param: 0.2).
+    #[arg(long, default_value_t = 0.2)]
+    pub lambda: f64,
     /// WGAN: the box the critic's weights are clipped to after each step.
     #[arg(long, default_value_t = 0.01)]
     pub wgan_clip: f64,

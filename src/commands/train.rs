@@ -23,6 +23,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         ema_epochs: a.ema_epochs,
         improved: a.gan.improved(),
         wgan_clip: a.gan.wgan_clip,
+        lambda: a.gan.lambda,
         wgan_clip_fan_in: a.gan.wgan_clip_fan_in,
         trainer: match a.trainer {
             TrainerArg::Fast => Trainer::Fast,

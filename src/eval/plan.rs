@@ -66,6 +66,8 @@ pub struct EvalRequest {
     pub improved: Improved,
     pub wgan_clip: f64,
     pub wgan_clip_fan_in: bool,
+    /// Weight of J_C in J_D.
+    pub lambda: f64,
     pub trainer: Trainer,
     pub seed: u64,
 }
@@ -137,6 +139,7 @@ impl EvalPlan {
             improved: req.improved,
             wgan_clip: req.wgan_clip,
             wgan_clip_fan_in: req.wgan_clip_fan_in,
+            lambda: req.lambda,
             ..GanTraining::paper()
         };
         training.check().map_err(PlanError::Training)?;
@@ -190,6 +193,10 @@ impl EvalPlan {
             "clip_fan_in": self.training.wgan_clip_fan_in,
         });
         header["convergence"] = serde_json::json!("0029");
+        // The paper's weight is what every journal before the flag used.
+        if self.training.lambda != GanTraining::paper().lambda {
+            header["lambda"] = serde_json::json!(self.training.lambda);
+        }
         if !self.training.improved.is_paper() {
             header["improved"] = serde_json::json!(self.training.improved);
         }
@@ -226,6 +233,7 @@ mod tests {
             improved: Improved::PAPER,
             wgan_clip: 0.01,
             wgan_clip_fan_in: false,
+            lambda: 0.2,
             trainer: Trainer::Fast,
             seed: 7,
         }

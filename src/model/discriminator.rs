@@ -441,6 +441,12 @@ impl GanTraining {
                 ));
             }
         }
+        if !(self.lambda > 0.0 && self.lambda.is_finite()) {
+            return Err(format!(
+                "lambda (J_C's weight) must be a positive number, not {}",
+                self.lambda
+            ));
+        }
         let r = self.improved.real_label;
         if !(r > 0.5 && r <= 1.0) {
             return Err(format!(

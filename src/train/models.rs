@@ -30,6 +30,8 @@ pub struct DRequest {
     pub improved: Improved,
     pub wgan_clip: f64,
     pub wgan_clip_fan_in: bool,
+    /// Weight of J_C in J_D.
+    pub lambda: f64,
     pub trainer: Trainer,
     pub seed: u64,
 }
@@ -88,6 +90,7 @@ impl DPlan {
             improved: req.improved,
             wgan_clip: req.wgan_clip,
             wgan_clip_fan_in: req.wgan_clip_fan_in,
+            lambda: req.lambda,
             ..GanTraining::paper()
         };
         training.check().map_err(DPlanError::Training)?;
@@ -300,6 +303,7 @@ mod tests {
             improved: Improved::PAPER,
             wgan_clip: 0.01,
             wgan_clip_fan_in: false,
+            lambda: 0.2,
             trainer: Trainer::Fast,
             seed: 4,
         };

@@ -587,19 +587,21 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
         "tab:conf",
         "Binarised",
         "| CGAN |",
+        "| WGAN-GP |",
         "| Baseline |",
+        "critic steps per G step",
     ] {
         assert!(md.contains(want), "{want} missing from\n{md}");
     }
     let lines = std::fs::read_to_string(out.join("trials.jsonl")).expect("jsonl");
-    // A header, then 16 configurations of tab:results and 12 more structures, two
-    // trials each.
-    assert_eq!(lines.lines().count(), 1 + 2 * (16 + 12));
+    // A header, then 20 configurations of tab:results (five methods, four inputs)
+    // and 15 more structures, two trials each.
+    assert_eq!(lines.lines().count(), 1 + 2 * (20 + 15));
     // Resuming with everything done trains nothing and gives the same tables.
     let o = eval(&out, "2", "results,structures", &["--resume"]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(
-        text(&o).contains("resuming: 56 finished trials"),
+        text(&o).contains("resuming: 70 finished trials"),
         "{}",
         text(&o)
     );
@@ -615,7 +617,7 @@ fn eval_runs_the_protocol_and_writes_the_tables() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).expect("json"))
             .expect("parse");
-    assert_eq!(json["standard"].as_array().expect("cells").len(), 28);
+    assert_eq!(json["standard"].as_array().expect("cells").len(), 35);
     for png in ["confusion.png", "cgan-losses.png", "cgan-accuracy.png"] {
         let img = image::open(out.join(png)).expect(png);
         assert!(img.width() > 100, "{png}");
@@ -1199,8 +1201,9 @@ fn the_predictor_reproduces_the_test_confusion_of_a_model_with_rule_features() {
     let o = reuse_paper(&[]);
     assert!(o.status.success(), "{}", text(&o));
     let pm = manifest(&paper);
-    assert_eq!(pm["map_features"], false, "{pm}");
-    assert_eq!(pm["rule_features"], false, "{pm}");
+    // (false is left out of the manifest)
+    assert_ne!(pm["map_features"], true, "{pm}");
+    assert_ne!(pm["rule_features"], true, "{pm}");
     assert!(pm["language_heads"].is_null(), "{pm}");
     assert_eq!(
         pm["files"]["extractor.safetensors"],
