@@ -722,11 +722,9 @@ pub struct CorpusArgs {
     pub seed: u64,
 }
 
-/// A finite, positive number of epochs (`--ema-epochs`), refused before anything is
-/// trained rather than by the first trial.
+/// GAN and CGAN's semi-supervised techniques, J_C's weight and WGAN's clip (off, 0.2
+/// and 0.01: the paper's procedure and Arjovsky et al.'s).
 #[cfg(feature = "train")]
-/// GAN and CGAN's semi-supervised techniques and WGAN's clip (off and 0.01: the
-/// paper's procedure and Arjovsky et al.'s).
 #[derive(Debug, Clone, Args)]
 pub struct GanArgs {
     /// GAN, CGAN: fake is a fifth class of logit 0, so D's real/fake logit is the
@@ -753,6 +751,7 @@ pub struct GanArgs {
     pub wgan_clip_fan_in: bool,
 }
 
+#[cfg(feature = "train")]
 impl GanArgs {
     pub fn improved(&self) -> mmcgan::model::discriminator::Improved {
         mmcgan::model::discriminator::Improved {
@@ -763,6 +762,9 @@ impl GanArgs {
     }
 }
 
+/// A finite, positive number of epochs (`--ema-epochs`), refused before anything is
+/// trained rather than by the first trial.
+#[cfg(feature = "train")]
 fn positive_epochs(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(h) if h.is_finite() && h > 0.0 => Ok(h),

@@ -259,14 +259,14 @@ pub fn reliability(probs: &[[f32; 4]], labels: &[u32]) -> Vec<Bin> {
     bins
 }
 
-/// Expected calibration error: the count-weighted mean |accuracy - confidence|.
-/// Counts [true][top class] of probabilities against labels; ties take the first
-/// maximum, as the node ranks.
 /// The first class of the highest probability (the top class the confusion counts).
+#[inline]
 pub fn argmax(p: &[f32; 4]) -> usize {
     (0..4).fold(0, |b, k| if p[k] > p[b] { k } else { b })
 }
 
+/// Counts [true][top class] of probabilities against labels; ties take the first
+/// maximum, as the node ranks.
 pub fn confusion(probs: &[[f32; 4]], labels: &[u32]) -> [[usize; 4]; 4] {
     let mut c = [[0usize; 4]; 4];
     for (p, &y) in probs.iter().zip(labels) {
@@ -275,6 +275,7 @@ pub fn confusion(probs: &[[f32; 4]], labels: &[u32]) -> [[usize; 4]; 4] {
     c
 }
 
+/// Expected calibration error: the count-weighted mean |accuracy - confidence|.
 pub fn ece(probs: &[[f32; 4]], labels: &[u32]) -> f64 {
     let n = labels.len().max(1) as f64;
     reliability(probs, labels)

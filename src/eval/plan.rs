@@ -32,6 +32,10 @@ pub enum PlanError {
     NotACell { cell: String, parts: String },
     #[error("D's training: {0}")]
     Training(String),
+    #[error(
+        "--trainer candle cannot train {method}: {what} is only in the fast trainer (leave out --trainer candle, or --only the cells it can train)"
+    )]
+    CandleCannot { method: String, what: String },
     #[error(transparent)]
     Schedule(#[from] ScheduleError),
 }
@@ -121,11 +125,11 @@ impl EvalPlan {
         }
         let wanted =
             |s: &TrialSpec| only.is_empty() || only.contains(&(s.method, s.inputs, s.structure));
-        let standard = specs(&parts, req.trials, req.seed)
+        let standard: Vec<TrialSpec> = specs(&parts, req.trials, req.seed)
             .into_iter()
             .filter(wanted)
             .collect();
-        let unseen = if parts.contains(&Part::Unseen) {
+        let unseen: Vec<TrialSpec> = if parts.contains(&Part::Unseen) {
             unseen_specs(req.trials, req.seed)
                 .into_iter()
                 .filter(wanted)
@@ -143,6 +147,17 @@ impl EvalPlan {
             ..GanTraining::paper()
         };
         training.check().map_err(PlanError::Training)?;
+        if req.trainer == Trainer::Candle {
+            let all: Vec<&TrialSpec> = standard.iter().chain(&unseen).collect();
+            for s in all {
+                if let Some(what) = training.candle_refuses(s.method) {
+                    return Err(PlanError::CandleCannot {
+                        method: s.method.title().into(),
+                        what,
+                    });
+                }
+            }
+        }
         Ok(Self {
             parts,
             trainer: req.trainer,

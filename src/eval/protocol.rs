@@ -139,10 +139,19 @@ pub fn welch_t(a: &[f64], b: &[f64]) -> f64 {
 /// Student's t quantile at 0.975 for `df` degrees of freedom (the half-width of a
 /// two-sided 95 % interval in standard errors), by the Cornish-Fisher expansion to
 /// the fourth order in 1 / df: within 4e-3 of the exact value at 3 degrees of
-/// freedom and 3e-4 from 5 on (a unit test holds it to tabled values).
+/// freedom and 3e-4 from 5 on (a unit test holds it to tabled values). Below 3,
+/// where the expansion falls 11 % short at 1, the tabled values at 1, 2 and 3 are
+/// interpolated in 1 / df.
 pub fn t975(df: f64) -> f64 {
-    let z: f64 = 1.959_963_984_540_054;
+    const TABLE: [(f64, f64); 3] = [(1.0, 12.706_205), (2.0, 4.302_653), (3.0, 3.182_446)];
     let v = df.max(1.0);
+    if v < 3.0 {
+        let k = if v < 2.0 { 0 } else { 1 };
+        let ((a, ta), (b, tb)) = (TABLE[k], TABLE[k + 1]);
+        let w = (1.0 / v - 1.0 / a) / (1.0 / b - 1.0 / a);
+        return ta + w * (tb - ta);
+    }
+    let z: f64 = 1.959_963_984_540_054;
     let (z3, z5, z7, z9) = (z.powi(3), z.powi(5), z.powi(7), z.powi(9));
     z + (z3 + z) / (4.0 * v)
         + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * v * v)
@@ -179,6 +188,8 @@ mod tests {
     fn the_t_quantile_and_welch_s_interval() {
         // Tabled 0.975 quantiles.
         for (df, want, tol) in [
+            (1.0, 12.706205, 1e-6),
+            (2.0, 4.302653, 1e-6),
             (3.0, 3.182446, 4e-3),
             (5.0, 2.570582, 3e-4),
             (9.0, 2.262157, 1e-4),

@@ -241,7 +241,9 @@ pub struct CriticTraining {
     /// D's and G's optimiser (each its own state).
     pub optimizer: Optimizer,
     /// Weight of the gradient penalty, E[(|grad_x f(x_hat)| - 1)^2] on points between
-    /// real and fake rows (WGAN-GP); 0 for none.
+    /// real and fake rows (WGAN-GP), against the whole Wasserstein estimate as
+    /// Gulrajani et al. weigh it (equation 9's J_S is half of it, so half of this
+    /// joins J_D); 0 for none.
     pub gp_weight: f64,
 }
 
@@ -392,6 +394,30 @@ impl GanTraining {
             improved: Improved::PAPER,
             ema_epochs: None,
         }
+    }
+
+    /// Why the candle loop (the paper's procedure: one D step per G step on Adam)
+    /// cannot train `method` under these settings, if it cannot.
+    pub fn candle_refuses(&self, method: Method) -> Option<String> {
+        let critic = self.critic(method);
+        if method == Method::WganGp {
+            return Some("WGAN-GP's gradient penalty".into());
+        }
+        if critic.is_some_and(|c| c.critic_steps != 1 || c.gp_weight > 0.0)
+            || !matches!(self.optimizer(method), Optimizer::Adam { .. })
+        {
+            return Some(format!("{}'s critic steps and RMSProp", method.title()));
+        }
+        if method == Method::Wgan && self.wgan_clip_fan_in {
+            return Some("the clip per fan-in (--wgan-clip-fan-in)".into());
+        }
+        if method.adversarial() && !method.wasserstein() && !self.improved.is_paper() {
+            return Some(
+                "the semi-supervised techniques (--k-plus-one, --feature-matching, --real-label)"
+                    .into(),
+            );
+        }
+        None
     }
 
     /// The critic's settings of a Wasserstein method (none for the others).

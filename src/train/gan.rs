@@ -374,7 +374,9 @@ pub fn train_trial(
                         );
                         interp.extend(r.iter().zip(f).map(|(r, f)| e * r + (1.0 - e) * f));
                     }
-                    fd.gradient_penalty(&interp, n, gp_weight as f32)
+                    // Equation 9 halves the Wasserstein estimate, so the penalty
+                    // takes half its weight to keep Gulrajani et al.'s balance.
+                    fd.gradient_penalty(&interp, n, 0.5 * gp_weight as f32)
                 } else {
                     0.0
                 };
@@ -693,40 +695,27 @@ pub fn train_trial_candle(
     training: &GanTraining,
     data: &FeatureSet,
 ) -> Result<(TrialResult, Discriminator), ModelError> {
+    training
+        .check()
+        .map_err(|e| ModelError::BadInput(format!("D's training: {e}")))?;
     if training.ema_epochs.is_some() {
         return Err(ModelError::BadInput(
             "the weight average (--ema-epochs) is only in the fast trainer (--trainer fast)".into(),
         ));
     }
-    if !training.improved.is_paper() && spec.method.adversarial() && !spec.method.wasserstein() {
-        return Err(ModelError::BadInput(
-            "the semi-supervised techniques (K+1 classes, feature matching, label smoothing) are only in the fast trainer (--trainer fast)".into(),
-        ));
-    }
     // The reference loop is the paper's procedure: one D step per G step on Adam.
     // WGAN-GP's penalty needs the input gradient's own gradient, which candle's
     // autograd does not give.
-    let critic = training.critic(spec.method);
-    if spec.method == Method::Wgan && training.wgan_clip_fan_in {
-        return Err(ModelError::BadInput(
-            "the clip per fan-in (--wgan-clip-fan-in) is only in the fast trainer (--trainer fast)"
-                .into(),
-        ));
-    }
-    let (Optimizer::Adam { lr, beta1, beta2 }, false) = (
-        training.optimizer(spec.method),
-        spec.method == Method::WganGp
-            || critic.is_some_and(|c| c.critic_steps != 1 || c.gp_weight > 0.0),
-    ) else {
+    if let Some(what) = training.candle_refuses(spec.method) {
         return Err(ModelError::BadInput(format!(
-            "{} with critic steps, RMSProp or a gradient penalty is only in the fast trainer \
-             (--trainer fast); the candle loop trains one critic step per G step on Adam",
-            spec.method.title()
+            "{what} is only in the fast trainer (--trainer fast); the candle loop trains one critic step per G step on Adam"
         )));
+    }
+    let Optimizer::Adam { lr, beta1, beta2 } = training.optimizer(spec.method) else {
+        return Err(ModelError::BadInput(
+            "the candle loop trains on Adam only (--trainer fast)".into(),
+        ));
     };
-    training
-        .check()
-        .map_err(|e| ModelError::BadInput(format!("D's training: {e}")))?;
     let start = std::time::Instant::now();
     let (d, g, _) = networks(spec, data)?;
     let mut adam_d = Adam::new(d.params.trainable(), lr, beta1, beta2)?;

@@ -59,6 +59,8 @@ pub enum DPlanError {
     NoTrials,
     #[error("D's training: {0}")]
     Training(String),
+    #[error("--trainer candle cannot train {method}: {what} is only in the fast trainer")]
+    CandleCannot { method: String, what: String },
 }
 
 impl DPlan {
@@ -94,6 +96,14 @@ impl DPlan {
             ..GanTraining::paper()
         };
         training.check().map_err(DPlanError::Training)?;
+        if req.trainer == Trainer::Candle
+            && let Some(what) = training.candle_refuses(method)
+        {
+            return Err(DPlanError::CandleCannot {
+                method: method.title().into(),
+                what,
+            });
+        }
         Ok(Self {
             spec: DiscriminatorSpec {
                 method,

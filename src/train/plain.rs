@@ -903,8 +903,17 @@ mod tests {
             *v *= 3.0;
         }
         let x = random(n * dim, 3);
-        for p in fd.params_mut() {
-            p.grad.fill(0.0);
+        // A sentinel in the biases' gradients: the penalty adds to gradients and
+        // must leave the biases' as they are.
+        const SENTINEL: f32 = 0.5;
+        for l in fd
+            .trunk
+            .iter_mut()
+            .chain(fd.source.as_mut())
+            .chain(std::iter::once(&mut fd.class))
+        {
+            l.w.grad.fill(0.0);
+            l.b.grad.fill(SENTINEL);
         }
         let p0 = fd.gradient_penalty(&x, n, weight);
         assert!(p0 > 0.0);
@@ -935,14 +944,18 @@ mod tests {
             let down = fd.gradient_penalty(&x, n, weight);
             at(h, &mut fd);
             let numeric = (up - down) / (2.0 * h);
-            let analytic = grads[k][i];
+            // Odd indices are biases, whose gradient holds the sentinel.
+            let analytic = grads[k][i] - if k % 2 == 1 { SENTINEL } else { 0.0 };
             if (numeric - analytic).abs() > 2e-2 * (numeric.abs() + analytic.abs()) + 2e-2 {
                 missed.push((k, i, analytic, numeric));
             }
         }
         assert!(missed.len() <= 2, "{missed:?}");
         assert!(
-            grads[1].iter().all(|&g| g == 0.0),
+            grads[1]
+                .iter()
+                .chain(&grads[source_w + 1])
+                .all(|&g| g == SENTINEL),
             "a bias got a penalty gradient"
         );
         let moved = grads[0].iter().filter(|g| g.abs() > 1e-6).count();
