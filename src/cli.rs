@@ -753,11 +753,17 @@ pub struct GanArgs {
 
 #[cfg(feature = "train")]
 impl GanArgs {
-    pub fn improved(&self) -> mmcgan::model::discriminator::Improved {
-        mmcgan::model::discriminator::Improved {
-            k_plus_one: self.k_plus_one,
-            feature_matching: self.feature_matching,
-            real_label: self.real_label,
+    pub fn options(&self) -> mmcgan::model::discriminator::GanOptions {
+        use mmcgan::model::discriminator::{GanOptions, Improved};
+        GanOptions {
+            lambda: self.lambda,
+            improved: Improved {
+                k_plus_one: self.k_plus_one,
+                feature_matching: self.feature_matching,
+                real_label: self.real_label,
+            },
+            wgan_clip: self.wgan_clip,
+            wgan_clip_fan_in: self.wgan_clip_fan_in,
         }
     }
 }

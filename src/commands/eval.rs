@@ -113,10 +113,7 @@ pub fn run(a: EvalArgs) -> anyhow::Result<()> {
         epochs: a.epochs,
         only: a.only.clone(),
         ema_epochs: a.ema_epochs,
-        improved: a.gan.improved(),
-        wgan_clip: a.gan.wgan_clip,
-        lambda: a.gan.lambda,
-        wgan_clip_fan_in: a.gan.wgan_clip_fan_in,
+        gan: a.gan.options(),
         trainer: match a.trainer {
             TrainerArg::Fast => Trainer::Fast,
             TrainerArg::Candle => Trainer::Candle,

@@ -21,10 +21,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         trials: a.trials,
         epochs: a.epochs,
         ema_epochs: a.ema_epochs,
-        improved: a.gan.improved(),
-        wgan_clip: a.gan.wgan_clip,
-        lambda: a.gan.lambda,
-        wgan_clip_fan_in: a.gan.wgan_clip_fan_in,
+        gan: a.gan.options(),
         trainer: match a.trainer {
             TrainerArg::Fast => Trainer::Fast,
             TrainerArg::Candle => Trainer::Candle,

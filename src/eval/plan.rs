@@ -5,7 +5,7 @@
 //! header, which names what a resumed run must match, is written from the plan.
 
 use super::schedule::{Part, ScheduleError, Trainer, specs};
-use crate::model::discriminator::{GanTraining, Improved, Inputs, Method};
+use crate::model::discriminator::{GanOptions, GanTraining, Inputs, Method};
 use crate::model::predictor::{EXTRACTOR_FILE, HEADS_FILE, ModelManifest, PVDM_FILE};
 use crate::train::front::trial_seed;
 use crate::train::gan::TrialSpec;
@@ -66,12 +66,8 @@ pub struct EvalRequest {
     /// Only these cells (METHOD:INPUTS:STRUCTURE); empty: every cell of the parts.
     pub only: Vec<String>,
     pub ema_epochs: Option<f64>,
-    /// GAN's and CGAN's semi-supervised techniques; WGAN's clip.
-    pub improved: Improved,
-    pub wgan_clip: f64,
-    pub wgan_clip_fan_in: bool,
-    /// Weight of J_C in J_D.
-    pub lambda: f64,
+    /// J_C's weight, GAN's and CGAN's semi-supervised techniques, WGAN's clip.
+    pub gan: GanOptions,
     pub trainer: Trainer,
     pub seed: u64,
 }
@@ -140,11 +136,7 @@ impl EvalPlan {
         let training = GanTraining {
             epochs: req.epochs,
             ema_epochs: req.ema_epochs,
-            improved: req.improved,
-            wgan_clip: req.wgan_clip,
-            wgan_clip_fan_in: req.wgan_clip_fan_in,
-            lambda: req.lambda,
-            ..GanTraining::paper()
+            ..req.gan.apply(GanTraining::paper())
         };
         training.check().map_err(PlanError::Training)?;
         if req.trainer == Trainer::Candle {
@@ -245,10 +237,7 @@ mod tests {
             epochs: 3,
             only: only.iter().map(|s| s.to_string()).collect(),
             ema_epochs: None,
-            improved: Improved::PAPER,
-            wgan_clip: 0.01,
-            wgan_clip_fan_in: false,
-            lambda: 0.2,
+            gan: GanOptions::PAPER,
             trainer: Trainer::Fast,
             seed: 7,
         }

@@ -325,6 +325,37 @@ impl Default for Improved {
     }
 }
 
+/// What `train` and `eval` may change of the paper's game: J_C's weight, GAN's and
+/// CGAN's semi-supervised techniques, WGAN's clip.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GanOptions {
+    pub lambda: f64,
+    pub improved: Improved,
+    pub wgan_clip: f64,
+    pub wgan_clip_fan_in: bool,
+}
+
+impl GanOptions {
+    /// tab:param's lambda, none of the techniques, Arjovsky et al.'s clip.
+    pub const PAPER: GanOptions = GanOptions {
+        lambda: 0.2,
+        improved: Improved::PAPER,
+        wgan_clip: 0.01,
+        wgan_clip_fan_in: false,
+    };
+
+    /// `training` with these options.
+    pub fn apply(self, training: GanTraining) -> GanTraining {
+        GanTraining {
+            lambda: self.lambda,
+            improved: self.improved,
+            wgan_clip: self.wgan_clip,
+            wgan_clip_fan_in: self.wgan_clip_fan_in,
+            ..training
+        }
+    }
+}
+
 /// Hyper-parameters of G and D training (tab:param).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GanTraining {

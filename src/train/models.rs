@@ -11,7 +11,7 @@ use super::reference::gan::Discriminator;
 use crate::domain::class::{binarised, binary_accuracy};
 use crate::error::ModelError;
 use crate::model::calibration::Calibration;
-use crate::model::discriminator::{GanTraining, Improved, Inputs, Method, structure_hidden};
+use crate::model::discriminator::{GanOptions, GanTraining, Inputs, Method, structure_hidden};
 use crate::model::predictor::{
     AdversarialPart, DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, FileEntry,
     HEADS_FILE, MANIFEST_VERSION, ModelManifest, PVDM_FILE, input_constants, sha256_file,
@@ -26,12 +26,8 @@ pub struct DRequest {
     pub trials: usize,
     pub epochs: usize,
     pub ema_epochs: Option<f64>,
-    /// GAN's and CGAN's semi-supervised techniques; WGAN's clip.
-    pub improved: Improved,
-    pub wgan_clip: f64,
-    pub wgan_clip_fan_in: bool,
-    /// Weight of J_C in J_D.
-    pub lambda: f64,
+    /// J_C's weight, GAN's and CGAN's semi-supervised techniques, WGAN's clip.
+    pub gan: GanOptions,
     pub trainer: Trainer,
     pub seed: u64,
 }
@@ -89,11 +85,7 @@ impl DPlan {
         let training = GanTraining {
             epochs: req.epochs,
             ema_epochs: req.ema_epochs,
-            improved: req.improved,
-            wgan_clip: req.wgan_clip,
-            wgan_clip_fan_in: req.wgan_clip_fan_in,
-            lambda: req.lambda,
-            ..GanTraining::paper()
+            ..req.gan.apply(GanTraining::paper())
         };
         training.check().map_err(DPlanError::Training)?;
         if req.trainer == Trainer::Candle
@@ -310,10 +302,7 @@ mod tests {
             trials: 3,
             epochs: 7,
             ema_epochs: None,
-            improved: Improved::PAPER,
-            wgan_clip: 0.01,
-            wgan_clip_fan_in: false,
-            lambda: 0.2,
+            gan: GanOptions::PAPER,
             trainer: Trainer::Fast,
             seed: 4,
         };
