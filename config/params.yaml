@@ -11,6 +11,7 @@
 /**/target_area_node:
   ros__parameters:
     models_dir: models           # manifest.json and the safetensors (read at start-up)
+    discriminator: ""            # which D of the models: "" the manifest's, or baseline
     areas_file: config/areas.toml
     max_frame_age_s: 0.5         # a depth frame older than this is not captured
     max_joint_age_s: 0.5         # joint states older than this are not used to capture

@@ -98,6 +98,10 @@ pub struct ReplayArgs {
     pub out: Option<PathBuf>,
     #[arg(long, default_value = "models")]
     pub models: PathBuf,
+    /// Which of the models' Ds to run, by method (e.g. baseline); empty: the
+    /// manifest's default.
+    #[arg(long, default_value = "")]
+    pub discriminator: String,
     /// Areas file. Default: the bag's own `areas.toml` when it has one (bags from
     /// `mmcgan bag synth`), else config/areas.toml.
     #[arg(long)]
@@ -271,6 +275,12 @@ pub struct TrainArgs {
     /// RMSProp, clipping) or wgan-gp (Gulrajani et al.: a gradient penalty).
     #[arg(long, default_value = "cgan")]
     pub method: String,
+    /// Also train D by this method (repeatable), with the same inputs, structure,
+    /// trials and epochs, and write it beside the default one
+    /// (`discriminator-METHOD.safetensors`, its calibration and its paired difference
+    /// from the default in the manifest): the node's `discriminator` parameter runs it.
+    #[arg(long)]
+    pub alternative: Vec<String>,
     /// D structure, 1 to 5 (tab:config).
     #[arg(long, default_value_t = 4)]
     pub structure: usize,
@@ -369,6 +379,10 @@ pub struct ScoreArgs {
     /// Model directory.
     #[arg(long)]
     pub models: PathBuf,
+    /// Which of the models' Ds to run, by method (e.g. baseline); empty: the
+    /// manifest's default.
+    #[arg(long, default_value = "")]
+    pub discriminator: String,
     /// Data set directory (any: on the one the models were trained on only the test
     /// split is new to them).
     #[arg(long)]
@@ -517,6 +531,10 @@ pub struct PredictArgs {
     /// Model directory (defaults to the shipped models/).
     #[arg(long, default_value = "models")]
     pub models: PathBuf,
+    /// Which of the models' Ds to run, by method (e.g. baseline); empty: the
+    /// manifest's default.
+    #[arg(long, default_value = "")]
+    pub discriminator: String,
     /// Depth image: 16-bit grey PNG in millimetres (0 = no data).
     #[arg(long)]
     pub depth: PathBuf,

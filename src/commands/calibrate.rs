@@ -3,9 +3,7 @@
 use anyhow::{Context, bail};
 
 use mmcgan::dataset::format::Dataset;
-use mmcgan::model::predictor::{
-    DISCRIMINATOR_FILE, EXTRACTOR_FILE, MANIFEST, MANIFEST_VERSION, Predictor,
-};
+use mmcgan::model::predictor::{EXTRACTOR_FILE, MANIFEST, MANIFEST_VERSION, Predictor};
 use mmcgan::train::gan::FeatureSet;
 use mmcgan::train::pipeline::{self, Splitting};
 use mmcgan::train::reference::extractor::Extractor;
@@ -24,7 +22,7 @@ pub struct Reference {
 
 impl Reference {
     pub fn load(p: &Predictor) -> anyhow::Result<Self> {
-        let (e, d) = (p.dir.join(EXTRACTOR_FILE), p.dir.join(DISCRIMINATOR_FILE));
+        let (e, d) = (p.dir.join(EXTRACTOR_FILE), p.dir.join(&p.chosen.file));
         Ok(Self {
             extractor: Extractor::load(&e).with_context(|| format!("loading {}", e.display()))?,
             discriminator: Discriminator::load(&d)
@@ -77,7 +75,7 @@ pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
         .with_context(|| format!("the manifest's splitting {:?} is unknown", want.splitting))?;
     let r = Reference::load(&p)?;
     let f = predictor_features(&p, &r.extractor, &ds, splitting)?;
-    let c = calibrate_into(&a.models, &r.discriminator, &f)?;
+    let c = calibrate_into(&a.models, RELIABILITY_PNG, &r.discriminator, &f)?;
     let mut manifest = p.manifest.clone();
     manifest.calibration = Some(c);
     // The bias is a version 2 field: a reader of version 1 must refuse it, not drop it.

@@ -60,6 +60,7 @@ pub fn code_version() -> String {
 /// draws the reliability diagram into `dir/reliability.png`.
 pub fn calibrate_into(
     dir: &Path,
+    png: &str,
     d: &Discriminator,
     f: &FeatureSet,
 ) -> anyhow::Result<Calibration> {
@@ -68,7 +69,7 @@ pub fn calibrate_into(
     let c = calibration::calibrate((&vl, &vy), (&tl, &ty));
     let before: Vec<[f32; 4]> = tl.iter().map(|l| softmax_t(l, 1.0)).collect();
     let after: Vec<[f32; 4]> = tl.iter().map(|l| c.probs(l)).collect();
-    let path = dir.join(RELIABILITY_PNG);
+    let path = dir.join(png);
     calibration::plot_reliability(
         &path,
         &format!(

@@ -11,7 +11,7 @@ use mmcgan::model::predictor::{Predictor, check_map};
 use crate::cli::PredictArgs;
 
 pub fn run(a: PredictArgs) -> anyhow::Result<()> {
-    let p = Predictor::load(&a.models)
+    let p = Predictor::load_with(&a.models, &a.discriminator)
         .with_context(|| format!("loading the models in {}", a.models.display()))?;
     let c = p.extractor_config();
     let img = DepthImage::read_png_checked(&a.depth, c.frame_width, c.frame_height)
@@ -103,6 +103,7 @@ pub fn run(a: PredictArgs) -> anyhow::Result<()> {
         "probabilities": {"A1": probs[0], "A2": probs[1], "A3": probs[2], "A4": probs[3]},
         "predicted": format!("A{}", class + 1),
         "binarised_score": mmcgan::domain::class::suitability(&probs),
+        "discriminator": p.chosen.part.method.name(),
         // E's own head, a diagnostic (D decides); reference scripts compare it.
         "extractor_probabilities": area.extractor_probs,
         "instruction": s.instruction,

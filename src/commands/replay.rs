@@ -68,7 +68,7 @@ pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
             PathBuf::from("config/areas.toml")
         }
     });
-    let predictor = Predictor::load(&a.models)
+    let predictor = Predictor::load_with(&a.models, &a.discriminator)
         .with_context(|| format!("loading the models in {}", a.models.display()))?;
     let areas = mmcgan::config::load_areas(&areas_path)?;
     println!(
@@ -76,6 +76,7 @@ pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
         areas_path.display(),
         areas.areas.len()
     );
+    let d_name = predictor.chosen.part.method.name();
     let frames = mmcgan::config::observation_frames(&predictor, &areas, &areas_path)?;
     let mut core = Core::new(
         predictor,
@@ -162,6 +163,7 @@ pub fn run(a: ReplayArgs, ros_args: &[String]) -> anyhow::Result<()> {
     let report = serde_json::json!({
         "bag": a.bag,
         "areas_file": areas_path,
+        "discriminator": d_name,
         "messages_read": summary.read(),
         "messages_in_metadata": reader.info.message_count,
         "damage": summary.damage,

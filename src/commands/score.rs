@@ -36,8 +36,8 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
             a.splitting
         )
     })?;
-    let p =
-        Predictor::load(&a.models).with_context(|| format!("loading {}", a.models.display()))?;
+    let p = Predictor::load_with(&a.models, &a.discriminator)
+        .with_context(|| format!("loading {}", a.models.display()))?;
     let ds = Dataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
     let trained_on = ds.manifest.samples_sha256 == p.manifest.dataset.samples_sha256;
     let front = p
@@ -70,7 +70,7 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
         let logits = f.logits(&r.discriminator, idx)?;
         let labels = f.labels(idx);
         let own: Vec<[f32; CLASSES]> = logits.iter().map(|l| softmax_t(l, 1.0)).collect();
-        let calibrated: Vec<[f32; CLASSES]> = match &p.manifest.calibration {
+        let calibrated: Vec<[f32; CLASSES]> = match &p.chosen.calibration {
             Some(c) => logits.iter().map(|l| c.probs(l)).collect(),
             None => own.clone(),
         };

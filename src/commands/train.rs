@@ -10,11 +10,20 @@ use mmcgan::train::gan::{Trainer, TrainingRecord};
 use mmcgan::train::models::{self, DPlan, DRequest};
 use mmcgan::train::pipeline::Splitting;
 
-use super::front::{FrontRequest, Variant, bar, calibrate_into, code_version, front};
+use mmcgan::eval::calibration::argmax;
+use mmcgan::model::calibration::Calibration;
+use mmcgan::model::discriminator::GanOptions;
+use mmcgan::model::predictor::{AlternativeD, PairedComparison, PairedDifference, sha256_file};
+use mmcgan::train::gan::FeatureSet;
+use mmcgan::train::reference::gan::Discriminator;
+
+use super::front::{
+    FrontRequest, RELIABILITY_PNG, Variant, bar, calibrate_into, code_version, front,
+};
 use crate::cli::{TrainArgs, TrainerArg};
 
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
-    let d = DPlan::new(&DRequest {
+    let request = DRequest {
         method: a.method.clone(),
         inputs: a.inputs.clone(),
         structure: a.structure,
@@ -27,8 +36,39 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             TrainerArg::Candle => Trainer::Candle,
         },
         seed: a.seed,
-    })?;
+    };
+    let d = DPlan::new(&request)?;
     let (method, inputs) = (d.spec.method, d.spec.inputs);
+    // The alternatives get the same inputs, structure, trials and epochs; the game's
+    // options are the default's where they have one, and the paper's for a method
+    // without the game (the DNN ignores them, and its record then says so).
+    let mut alternatives = Vec::new();
+    for name in &a.alternative {
+        let plan = DPlan::new(&DRequest {
+            method: name.clone(),
+            ..request.clone()
+        })?;
+        let plan = if plan.spec.method.adversarial() {
+            plan
+        } else {
+            DPlan::new(&DRequest {
+                method: name.clone(),
+                gan: GanOptions::PAPER,
+                ..request.clone()
+            })?
+        };
+        if plan.spec.method == method
+            || alternatives
+                .iter()
+                .any(|p: &DPlan| p.spec.method == plan.spec.method)
+        {
+            bail!(
+                "--alternative {name}: D's methods must differ (the default is {})",
+                method.name()
+            );
+        }
+        alternatives.push(plan);
+    }
     let splitting = Splitting::parse(&a.splitting).with_context(|| {
         format!(
             "unknown splitting {:?}: standard or unseen-areas",
@@ -84,21 +124,85 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         },
     };
     let f = front(request, &ds, a.quiet)?;
-    let b = bar(a.trials as u64, "D trials", a.quiet);
-    let training = d.spec.training;
-    let trials = models::best_of(&d.specs, &training, &f.features, d.trainer, &mut |r| {
-        b.set_message(format!(
-            "D trials: last valid {:.1} % test {:.1} %",
-            100.0 * r.valid_acc,
-            100.0 * r.test_acc
-        ));
-        b.inc(1);
-    })?;
-    b.finish_and_clear();
+    let run_trials = |plan: &DPlan| {
+        let b = bar(plan.specs.len() as u64, "D trials", a.quiet);
+        let trials = models::best_of(
+            &plan.specs,
+            &plan.spec.training,
+            &f.features,
+            plan.trainer,
+            &mut |r| {
+                b.set_message(format!(
+                    "{} D trials: last valid {:.1} % test {:.1} %",
+                    plan.spec.method.title(),
+                    100.0 * r.valid_acc,
+                    100.0 * r.test_acc
+                ));
+                b.inc(1);
+            },
+        );
+        b.finish_and_clear();
+        trials
+    };
+    let trials = run_trials(&d)?;
 
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let calibration = calibrate_into(&a.out, &trials.d, &f.features)?;
-    let files = models::write_weights(&a.out, &f, &trials.d)?;
+    let calibration = calibrate_into(&a.out, RELIABILITY_PNG, &trials.d, &f.features)?;
+    let mut files = models::write_weights(&a.out, &f, &trials.d)?;
+    // Stale alternatives of an earlier --force run must not stay beside these.
+    remove_alternative_files(&a.out)?;
+    let mut alternative_parts = Vec::new();
+    let mut records = Vec::new();
+    for plan in &alternatives {
+        let t = run_trials(plan)?;
+        let name = plan.spec.method.name();
+        let c = calibrate_into(
+            &a.out,
+            &format!("reliability-{name}.png"),
+            &t.d,
+            &f.features,
+        )?;
+        let file = models::alternative_file(plan.spec.method);
+        let path = a.out.join(&file);
+        t.d.save(&path)?;
+        files.insert(file.clone(), sha256_file(&path)?);
+        let comparison = PairedComparison {
+            valid: paired(
+                &trials.d,
+                calibration,
+                &t.d,
+                c,
+                &f.features,
+                &f.features.valid,
+            )?,
+            test: paired(
+                &trials.d,
+                calibration,
+                &t.d,
+                c,
+                &f.features,
+                &f.features.test,
+            )?,
+        };
+        eprintln!(
+            "{} minus {}: valid {:+.2} points (95 % {:+.2} to {:+.2}), test {:+.2} ({:+.2} to {:+.2})",
+            method.title(),
+            plan.spec.method.title(),
+            100.0 * comparison.valid.difference,
+            100.0 * comparison.valid.low95,
+            100.0 * comparison.valid.high95,
+            100.0 * comparison.test.difference,
+            100.0 * comparison.test.low95,
+            100.0 * comparison.test.high95
+        );
+        alternative_parts.push(AlternativeD {
+            file,
+            discriminator: models::discriminator_part(plan.spec, &t),
+            calibration: Some(c),
+            default_minus_this: Some(comparison),
+        });
+        records.extend(t.results);
+    }
     let m = &ds.manifest;
     let dataset = DatasetRef {
         seed: m.seed,
@@ -107,7 +211,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
         samples_sha256: m.samples_sha256.clone(),
         splitting: splitting.name().to_string(),
     };
-    let manifest = models::manifest(
+    let mut manifest = models::manifest(
         &f,
         dataset,
         d.spec,
@@ -119,13 +223,14 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             code_version: code_version(),
         },
     );
+    manifest.alternatives = alternative_parts;
     let r = &trials.chosen;
     let path = a.out.join(MANIFEST);
     std::fs::write(&path, serde_json::to_string_pretty(&manifest)? + "\n")
         .with_context(|| format!("writing {}", path.display()))?;
     let record = TrainingRecord {
         extractor: f.extractor_history,
-        trials: trials.results,
+        trials: trials.results.into_iter().chain(records).collect(),
     };
     let path = a.out.join("training.json");
     std::fs::write(&path, serde_json::to_string(&record)? + "\n")
@@ -149,5 +254,47 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
                 .unwrap_or(f64::NAN),
         100.0 * manifest.discriminator.test_binarised_acc
     );
+    Ok(())
+}
+
+/// The default D against an alternative on the samples `idx`, each by its calibrated
+/// answer (what the node would say).
+fn paired(
+    first: &Discriminator,
+    first_c: Calibration,
+    second: &Discriminator,
+    second_c: Calibration,
+    f: &FeatureSet,
+    idx: &[usize],
+) -> anyhow::Result<PairedDifference> {
+    let (l1, l2) = (f.logits(first, idx)?, f.logits(second, idx)?);
+    let y = f.labels(idx);
+    let right: Vec<(bool, bool)> = l1
+        .iter()
+        .zip(&l2)
+        .zip(&y)
+        .map(|((a, b), &y)| {
+            (
+                argmax(&first_c.probs(a)) == y as usize,
+                argmax(&second_c.probs(b)) == y as usize,
+            )
+        })
+        .collect();
+    Ok(PairedDifference::of(&right))
+}
+
+/// Removes `discriminator-*.safetensors` and `reliability-*.png` from a directory
+/// `train --force` writes over.
+fn remove_alternative_files(dir: &std::path::Path) -> anyhow::Result<()> {
+    for entry in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
+        let entry = entry?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let stale = (name.starts_with("discriminator-") && name.ends_with(".safetensors"))
+            || (name.starts_with("reliability-") && name.ends_with(".png"));
+        if stale {
+            std::fs::remove_file(entry.path())
+                .with_context(|| format!("removing {}", entry.path().display()))?;
+        }
+    }
     Ok(())
 }

@@ -131,6 +131,63 @@ pub struct AdversarialPart {
     pub d_fake: f64,
 }
 
+/// Another D of the same directory, trained on the same x_real with the same trials and
+/// epochs, that a user may run instead of the default one (the node's `discriminator`
+/// parameter, `--discriminator` of the tools): the DNN baseline beside a CGAN.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AlternativeD {
+    /// Its weights, a file of the directory.
+    pub file: String,
+    pub discriminator: DiscriminatorPart,
+    /// Fitted on validation for this D, as the default's is for it.
+    pub calibration: Option<super::calibration::Calibration>,
+    /// The default D's accuracy minus this one's, paired over the same samples.
+    pub default_minus_this: Option<PairedComparison>,
+}
+
+/// Two classifiers' accuracies on the same samples: the mean of the per-sample
+/// difference (1 where only the first is right, -1 where only the second is) with its
+/// normal 95 % interval, on validation (what chose both) and on test.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PairedComparison {
+    pub valid: PairedDifference,
+    pub test: PairedDifference,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PairedDifference {
+    pub samples: usize,
+    /// Samples only the first got right, and only the second.
+    pub only_first: usize,
+    pub only_second: usize,
+    pub difference: f64,
+    pub low95: f64,
+    pub high95: f64,
+}
+
+impl PairedDifference {
+    /// From each sample's (first right, second right).
+    pub fn of(right: &[(bool, bool)]) -> Self {
+        let n = right.len();
+        let only_first = right.iter().filter(|(a, b)| *a && !*b).count();
+        let only_second = right.iter().filter(|(a, b)| !*a && *b).count();
+        let nf = n.max(1) as f64;
+        let mean = (only_first as f64 - only_second as f64) / nf;
+        // The per-sample difference takes -1, 0 and 1; its variance about the mean.
+        let second_moment = (only_first + only_second) as f64 / nf;
+        let var = (second_moment - mean * mean).max(0.0) * nf / (nf - 1.0).max(1.0);
+        let half = 1.959_963_984_540_054 * (var / nf).sqrt();
+        Self {
+            samples: n,
+            only_first,
+            only_second,
+            difference: mean,
+            low95: mean - half,
+            high95: mean + half,
+        }
+    }
+}
+
 /// The language heads of a model: fitted on the training split, with their test
 /// accuracies (the same facts as the probes of the raw vectors).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -163,6 +220,9 @@ pub struct ModelManifest {
     /// written before it existed, whose probabilities are D's softmax as trained.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<super::calibration::Calibration>,
+    /// Other Ds a user may run instead of `discriminator`, by method.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alternatives: Vec<AlternativeD>,
     /// The language heads on the sentence vectors, when the model has them
     /// ([`HEADS_FILE`]); absent for the paper's x_real.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -359,6 +419,47 @@ impl ModelManifest {
         }
     }
 
+    /// The Ds this directory holds, by method name, the default first.
+    pub fn discriminator_names(&self) -> Vec<&'static str> {
+        std::iter::once(self.discriminator.method.name())
+            .chain(
+                self.alternatives
+                    .iter()
+                    .map(|a| a.discriminator.method.name()),
+            )
+            .collect()
+    }
+
+    /// The D a user asked for by method name (empty: the default): its record, file
+    /// and calibration.
+    pub fn choose_discriminator(&self, name: &str) -> Result<ChosenD, String> {
+        let name = name.trim();
+        if name.is_empty() || Method::parse(name) == Some(self.discriminator.method) {
+            return Ok(ChosenD {
+                part: self.discriminator.clone(),
+                file: DISCRIMINATOR_FILE.to_string(),
+                calibration: self.calibration,
+                default: true,
+            });
+        }
+        let method = Method::parse(name);
+        self.alternatives
+            .iter()
+            .find(|a| method == Some(a.discriminator.method))
+            .map(|a| ChosenD {
+                part: a.discriminator.clone(),
+                file: a.file.clone(),
+                calibration: a.calibration,
+                default: false,
+            })
+            .ok_or_else(|| {
+                format!(
+                    "no {name:?} D in these models: they hold {} (the first is the default)",
+                    self.discriminator_names().join(", ")
+                )
+            })
+    }
+
     pub fn read(dir: &Path) -> Result<Self, ModelError> {
         let path = dir.join(MANIFEST);
         let text = std::fs::read_to_string(&path).map_err(|error| ModelError::Io {
@@ -384,9 +485,23 @@ impl ModelManifest {
     /// Checks that each weights file is present with the size and sha256 recorded.
     pub fn verify_files(&self, dir: &Path) -> Result<(), ModelError> {
         let heads = self.language_heads.as_ref().map(|_| HEADS_FILE);
+        for a in &self.alternatives {
+            if !alternative_file_name_ok(&a.file) {
+                return Err(ModelError::Mismatch {
+                    dir: dir.to_path_buf(),
+                    message: format!(
+                        "{MANIFEST}: the {} D's file {:?} is not a plain .safetensors name of the directory",
+                        a.discriminator.method.name(),
+                        a.file
+                    ),
+                });
+            }
+        }
+        let alternatives = self.alternatives.iter().map(|a| a.file.as_str());
         for name in [PVDM_FILE, EXTRACTOR_FILE, DISCRIMINATOR_FILE]
             .into_iter()
             .chain(heads)
+            .chain(alternatives)
         {
             let want = self.files.get(name).ok_or_else(|| ModelError::Mismatch {
                 dir: dir.to_path_buf(),
@@ -414,6 +529,31 @@ impl ModelManifest {
         }
         Ok(())
     }
+}
+
+/// An alternative D's file is a plain name of the directory: a manifest cannot send the
+/// loader elsewhere.
+fn alternative_file_name_ok(name: &str) -> bool {
+    name.ends_with(".safetensors")
+        && name.len() <= 128
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        && name != DISCRIMINATOR_FILE
+        && name != PVDM_FILE
+        && name != EXTRACTOR_FILE
+        && name != HEADS_FILE
+}
+
+/// The D a predictor runs: the manifest's default or one of its alternatives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChosenD {
+    pub part: DiscriminatorPart,
+    pub file: String,
+    pub calibration: Option<super::calibration::Calibration>,
+    /// Whether it is the manifest's `discriminator`.
+    pub default: bool,
 }
 
 /// x_v of one observation, computed once by the frozen E.
@@ -457,6 +597,8 @@ pub struct Predictor {
     /// E, one observation at a time (captures).
     pub extractor: FrozenExtractor,
     pub discriminator_config: DiscriminatorConfig,
+    /// Which of the directory's Ds this is, with its record and calibration.
+    pub chosen: ChosenD,
     /// D (its buffers need a lock: `score` takes `&self`, and one caller at a time
     /// holds it).
     discriminator: std::sync::Mutex<FastD>,
@@ -472,15 +614,44 @@ impl Predictor {
     /// Loads a model directory: manifest, checksums, the three files with their names,
     /// shapes and dtypes, and that their dimensions fit together.
     pub fn load(dir: &Path) -> Result<Self, ModelError> {
+        Self::load_with(dir, "")
+    }
+
+    /// [`Self::load`] with the D named by its method (empty: the manifest's default),
+    /// one of [`ModelManifest::discriminator_names`].
+    pub fn load_with(dir: &Path, discriminator: &str) -> Result<Self, ModelError> {
         let manifest = ModelManifest::read(dir)?;
-        manifest.verify_files(dir)?;
-        let pvdm = Pvdm::load(&dir.join(PVDM_FILE))?;
-        let extractor = FrozenExtractor::load(&dir.join(EXTRACTOR_FILE))?;
-        let (discriminator_config, discriminator) = FastD::load(&dir.join(DISCRIMINATOR_FILE))?;
         let mismatch = |message: String| ModelError::Mismatch {
             dir: dir.to_path_buf(),
             message,
         };
+        let chosen = manifest
+            .choose_discriminator(discriminator)
+            .map_err(mismatch)?;
+        manifest.verify_files(dir)?;
+        let pvdm = Pvdm::load(&dir.join(PVDM_FILE))?;
+        let extractor = FrozenExtractor::load(&dir.join(EXTRACTOR_FILE))?;
+        let (discriminator_config, discriminator) = FastD::load(&dir.join(&chosen.file))?;
+        if (
+            discriminator_config.method,
+            discriminator_config.inputs,
+            discriminator_config.structure,
+        ) != (
+            chosen.part.method,
+            chosen.part.inputs,
+            chosen.part.structure,
+        ) {
+            return Err(mismatch(format!(
+                "{} holds a {} {} ({}) D, {MANIFEST} says {} {} ({})",
+                chosen.file,
+                discriminator_config.method.name(),
+                discriminator_config.inputs.name(),
+                discriminator_config.structure,
+                chosen.part.method.name(),
+                chosen.part.inputs.name(),
+                chosen.part.structure
+            )));
+        }
         let block = pvdm.config.dim;
         if extractor.config().feature_dim != block {
             return Err(mismatch(format!(
@@ -563,7 +734,7 @@ impl Predictor {
                 c.inputs.dim(layout)
             )));
         }
-        if let Some(c) = &manifest.calibration {
+        if let Some(c) = &chosen.calibration {
             let (lo, hi) = super::calibration::TEMPERATURE_RANGE;
             if !(c.temperature.is_finite() && (lo..=hi).contains(&c.temperature)) {
                 return Err(mismatch(format!(
@@ -585,6 +756,7 @@ impl Predictor {
             pvdm,
             extractor,
             discriminator_config,
+            chosen,
             discriminator: std::sync::Mutex::new(discriminator),
             heads,
             layout,
@@ -722,7 +894,7 @@ impl Predictor {
         let probs = if areas.is_empty() {
             Vec::new()
         } else {
-            let calibration = self.manifest.calibration;
+            let calibration = self.chosen.calibration;
             // A poisoned lock only means another caller panicked mid-pass; the
             // buffers are rewritten by every pass, so they are still good.
             let mut d = self.discriminator.lock().unwrap_or_else(|e| e.into_inner());
@@ -796,4 +968,50 @@ pub struct RealCorpusRef {
     pub sentences: usize,
     /// Sentences held out (goals and steps of its other splits).
     pub held_out: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_paired_difference_counts_the_discordant_samples() {
+        // 100 samples: 10 only the first got right, 4 only the second.
+        let mut right = vec![(true, true); 70];
+        right.extend(vec![(false, false); 16]);
+        right.extend(vec![(true, false); 10]);
+        right.extend(vec![(false, true); 4]);
+        let d = PairedDifference::of(&right);
+        assert_eq!((d.samples, d.only_first, d.only_second), (100, 10, 4));
+        assert!((d.difference - 0.06).abs() < 1e-12);
+        // Sample variance of the -1/0/1 differences: (0.14 - 0.0036) * 100 / 99.
+        let half = 1.959_963_984_540_054 * ((0.14 - 0.0036) / 99.0f64).sqrt();
+        assert!((d.high95 - d.difference - half).abs() < 1e-12, "{d:?}");
+        assert!((d.difference - d.low95 - half).abs() < 1e-12, "{d:?}");
+        // No discordant sample: no difference and no width.
+        let same = PairedDifference::of(&[(true, true), (false, false)]);
+        assert_eq!((same.difference, same.low95, same.high95), (0.0, 0.0, 0.0));
+        let none = PairedDifference::of(&[]);
+        assert_eq!(none.samples, 0);
+        assert!(none.difference == 0.0 && none.low95.is_finite());
+    }
+
+    #[test]
+    fn an_alternative_file_is_a_plain_name_of_the_directory() {
+        assert!(alternative_file_name_ok(
+            "discriminator-baseline.safetensors"
+        ));
+        for bad in [
+            "../discriminator-baseline.safetensors",
+            "/etc/discriminator.safetensors",
+            "sub/d.safetensors",
+            ".hidden.safetensors",
+            "discriminator-baseline.bin",
+            DISCRIMINATOR_FILE,
+            PVDM_FILE,
+            "",
+        ] {
+            assert!(!alternative_file_name_ok(bad), "{bad:?}");
+        }
+    }
 }

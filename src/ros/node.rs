@@ -89,6 +89,11 @@ pub fn declared() -> Vec<(&'static str, ParamValue, &'static str)> {
             "model directory (manifest.json and three safetensors)",
         ),
         (
+            "discriminator",
+            ParamValue::String(String::new()),
+            "which of the models' Ds to run, by method (cgan, baseline); empty: the manifest's default",
+        ),
+        (
             "areas_file",
             ParamValue::String("config/areas.toml".into()),
             "candidate areas (TOML)",
@@ -477,10 +482,21 @@ fn load_core(
     };
     let models_dir = PathBuf::from(text("models_dir"));
     let areas_path = PathBuf::from(text("areas_file"));
-    let predictor = Predictor::load(&models_dir).map_err(|error| NodeError::Models {
-        dir: models_dir.clone(),
-        error: Box::new(error),
-    })?;
+    let discriminator = text("discriminator");
+    // A D the models do not hold is the parameter's fault, not the directory's.
+    if let Ok(m) = crate::model::predictor::ModelManifest::read(&models_dir)
+        && let Err(why) = m.choose_discriminator(&discriminator)
+    {
+        return Err(NodeError::Parameter {
+            name: "discriminator".into(),
+            why,
+        });
+    }
+    let predictor =
+        Predictor::load_with(&models_dir, &discriminator).map_err(|error| NodeError::Models {
+            dir: models_dir.clone(),
+            error: Box::new(error),
+        })?;
     let mut settings = Settings::default();
     for (n, v) in current {
         apply_setting(&mut settings, n, v);
@@ -817,7 +833,8 @@ fn serve_rank_areas(
 /// What the models are, in one line (the start-up log and the diagnostics).
 fn model_line(core: &Core) -> String {
     let m = &core.predictor.manifest;
-    let game = match m.discriminator.adversarial {
+    let d = &core.predictor.chosen;
+    let game = match d.part.adversarial {
         Some(a) => match a.source_acc {
             Some(acc) => format!(
                 " (trained against G: J_S weight {}, lambda {}, {:.0} % fake rows, {:.1} % of real and fake told apart)",
@@ -831,13 +848,22 @@ fn model_line(core: &Core) -> String {
         None => String::new(),
     };
     format!(
-        "PV-DM {} words, extractor, discriminator {}{game} {} structure ({}); data set seed {}; calibration {}",
+        "PV-DM {} words, extractor, discriminator {}{game} {} structure ({}){}; data set seed {}; calibration {}",
         core.predictor.pvdm.vocab.len(),
-        m.discriminator.method.title(),
-        m.discriminator.inputs.name(),
-        m.discriminator.structure,
+        d.part.method.title(),
+        d.part.inputs.name(),
+        d.part.structure,
+        if m.alternatives.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", {} of {} (parameter discriminator)",
+                if d.default { "the default" } else { "chosen" },
+                m.discriminator_names().join(", ")
+            )
+        },
         m.dataset.seed,
-        m.calibration.map_or_else(
+        d.calibration.map_or_else(
             || "none (D's softmax as trained)".to_string(),
             |c| c.describe()
         )
@@ -1059,7 +1085,7 @@ fn serve(
                     // As the validator saw it (an integer for a double becomes one).
                     let v = check_param(&name, &v).unwrap_or(v);
                     current.insert(name.clone(), v.clone());
-                    if name == "models_dir" || name == "areas_file" {
+                    if name == "models_dir" || name == "areas_file" || name == "discriminator" {
                         logger.log(
                             Level::Warn,
                             t,

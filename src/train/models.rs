@@ -171,6 +171,11 @@ pub fn write_weights(
         .collect()
 }
 
+/// The file an alternative D of `method` is written to, beside the default's.
+pub fn alternative_file(method: Method) -> String {
+    format!("discriminator-{}.safetensors", method.name())
+}
+
 /// Where a model directory came from, beyond its parts: the command that wrote it
 /// and the code it ran.
 pub struct Provenance {
@@ -187,6 +192,44 @@ pub struct DiscriminatorSpec {
     pub training: GanTraining,
 }
 
+/// D's record in a manifest: what it is, its trials, the kept one's figures and, for
+/// the adversarial methods, how much the game took part in it.
+pub fn discriminator_part(spec: DiscriminatorSpec, trials: &Trials) -> DiscriminatorPart {
+    let r = &trials.chosen;
+    DiscriminatorPart {
+        method: spec.method,
+        inputs: spec.inputs,
+        structure: spec.structure,
+        training: spec.training,
+        trials: trials
+            .results
+            .iter()
+            .map(|t| (t.seed, t.valid_acc, t.test_acc, t.converged()))
+            .collect(),
+        chosen_seed: r.seed,
+        best_epoch: r.best_epoch,
+        valid_acc: r.valid_acc,
+        test_acc: r.test_acc,
+        test_binarised_acc: binarised(&r.confusion),
+        test_binarised_sum_acc: r.binary.as_ref().map(binary_accuracy),
+        test_confusion: r.confusion,
+        parameters: trials.d.params.count(),
+        adversarial: r
+            .epochs
+            .get(r.best_epoch)
+            .filter(|_| spec.method.adversarial())
+            .map(|e| AdversarialPart {
+                source_weight: 1.0,
+                lambda: spec.training.lambda,
+                // D steps on [real; fake], n rows each.
+                fake_share: 0.5,
+                source_acc: e.source_acc,
+                fake_spread: e.fake_spread,
+                d_fake: e.d_fake,
+            }),
+    }
+}
+
 /// The manifest of a model directory: its parts' records, D's trials and the chosen
 /// one, the calibration, the inputs' constants this build measures with, and the
 /// files' checksums.
@@ -199,7 +242,6 @@ pub fn manifest(
     files: BTreeMap<String, FileEntry>,
     provenance: Provenance,
 ) -> ModelManifest {
-    let r = &trials.chosen;
     // An E taken from another directory keeps the record of where it learnt.
     let front_dataset = front.front_dataset.clone().filter(|d| *d != dataset);
     ModelManifest {
@@ -210,39 +252,9 @@ pub fn manifest(
         front_dataset,
         pvdm: front.pvdm_part.clone(),
         extractor: front.extractor_part.clone(),
-        discriminator: DiscriminatorPart {
-            method: spec.method,
-            inputs: spec.inputs,
-            structure: spec.structure,
-            training: spec.training,
-            trials: trials
-                .results
-                .iter()
-                .map(|t| (t.seed, t.valid_acc, t.test_acc, t.converged()))
-                .collect(),
-            chosen_seed: r.seed,
-            best_epoch: r.best_epoch,
-            valid_acc: r.valid_acc,
-            test_acc: r.test_acc,
-            test_binarised_acc: binarised(&r.confusion),
-            test_binarised_sum_acc: r.binary.as_ref().map(binary_accuracy),
-            test_confusion: r.confusion,
-            parameters: trials.d.params.count(),
-            adversarial: r
-                .epochs
-                .get(r.best_epoch)
-                .filter(|_| spec.method.adversarial())
-                .map(|e| AdversarialPart {
-                    source_weight: 1.0,
-                    lambda: spec.training.lambda,
-                    // D steps on [real; fake], n rows each.
-                    fake_share: 0.5,
-                    source_acc: e.source_acc,
-                    fake_spread: e.fake_spread,
-                    d_fake: e.d_fake,
-                }),
-        },
+        discriminator: discriminator_part(spec, trials),
         calibration: Some(calibration),
+        alternatives: Vec::new(),
         language_heads: front.heads.as_ref().map(|h| h.1.clone()),
         map_features: front.map_features,
         rule_features: front.rule_features,

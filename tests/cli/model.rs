@@ -1402,3 +1402,86 @@ fn eval_uses_the_models_heads_on_another_data_set_and_refits_them_on_their_own()
     assert!(text(&o).contains("language heads (test):"), "{}", text(&o));
     assert!(header(&out).get("heads").is_none(), "{}", header(&out));
 }
+
+#[test]
+fn an_alternative_d_is_written_beside_the_default_and_run_by_name() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let out = tmp.path().join("two");
+    let reuse = models().to_str().expect("utf-8");
+    let o = train_with(&out, &["--reuse", reuse, "--alternative", "baseline"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m = manifest(&out);
+    assert_eq!(m["discriminator"]["method"], "cgan", "{m}");
+    let alt = &m["alternatives"][0];
+    assert_eq!(alt["discriminator"]["method"], "baseline", "{m}");
+    assert_eq!(alt["file"], "discriminator-baseline.safetensors");
+    // The same trials and epochs; the DNN's own record (no game).
+    assert_eq!(
+        alt["discriminator"]["trials"].as_array().map(Vec::len),
+        Some(2)
+    );
+    assert!(alt["discriminator"]["adversarial"].is_null(), "{alt}");
+    assert!(
+        m["discriminator"]["adversarial"]["lambda"].is_number(),
+        "{m}"
+    );
+    assert!(m["files"]["discriminator-baseline.safetensors"]["sha256"].is_string());
+    assert!(out.join("reliability-baseline.png").is_file());
+    for split in ["valid", "test"] {
+        let c = &alt["default_minus_this"][split];
+        let (lo, d, hi) = (
+            c["low95"].as_f64().expect("low"),
+            c["difference"].as_f64().expect("difference"),
+            c["high95"].as_f64().expect("high"),
+        );
+        assert!(lo <= d && d <= hi, "{c}");
+        let n = c["samples"].as_f64().expect("samples");
+        let net =
+            c["only_first"].as_f64().expect("first") - c["only_second"].as_f64().expect("second");
+        assert!((d - net / n).abs() < 1e-12, "{c}");
+    }
+    // Each D answers by name, and says which it is.
+    let depth = a_depth_image();
+    let said = |extra: &[&str]| {
+        let o = predict(&out, &depth, extra);
+        assert!(o.status.success(), "{}", text(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json");
+        (v["discriminator"].clone(), v["probabilities"].clone())
+    };
+    let (name, default) = said(&[]);
+    assert_eq!(name, "cgan");
+    let (name, dnn) = said(&["--discriminator", "baseline"]);
+    assert_eq!(name, "baseline");
+    assert_ne!(default, dnn, "two Ds, two answers");
+    let o = predict(&out, &depth, &["--discriminator", "wgan"]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("no \"wgan\" D"), "{}", text(&o));
+    // A damaged alternative is refused by name, whichever D is asked for.
+    let file = out.join("discriminator-baseline.safetensors");
+    let good = std::fs::read(&file).expect("read");
+    let mut bad = good.clone();
+    let last = bad.len() - 1;
+    bad[last] ^= 0x55;
+    std::fs::write(&file, &bad).expect("write");
+    let o = predict(&out, &depth, &[]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("discriminator-baseline.safetensors has sha256"),
+        "{}",
+        text(&o)
+    );
+    std::fs::write(&file, &good).expect("write");
+    // The same method twice is refused before any work.
+    let o = train_with(
+        &out,
+        &["--reuse", reuse, "--alternative", "cgan", "--force"],
+    );
+    assert!(!o.status.success());
+    assert!(text(&o).contains("must differ"), "{}", text(&o));
+    // A --force run without alternatives leaves none behind.
+    let o = train_with(&out, &["--reuse", reuse, "--force"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(!file.exists());
+    assert!(!out.join("reliability-baseline.png").exists());
+    assert!(manifest(&out)["alternatives"].is_null());
+}
