@@ -78,6 +78,18 @@ pub fn run(a: ModelCalibrateArgs) -> anyhow::Result<()> {
     let c = calibrate_into(&a.models, RELIABILITY_PNG, &r.discriminator, &f)?;
     let mut manifest = p.manifest.clone();
     manifest.calibration = Some(c);
+    // The paired comparisons were made with the default's earlier calibration (its
+    // class bias can move the top class): dropped, not left to mislead.
+    let stale = manifest
+        .alternatives
+        .iter_mut()
+        .filter_map(|a| a.default_minus_this.take())
+        .count();
+    if stale > 0 {
+        eprintln!(
+            "note: {stale} paired comparison(s) with the alternative Ds were made under the old calibration and are removed from the manifest; `mmcgan train` makes them again"
+        );
+    }
     // The bias is a version 2 field: a reader of version 1 must refuse it, not drop it.
     manifest.format_version = MANIFEST_VERSION;
     // Written beside and renamed over, so an interrupted run leaves the old manifest.

@@ -57,7 +57,7 @@ pub fn code_version() -> String {
 }
 
 /// Fits the temperature of `d` on the validation split, measures it on test and
-/// draws the reliability diagram into `dir/reliability.png`.
+/// draws the reliability diagram into `dir/png`.
 pub fn calibrate_into(
     dir: &Path,
     png: &str,

@@ -56,6 +56,7 @@ pub fn run(a: ScoreArgs) -> anyhow::Result<()> {
     out.insert("models".into(), a.models.display().to_string().into());
     out.insert("data".into(), a.data.display().to_string().into());
     out.insert("splitting".into(), splitting.name().into());
+    out.insert("discriminator".into(), p.chosen.part.method.name().into());
     // On the data set D or E was trained on, only its test split is new to the models
     // (validation chose their epochs and fitted the calibration), and only under the
     // splitting they were trained with; on any other data set, every sample is.

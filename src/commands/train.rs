@@ -12,7 +12,7 @@ use mmcgan::train::pipeline::Splitting;
 
 use mmcgan::eval::calibration::argmax;
 use mmcgan::model::calibration::Calibration;
-use mmcgan::model::discriminator::GanOptions;
+use mmcgan::model::discriminator::{GanOptions, Method};
 use mmcgan::model::predictor::{AlternativeD, PairedComparison, PairedDifference, sha256_file};
 use mmcgan::train::gan::FeatureSet;
 use mmcgan::train::reference::gan::Discriminator;
@@ -44,27 +44,18 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     // without the game (the DNN ignores them, and its record then says so).
     let mut alternatives = Vec::new();
     for name in &a.alternative {
+        let game = Method::parse(name).is_none_or(Method::adversarial);
         let plan = DPlan::new(&DRequest {
             method: name.clone(),
+            gan: if game { request.gan } else { GanOptions::PAPER },
             ..request.clone()
         })?;
-        let plan = if plan.spec.method.adversarial() {
-            plan
-        } else {
-            DPlan::new(&DRequest {
-                method: name.clone(),
-                gan: GanOptions::PAPER,
-                ..request.clone()
-            })?
-        };
-        if plan.spec.method == method
-            || alternatives
-                .iter()
-                .any(|p: &DPlan| p.spec.method == plan.spec.method)
-        {
+        let taken =
+            std::iter::once(method).chain(alternatives.iter().map(|p: &DPlan| p.spec.method));
+        if taken.clone().any(|m| m == plan.spec.method) {
             bail!(
-                "--alternative {name}: D's methods must differ (the default is {})",
-                method.name()
+                "--alternative {name}: every D of a directory has its own method (taken: {})",
+                taken.map(Method::name).collect::<Vec<_>>().join(", ")
             );
         }
         alternatives.push(plan);
@@ -78,7 +69,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     if a.extractor_epochs == 0 {
         bail!("--extractor-epochs must be at least 1");
     }
-    if a.out.join(MANIFEST).exists() && !a.force {
+    let had_model = a.out.join(MANIFEST).exists();
+    if had_model && !a.force {
         bail!(
             "{} already holds a model; pass --force to replace it",
             a.out.display()
@@ -149,8 +141,11 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let calibration = calibrate_into(&a.out, RELIABILITY_PNG, &trials.d, &f.features)?;
     let mut files = models::write_weights(&a.out, &f, &trials.d)?;
-    // Stale alternatives of an earlier --force run must not stay beside these.
-    remove_alternative_files(&a.out)?;
+    // Stale alternatives of the model this --force run replaces must not stay beside
+    // these (only a model directory is cleaned: --out may hold other things).
+    if had_model {
+        remove_alternative_files(&a.out)?;
+    }
     let mut alternative_parts = Vec::new();
     let mut records = Vec::new();
     for plan in &alternatives {

@@ -27,10 +27,13 @@ pub const EXTRACTOR_FILE: &str = "extractor.safetensors";
 pub const DISCRIMINATOR_FILE: &str = "discriminator.safetensors";
 /// Present when the model was trained with language heads (`model::heads`).
 pub const HEADS_FILE: &str = "language_heads.safetensors";
-pub const MANIFEST_VERSION: u32 = 2;
+/// 3 adds the alternative Ds (`alternatives`): a binary that reads only version 2
+/// refuses them rather than rewrite the manifest (`calibrate`) without them.
+pub const MANIFEST_VERSION: u32 = 3;
 /// The oldest format this version reads: 1 differs only in lacking the calibration's
-/// class bias (read as zero). A binary that reads only version 1 refuses version 2
-/// rather than drop the bias and answer with the temperature alone.
+/// class bias (read as zero), 2 in lacking the alternatives (read as none). A binary
+/// that reads only version 1 refuses version 2 rather than drop the bias and answer
+/// with the temperature alone.
 pub const MANIFEST_VERSION_MIN: u32 = 1;
 
 /// The context sentence used when none is given: the situation of every carry-and-place
@@ -141,7 +144,9 @@ pub struct AlternativeD {
     pub discriminator: DiscriminatorPart,
     /// Fitted on validation for this D, as the default's is for it.
     pub calibration: Option<super::calibration::Calibration>,
-    /// The default D's accuracy minus this one's, paired over the same samples.
+    /// The default D's calibrated accuracy (the top class the node answers) minus this
+    /// one's, paired over the same samples. On validation it is in-sample: validation
+    /// chose both Ds' trials and epochs and fitted both calibrations.
     pub default_minus_this: Option<PairedComparison>,
 }
 
@@ -154,13 +159,18 @@ pub struct PairedComparison {
     pub test: PairedDifference,
 }
 
+/// One split's paired difference. The interval is the normal (Wald) one of the mean,
+/// fair when many samples are discordant (hundreds in a 3,307-sample split), and of no
+/// width when none is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PairedDifference {
     pub samples: usize,
     /// Samples only the first got right, and only the second.
     pub only_first: usize,
     pub only_second: usize,
+    /// (only_first - only_second) / samples.
     pub difference: f64,
+    /// The 95 % interval of the difference.
     pub low95: f64,
     pub high95: f64,
 }
@@ -497,6 +507,21 @@ impl ModelManifest {
                 });
             }
         }
+        let mut seen = vec![(self.discriminator.method, DISCRIMINATOR_FILE)];
+        for a in &self.alternatives {
+            let m = a.discriminator.method;
+            if seen.iter().any(|(sm, sf)| *sm == m || *sf == a.file) {
+                return Err(ModelError::Mismatch {
+                    dir: dir.to_path_buf(),
+                    message: format!(
+                        "{MANIFEST}: two Ds share the method {} or the file {:?}",
+                        m.name(),
+                        a.file
+                    ),
+                });
+            }
+            seen.push((m, &a.file));
+        }
         let alternatives = self.alternatives.iter().map(|a| a.file.as_str());
         for name in [PVDM_FILE, EXTRACTOR_FILE, DISCRIMINATOR_FILE]
             .into_iter()
@@ -738,15 +763,17 @@ impl Predictor {
             let (lo, hi) = super::calibration::TEMPERATURE_RANGE;
             if !(c.temperature.is_finite() && (lo..=hi).contains(&c.temperature)) {
                 return Err(mismatch(format!(
-                    "the manifest's calibration temperature {} is outside [{lo}, {hi}]",
-                    c.temperature
+                    "the manifest's calibration temperature {} of the {} D is outside [{lo}, {hi}]",
+                    c.temperature,
+                    chosen.part.method.name()
                 )));
             }
             let b = super::calibration::BIAS_MAX;
             if !c.bias.iter().all(|v| v.is_finite() && v.abs() <= b) {
                 return Err(mismatch(format!(
-                    "the manifest's calibration bias {:?} is not finite or beyond +-{b}",
-                    c.bias
+                    "the manifest's calibration bias {:?} of the {} D is not finite or beyond +-{b}",
+                    c.bias,
+                    chosen.part.method.name()
                 )));
             }
         }

@@ -199,6 +199,18 @@ fn check_param(name: &str, v: &ParameterValue) -> Result<ParameterValue, String>
                 s.len()
             ))
         }
+        // Empty is the manifest's default D; any other value names a method, whether
+        // or not these models hold it (that is checked against them at start-up).
+        (ParamValue::String(_), ParameterValue::String(s)) if name == "discriminator" => {
+            if s.trim().is_empty() || crate::model::discriminator::Method::parse(s.trim()).is_some()
+            {
+                Ok(v.clone())
+            } else {
+                Err(format!(
+                    "{name} {s:?} is no method: empty (the manifest's default), baseline, gan, cgan, wgan or wgan-gp"
+                ))
+            }
+        }
         (ParamValue::String(_), ParameterValue::String(s)) if !s.trim().is_empty() => Ok(v.clone()),
         (ParamValue::String(_), ParameterValue::String(_)) => {
             Err(format!("{name} must not be empty"))
@@ -1186,4 +1198,31 @@ fn shut_down(wired: Wired, rt: tokio::runtime::Runtime) {
     drop(diagnostics);
     drop(node);
     rt.shutdown_timeout(Duration::from_millis(500));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_declared_default_passes_its_own_check() {
+        // ros2-client validates the declared values when the node is made: a default
+        // its own check refuses would stop every start-up.
+        for (name, default, _) in declared() {
+            let v = to_ros(&default);
+            assert_eq!(check_param(name, &v).as_ref(), Ok(&v), "{name}");
+        }
+    }
+
+    #[test]
+    fn the_discriminator_parameter_takes_a_method_or_nothing() {
+        let s = |t: &str| ParameterValue::String(t.into());
+        for ok in ["", "baseline", "cgan", " wgan-gp "] {
+            assert!(check_param("discriminator", &s(ok)).is_ok(), "{ok:?}");
+        }
+        let e = check_param("discriminator", &s("dnn")).unwrap_err();
+        assert!(e.contains("\"dnn\" is no method"), "{e}");
+        // The other strings may still not be empty.
+        assert!(check_param("models_dir", &s(" ")).is_err());
+    }
 }

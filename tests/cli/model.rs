@@ -1477,7 +1477,11 @@ fn an_alternative_d_is_written_beside_the_default_and_run_by_name() {
         &["--reuse", reuse, "--alternative", "cgan", "--force"],
     );
     assert!(!o.status.success());
-    assert!(text(&o).contains("must differ"), "{}", text(&o));
+    assert!(
+        text(&o).contains("has its own method (taken: cgan)"),
+        "{}",
+        text(&o)
+    );
     // A --force run without alternatives leaves none behind.
     let o = train_with(&out, &["--reuse", reuse, "--force"]);
     assert!(o.status.success(), "{}", text(&o));
