@@ -677,3 +677,49 @@ fn past_the_shutdown_drain_instructions_are_answered_unscored_in_order() {
     let live = a.areas.iter().find(|t| t.area_id == "live-desk");
     assert!(live.is_some_and(|t| t.live_capture), "{a:?}");
 }
+
+#[test]
+fn the_shipped_models_run_a_cgan_with_the_dnn_beside_it() {
+    use mmcgan::model::discriminator::Method;
+    // The design card's D is a CGAN whose game took part: a CGAN with a silent source
+    // term, or one whose D rejects every fake, would be the DNN under another name.
+    let dir = root().join("models");
+    let cgan = Predictor::load(&dir).unwrap();
+    assert_eq!(cgan.chosen.part.method, Method::Cgan);
+    assert!(cgan.chosen.default);
+    let game = cgan
+        .chosen
+        .part
+        .adversarial
+        .expect("the CGAN's game is recorded");
+    assert!(game.source_weight >= 1.0 && game.lambda <= 1.0, "{game:?}");
+    assert!(game.fake_share >= 0.5, "{game:?}");
+    let told = game.source_acc.expect("D's real/fake accuracy");
+    assert!(told > 0.5 && told <= 0.99, "{game:?}");
+    assert!(game.fake_spread.expect("G's spread") >= 0.1, "{game:?}");
+    // The DNN beside it, by parameter, and the comparison that made the CGAN the
+    // default: non-inferior within a point on validation.
+    let dnn = Predictor::load_with(&dir, "baseline").unwrap();
+    assert_eq!(dnn.chosen.part.method, Method::Baseline);
+    assert!(!dnn.chosen.default);
+    let alt = &cgan.manifest.alternatives[0];
+    let c = alt.default_minus_this.expect("the paired comparison");
+    assert!(c.valid.low95 > -0.01, "{c:?}");
+    // Two Ds, two answers to the same question.
+    let areas = root().join("config/areas.toml");
+    let answer = |p: Predictor| {
+        let mut core = mmcgan::config::core_from_files(p, &areas, Settings::default()).unwrap();
+        ask(&mut core, "Put the milk away on the table.", 1.0)
+    };
+    let (a, b) = (answer(cgan), answer(dnn));
+    assert_eq!(a.status, Answer::STATUS_OK, "{}", a.message);
+    assert_eq!(b.status, Answer::STATUS_OK, "{}", b.message);
+    assert_ne!(
+        a.areas.iter().map(|t| t.probabilities).collect::<Vec<_>>(),
+        b.areas.iter().map(|t| t.probabilities).collect::<Vec<_>>()
+    );
+    // Both put a table first for an instruction that names one.
+    for x in [&a, &b] {
+        assert_eq!(x.areas[0].furniture, "table", "{:?}", x.areas[0]);
+    }
+}
