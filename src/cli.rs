@@ -336,6 +336,13 @@ pub struct TrainArgs {
     /// E alone, none of their language heads, map features or rule factors.
     #[arg(long)]
     pub paper_inputs: bool,
+    /// With --reuse: leave out the rule's factors its models have (an ablation).
+    #[arg(long)]
+    pub without_rule_features: bool,
+    /// With --reuse: leave out the map features its models have, and the rule's
+    /// factors with them (they read the map; an ablation).
+    #[arg(long)]
+    pub without_map_features: bool,
     /// After x_v: the labelling rule's factors evaluated on the measured area and the
     /// language heads' readings (free space against the expected object, head room,
     /// reach, a named furniture of another kind, the object's source) and the

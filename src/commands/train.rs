@@ -113,6 +113,8 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             // The shipping command refits the heads on its own (larger) training split.
             models_heads: false,
             paper_inputs: a.paper_inputs,
+            without_rule: a.without_rule_features,
+            without_map: a.without_map_features,
         },
     };
     let f = front(request, &ds, a.quiet)?;

@@ -81,6 +81,11 @@ pub struct Variant {
     /// x_real is the paper's [x_inst, x_c, x_v]: PV-DM's vectors and E's features
     /// alone, without the reused models' heads, map features or rule factors.
     pub paper_inputs: bool,
+    /// Leave out the rule's factors the reused models have (an ablation).
+    pub without_rule: bool,
+    /// Leave out the map features the reused models have, and with them the rule's
+    /// factors, which read them (an ablation).
+    pub without_map: bool,
 }
 
 impl Variant {
@@ -100,6 +105,8 @@ impl Variant {
             candle_extractor: false,
             models_heads: false,
             paper_inputs: false,
+            without_rule: false,
+            without_map: false,
         }
     }
 
@@ -290,6 +297,10 @@ pub enum FrontError {
         "--paper-inputs is x_real without the language heads, map features or rule factors: leave out --language-heads, --heads-only, --map-features and --rule-features"
     )]
     PaperInputsWithMore,
+    #[error(
+        "--without-map-features or --without-rule-features with the block it leaves out (the rule's factors read the map features): leave out one of them"
+    )]
+    WithoutAndWith,
     #[error("reading the real corpus {}: {error}", path.display())]
     RealCorpus { path: PathBuf, error: TextError },
     #[error("training PV-DM: {0}")]
@@ -439,8 +450,17 @@ impl FrontPlan {
         } else {
             HeadsPlan::None
         };
-        let map_features = v.map_features || reused_blocks.is_some_and(|(_, m)| m.map_features);
-        let rule_features = v.rule_features || reused_blocks.is_some_and(|(_, m)| m.rule_features);
+        if (v.without_map && (v.map_features || v.rule_features))
+            || (v.without_rule && v.rule_features)
+        {
+            return Err(FrontError::WithoutAndWith);
+        }
+        let map_features = (v.map_features || reused_blocks.is_some_and(|(_, m)| m.map_features))
+            && !v.without_map;
+        let rule_features = (v.rule_features
+            || reused_blocks.is_some_and(|(_, m)| m.rule_features))
+            && !v.without_rule
+            && !v.without_map;
         if rule_features && (heads == HeadsPlan::None || !map_features) {
             return Err(FrontError::RuleWithoutItsInputs);
         }
@@ -882,6 +902,26 @@ mod tests {
     }
 
     #[test]
+    fn the_reused_blocks_can_be_left_out() {
+        let plan = |without_rule, without_map| {
+            let v = Variant {
+                without_rule,
+                without_map,
+                ..Variant::paper()
+            };
+            FrontPlan::new(request(Some(shipped()), false, v), OTHER).unwrap()
+        };
+        let all = plan(false, false);
+        assert!(all.map_features && all.rule_features);
+        let no_rule = plan(true, false);
+        assert!(no_rule.map_features && !no_rule.rule_features);
+        assert_ne!(no_rule.heads, HeadsPlan::None);
+        let no_map = plan(false, true);
+        assert!(!no_map.map_features && !no_map.rule_features);
+        assert_ne!(no_map.heads, HeadsPlan::None);
+    }
+
+    #[test]
     fn contradictions_are_refused_before_any_work() {
         let err = |req| FrontPlan::new(req, OTHER).unwrap_err();
         let shaped = Variant {
@@ -896,6 +936,24 @@ mod tests {
             err(request(None, true, Variant::paper())),
             FrontError::RetrainWithoutReuse
         ));
+        for (without_rule, without_map, map, rule) in [
+            (true, false, false, true),
+            (false, true, true, false),
+            (false, true, false, true),
+        ] {
+            let both = Variant {
+                without_rule,
+                without_map,
+                map_features: map,
+                rule_features: rule,
+                heads_only: true,
+                ..Variant::paper()
+            };
+            assert!(matches!(
+                err(request(Some(shipped()), false, both)),
+                FrontError::WithoutAndWith
+            ));
+        }
         let rule_alone = Variant {
             rule_features: true,
             map_features: true,
