@@ -136,6 +136,10 @@ pub enum ModelError {
     /// A model directory whose parts do not fit together (dimensions, preprocessing).
     #[error("{dir}: {message}")]
     Mismatch { dir: PathBuf, message: String },
+    /// A D asked for by method that the model directory does not hold (the caller's
+    /// choice, not the directory's fault).
+    #[error("{dir}: {message}")]
+    NoSuchDiscriminator { dir: PathBuf, message: String },
     /// An input the networks cannot take, named so the caller can fix it.
     #[error("bad input: {0}")]
     BadInput(String),

@@ -152,10 +152,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     let mut records = Vec::new();
     for plan in &alternatives {
         let t = run_trials(plan)?;
-        let name = plan.spec.method.name();
         let c = calibrate_into(
             &a.out,
-            &format!("reliability-{name}.png"),
+            &models::alternative_reliability_png(plan.spec.method),
             &t.d,
             &f.features,
         )?;
@@ -286,9 +285,7 @@ fn remove_alternative_files(dir: &std::path::Path) -> anyhow::Result<()> {
     for entry in std::fs::read_dir(dir).with_context(|| format!("listing {}", dir.display()))? {
         let entry = entry?;
         let name = entry.file_name().to_string_lossy().into_owned();
-        let stale = (name.starts_with("discriminator-") && name.ends_with(".safetensors"))
-            || (name.starts_with("reliability-") && name.ends_with(".png"));
-        if stale {
+        if models::is_alternative_file(&name) {
             std::fs::remove_file(entry.path())
                 .with_context(|| format!("removing {}", entry.path().display()))?;
         }

@@ -652,7 +652,10 @@ impl Predictor {
         };
         let chosen = manifest
             .choose_discriminator(discriminator)
-            .map_err(mismatch)?;
+            .map_err(|message| ModelError::NoSuchDiscriminator {
+                dir: dir.to_path_buf(),
+                message,
+            })?;
         manifest.verify_files(dir)?;
         let pvdm = Pvdm::load(&dir.join(PVDM_FILE))?;
         let extractor = FrozenExtractor::load(&dir.join(EXTRACTOR_FILE))?;

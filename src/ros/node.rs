@@ -494,20 +494,17 @@ fn load_core(
     };
     let models_dir = PathBuf::from(text("models_dir"));
     let areas_path = PathBuf::from(text("areas_file"));
-    let discriminator = text("discriminator");
-    // A D the models do not hold is the parameter's fault, not the directory's.
-    if let Ok(m) = crate::model::predictor::ModelManifest::read(&models_dir)
-        && let Err(why) = m.choose_discriminator(&discriminator)
-    {
-        return Err(NodeError::Parameter {
-            name: "discriminator".into(),
-            why,
-        });
-    }
     let predictor =
-        Predictor::load_with(&models_dir, &discriminator).map_err(|error| NodeError::Models {
-            dir: models_dir.clone(),
-            error: Box::new(error),
+        Predictor::load_with(&models_dir, &text("discriminator")).map_err(|error| match error {
+            // A D the models do not hold is the parameter's fault, not the directory's.
+            ModelError::NoSuchDiscriminator { message, .. } => NodeError::Parameter {
+                name: "discriminator".into(),
+                why: message,
+            },
+            error => NodeError::Models {
+                dir: models_dir.clone(),
+                error: Box::new(error),
+            },
         })?;
     let mut settings = Settings::default();
     for (n, v) in current {

@@ -171,9 +171,23 @@ pub fn write_weights(
         .collect()
 }
 
+const ALTERNATIVE_PREFIX: &str = "discriminator-";
+
 /// The file an alternative D of `method` is written to, beside the default's.
 pub fn alternative_file(method: Method) -> String {
-    format!("discriminator-{}.safetensors", method.name())
+    format!("{ALTERNATIVE_PREFIX}{}.safetensors", method.name())
+}
+
+/// The reliability diagram of an alternative D of `method`.
+pub fn alternative_reliability_png(method: Method) -> String {
+    format!("reliability-{}.png", method.name())
+}
+
+/// Whether a file of a model directory is an alternative D's weights or its
+/// reliability diagram, as `train` names them.
+pub fn is_alternative_file(name: &str) -> bool {
+    (name.starts_with(ALTERNATIVE_PREFIX) && name.ends_with(".safetensors"))
+        || (name.starts_with("reliability-") && name.ends_with(".png"))
 }
 
 /// Where a model directory came from, beyond its parts: the command that wrote it
