@@ -12,9 +12,11 @@
 //!   (the per-kind counts of `tab:data_coll`) and a *vision class* to aim for (the
 //!   rule's class with the sentences' furniture removed), and scenes are redrawn,
 //!   with the sentences fixed, until the rule gives it. The vision-class proportions
-//!   are solved so that the final classes keep `tab:data_table`'s A1:A2:A3 ratios;
-//!   the language decides the rest (mostly A4), so the class totals differ from the
-//!   paper's (said by `dataset stats`).
+//!   are solved so that the final classes keep `tab:data_table`'s A1:A2:A3 ratios
+//!   (the language caps what it caps: another kind named at A3, the object's source
+//!   at A4). The solver takes every vision class as reachable, but an object drawn
+//!   at random may not fit an area at all, so the totals differ from the paper's
+//!   (said by `dataset stats`; docs/decisions/0030).
 //! - `quota` (the earlier generator, kept for comparison and for files made with it):
 //!   scenes *and sentences* are drawn until the rule gives the slot's class from
 //!   `tab:data_table`; it meets the paper's totals exactly but couples the sentence's
@@ -44,7 +46,7 @@ use crate::domain::class::Class;
 use crate::domain::furniture::FurnitureKind;
 use crate::domain::language::{ContextType, InstructionType, LanguageSpec};
 use crate::domain::objects::CARRIED;
-use crate::domain::rule::{Facts, Verdict, reach_limits, rule};
+use crate::domain::rule::{Facts, NAMED_OTHER_KIND, Verdict, reach_limits, rule};
 use crate::error::DatasetError;
 use crate::rng::{Rng, derive_seed};
 
@@ -127,8 +129,8 @@ pub const NAMED_SHARE: f64 = 0.5;
 /// keep the grammar's third form in use.
 pub const CONTEXT_SHARES: [f64; 3] = [0.45, 0.45, 0.10];
 /// Share of the slots whose image alone is aimed at A4 (clutter that leaves no room
-/// for the object, or no head room): the language makes most A4 labels under
-/// independent pairing, but the images must still show areas too full to use.
+/// for the object, or no head room): the images must show areas too full to use
+/// besides the object's source, which the context makes A4.
 pub const VISION_A4_SHARE: f64 = 0.10;
 
 /// What to generate.
@@ -307,22 +309,22 @@ pub fn without_furniture(spec: LanguageSpec) -> LanguageSpec {
 }
 
 /// The best class the sentences' furniture allows on an area of `kind` (A1 = no
-/// limit): another kind named gives A4, a table/desk mix-up A3, the context naming
+/// limit), and whether the labeler may forgive it: another kind named gives
+/// [`NAMED_OTHER_KIND`] (forgivable for a table/desk mix-up), the context naming
 /// this kind as the object's source A4 (the rule's language rows).
-pub fn language_cap(kind: FurnitureKind, spec: &LanguageSpec) -> Class {
-    let mut cap = Class::A1;
+pub fn language_cap(kind: FurnitureKind, spec: &LanguageSpec) -> (Class, bool) {
+    let mut cap = (Class::A1, false);
     if spec.instruction == InstructionType::Named
         && let Some(named) = spec.instruction_furniture
         && named != kind
     {
-        cap = if named.is_table_like() && kind.is_table_like() {
-            Class::A3
-        } else {
-            Class::A4
-        };
+        cap = (
+            NAMED_OTHER_KIND,
+            named.is_table_like() && kind.is_table_like(),
+        );
     }
     if spec.context == ContextType::OnFurniture && spec.context_furniture == Some(kind) {
-        cap = Class::A4;
+        cap = (Class::A4, false);
     }
     cap
 }
@@ -513,8 +515,14 @@ pub fn plan(opts: &GenOptions) -> Result<Plan, DatasetError> {
             for (i, &area) in slots.iter().enumerate() {
                 let spec = slot_language(opts.seed, i);
                 match language_cap(cat.areas[area].kind, &spec) {
-                    Class::A4 => l4 += 1.0,
-                    Class::A3 => l3 += 1.0 - opts.noise.table_desk_leniency,
+                    (Class::A4, _) => l4 += 1.0,
+                    (Class::A3, forgivable) => {
+                        l3 += if forgivable {
+                            1.0 - opts.noise.table_desk_leniency
+                        } else {
+                            1.0
+                        }
+                    }
                     _ => {}
                 }
             }

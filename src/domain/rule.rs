@@ -11,7 +11,7 @@
 //! | head room (shelves): clearance - object height | | | | < 0.05 m |
 //! | reach: target height | 0.6-0.8 m | 0.3-0.6 or 0.8-1.25 m | below 0.3 or above 1.25 m | |
 //! | reach: area centre beyond the front edge | <= 0.45 m | > 0.45 m | | |
-//! | instruction names another kind | | | table/desk mix-up | any other |
+//! | instruction names another kind | | | always (a table/desk mix-up may be forgiven) | |
 //! | context: the object already lies on this kind | | | | source, not target |
 //!
 //! The space needed is the carried object's larger footprint side plus the gripper's
@@ -20,6 +20,16 @@
 //! gives the target height; the instruction names the object (and so its size) and any
 //! furniture; the context says where the object is. So a perfect model is possible up
 //! to the label noise.
+//!
+//! Why another named kind makes the area A3 and not A4: the paper's classes grade
+//! "linguistic and/or visual information", and its A3 and A4 differ by space alone
+//! ("limited space ... might lead to collisions" against "not enough space ...
+//! obstacles preventing the robot from placing the object"); an area the
+//! instruction did not name is unlikely in linguistic terms, not physically
+//! impossible, so it is A3 unless its space makes it A4 (issue 38; the rule was
+//! written down before the class totals it gives were measured). The paper's
+//! remark that table instructions "could match" desks "depending on the evaluation
+//! of the labeler" is the leniency: a table/desk mix-up is sometimes forgiven.
 //!
 //! The generator adds the paper's label noise on top (`dataset::label`).
 
@@ -47,6 +57,8 @@ pub const NATURAL_REACH_M: [f64; 2] = [0.6, 0.8];
 pub const REACH_M: [f64; 2] = [0.3, 1.25];
 /// An area centre farther than this beyond the front edge is A2 at best, m.
 pub const FAR_DEPTH_M: f64 = 0.45;
+/// The best class an area of another kind than the instruction names can have.
+pub const NAMED_OTHER_KIND: Class = Class::A3;
 
 /// The rule's thresholds by name, as model manifests record them: the rule's factors
 /// are one of D's input blocks, so a model is refused where they have changed.
@@ -61,6 +73,7 @@ pub fn constants() -> Vec<(&'static str, serde_json::Value)> {
         ("natural_reach_m", json!(NATURAL_REACH_M)),
         ("reach_m", json!(REACH_M)),
         ("far_depth_m", json!(FAR_DEPTH_M)),
+        ("named_other_kind", json!(NAMED_OTHER_KIND)),
     ]
 }
 
@@ -170,10 +183,10 @@ pub fn rule(f: &Facts) -> Verdict {
         && named != f.furniture
     {
         if named.is_table_like() && f.furniture.is_table_like() {
-            limits.push((Class::A3, Reason::TableDeskMismatch));
+            limits.push((NAMED_OTHER_KIND, Reason::TableDeskMismatch));
             mismatch_soft = true;
         } else {
-            limits.push((Class::A4, Reason::FurnitureMismatch));
+            limits.push((NAMED_OTHER_KIND, Reason::FurnitureMismatch));
         }
     }
     if lang.context == ContextType::OnFurniture && lang.context_furniture == Some(f.furniture) {
@@ -326,8 +339,15 @@ mod tests {
         f.language.instruction_furniture = Some(FurnitureKind::Table);
         assert_eq!(rule(&f).class, Class::A1, "matching furniture");
         f.language.instruction_furniture = Some(FurnitureKind::Shelf);
-        assert_eq!(rule(&f).class, Class::A4);
+        assert_eq!(rule(&f).class, Class::A3, "unlikely by the language alone");
         assert_eq!(rule(&f).reasons, vec![Reason::FurnitureMismatch]);
+        assert_eq!(rule(&f).lenient_class, Class::A3, "only tables and desks are forgiven");
+        let full = Facts {
+            free_square_m: 0.05,
+            ..f
+        };
+        assert_eq!(rule(&full).class, Class::A4, "no room is A4 whatever is named");
+        assert_eq!(rule(&full).reasons, vec![Reason::Space]);
         f.language.instruction_furniture = Some(FurnitureKind::Desk);
         let v = rule(&f);
         assert_eq!((v.class, v.lenient_class), (Class::A3, Class::A1));
