@@ -32,6 +32,10 @@ pub enum PlanError {
     NotACell { cell: String, parts: String },
     #[error("D's training: {0}")]
     Training(String),
+    #[error(
+        "--trainer candle cannot train {method}: {what} is only in the fast trainer (leave out --trainer candle, or --only the cells it can train)"
+    )]
+    CandleCannot { method: String, what: String },
     #[error(transparent)]
     Schedule(#[from] ScheduleError),
 }
@@ -66,6 +70,8 @@ pub struct EvalRequest {
     pub improved: Improved,
     pub wgan_clip: f64,
     pub wgan_clip_fan_in: bool,
+    /// Weight of J_C in J_D.
+    pub lambda: f64,
     pub trainer: Trainer,
     pub seed: u64,
 }
@@ -119,11 +125,11 @@ impl EvalPlan {
         }
         let wanted =
             |s: &TrialSpec| only.is_empty() || only.contains(&(s.method, s.inputs, s.structure));
-        let standard = specs(&parts, req.trials, req.seed)
+        let standard: Vec<TrialSpec> = specs(&parts, req.trials, req.seed)
             .into_iter()
             .filter(wanted)
             .collect();
-        let unseen = if parts.contains(&Part::Unseen) {
+        let unseen: Vec<TrialSpec> = if parts.contains(&Part::Unseen) {
             unseen_specs(req.trials, req.seed)
                 .into_iter()
                 .filter(wanted)
@@ -137,9 +143,21 @@ impl EvalPlan {
             improved: req.improved,
             wgan_clip: req.wgan_clip,
             wgan_clip_fan_in: req.wgan_clip_fan_in,
+            lambda: req.lambda,
             ..GanTraining::paper()
         };
         training.check().map_err(PlanError::Training)?;
+        if req.trainer == Trainer::Candle {
+            let all: Vec<&TrialSpec> = standard.iter().chain(&unseen).collect();
+            for s in all {
+                if let Some(what) = training.candle_refuses(s.method) {
+                    return Err(PlanError::CandleCannot {
+                        method: s.method.title().into(),
+                        what,
+                    });
+                }
+            }
+        }
         Ok(Self {
             parts,
             trainer: req.trainer,
@@ -190,6 +208,10 @@ impl EvalPlan {
             "clip_fan_in": self.training.wgan_clip_fan_in,
         });
         header["convergence"] = serde_json::json!("0029");
+        // The paper's weight is what every journal before the flag used.
+        if self.training.lambda != GanTraining::paper().lambda {
+            header["lambda"] = serde_json::json!(self.training.lambda);
+        }
         if !self.training.improved.is_paper() {
             header["improved"] = serde_json::json!(self.training.improved);
         }
@@ -226,6 +248,7 @@ mod tests {
             improved: Improved::PAPER,
             wgan_clip: 0.01,
             wgan_clip_fan_in: false,
+            lambda: 0.2,
             trainer: Trainer::Fast,
             seed: 7,
         }

@@ -13,8 +13,8 @@ use crate::error::ModelError;
 use crate::model::calibration::Calibration;
 use crate::model::discriminator::{GanTraining, Improved, Inputs, Method, structure_hidden};
 use crate::model::predictor::{
-    DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, FileEntry, HEADS_FILE,
-    MANIFEST_VERSION, ModelManifest, PVDM_FILE, input_constants, sha256_file,
+    AdversarialPart, DISCRIMINATOR_FILE, DatasetRef, DiscriminatorPart, EXTRACTOR_FILE, FileEntry,
+    HEADS_FILE, MANIFEST_VERSION, ModelManifest, PVDM_FILE, input_constants, sha256_file,
 };
 
 /// D's part of a `train` run, as given.
@@ -30,6 +30,8 @@ pub struct DRequest {
     pub improved: Improved,
     pub wgan_clip: f64,
     pub wgan_clip_fan_in: bool,
+    /// Weight of J_C in J_D.
+    pub lambda: f64,
     pub trainer: Trainer,
     pub seed: u64,
 }
@@ -57,6 +59,8 @@ pub enum DPlanError {
     NoTrials,
     #[error("D's training: {0}")]
     Training(String),
+    #[error("--trainer candle cannot train {method}: {what} is only in the fast trainer")]
+    CandleCannot { method: String, what: String },
 }
 
 impl DPlan {
@@ -88,9 +92,18 @@ impl DPlan {
             improved: req.improved,
             wgan_clip: req.wgan_clip,
             wgan_clip_fan_in: req.wgan_clip_fan_in,
+            lambda: req.lambda,
             ..GanTraining::paper()
         };
         training.check().map_err(DPlanError::Training)?;
+        if req.trainer == Trainer::Candle
+            && let Some(what) = training.candle_refuses(method)
+        {
+            return Err(DPlanError::CandleCannot {
+                method: method.title().into(),
+                what,
+            });
+        }
         Ok(Self {
             spec: DiscriminatorSpec {
                 method,
@@ -223,6 +236,19 @@ pub fn manifest(
             test_binarised_sum_acc: r.binary.as_ref().map(binary_accuracy),
             test_confusion: r.confusion,
             parameters: trials.d.params.count(),
+            adversarial: r
+                .epochs
+                .get(r.best_epoch)
+                .filter(|_| spec.method.adversarial())
+                .map(|e| AdversarialPart {
+                    source_weight: 1.0,
+                    lambda: spec.training.lambda,
+                    // D steps on [real; fake], n rows each.
+                    fake_share: 0.5,
+                    source_acc: e.source_acc,
+                    fake_spread: e.fake_spread,
+                    d_fake: e.d_fake,
+                }),
         },
         calibration: Some(calibration),
         language_heads: front.heads.as_ref().map(|h| h.1.clone()),
@@ -287,6 +313,7 @@ mod tests {
             improved: Improved::PAPER,
             wgan_clip: 0.01,
             wgan_clip_fan_in: false,
+            lambda: 0.2,
             trainer: Trainer::Fast,
             seed: 4,
         };
