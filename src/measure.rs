@@ -931,7 +931,11 @@ mod tests {
         let v = classify(&render(false), meta, &map, "Put the cup on the table.", "");
         assert_eq!(v.class, Class::A1);
         let v = classify(&render(false), meta, &map, "Put the cup on the shelf.", "");
-        assert_eq!(v.class, Class::A4);
+        assert_eq!(
+            v.class,
+            Class::A3,
+            "another kind named (docs/decisions/0030)"
+        );
 
         // Without the map: the open plane is free in every window, and the box takes
         // the centre of each.

@@ -341,12 +341,20 @@ mod tests {
         f.language.instruction_furniture = Some(FurnitureKind::Shelf);
         assert_eq!(rule(&f).class, Class::A3, "unlikely by the language alone");
         assert_eq!(rule(&f).reasons, vec![Reason::FurnitureMismatch]);
-        assert_eq!(rule(&f).lenient_class, Class::A3, "only tables and desks are forgiven");
+        assert_eq!(
+            rule(&f).lenient_class,
+            Class::A3,
+            "only tables and desks are forgiven"
+        );
         let full = Facts {
             free_square_m: 0.05,
             ..f
         };
-        assert_eq!(rule(&full).class, Class::A4, "no room is A4 whatever is named");
+        assert_eq!(
+            rule(&full).class,
+            Class::A4,
+            "no room is A4 whatever is named"
+        );
         assert_eq!(rule(&full).reasons, vec![Reason::Space]);
         f.language.instruction_furniture = Some(FurnitureKind::Desk);
         let v = rule(&f);

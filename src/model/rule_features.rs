@@ -282,7 +282,10 @@ mod tests {
             shelf[14], 1.0,
             "a shelf named over a table is a mismatch: {shelf:?}"
         );
-        assert_eq!(shelf[20], 1.0, "and the rule's class A4");
+        assert_eq!(
+            shelf[19], 1.0,
+            "and the rule's class A3 (docs/decisions/0030)"
+        );
         let (inst, ctx, sizes) = certain(Some(FurnitureKind::Desk), 0);
         let desk = rule_features(&table(2.0 * need), &inst, &ctx, &sizes, "", "").unwrap();
         assert_eq!(
@@ -306,8 +309,8 @@ mod tests {
         )
         .unwrap();
         assert_eq!(
-            f[24], 1.0,
-            "the keywords find the shelf: A4 on a table {f:?}"
+            f[23], 1.0,
+            "the keywords find the shelf: A3 on a table {f:?}"
         );
         assert_eq!(f[25], 1.0, "and the milk");
     }
